@@ -1,0 +1,244 @@
+//! UAV point-mass kinematics with a DCM, paper eqs. (8)–(13g).
+//!
+//! `C_BN = Rz(ψ)·Ry(θ)·Rx(φ)` maps body axes to ENU; the velocity is `v = C_BN·v_B` with
+//! `v_B = (V, 0, 0)` (the UAV flies along its body x axis), so
+//! `v = V·(cos ψ cos θ, sin ψ cos θ, −sin θ)`. With ENU and a forward-left-up body frame a positive
+//! rotation about body y pitches the nose **down**: the climb angle is `−θ`. Heading ψ is measured
+//! from east, counter-clockwise (towards north); roll φ does not change the direction of `v_B`.
+//! Speed follows `V[t] = V[t−1] + a[t]·dt` with `|a| ≤ a_max` and `0 ≤ V ≤ V_max`; position
+//! follows `q[t] = q[t−1] + v[t]·dt` and never leaves the flight box (the geofence).
+
+use nalgebra::{Matrix3, Rotation3, Vector3};
+use serde::{Deserialize, Serialize};
+use std::f64::consts::{FRAC_PI_2, PI, TAU};
+
+/// `C_BN = Rz(yaw)·Ry(pitch)·Rx(roll)`, angles in radians.
+pub fn dcm(roll_rad: f64, pitch_rad: f64, yaw_rad: f64) -> Matrix3<f64> {
+    let rz = Rotation3::from_axis_angle(&Vector3::z_axis(), yaw_rad);
+    let ry = Rotation3::from_axis_angle(&Vector3::y_axis(), pitch_rad);
+    let rx = Rotation3::from_axis_angle(&Vector3::x_axis(), roll_rad);
+    (rz * ry * rx).into_inner()
+}
+
+/// Wraps an angle to `[−π, π)`.
+pub fn wrap_pi(angle_rad: f64) -> f64 {
+    (angle_rad + PI).rem_euclid(TAU) - PI
+}
+
+/// Speed and acceleration limits (13f, 13g).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct KinematicLimits {
+    pub v_max_mps: f64,
+    pub a_max_mps2: f64,
+}
+
+/// The flight box `[0, X] × [0, Y] × [H_min, H_max]` in ENU metres: a geofence no state leaves.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FlightBox {
+    pub min_enu_m: [f64; 3],
+    pub max_enu_m: [f64; 3],
+}
+
+impl FlightBox {
+    pub fn contains(&self, p: &Vector3<f64>) -> bool {
+        (0..3).all(|k| p[k] >= self.min_enu_m[k] && p[k] <= self.max_enu_m[k])
+    }
+
+    pub fn clamp(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        Vector3::from_fn(|k, _| p[k].clamp(self.min_enu_m[k], self.max_enu_m[k]))
+    }
+}
+
+/// The UAV's kinematic state.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct UavState {
+    pub pos_enu_m: Vector3<f64>,
+    pub speed_mps: f64,
+    pub roll_rad: f64,
+    pub pitch_rad: f64,
+    pub yaw_rad: f64,
+}
+
+impl UavState {
+    /// At rest at `pos_enu_m`, level, heading east.
+    pub fn at_rest(pos_enu_m: Vector3<f64>) -> Self {
+        UavState {
+            pos_enu_m,
+            speed_mps: 0.0,
+            roll_rad: 0.0,
+            pitch_rad: 0.0,
+            yaw_rad: 0.0,
+        }
+    }
+
+    /// Inertial velocity `C_BN·(V, 0, 0)`, ENU m/s.
+    pub fn vel_enu_mps(&self) -> Vector3<f64> {
+        dcm(self.roll_rad, self.pitch_rad, self.yaw_rad) * Vector3::new(self.speed_mps, 0.0, 0.0)
+    }
+}
+
+/// One step's command: a speed change rate and the orientation to fly.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct KinematicCommand {
+    pub accel_mps2: f64,
+    pub roll_rad: f64,
+    pub pitch_rad: f64,
+    pub yaw_rad: f64,
+}
+
+/// What one step did.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepOutcome {
+    pub state: UavState,
+    /// Velocity actually flown this step (differs from `state.vel_enu_mps()` at the fence), ENU m/s.
+    pub flown_vel_enu_mps: Vector3<f64>,
+    /// Acceleration applied after clamping, m/s².
+    pub accel_mps2: f64,
+    /// The step would have left the flight box and was stopped at its wall.
+    pub fence_contact: bool,
+}
+
+/// Advances the state by `dt_s` under `cmd`, within `limits` and `fence`.
+///
+/// The command is clamped first: |a| ≤ a_max, pitch to [−π/2, π/2] (13c), roll and yaw wrapped to
+/// [−π, π) (13d, 13e), the new speed to [0, V_max] (13f). At the fence the motion normal to the
+/// wall stops, as a geofencing autopilot would; the speed state stays the commanded airspeed and
+/// the contact is reported so the environment can penalise it.
+pub fn step(
+    state: &UavState,
+    cmd: &KinematicCommand,
+    limits: &KinematicLimits,
+    fence: &FlightBox,
+    dt_s: f64,
+) -> StepOutcome {
+    let finite_or_zero = |x: f64| if x.is_finite() { x } else { 0.0 };
+    let accel = finite_or_zero(cmd.accel_mps2).clamp(-limits.a_max_mps2, limits.a_max_mps2);
+    let speed = (state.speed_mps + accel * dt_s).clamp(0.0, limits.v_max_mps);
+    let next = UavState {
+        pos_enu_m: state.pos_enu_m,
+        speed_mps: speed,
+        roll_rad: wrap_pi(finite_or_zero(cmd.roll_rad)),
+        pitch_rad: finite_or_zero(cmd.pitch_rad).clamp(-FRAC_PI_2, FRAC_PI_2),
+        yaw_rad: wrap_pi(finite_or_zero(cmd.yaw_rad)),
+    };
+    let wanted = state.pos_enu_m + next.vel_enu_mps() * dt_s;
+    let pos = fence.clamp(&wanted);
+    let fence_contact = pos != wanted;
+    let flown = if dt_s > 0.0 {
+        (pos - state.pos_enu_m) / dt_s
+    } else {
+        Vector3::zeros()
+    };
+    StepOutcome {
+        state: UavState {
+            pos_enu_m: pos,
+            ..next
+        },
+        flown_vel_enu_mps: flown,
+        accel_mps2: accel,
+        fence_contact,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    const LIMITS: KinematicLimits = KinematicLimits {
+        v_max_mps: 50.0,
+        a_max_mps2: 20.0,
+    };
+    const FENCE: FlightBox = FlightBox {
+        min_enu_m: [0.0, 0.0, 250.0],
+        max_enu_m: [1000.0, 1000.0, 750.0],
+    };
+
+    #[test]
+    fn heading_pitch_and_speed_give_the_expected_velocity() {
+        // Heading north (ψ = π/2), climbing 30° (θ = −π/6), 40 m/s.
+        let s = UavState {
+            pos_enu_m: Vector3::zeros(),
+            speed_mps: 40.0,
+            roll_rad: 0.3,
+            pitch_rad: -PI / 6.0,
+            yaw_rad: FRAC_PI_2,
+        };
+        let v = s.vel_enu_mps();
+        assert!(
+            (v - Vector3::new(0.0, 40.0 * 0.866_025_4, 20.0)).norm() < 1e-5,
+            "{v:?}"
+        );
+    }
+
+    #[test]
+    fn speed_ramps_at_a_max_and_saturates() {
+        let mut s = UavState::at_rest(Vector3::new(0.0, 0.0, 250.0));
+        let cmd = KinematicCommand {
+            accel_mps2: 100.0,
+            roll_rad: 0.0,
+            pitch_rad: 0.0,
+            yaw_rad: PI / 4.0,
+        };
+        let mut speeds = vec![];
+        for _ in 0..4 {
+            let o = step(&s, &cmd, &LIMITS, &FENCE, 1.0);
+            assert_eq!(o.accel_mps2, 20.0);
+            s = o.state;
+            speeds.push(s.speed_mps);
+        }
+        assert_eq!(speeds, vec![20.0, 40.0, 50.0, 50.0]);
+        // Distance flown: 20 + 40 + 50 + 50 = 160 m along the diagonal.
+        assert!((s.pos_enu_m.xy().norm() - 160.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn the_fence_stops_normal_motion() {
+        let s = UavState {
+            pos_enu_m: Vector3::new(990.0, 500.0, 250.0),
+            speed_mps: 50.0,
+            ..UavState::at_rest(Vector3::zeros())
+        };
+        let cmd = KinematicCommand {
+            accel_mps2: 0.0,
+            roll_rad: 0.0,
+            pitch_rad: 0.0,
+            yaw_rad: 0.0,
+        };
+        let o = step(&s, &cmd, &LIMITS, &FENCE, 1.0);
+        assert!(o.fence_contact);
+        assert_eq!(o.state.pos_enu_m, Vector3::new(1000.0, 500.0, 250.0));
+        assert!((o.flown_vel_enu_mps.x - 10.0).abs() < 1e-9);
+    }
+
+    proptest! {
+        #[test]
+        fn dcm_is_a_rotation(r in -PI..PI, p in -FRAC_PI_2..FRAC_PI_2, y in -PI..PI) {
+            let c = dcm(r, p, y);
+            let err = (c.transpose() * c - Matrix3::identity()).abs().max();
+            prop_assert!(err < 1e-12, "CᵀC − I = {}", err);
+            prop_assert!((c.determinant() - 1.0).abs() < 1e-12);
+        }
+
+        #[test]
+        fn limits_hold_after_any_action_sequence(
+            actions in prop::collection::vec(
+                (-1e3f64..1e3, -10.0f64..10.0, -10.0f64..10.0, -10.0f64..10.0), 1..60),
+            dt in 0.05f64..2.0,
+        ) {
+            let mut s = UavState::at_rest(Vector3::new(0.0, 0.0, 250.0));
+            for (a, r, p, y) in actions {
+                let before = s.speed_mps;
+                let o = step(&s, &KinematicCommand { accel_mps2: a, roll_rad: r, pitch_rad: p, yaw_rad: y },
+                             &LIMITS, &FENCE, dt);
+                s = o.state;
+                prop_assert!(FENCE.contains(&s.pos_enu_m), "left the box: {:?}", s.pos_enu_m);
+                prop_assert!((0.0..=LIMITS.v_max_mps).contains(&s.speed_mps));
+                prop_assert!((s.speed_mps - before).abs() <= LIMITS.a_max_mps2 * dt + 1e-9);
+                prop_assert!(o.flown_vel_enu_mps.norm() <= LIMITS.v_max_mps + 1e-9);
+                prop_assert!((-FRAC_PI_2..=FRAC_PI_2).contains(&s.pitch_rad));
+                prop_assert!((-PI..PI).contains(&s.roll_rad) && (-PI..PI).contains(&s.yaw_rad));
+            }
+        }
+    }
+}

@@ -1,0 +1,26 @@
+//! `planner`: the pure domain core of ckmpilot — no sockets, no async, no ML framework.
+//!
+//! Coordinates are ENU metres (x east, y north, z up) as in the paper; the UAV starts at
+//! `(0, 0, H_min)`. Conversion to NED for MAVLink happens in the agent, in one place.
+//!
+//! # Layout
+//! - [`a2g`]: the probabilistic A2G channel (paper eqs. 1–9): FSPL, LoS S-curve, rate, noise.
+//! - [`site`]: buildings, the spatial index and the exact segment–building LoS query;
+//!   [`site::synthetic`] (ITU-R P.1410 city) and [`site::geojson`] (real footprints).
+//! - [`diffraction`]: ITU-R P.526 knife-edge loss and the Deygout construction.
+//! - [`shadowing`]: correlated log-normal shadowing over link end points.
+//! - [`truth`]: the site-specific ground-truth channel every planner is scored by.
+//! - [`kinematics`]: DCM, speed/acceleration limits, the flight-box geofence (eqs. 10–16).
+//! - [`scenario`]: mission scenarios in TOML, validated, built into a [`scenario::World`].
+//! - [`geodesy`]: WGS-84 ⇄ local ENU.
+//! - [`seed`]: deriving every RNG's seed from one `seed: u64`.
+
+pub mod a2g;
+pub mod diffraction;
+pub mod geodesy;
+pub mod kinematics;
+pub mod scenario;
+pub mod seed;
+pub mod shadowing;
+pub mod site;
+pub mod truth;
