@@ -1,0 +1,77 @@
+//! Throughput benchmarks. Figures are printed, never asserted: timing belongs here, not in tests.
+
+use std::time::Instant;
+
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng, rngs::StdRng};
+use rayon::prelude::*;
+
+use planner::scenario::World;
+
+/// Ground-truth link evaluations per second on the world's site, one thread and all threads.
+pub fn ground_truth(world: &World, links: usize, seed: u64) {
+    let mut rng = StdRng::seed_from_u64(seed);
+    let f = world.fence;
+    let uavs: Vec<Vector3<f64>> = (0..links.max(1))
+        .map(|_| {
+            Vector3::new(
+                rng.random_range(f.min_enu_m[0]..=f.max_enu_m[0]),
+                rng.random_range(f.min_enu_m[1]..=f.max_enu_m[1]),
+                rng.random_range(f.min_enu_m[2]..=f.max_enu_m[2]),
+            )
+        })
+        .collect();
+    let gus = &world.gus_enu_m;
+    let pair = |i: usize| (&gus[i % gus.len()], &uavs[i]);
+    let truth = &world.truth;
+
+    // Warm-up (page faults, caches) on a tenth of the links.
+    let warm: f64 = (0..uavs.len() / 10)
+        .map(|i| {
+            let (g, u) = pair(i);
+            truth.loss_db(g, u)
+        })
+        .sum();
+
+    let t0 = Instant::now();
+    let (mut los, mut sum) = (0usize, 0.0f64);
+    for i in 0..uavs.len() {
+        let (g, u) = pair(i);
+        let l = truth.link(g, u);
+        los += usize::from(l.los);
+        sum += l.loss_db;
+    }
+    let single = uavs.len() as f64 / t0.elapsed().as_secs_f64();
+
+    let t1 = Instant::now();
+    let par_sum: f64 = (0..uavs.len())
+        .into_par_iter()
+        .map(|i| {
+            let (g, u) = pair(i);
+            truth.loss_db(g, u)
+        })
+        .sum();
+    let parallel = uavs.len() as f64 / t1.elapsed().as_secs_f64();
+
+    println!("ground-truth links on scenario `{}`", world.scenario.name);
+    println!(
+        "  site: {} buildings, tallest {:.1} m; {} GUs; {} links (UAV uniform in the flight box)",
+        world.site.buildings().len(),
+        world.site.max_height_m(),
+        gus.len(),
+        uavs.len()
+    );
+    println!(
+        "  LoS fraction {:.3}, mean loss {:.2} dB (checksums {:.0} {:.0})",
+        los as f64 / uavs.len() as f64,
+        sum / uavs.len() as f64,
+        warm,
+        par_sum
+    );
+    println!("  1 thread:  {:>12.0} links/s", single);
+    println!(
+        "  {} threads: {:>11.0} links/s",
+        rayon::current_num_threads(),
+        parallel
+    );
+}
