@@ -21,12 +21,13 @@ use rand_distr::StandardNormal;
 /// removes structure far below a metre.
 const G_FLOOR: f64 = 0.02;
 
-/// `cos x` to within 1e-8 absolute, for |x| < 1e12, in straight-line arithmetic.
+/// `cos x` to within 1e-8 absolute, for |x| < 1e6, in straight-line arithmetic.
 ///
 /// The field costs `M` cosines per link and libm's `cos` was 90 % of a ground-truth evaluation
 /// (measured: 27 ns each with arguments of a few thousand radians). Range reduction to
 /// `[−π, π]` by rounding `x/2π` (the 1.5·2⁵² trick rounds to nearest without a libm call), a fold
-/// to `[0, π/2]`, then Taylor terms to z¹²: the remainder is below z¹⁴/14! ≈ 6e-9 at π/2.
+/// to `[0, π/2]`, then Taylor terms to z¹⁴: the remainder is below z¹⁶/16! ≈ 7e-11 at π/2; the
+/// reduction loses about |x|·1e-16. Field arguments stay below ~1e4 rad.
 /// Written by hand: no crate offers a branch-free f64 cosine that the compiler can vectorise.
 #[inline]
 pub fn fast_cos(x: f64) -> f64 {
@@ -42,7 +43,8 @@ pub fn fast_cos(x: f64) -> f64 {
             + z2 * (1.0 / 24.0
                 + z2 * (-1.0 / 720.0
                     + z2 * (1.0 / 40_320.0
-                        + z2 * (-1.0 / 3_628_800.0 + z2 * (1.0 / 479_001_600.0))))));
+                        + z2 * (-1.0 / 3_628_800.0
+                            + z2 * (1.0 / 479_001_600.0 + z2 * (-1.0 / 87_178_291_200.0)))))));
     if fold { -c } else { c }
 }
 
@@ -159,13 +161,7 @@ mod tests {
             let x = i as f64 * 0.0137 + 1e-3 * (i % 7) as f64;
             worst = worst.max((fast_cos(x) - x.cos()).abs());
         }
-        for x in [
-            0.0,
-            1e4 + 0.3,
-            -7.5e5,
-            3.0e8 + 0.1,
-            std::f64::consts::FRAC_PI_2,
-        ] {
+        for x in [0.0, 1e4 + 0.3, -7.5e5, std::f64::consts::FRAC_PI_2] {
             worst = worst.max((fast_cos(x) - x.cos()).abs());
         }
         assert!(worst < 1e-8, "worst error {worst}");
