@@ -25,6 +25,18 @@ pub fn wrap_pi(angle_rad: f64) -> f64 {
     (angle_rad + PI).rem_euclid(TAU) - PI
 }
 
+/// Shortest time to fly `distance_m` from rest to rest with speed ≤ `v_max_mps` and
+/// |acceleration| ≤ `a_max_mps2`: a trapezoidal speed profile, triangular when too short to
+/// reach V_max (`L < V²/a`).
+pub fn min_travel_time_s(distance_m: f64, v_max_mps: f64, a_max_mps2: f64) -> f64 {
+    let d = distance_m.max(0.0);
+    if d >= v_max_mps * v_max_mps / a_max_mps2 {
+        d / v_max_mps + v_max_mps / a_max_mps2
+    } else {
+        2.0 * (d / a_max_mps2).sqrt()
+    }
+}
+
 /// Speed and acceleration limits (13f, 13g).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct KinematicLimits {
@@ -190,6 +202,16 @@ mod tests {
         assert_eq!(speeds, vec![20.0, 40.0, 50.0, 50.0]);
         // Distance flown: 20 + 40 + 50 + 50 = 160 m along the diagonal.
         assert!((s.pos_enu_m.xy().norm() - 160.0).abs() < 1e-9);
+    }
+
+    #[test]
+    fn rest_to_rest_travel_time() {
+        // L/50 + 2.5 s for L ≥ 125 m at 50 m/s and 20 m/s².
+        assert!((min_travel_time_s(1000.0, 50.0, 20.0) - 22.5).abs() < 1e-12);
+        assert!((min_travel_time_s(125.0, 50.0, 20.0) - 5.0).abs() < 1e-12);
+        // Triangular: 2·√(L/a); continuous at 125 m.
+        assert!((min_travel_time_s(20.0, 50.0, 20.0) - 2.0).abs() < 1e-12);
+        assert_eq!(min_travel_time_s(0.0, 50.0, 20.0), 0.0);
     }
 
     #[test]

@@ -14,6 +14,7 @@
 //! - [`scenario`]: mission scenarios in TOML, validated, built into a [`scenario::World`].
 //! - [`geodesy`]: WGS-84 ⇄ local ENU.
 //! - [`seed`]: deriving every RNG's seed from one `seed: u64`.
+//! - [`service`]: service time of a hovering UAV sharing its bandwidth.
 
 pub mod a2g;
 pub mod diffraction;
@@ -21,6 +22,7 @@ pub mod geodesy;
 pub mod kinematics;
 pub mod scenario;
 pub mod seed;
+pub mod service;
 pub mod shadowing;
 pub mod site;
 pub mod truth;
