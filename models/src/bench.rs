@@ -75,3 +75,66 @@ pub fn ground_truth(world: &World, links: usize, seed: u64) {
         parallel
     );
 }
+
+/// Environment steps per second with the A2G planning channel: one environment, then `n_envs`
+/// stepped together, with uniformly random actions drawn up front.
+pub fn environment(world: &World, n_envs: usize, steps: usize, seed: u64) -> anyhow::Result<()> {
+    use planner::channel::A2gChannel;
+    use planner::env::{ACTION_DIM, EnvConfig, MissionEnv};
+    use planner::vec_env::{LayoutSampler, VecEnv, VecStep};
+
+    let ch = A2gChannel {
+        params: world.a2g,
+        carrier_hz: world.scenario.radio.carrier_hz,
+    };
+    let mut rng = StdRng::seed_from_u64(seed);
+    let n_gus = world.gus_enu_m.len();
+    let actions: Vec<f64> = (0..steps.max(1) * ACTION_DIM)
+        .map(|_| rng.random_range(-1.0..=1.0))
+        .collect();
+
+    let mut env = MissionEnv::new(world, ch, EnvConfig::default())?;
+    let mut obs = vec![0.0f32; env.spec().dim()];
+    let t0 = Instant::now();
+    for a in actions.chunks(ACTION_DIM) {
+        let tr = env.step(a)?;
+        env.observe(&mut obs);
+        if tr.terminated || tr.truncated {
+            env.reset(world.gus_enu_m.clone())?;
+        }
+    }
+    let single = (actions.len() / ACTION_DIM) as f64 / t0.elapsed().as_secs_f64();
+
+    let gus = world.gus_enu_m.clone();
+    let sampler: Box<LayoutSampler> = Box::new(move |_r: &mut StdRng| gus.clone());
+    let envs = (0..n_envs.max(1))
+        .map(|_| MissionEnv::new(world, ch, EnvConfig::default()))
+        .collect::<Result<Vec<_>, _>>()?;
+    let mut venv = VecEnv::new(envs, sampler, seed)?;
+    let mut vobs = vec![0.0f32; venv.len() * venv.obs_dim()];
+    let mut out = VecStep::default();
+    let rounds = (steps / venv.len()).max(1);
+    let batch: Vec<f64> = (0..venv.len() * ACTION_DIM)
+        .map(|_| rng.random_range(-1.0..=1.0))
+        .collect();
+    let t1 = Instant::now();
+    for _ in 0..rounds {
+        venv.step(&batch, &mut vobs, &mut out)?;
+    }
+    let vec_rate = (rounds * venv.len()) as f64 / t1.elapsed().as_secs_f64();
+
+    println!("environment steps, A2G planning channel, {n_gus} GUs");
+    println!(
+        "  1 env:        {:>10.0} steps/s = {:>11.0} GU-links/s",
+        single,
+        single * n_gus as f64
+    );
+    println!(
+        "  {} envs ({} threads): {:>8.0} steps/s = {:>11.0} GU-links/s",
+        venv.len(),
+        rayon::current_num_threads(),
+        vec_rate,
+        vec_rate * n_gus as f64
+    );
+    Ok(())
+}

@@ -20,7 +20,8 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
-    /// Print throughput figures: ground-truth link evaluations per second on a scenario's site.
+    /// Print throughput figures: ground-truth link evaluations per second on a scenario's site,
+    /// and environment steps per second (one and many environments, A2G channel).
     Bench {
         /// Scenario TOML (ENU metres); the built-in paper scenario if omitted.
         #[arg(long)]
@@ -28,7 +29,13 @@ enum Command {
         /// Links evaluated per measurement.
         #[arg(long, default_value_t = 2_000_000)]
         links: usize,
-        /// Seed of the random UAV positions.
+        /// Environment steps per measurement.
+        #[arg(long, default_value_t = 200_000)]
+        steps: usize,
+        /// Environments stepped together in the vectorised measurement.
+        #[arg(long, default_value_t = 64)]
+        envs: usize,
+        /// Seed of the random UAV positions and actions.
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
@@ -47,6 +54,8 @@ fn main() -> Result<()> {
         Command::Bench {
             scenario,
             links,
+            steps,
+            envs,
             seed,
         } => {
             let scenario = match scenario {
@@ -55,7 +64,7 @@ fn main() -> Result<()> {
             };
             let world = scenario.build().context("building the scenario's world")?;
             models::bench::ground_truth(&world, links, seed);
-            Ok(())
+            models::bench::environment(&world, envs, steps, seed)
         }
     }
 }

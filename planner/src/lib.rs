@@ -11,13 +11,18 @@
 //! - [`shadowing`]: correlated log-normal shadowing over link end points.
 //! - [`truth`]: the site-specific ground-truth channel every planner is scored by.
 //! - [`kinematics`]: DCM, speed/acceleration limits, the flight-box geofence (eqs. 10–16).
+//! - [`channel`]: the planning channel as a trait (A2G model, ground truth, later the CKM).
+//! - [`env`]: the mission MDP (observation, action, association, reward, termination).
+//! - [`vec_env`]: many environments stepped together with rayon.
 //! - [`scenario`]: mission scenarios in TOML, validated, built into a [`scenario::World`].
 //! - [`geodesy`]: WGS-84 ⇄ local ENU.
 //! - [`seed`]: deriving every RNG's seed from one `seed: u64`.
 //! - [`service`]: service time of a hovering UAV sharing its bandwidth.
 
 pub mod a2g;
+pub mod channel;
 pub mod diffraction;
+pub mod env;
 pub mod geodesy;
 pub mod kinematics;
 pub mod scenario;
@@ -26,3 +31,4 @@ pub mod service;
 pub mod shadowing;
 pub mod site;
 pub mod truth;
+pub mod vec_env;

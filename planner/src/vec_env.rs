@@ -1,0 +1,167 @@
+//! Many [`MissionEnv`]s stepped together (rayon), with automatic reset, for training throughput.
+
+use nalgebra::Vector3;
+use rand::{SeedableRng, rngs::StdRng};
+use rayon::prelude::*;
+
+use crate::channel::ChannelModel;
+use crate::env::{ACTION_DIM, EnvError, MissionEnv};
+use crate::seed::splitmix64;
+
+/// Draws the GU layout of a new episode.
+pub type LayoutSampler = dyn Fn(&mut StdRng) -> Vec<Vector3<f64>> + Send + Sync;
+
+/// Outputs of one vectorised step; slices are indexed by environment.
+#[derive(Debug, Default, Clone)]
+pub struct VecStep {
+    pub rewards: Vec<f64>,
+    pub terminated: Vec<bool>,
+    pub truncated: Vec<bool>,
+}
+
+/// `N` environments; a finished one is reset at once with a fresh layout, so the observation
+/// returned for it is the first of its next episode.
+pub struct VecEnv<C> {
+    envs: Vec<MissionEnv<C>>,
+    rngs: Vec<StdRng>,
+    sampler: Box<LayoutSampler>,
+}
+
+impl<C> std::fmt::Debug for VecEnv<C> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("VecEnv")
+            .field("n", &self.envs.len())
+            .finish()
+    }
+}
+
+impl<C: ChannelModel> VecEnv<C> {
+    /// Environment `k`'s layouts come from its own RNG seeded from `seed` and `k`.
+    pub fn new(
+        envs: Vec<MissionEnv<C>>,
+        sampler: Box<LayoutSampler>,
+        seed: u64,
+    ) -> Result<Self, EnvError> {
+        let mut rngs: Vec<StdRng> = (0..envs.len())
+            .map(|k| StdRng::seed_from_u64(splitmix64(seed ^ splitmix64(k as u64))))
+            .collect();
+        let mut envs = envs;
+        for (e, r) in envs.iter_mut().zip(rngs.iter_mut()) {
+            e.reset(sampler(r))?;
+        }
+        Ok(VecEnv {
+            envs,
+            rngs,
+            sampler,
+        })
+    }
+
+    pub fn len(&self) -> usize {
+        self.envs.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.envs.is_empty()
+    }
+
+    pub fn envs(&self) -> &[MissionEnv<C>] {
+        &self.envs
+    }
+
+    pub fn obs_dim(&self) -> usize {
+        self.envs.first().map(|e| e.spec().dim()).unwrap_or(0)
+    }
+
+    /// Writes every environment's observation into `obs` (`len() × obs_dim()`).
+    pub fn observe(&self, obs: &mut [f32]) {
+        let dim = self.obs_dim();
+        obs.par_chunks_mut(dim)
+            .zip(self.envs.par_iter())
+            .for_each(|(o, e)| e.observe(o));
+    }
+
+    /// Steps every environment with its row of `actions` (`len() × ACTION_DIM`), then writes the
+    /// observations into `obs`.
+    pub fn step(
+        &mut self,
+        actions: &[f64],
+        obs: &mut [f32],
+        out: &mut VecStep,
+    ) -> Result<(), EnvError> {
+        let n = self.envs.len();
+        out.rewards.resize(n, 0.0);
+        out.terminated.resize(n, false);
+        out.truncated.resize(n, false);
+        let sampler = &self.sampler;
+        let dim = self.obs_dim();
+        self.envs
+            .par_iter_mut()
+            .zip(self.rngs.par_iter_mut())
+            .zip(actions.par_chunks(ACTION_DIM))
+            .zip(obs.par_chunks_mut(dim))
+            .zip(out.rewards.par_iter_mut())
+            .zip(
+                out.terminated
+                    .par_iter_mut()
+                    .zip(out.truncated.par_iter_mut()),
+            )
+            .try_for_each(|(((((env, rng), a), o), r), (term, trunc))| {
+                let tr = env.step(a)?;
+                *r = tr.reward;
+                *term = tr.terminated;
+                *trunc = tr.truncated;
+                if tr.terminated || tr.truncated {
+                    env.reset(sampler(rng))?;
+                }
+                env.observe(o);
+                Ok(())
+            })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::channel::A2gChannel;
+    use crate::env::EnvConfig;
+    use crate::scenario::Scenario;
+    use rand::Rng;
+
+    #[test]
+    fn vectorised_steps_match_single_steps_and_reset_on_done() {
+        let mut s = Scenario::paper();
+        s.mission.t_max_s = 5.0;
+        let world = s.build().expect("world");
+        let ch = A2gChannel {
+            params: world.a2g,
+            carrier_hz: world.scenario.radio.carrier_hz,
+        };
+        let fixed = world.gus_enu_m.clone();
+        let make = || MissionEnv::new(&world, ch, EnvConfig::default()).expect("env");
+        let sampler: Box<LayoutSampler> = Box::new(move |_rng: &mut StdRng| fixed.clone());
+        let mut v = VecEnv::new(vec![make(), make(), make()], sampler, 1).expect("vec env");
+        let mut single = make();
+        let dim = v.obs_dim();
+        let mut obs = vec![0.0f32; 3 * dim];
+        let mut out = VecStep::default();
+        let mut rng = StdRng::seed_from_u64(5);
+        for t in 0..5 {
+            let a: Vec<f64> = (0..3 * ACTION_DIM)
+                .map(|_| rng.random_range(-1.0..1.0))
+                .collect();
+            v.step(&a, &mut obs, &mut out).expect("step");
+            let tr = single.step(&a[..ACTION_DIM]).expect("single");
+            assert_eq!(out.rewards[0], tr.reward);
+            assert_eq!(out.truncated[0], tr.truncated);
+            if t == 4 {
+                // T_max = 5 s: every env was truncated and reset to t = 0.
+                assert!(out.truncated.iter().all(|x| *x));
+                assert!(v.envs().iter().all(|e| e.time_s() == 0.0));
+            } else {
+                let mut o = vec![0.0f32; dim];
+                single.observe(&mut o);
+                assert_eq!(&obs[..dim], &o[..]);
+            }
+        }
+    }
+}
