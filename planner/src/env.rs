@@ -198,6 +198,34 @@ pub fn map_action(
     }
 }
 
+/// The association and delivery rule of one step, shared by the environment and by
+/// [`crate::evaluate`]: GU `i` associates iff it still needs data and `P_T − L_i ≥ P_min`
+/// (13i–13j); the associated GUs split the bandwidth equally; each receives
+/// `min(rate·dt, remaining)` bits (13k). Returns `(α, bits delivered this step)`.
+pub fn deliver_step(
+    p: &MissionParams,
+    tx_power_dbm: f64,
+    loss_db: &[f64],
+    delivered_bits: &[f64],
+) -> (Vec<bool>, Vec<f64>) {
+    let n = loss_db.len();
+    let remaining = |i: usize| (p.payload_bits - delivered_bits[i]).max(0.0);
+    let associated: Vec<bool> = (0..n)
+        .map(|i| remaining(i) > 0.0 && received_power_dbm(tx_power_dbm, loss_db[i]) >= p.p_min_dbm)
+        .collect();
+    let k = associated.iter().filter(|a| **a).count();
+    let mut bits = vec![0.0; n];
+    if k > 0 {
+        let share = p.bandwidth_hz / k as f64;
+        let noise = noise_power_dbm(share, p.noise_figure_db);
+        for i in (0..n).filter(|&i| associated[i]) {
+            let rx = received_power_dbm(tx_power_dbm, loss_db[i]);
+            bits[i] = (rate_bps(share, rx, noise) * p.dt_s).min(remaining(i));
+        }
+    }
+    (associated, bits)
+}
+
 /// What one step did, beyond the observation.
 #[derive(Debug, Clone, PartialEq)]
 pub struct StepInfo {
@@ -400,24 +428,11 @@ impl<C: ChannelModel> MissionEnv<C> {
         self.channel
             .loss_db_batch(&self.state.pos_enu_m, &self.gus, &mut self.loss_db);
 
-        // Association (13i–13j) among GUs that still need data, then equal bandwidth shares.
+        let (associated, delivered_now) =
+            deliver_step(p, act.tx_power_dbm, &self.loss_db, &self.delivered);
         let n = self.gus.len();
-        let mut associated = vec![false; n];
-        for (i, a) in associated.iter_mut().enumerate() {
-            *a = self.remaining(i) > 0.0
-                && received_power_dbm(act.tx_power_dbm, self.loss_db[i]) >= p.p_min_dbm;
-        }
-        let k = associated.iter().filter(|a| **a).count();
-        let mut delivered_now = vec![0.0; n];
-        if k > 0 {
-            let share = p.bandwidth_hz / k as f64;
-            let noise = noise_power_dbm(share, p.noise_figure_db);
-            for i in (0..n).filter(|&i| associated[i]) {
-                let rx = received_power_dbm(act.tx_power_dbm, self.loss_db[i]);
-                let bits = (rate_bps(share, rx, noise) * p.dt_s).min(self.remaining(i));
-                delivered_now[i] = bits;
-                self.delivered[i] += bits;
-            }
+        for (d, b) in self.delivered.iter_mut().zip(&delivered_now) {
+            *d += b;
         }
         self.associated = associated.clone();
 

@@ -13,6 +13,7 @@
 //! - [`kinematics`]: DCM, speed/acceleration limits, the flight-box geofence (eqs. 10–16).
 //! - [`channel`]: the planning channel as a trait (A2G model, ground truth, later the CKM).
 //! - [`env`]: the mission MDP (observation, action, association, reward, termination).
+//! - [`evaluate`]: replaying any trajectory under the ground truth, with constraint margins.
 //! - [`vec_env`]: many environments stepped together with rayon.
 //! - [`scenario`]: mission scenarios in TOML, validated, built into a [`scenario::World`].
 //! - [`geodesy`]: WGS-84 ⇄ local ENU.
@@ -23,6 +24,7 @@ pub mod a2g;
 pub mod channel;
 pub mod diffraction;
 pub mod env;
+pub mod evaluate;
 pub mod geodesy;
 pub mod kinematics;
 pub mod scenario;
