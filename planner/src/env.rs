@@ -303,8 +303,8 @@ pub struct MissionEnv<C> {
 }
 
 impl<C: ChannelModel> MissionEnv<C> {
-    /// A new environment with the world's GUs, already reset. Panics never: more GUs than
-    /// `cfg.max_gus` are an error.
+    /// A new environment with the world's GUs, already reset; more GUs than `cfg.max_gus` is an
+    /// error.
     pub fn new(world: &World, channel: C, cfg: EnvConfig) -> Result<Self, EnvError> {
         let mut env = MissionEnv {
             params: MissionParams::from_world(world),
