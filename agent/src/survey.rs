@@ -64,21 +64,24 @@ pub fn run(world: &World, grid_m: f64) -> Survey {
         .collect();
     let (mut sq, mut n_links, mut points) = (0.0, 0usize, 0usize);
     let mut best: Option<HoverPlan> = None;
-    let mut rx = vec![0.0; gus.len()];
+    let mut served_rx = Vec::with_capacity(gus.len());
     for &z in &altitudes {
         for j in 0..n_xy {
             for i in 0..n_xy {
                 let uav = Vector3::new(i as f64 * grid_m, j as f64 * grid_m, z);
                 points += 1;
                 let mut cover = 0;
-                rx.resize(world.gus_enu_m.len(), 0.0);
+                served_rx.clear();
                 for (k, g) in world.gus_enu_m.iter().enumerate() {
                     let truth = world.truth.link(g, &uav);
                     let a2g = world.a2g.mean_loss_db(s.radio.carrier_hz, &uav, g);
                     sq += (a2g - truth.loss_db).powi(2);
                     n_links += 1;
-                    rx[k] = received_power_dbm(s.radio.p_max_dbm, truth.loss_db);
-                    let served = rx[k] >= s.radio.p_min_dbm;
+                    let rx = received_power_dbm(s.radio.p_max_dbm, truth.loss_db);
+                    let served = rx >= s.radio.p_min_dbm;
+                    if served {
+                        served_rx.push(rx);
+                    }
                     cover += usize::from(served);
                     gus[k].covered_truth += f64::from(u8::from(served));
                     gus[k].covered_a2g += f64::from(u8::from(
@@ -86,12 +89,11 @@ pub fn run(world: &World, grid_m: f64) -> Survey {
                     ));
                     gus[k].los += f64::from(u8::from(truth.los));
                 }
-                rx.retain(|p| *p >= s.radio.p_min_dbm);
                 if cover == 0 {
                     continue;
                 }
                 if let Some(service_s) = shared_service_time_s(
-                    &rx,
+                    &served_rx,
                     s.radio.p_min_dbm,
                     s.radio.bandwidth_hz,
                     s.radio.noise_figure_db,

@@ -16,10 +16,11 @@ use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 use std::f64::consts::{FRAC_PI_2, PI};
 
-use crate::a2g::{elevation_deg, noise_power_dbm, rate_bps, received_power_dbm};
+use crate::a2g::{elevation_deg, received_power_dbm};
 use crate::channel::ChannelModel;
 use crate::kinematics::{FlightBox, KinematicCommand, KinematicLimits, UavState, step};
 use crate::scenario::World;
+use crate::service::equal_share_rate_bps;
 
 /// Version of the observation layout; bump it whenever [`ObsSpec::layout`] changes, since exported
 /// policies bake the layout in.
@@ -215,13 +216,10 @@ pub fn deliver_step(
         .collect();
     let k = associated.iter().filter(|a| **a).count();
     let mut bits = vec![0.0; n];
-    if k > 0 {
-        let share = p.bandwidth_hz / k as f64;
-        let noise = noise_power_dbm(share, p.noise_figure_db);
-        for i in (0..n).filter(|&i| associated[i]) {
-            let rx = received_power_dbm(tx_power_dbm, loss_db[i]);
-            bits[i] = (rate_bps(share, rx, noise) * p.dt_s).min(remaining(i));
-        }
+    for i in (0..n).filter(|&i| associated[i]) {
+        let rx = received_power_dbm(tx_power_dbm, loss_db[i]);
+        let rate = equal_share_rate_bps(rx, k, p.bandwidth_hz, p.noise_figure_db);
+        bits[i] = (rate * p.dt_s).min(remaining(i));
     }
     (associated, bits)
 }
@@ -381,16 +379,21 @@ impl<C: ChannelModel> MissionEnv<C> {
         (0..self.gus.len()).all(|i| self.remaining(i) <= 0.0)
     }
 
-    /// Φ(s) = −distance / X to the shaping target (nearest unfinished GU, horizontally, or the start).
-    fn potential(&self) -> f64 {
+    /// The unfinished GU horizontally nearest the UAV, with that distance in metres.
+    fn nearest_unfinished(&self) -> Option<(usize, f64)> {
         let p = self.state.pos_enu_m;
-        let d = if self.all_delivered() {
-            (p - self.params.start_enu_m).norm()
-        } else {
-            (0..self.gus.len())
-                .filter(|&i| self.remaining(i) > 0.0)
-                .map(|i| (self.gus[i] - p).xy().norm())
-                .fold(f64::INFINITY, f64::min)
+        (0..self.gus.len())
+            .filter(|&i| self.remaining(i) > 0.0)
+            .map(|i| (i, (self.gus[i] - p).xy().norm()))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+    }
+
+    /// Φ(s) = −distance / X to the shaping target: the nearest unfinished GU (horizontally), or
+    /// the start once every GU is complete.
+    fn potential(&self, nearest: Option<(usize, f64)>) -> f64 {
+        let d = match nearest {
+            Some((_, d)) => d,
+            None => (self.state.pos_enu_m - self.params.start_enu_m).norm(),
         };
         -d / self.params.side_m()
     }
@@ -408,7 +411,7 @@ impl<C: ChannelModel> MissionEnv<C> {
             p.p_max_dbm,
             self.cfg.power_range_db,
         );
-        let phi_before = self.potential();
+        let phi_before = self.potential(self.nearest_unfinished());
         let accel = (act.speed_mps - self.state.speed_mps) / p.dt_s;
         let out = step(
             &self.state,
@@ -442,20 +445,13 @@ impl<C: ChannelModel> MissionEnv<C> {
         }
         reward += w.data_per_payload * delivered_now.iter().sum::<f64>() / p.payload_bits;
         let pos = self.state.pos_enu_m;
-        let nearest_unfinished = (0..n)
-            .filter(|&i| self.remaining(i) > 0.0)
-            .min_by(|&a, &b| {
-                (self.gus[a] - pos)
-                    .xy()
-                    .norm()
-                    .total_cmp(&(self.gus[b] - pos).xy().norm())
-            });
-        if let Some(i) = nearest_unfinished
+        let nearest = self.nearest_unfinished();
+        if let Some((i, _)) = nearest
             && elevation_deg(&pos, &self.gus[i]) < w.elevation_threshold_deg
         {
             reward -= w.low_elevation_per_s * p.dt_s;
         }
-        reward += w.shaping * (w.gamma * self.potential() - phi_before);
+        reward += w.shaping * (w.gamma * self.potential(nearest) - phi_before);
 
         let all = self.all_delivered();
         let home = (pos - p.start_enu_m).norm() <= self.cfg.return_radius_m;

@@ -7,6 +7,18 @@
 
 use crate::a2g::{noise_power_dbm, rate_bps};
 
+/// Rate in bit/s of one GU receiving `rx_power_dbm` on an equal `1/k` share of `bandwidth_hz`,
+/// with the noise taken over that share.
+pub fn equal_share_rate_bps(
+    rx_power_dbm: f64,
+    k: usize,
+    bandwidth_hz: f64,
+    noise_figure_db: f64,
+) -> f64 {
+    let share = bandwidth_hz / k.max(1) as f64;
+    rate_bps(share, rx_power_dbm, noise_power_dbm(share, noise_figure_db))
+}
+
 /// Time in seconds for every GU to receive `payload_bits` from a fixed UAV position, given each
 /// GU's received power in dBm. `None` if some GU is below the association threshold `p_min_dbm`
 /// (it would never be served from here).
@@ -23,11 +35,10 @@ pub fn shared_service_time_s(
     let mut remaining: Vec<(f64, f64)> = rx_power_dbm.iter().map(|&p| (p, payload_bits)).collect();
     let mut t = 0.0;
     while !remaining.is_empty() {
-        let share = bandwidth_hz / remaining.len() as f64;
-        let noise = noise_power_dbm(share, noise_figure_db);
+        let k = remaining.len();
         let rates: Vec<f64> = remaining
             .iter()
-            .map(|(p, _)| rate_bps(share, *p, noise))
+            .map(|(p, _)| equal_share_rate_bps(*p, k, bandwidth_hz, noise_figure_db))
             .collect();
         // Event-driven: advance to the next GU's completion.
         let dt = remaining
