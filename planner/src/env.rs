@@ -8,6 +8,13 @@
 //! `P_T − L_i ≥ P_min` and it still needs data. The bandwidth is split equally among the
 //! associated GUs ([`crate::service`]'s rule), and each receives `min(rate·dt, remaining)` bits.
 //!
+//! # Planning and delivery channels
+//! The planning channel `C` is what the UAV believes: it fills the observation (received power,
+//! loss). By default it also decides what is delivered, as in training. For an honest dry run or
+//! evaluation, [`MissionEnv::with_delivery_channel`] makes another channel (the ground truth)
+//! decide association and delivery while the observation still comes from `C`; delivered bits
+//! are fed back as the base station would learn them from acknowledgements.
+//!
 //! # Termination
 //! Success: every GU has its payload and the UAV is within `return_radius_m` of the start.
 //! Time-out (truncation): `t ≥ T_max`.
@@ -284,12 +291,15 @@ impl MissionParams {
 }
 
 /// The environment over the planning channel `C`.
-#[derive(Debug, Clone)]
+#[derive(Clone)]
 pub struct MissionEnv<C> {
     params: MissionParams,
     cfg: EnvConfig,
     spec: ObsSpec,
     channel: C,
+    /// Decides association and delivery when set; else `channel` does.
+    delivery: Option<std::sync::Arc<dyn ChannelModel>>,
+    delivery_loss_db: Vec<f64>,
     gus: Vec<Vector3<f64>>,
     state: UavState,
     t_s: f64,
@@ -309,6 +319,8 @@ impl<C: ChannelModel> MissionEnv<C> {
             cfg,
             spec: ObsSpec::new(cfg.max_gus),
             channel,
+            delivery: None,
+            delivery_loss_db: vec![],
             gus: vec![],
             state: UavState::at_rest(world.start_enu_m),
             t_s: 0.0,
@@ -320,6 +332,34 @@ impl<C: ChannelModel> MissionEnv<C> {
         };
         env.reset(world.gus_enu_m.clone())?;
         Ok(env)
+    }
+
+    /// Lets `delivery` (typically the ground truth) decide association and delivery; the
+    /// observation keeps coming from the planning channel.
+    pub fn with_delivery_channel(mut self, delivery: std::sync::Arc<dyn ChannelModel>) -> Self {
+        self.delivery = Some(delivery);
+        self
+    }
+
+    /// Name of the channel that decides delivery.
+    pub fn delivery_channel_name(&self) -> &str {
+        match &self.delivery {
+            Some(d) => d.name(),
+            None => self.channel.name(),
+        }
+    }
+
+    pub fn channel(&self) -> &C {
+        &self.channel
+    }
+
+    pub fn config(&self) -> &EnvConfig {
+        &self.cfg
+    }
+
+    /// Which GUs were associated in the last step.
+    pub fn associated(&self) -> &[bool] {
+        &self.associated
     }
 
     pub fn spec(&self) -> ObsSpec {
@@ -362,6 +402,7 @@ impl<C: ChannelModel> MissionEnv<C> {
         self.t_s = 0.0;
         self.delivered = vec![0.0; gus.len()];
         self.loss_db = vec![0.0; gus.len()];
+        self.delivery_loss_db = vec![0.0; gus.len()];
         self.associated = vec![false; gus.len()];
         self.gus = gus;
         self.last_tx_dbm = self.params.p_max_dbm;
@@ -430,9 +471,16 @@ impl<C: ChannelModel> MissionEnv<C> {
         self.last_tx_dbm = act.tx_power_dbm;
         self.channel
             .loss_db_batch(&self.state.pos_enu_m, &self.gus, &mut self.loss_db);
+        let delivery_loss = match &self.delivery {
+            Some(d) => {
+                d.loss_db_batch(&self.state.pos_enu_m, &self.gus, &mut self.delivery_loss_db);
+                &self.delivery_loss_db
+            }
+            None => &self.loss_db,
+        };
 
         let (associated, delivered_now) =
-            deliver_step(p, act.tx_power_dbm, &self.loss_db, &self.delivered);
+            deliver_step(p, act.tx_power_dbm, delivery_loss, &self.delivered);
         let n = self.gus.len();
         for (d, b) in self.delivered.iter_mut().zip(&delivered_now) {
             *d += b;
@@ -523,6 +571,17 @@ impl<C: ChannelModel> MissionEnv<C> {
                 out[base + k] = v as f32;
             }
         }
+    }
+}
+
+impl<C> std::fmt::Debug for MissionEnv<C> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MissionEnv")
+            .field("t_s", &self.t_s)
+            .field("state", &self.state)
+            .field("delivered", &self.delivered)
+            .field("done", &self.done)
+            .finish_non_exhaustive()
     }
 }
 
@@ -656,6 +715,33 @@ mod tests {
         assert_eq!(obs[gu0 + 7], 1.0); // mask
         assert_eq!(obs[gu0 + ObsSpec::GU_FEATURES + 7], 0.0); // absent GU
         assert_eq!(obs[gu0 + 5], 1.0); // full payload remaining
+    }
+
+    #[test]
+    fn a_delivery_channel_decides_what_arrives_while_the_planning_channel_fills_the_observation() {
+        // The planning channel is FSPL only (optimistic); delivery is a channel 60 dB worse.
+        #[derive(Debug)]
+        struct Worse(A2gChannel);
+        impl ChannelModel for Worse {
+            fn name(&self) -> &str {
+                "worse"
+            }
+            fn loss_db_batch(&self, u: &Vector3<f64>, g: &[Vector3<f64>], l: &mut [f64]) {
+                self.0.loss_db_batch(u, g, l);
+                l.iter_mut().for_each(|x| *x += 60.0);
+            }
+        }
+        let optimistic = fspl_env([20.0, 0.0], 40e6);
+        let worse = Worse(*optimistic.channel());
+        let mut env = optimistic.with_delivery_channel(std::sync::Arc::new(worse));
+        assert_eq!(env.delivery_channel_name(), "worse");
+        let tr = env.step(&[-1.0, 0.0, 0.0, 1.0]).expect("step");
+        assert!(!tr.info.associated[0]);
+        assert_eq!(env.delivered_bits()[0], 0.0);
+        // The observation still shows the optimistic received power: margin > 0.
+        let mut obs = vec![0.0f32; env.spec().dim()];
+        env.observe(&mut obs);
+        assert!(obs[ObsSpec::UAV_FEATURES + 3] > 0.0);
     }
 
     #[test]

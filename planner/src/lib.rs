@@ -15,6 +15,7 @@
 //! - [`env`]: the mission MDP (observation, action, association, reward, termination).
 //! - [`evaluate`]: replaying any trajectory under the ground truth, with constraint margins.
 //! - [`vec_env`]: many environments stepped together with rayon.
+//! - [`planners`]: the planner trait, the mission loop and the hover-and-fly heuristic.
 //! - [`scenario`]: mission scenarios in TOML, validated, built into a [`scenario::World`].
 //! - [`geodesy`]: WGS-84 ⇄ local ENU.
 //! - [`seed`]: deriving every RNG's seed from one `seed: u64`.
@@ -27,6 +28,7 @@ pub mod env;
 pub mod evaluate;
 pub mod geodesy;
 pub mod kinematics;
+pub mod planners;
 pub mod scenario;
 pub mod seed;
 pub mod service;
