@@ -5,6 +5,7 @@
 //!
 //! # Layout
 //! - [`a2g`]: the probabilistic A2G channel (paper eqs. 1–9): FSPL, LoS S-curve, rate, noise.
+//! - [`bounds`]: a lower bound on mission time, for each plan's ratio to it.
 //! - [`site`]: buildings, the spatial index and the exact segment–building LoS query;
 //!   [`site::synthetic`] (ITU-R P.1410 city) and [`site::geojson`] (real footprints).
 //! - [`diffraction`]: ITU-R P.526 knife-edge loss and the Deygout construction.
@@ -22,6 +23,7 @@
 //! - [`service`]: service time of a hovering UAV sharing its bandwidth.
 
 pub mod a2g;
+pub mod bounds;
 pub mod channel;
 pub mod diffraction;
 pub mod env;

@@ -413,6 +413,15 @@ mod tests {
             carrier_hz: world.scenario.radio.carrier_hz,
         };
         let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
+        let probe = MissionEnv::new(&world, &a2g, EnvConfig::default()).expect("env");
+        let lb = crate::bounds::mission_lower_bound(
+            probe.params(),
+            &world.gus_enu_m,
+            truth.as_ref(),
+            25.0,
+            crate::bounds::BoundConfig::default(),
+        );
+        assert!(lb.mission_s.is_finite() && lb.mission_s > 0.0);
         for planning in [&a2g as &dyn ChannelModel, truth.as_ref()] {
             let mut env = MissionEnv::new(&world, planning, EnvConfig::default())
                 .expect("env")
