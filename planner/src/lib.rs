@@ -15,6 +15,7 @@
 //! - [`channel`]: the planning channel as a trait (A2G model, ground truth, later the CKM).
 //! - [`env`]: the mission MDP (observation, action, association, reward, termination).
 //! - [`evaluate`]: replaying any trajectory under the ground truth, with constraint margins.
+//! - [`export`]: mission outputs (CSV, GeoJSON, QGC WPL, QGC .plan, summary.json).
 //! - [`vec_env`]: many environments stepped together with rayon.
 //! - [`planners`]: the planner trait, the mission loop and the hover-and-fly heuristic.
 //! - [`scenario`]: mission scenarios in TOML, validated, built into a [`scenario::World`].
@@ -28,6 +29,7 @@ pub mod channel;
 pub mod diffraction;
 pub mod env;
 pub mod evaluate;
+pub mod export;
 pub mod geodesy;
 pub mod kinematics;
 pub mod planners;

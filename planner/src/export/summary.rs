@@ -1,0 +1,67 @@
+//! `summary.json`: the record of one plan, scored under the ground truth.
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::bounds::LowerBound;
+use crate::evaluate::Evaluation;
+use crate::scenario::Scenario;
+
+/// SHA-256 (hex) of the resolved scenario as TOML: two plans with the same hash ran the same
+/// scenario, seeds included.
+pub fn scenario_hash(scenario: &Scenario) -> String {
+    format!("{:x}", Sha256::digest(scenario.to_toml().as_bytes()))
+}
+
+/// The summary of a plan.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlanSummary {
+    pub planner: String,
+    /// Channel the planner planned with.
+    pub planning_channel: String,
+    /// Channel that scored it (always the ground truth).
+    pub scored_by: String,
+    pub scenario: String,
+    pub scenario_hash: String,
+    pub success: bool,
+    /// Mission time (complete and back), s; `null` if the mission did not complete.
+    pub mission_time_s: Option<f64>,
+    pub payload_complete_s: Option<f64>,
+    pub lower_bound_s: f64,
+    /// mission_time_s / lower_bound_s.
+    pub ratio_to_lower_bound: Option<f64>,
+    pub delivered_bits: Vec<f64>,
+    pub payload_bits: f64,
+    pub mean_throughput_bps: f64,
+    /// Smallest margins to the speed (m/s), acceleration (m/s²), geofence (m), power (dB) and
+    /// time (s) constraints.
+    pub margins: serde_json::Value,
+    pub lower_bound: serde_json::Value,
+}
+
+impl PlanSummary {
+    pub fn new(
+        scenario: &Scenario,
+        planning_channel: &str,
+        ev: &Evaluation,
+        lb: &LowerBound,
+    ) -> Self {
+        PlanSummary {
+            planner: ev.planner.clone(),
+            planning_channel: planning_channel.to_owned(),
+            scored_by: ev.channel.clone(),
+            scenario: scenario.name.clone(),
+            scenario_hash: scenario_hash(scenario),
+            success: ev.success,
+            mission_time_s: ev.mission_time_s,
+            payload_complete_s: ev.payload_complete_s,
+            lower_bound_s: lb.mission_s,
+            ratio_to_lower_bound: ev.mission_time_s.map(|t| t / lb.mission_s),
+            delivered_bits: ev.delivered_bits.clone(),
+            payload_bits: scenario.mission.payload_bits,
+            mean_throughput_bps: ev.mean_throughput_bps,
+            margins: serde_json::to_value(ev.margins).unwrap_or_default(),
+            lower_bound: serde_json::to_value(lb).unwrap_or_default(),
+        }
+    }
+}
