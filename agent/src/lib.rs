@@ -2,5 +2,9 @@
 //!
 //! # Layout
 //! - [`survey`]: the scenario survey behind `ckmpilot demo` (coverage and a single-hover plan).
+//! - [`plan`]: the dry run behind `ckmpilot plan` (plan, fly against the truth, score, write).
+//! - [`plot`]: the mission picture (SVG).
 
+pub mod plan;
+pub mod plot;
 pub mod survey;

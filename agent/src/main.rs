@@ -1,5 +1,5 @@
-//! `ckmpilot`: the onboard agent. For now it holds the planner demo; flight, simulation and
-//! dry-run planning land with the agent issue.
+//! `ckmpilot`: the onboard agent. For now: the scenario survey (`demo`) and dry-run planning
+//! (`plan`); flight and the simulated autopilot land with the agent issue.
 
 use std::path::PathBuf;
 
@@ -31,6 +31,26 @@ enum Command {
         #[arg(long, default_value_t = 25.0)]
         grid_m: f64,
     },
+    /// Dry-run a mission: plan with the planning channel, fly it against the ground truth, score
+    /// it under the truth, and write summary.json, scenario.toml, trajectory.csv (ENU m, m/s,
+    /// rad, dBm, bits), mission.geojson, mission.waypoints (QGC WPL 110), mission.plan (QGC) and
+    /// mission.svg into the output folder.
+    Plan {
+        /// Scenario TOML; the built-in paper scenario if omitted.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        #[arg(long, value_enum, default_value = "heuristic")]
+        planner: agent::plan::PlannerKind,
+        /// Channel the planner plans with.
+        #[arg(long, value_enum, default_value = "a2g")]
+        channel: agent::plan::PlanningChannel,
+        /// Autopilot the mission files are for (QGC `firmwareType`).
+        #[arg(long, value_enum, default_value = "ardupilot")]
+        firmware: agent::plan::Firmware,
+        /// Output folder (created if missing).
+        #[arg(long, default_value = "out/plan")]
+        out: PathBuf,
+    },
 }
 
 fn main() -> Result<()> {
@@ -54,6 +74,33 @@ fn main() -> Result<()> {
             let world = scenario.build().context("building the scenario's world")?;
             let survey = agent::survey::run(&world, grid_m);
             print!("{}", agent::survey::render(&world, &survey));
+            Ok(())
+        }
+        Command::Plan {
+            scenario,
+            planner,
+            channel,
+            firmware,
+            out,
+        } => {
+            let scenario = match scenario {
+                Some(p) => Scenario::load(&p)?,
+                None => Scenario::paper(),
+            };
+            let world = scenario.build().context("building the scenario's world")?;
+            let outcome = agent::plan::run(&world, planner, channel, firmware, &out)?;
+            print!("{}", agent::plan::render(&world, &outcome));
+            println!(
+                "\nwrote {} files into {}",
+                outcome.files.len(),
+                out.display()
+            );
+            if !outcome.summary.success {
+                anyhow::bail!(
+                    "the mission did not succeed under the ground truth (see {})",
+                    out.join("summary.json").display()
+                );
+            }
             Ok(())
         }
     }

@@ -45,3 +45,64 @@ fn bad_scenario_fails_naming_file_and_field() -> Result<()> {
     ensure!(!ok && stderr.contains("/nonexistent.toml"), "{stderr}");
     Ok(())
 }
+
+#[test]
+fn plan_writes_every_output_and_reports_the_mission() -> Result<()> {
+    let dir = tempfile::tempdir()?;
+    let out = dir.path().join("plan");
+    let out_s = out.to_str().context("utf-8 path")?;
+    let (ok, stdout, stderr) = ckmpilot(&["plan", "--planner", "heuristic", "--out", out_s])?;
+    ensure!(ok, "plan failed: {stderr}");
+    ensure!(
+        stdout.contains("mission time")
+            && stdout.contains("lower bound")
+            && stdout.contains("ratio"),
+        "{stdout}"
+    );
+    for f in [
+        "summary.json",
+        "scenario.toml",
+        "trajectory.csv",
+        "mission.geojson",
+        "mission.waypoints",
+        "mission.plan",
+        "mission.svg",
+    ] {
+        let p = out.join(f);
+        ensure!(
+            p.metadata().map(|m| m.len() > 0).unwrap_or(false),
+            "{} missing or empty",
+            p.display()
+        );
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
+    ensure!(summary["success"] == true, "{summary}");
+    let t = summary["mission_time_s"].as_f64().context("mission time")?;
+    let lb = summary["lower_bound_s"].as_f64().context("lower bound")?;
+    ensure!(lb > 0.0 && lb <= t, "bound {lb} vs mission {t}");
+    ensure!(summary["scored_by"] == "truth");
+    // The saved scenario reproduces the same hash.
+    let saved = planner::scenario::Scenario::from_toml_str(
+        &std::fs::read_to_string(out.join("scenario.toml"))?,
+        &out.join("scenario.toml"),
+    )?;
+    ensure!(
+        planner::export::summary::scenario_hash(&saved)
+            == summary["scenario_hash"].as_str().unwrap_or("")
+    );
+    Ok(())
+}
+
+#[test]
+fn plan_into_an_unwritable_folder_names_it() -> Result<()> {
+    let dir = tempfile::tempdir()?;
+    let file = dir.path().join("not-a-folder");
+    std::fs::write(&file, "x")?;
+    let out = file.join("plan");
+    let (ok, _, stderr) = ckmpilot(&["plan", "--out", out.to_str().context("utf-8 path")?])?;
+    ensure!(!ok && stderr.contains("not-a-folder"), "{stderr}");
+    let (ok, _, stderr) = ckmpilot(&["plan", "--planner", "genius"])?;
+    ensure!(!ok && stderr.contains("genius"), "{stderr}");
+    Ok(())
+}

@@ -89,7 +89,11 @@ impl HeuristicPlanner {
         channel: &dyn ChannelModel,
         cfg: HeuristicConfig,
     ) -> Self {
-        let stops = order_stops(params, cover(params, gus, channel, &cfg));
+        let stops = order_stops(
+            params,
+            &params.start_enu_m,
+            cover(params, gus, channel, &cfg),
+        );
         HeuristicPlanner {
             cfg,
             name: format!("heuristic[{}]", channel.name()),
@@ -115,32 +119,14 @@ impl HeuristicPlanner {
     /// Moves on to the fallback pass: a stop above every GU still unfinished, nearest first.
     fn start_fallback(&mut self, i: &PlannerInput<'_>) {
         let h = i.params.fence.min_enu_m[2];
-        let mut pending: Vec<usize> = (0..i.gus_enu_m.len())
+        let stops: Vec<Stop> = (0..i.gus_enu_m.len())
             .filter(|&g| self.unfinished(i, g) && !self.abandoned[g])
-            .collect();
-        let mut here = i.state.pos_enu_m;
-        let mut stops = vec![];
-        while !pending.is_empty() {
-            let (k, _) = pending
-                .iter()
-                .enumerate()
-                .map(|(k, &g)| {
-                    (
-                        k,
-                        (overhead(&i.gus_enu_m[g], h, &i.params.fence) - here).norm(),
-                    )
-                })
-                .min_by(|a, b| a.1.total_cmp(&b.1))
-                .unwrap_or((0, 0.0));
-            let g = pending.swap_remove(k);
-            let pos = overhead(&i.gus_enu_m[g], h, &i.params.fence);
-            here = pos;
-            stops.push(Stop {
-                pos_enu_m: pos,
+            .map(|g| Stop {
+                pos_enu_m: overhead(&i.gus_enu_m[g], h, &i.params.fence),
                 gus: vec![g],
-            });
-        }
-        self.stops = stops;
+            })
+            .collect();
+        self.stops = order_stops(i.params, &i.state.pos_enu_m, stops);
         self.next = 0;
         self.phase = Phase::Fallback;
         self.arrived_at_s = None;
@@ -305,9 +291,9 @@ fn cover(
     stops
 }
 
-/// Nearest neighbour from the start, then 2-opt, on the closed tour start → stops → start with
-/// rest-to-rest flight time as the metric.
-fn order_stops(params: &MissionParams, stops: Vec<Stop>) -> Vec<Stop> {
+/// Nearest neighbour from `from`, then 2-opt, on the path `from` → stops → start (the mission
+/// always ends at the start), with rest-to-rest flight time as the metric.
+fn order_stops(params: &MissionParams, from: &Vector3<f64>, stops: Vec<Stop>) -> Vec<Stop> {
     let t = |a: &Vector3<f64>, b: &Vector3<f64>| {
         min_travel_time_s(
             (a - b).norm(),
@@ -315,7 +301,7 @@ fn order_stops(params: &MissionParams, stops: Vec<Stop>) -> Vec<Stop> {
             params.limits.a_max_mps2,
         )
     };
-    let start = params.start_enu_m;
+    let (start, end) = (*from, params.start_enu_m);
     let mut pending = stops;
     let mut tour: Vec<Stop> = vec![];
     let mut here = start;
@@ -330,10 +316,12 @@ fn order_stops(params: &MissionParams, stops: Vec<Stop>) -> Vec<Stop> {
         here = s.pos_enu_m;
         tour.push(s);
     }
-    // 2-opt over the closed path [start, tour..., start].
+    // 2-opt over the path [from, tour..., start].
     let pos = |tour: &[Stop], k: usize| {
-        if k == 0 || k == tour.len() + 1 {
+        if k == 0 {
             start
+        } else if k == tour.len() + 1 {
+            end
         } else {
             tour[k - 1].pos_enu_m
         }
@@ -392,6 +380,7 @@ mod tests {
         // Corners of a square: any crossing order is longer than the perimeter.
         let tour = order_stops(
             p,
+            &p.start_enu_m,
             vec![stop(0.0, 800.0), stop(800.0, 0.0), stop(800.0, 800.0)],
         );
         let order: Vec<(f64, f64)> = tour

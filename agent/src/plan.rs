@@ -1,0 +1,218 @@
+//! `ckmpilot plan`: a dry run. The planner plans with its planning channel, the mission runs with
+//! the ground truth deciding what is delivered, the flight is scored under the truth, and every
+//! output is written into one folder.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+
+use planner::bounds::{BoundConfig, LowerBound, mission_lower_bound};
+use planner::channel::{A2gChannel, ChannelModel};
+use planner::env::{EnvConfig, MissionEnv};
+use planner::evaluate::{Evaluation, evaluate};
+use planner::export::summary::PlanSummary;
+use planner::export::{csv, geo, waypoints};
+use planner::geodesy::LocalFrame;
+use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
+use planner::planners::{MissionLog, Planner, run_mission};
+use planner::scenario::World;
+
+/// Which planner to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlannerKind {
+    /// Hover-and-fly: greedy service points, NN + 2-opt tour, hover until served.
+    Heuristic,
+}
+
+/// The channel a planner plans with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum PlanningChannel {
+    /// The probabilistic A2G model with the scenario's preset.
+    A2g,
+    /// The site-specific ground truth itself (an oracle: what perfect channel knowledge buys).
+    Truth,
+}
+
+/// The autopilot whose mission files are written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Firmware {
+    Ardupilot,
+    Px4,
+}
+
+impl Firmware {
+    /// MAV_AUTOPILOT number, as QGroundControl's `firmwareType`.
+    pub fn mav_autopilot(self) -> u8 {
+        match self {
+            Firmware::Ardupilot => 3,
+            Firmware::Px4 => 12,
+        }
+    }
+}
+
+/// Everything a plan produced.
+#[derive(Debug)]
+pub struct PlanOutcome {
+    pub log: MissionLog,
+    pub evaluation: Evaluation,
+    pub lower_bound: LowerBound,
+    pub summary: PlanSummary,
+    pub files: Vec<PathBuf>,
+}
+
+/// Runs the planner on the world, scores it and writes the outputs into `out`.
+pub fn run(
+    world: &World,
+    kind: PlannerKind,
+    channel: PlanningChannel,
+    firmware: Firmware,
+    out: &Path,
+) -> Result<PlanOutcome> {
+    let a2g = A2gChannel {
+        params: world.a2g,
+        carrier_hz: world.scenario.radio.carrier_hz,
+    };
+    let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
+    let planning: Arc<dyn ChannelModel> = match channel {
+        PlanningChannel::A2g => Arc::new(a2g),
+        PlanningChannel::Truth => truth.clone(),
+    };
+    let cfg = EnvConfig::default();
+    let mut env = MissionEnv::new(world, planning.clone(), cfg)
+        .context("setting up the mission environment")?
+        .with_delivery_channel(truth.clone());
+    let mut planner: Box<dyn Planner> = match kind {
+        PlannerKind::Heuristic => Box::new(HeuristicPlanner::plan(
+            env.params(),
+            &world.gus_enu_m,
+            planning.as_ref(),
+            HeuristicConfig::default(),
+        )),
+    };
+    let log = run_mission(&mut env, planner.as_mut()).context("running the mission")?;
+    let params = env.params().clone();
+    let evaluation = evaluate(
+        &log.trajectory,
+        &params,
+        &world.gus_enu_m,
+        truth.as_ref(),
+        cfg.return_radius_m,
+    );
+    let lower_bound = mission_lower_bound(
+        &params,
+        &world.gus_enu_m,
+        truth.as_ref(),
+        cfg.return_radius_m,
+        BoundConfig::default(),
+    );
+    let summary = PlanSummary::new(&world.scenario, planning.name(), &evaluation, &lower_bound);
+
+    std::fs::create_dir_all(out)
+        .with_context(|| format!("creating the output folder {}", out.display()))?;
+    let frame = LocalFrame::new(world.scenario.origin());
+    let wps = waypoints::extract_waypoints(&log.trajectory, &world.start_enu_m, 0.5, 5.0);
+    let items = waypoints::mission_items(&frame, &world.start_enu_m, &wps);
+    let plan_json = waypoints::write_qgc_plan(
+        &frame,
+        &items,
+        &params.fence,
+        params.limits.v_max_mps,
+        firmware.mav_autopilot(),
+    );
+    let files: Vec<(&str, String)> = vec![
+        ("summary.json", serde_json::to_string_pretty(&summary)?),
+        ("scenario.toml", world.scenario.to_toml()),
+        ("trajectory.csv", csv::write_trajectory_csv(&log)?),
+        (
+            "mission.geojson",
+            geo::write_mission_geojson(
+                &frame,
+                &world.start_enu_m,
+                &log,
+                &world.gus_enu_m,
+                params.payload_bits,
+                &world.site,
+            ),
+        ),
+        ("mission.waypoints", waypoints::write_wpl(&frame, &items)),
+        ("mission.plan", serde_json::to_string_pretty(&plan_json)?),
+        (
+            "mission.svg",
+            crate::plot::mission_svg(world, &log).map_err(anyhow::Error::msg)?,
+        ),
+    ];
+    let mut written = vec![];
+    for (name, text) in files {
+        let path = out.join(name);
+        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+        written.push(path);
+    }
+    Ok(PlanOutcome {
+        log,
+        evaluation,
+        lower_bound,
+        summary,
+        files: written,
+    })
+}
+
+/// The summary table printed after a plan.
+pub fn render(world: &World, o: &PlanOutcome) -> String {
+    let s = &o.summary;
+    let mut t = String::new();
+    let fmt_opt = |v: Option<f64>| v.map(|x| format!("{x:.1} s")).unwrap_or_else(|| "—".into());
+    let _ = writeln!(
+        t,
+        "planner            {} (plans with {}, scored by {})",
+        s.planner, s.planning_channel, s.scored_by
+    );
+    let _ = writeln!(
+        t,
+        "scenario           {} ({})",
+        s.scenario,
+        &s.scenario_hash[..12]
+    );
+    let _ = writeln!(t, "success            {}", s.success);
+    let _ = writeln!(t, "mission time       {}", fmt_opt(s.mission_time_s));
+    let _ = writeln!(t, "payload complete   {}", fmt_opt(s.payload_complete_s));
+    let _ = writeln!(
+        t,
+        "lower bound        {:.1} s (grid {:.0} m) → ratio {}",
+        s.lower_bound_s,
+        o.lower_bound.config.grid_m,
+        s.ratio_to_lower_bound
+            .map(|r| format!("{r:.2}"))
+            .unwrap_or_else(|| "—".into())
+    );
+    let _ = writeln!(
+        t,
+        "mean throughput    {:.2} Mbit/s",
+        s.mean_throughput_bps / 1e6
+    );
+    let m = &o.evaluation.margins;
+    let _ = writeln!(
+        t,
+        "min margins        speed {:.2} m/s, accel {:.2} m/s², fence {:.1} m, power {:.1} dB",
+        m.speed_mps, m.accel_mps2, m.fence_m, m.power_db
+    );
+    let _ = writeln!(t, "\n GU      x (m)    y (m)  delivered (Mbit)  done");
+    for (i, g) in world.gus_enu_m.iter().enumerate() {
+        let d = s.delivered_bits[i];
+        let _ = writeln!(
+            t,
+            "{:>3} {:>9.1} {:>8.1} {:>17.2}  {}",
+            i,
+            g.x,
+            g.y,
+            d / 1e6,
+            if d >= s.payload_bits - 1e-6 {
+                "yes"
+            } else {
+                "no"
+            }
+        );
+    }
+    t
+}

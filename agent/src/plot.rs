@@ -1,0 +1,136 @@
+//! The mission picture (SVG): top view with buildings, GUs coloured by completion and the path
+//! coloured by altitude; altitude over time; each GU's delivered data over time.
+
+use plotters::prelude::*;
+
+use planner::planners::MissionLog;
+use planner::scenario::World;
+
+/// Blue (H_min) → red (H_max).
+fn altitude_colour(frac: f64) -> RGBColor {
+    let f = frac.clamp(0.0, 1.0);
+    RGBColor(
+        (40.0 + 215.0 * f) as u8,
+        (90.0 * (1.0 - f)) as u8,
+        (255.0 * (1.0 - f)) as u8,
+    )
+}
+
+/// Renders the picture as SVG text.
+pub fn mission_svg(world: &World, log: &MissionLog) -> Result<String, String> {
+    let mut svg = String::new();
+    draw(world, log, &mut svg).map_err(|e| format!("drawing the mission picture: {e}"))?;
+    Ok(svg)
+}
+
+fn draw(
+    world: &World,
+    log: &MissionLog,
+    svg: &mut String,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let root = SVGBackend::with_string(svg, (1300, 720)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (left, right) = root.split_horizontally(720);
+    let (alt_area, data_area) = right.split_vertically(360);
+    let f = world.fence;
+    let payload = world.scenario.mission.payload_bits;
+    let (h0, h1) = (f.min_enu_m[2], f.max_enu_m[2]);
+
+    // Top view.
+    let mut top = ChartBuilder::on(&left)
+        .caption(
+            format!(
+                "{}: top view (path coloured by altitude, blue {h0:.0} m → red {h1:.0} m)",
+                log.trajectory.planner
+            ),
+            ("sans-serif", 16),
+        )
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(45)
+        .build_cartesian_2d(
+            f.min_enu_m[0]..f.max_enu_m[0],
+            f.min_enu_m[1]..f.max_enu_m[1],
+        )?;
+    top.configure_mesh()
+        .x_desc("east (m)")
+        .y_desc("north (m)")
+        .draw()?;
+    let h_max = world.site.max_height_m().max(1.0);
+    for b in world.site.buildings() {
+        let shade = (220.0 - 140.0 * b.height_m() / h_max) as u8;
+        let pts: Vec<(f64, f64)> = b.footprint_enu_m().iter().map(|p| (p[0], p[1])).collect();
+        top.draw_series(std::iter::once(Polygon::new(
+            pts,
+            RGBColor(shade, shade, shade).filled(),
+        )))?;
+    }
+    let mut path = vec![world.start_enu_m];
+    path.extend(log.trajectory.points.iter().map(|p| p.pos_enu_m));
+    top.draw_series(path.windows(2).map(|w| {
+        let frac = ((w[0].z + w[1].z) / 2.0 - h0) / (h1 - h0).max(1e-9);
+        PathElement::new(
+            vec![(w[0].x, w[0].y), (w[1].x, w[1].y)],
+            altitude_colour(frac).stroke_width(2),
+        )
+    }))?;
+    let last = log.delivered_bits.last();
+    top.draw_series(world.gus_enu_m.iter().enumerate().map(|(i, g)| {
+        let done = last.map(|d| d[i] >= payload - 1e-6).unwrap_or(false);
+        let c = if done { GREEN.mix(0.9) } else { RED.mix(0.9) };
+        Circle::new((g.x, g.y), 6, c.filled())
+    }))?;
+    top.draw_series(std::iter::once(TriangleMarker::new(
+        (world.start_enu_m.x, world.start_enu_m.y),
+        8,
+        BLACK.filled(),
+    )))?;
+
+    // Altitude over time.
+    let t_end = log
+        .trajectory
+        .points
+        .last()
+        .map(|p| p.t_s)
+        .unwrap_or(1.0)
+        .max(1.0);
+    let mut alt = ChartBuilder::on(&alt_area)
+        .caption("altitude", ("sans-serif", 16))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..t_end, h0..h1)?;
+    alt.configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("z (m)")
+        .draw()?;
+    let mut series = vec![(0.0, world.start_enu_m.z)];
+    series.extend(log.trajectory.points.iter().map(|p| (p.t_s, p.pos_enu_m.z)));
+    alt.draw_series(LineSeries::new(series, BLUE.stroke_width(2)))?;
+
+    // Delivered data per GU.
+    let mut data = ChartBuilder::on(&data_area)
+        .caption("delivered data per GU", ("sans-serif", 16))
+        .margin(10)
+        .x_label_area_size(35)
+        .y_label_area_size(50)
+        .build_cartesian_2d(0.0..t_end, 0.0..payload / 1e6 * 1.05)?;
+    data.configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("Mbit")
+        .draw()?;
+    for i in 0..world.gus_enu_m.len() {
+        let colour = Palette99::pick(i);
+        let mut s = vec![(0.0, 0.0)];
+        s.extend(
+            log.trajectory
+                .points
+                .iter()
+                .zip(&log.delivered_bits)
+                .map(|(p, d)| (p.t_s, d[i] / 1e6)),
+        );
+        data.draw_series(LineSeries::new(s, colour.stroke_width(1)))?;
+    }
+    root.present()?;
+    Ok(())
+}
