@@ -134,3 +134,42 @@ fn draw(
     root.present()?;
     Ok(())
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use planner::channel::A2gChannel;
+    use planner::env::{EnvConfig, MissionEnv};
+    use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
+    use planner::planners::run_mission;
+    use planner::scenario::Scenario;
+
+    #[test]
+    fn svg_has_the_three_panels_every_building_and_every_gu() {
+        let mut s = Scenario::paper();
+        s.gus.count = Some(3);
+        let world = s.build().expect("world");
+        let ch = A2gChannel {
+            params: world.a2g,
+            carrier_hz: 2e9,
+        };
+        let mut env = MissionEnv::new(&world, ch, EnvConfig::default()).expect("env");
+        let mut p = HeuristicPlanner::plan(
+            env.params(),
+            &world.gus_enu_m,
+            &ch,
+            HeuristicConfig::default(),
+        );
+        let log = run_mission(&mut env, &mut p).expect("run");
+        let svg = mission_svg(&world, &log).expect("draws");
+        assert!(svg.trim_start().starts_with("<svg") && svg.trim_end().ends_with("</svg>"));
+        for caption in ["top view", "altitude", "delivered data per GU"] {
+            assert!(svg.contains(caption), "missing {caption}");
+        }
+        assert_eq!(
+            svg.matches("<polygon").count(),
+            world.site.buildings().len()
+        );
+        assert_eq!(svg.matches("<circle").count(), world.gus_enu_m.len());
+    }
+}

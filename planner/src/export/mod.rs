@@ -195,10 +195,12 @@ mod tests {
         let (home, back) = read_wpl(&wpl).expect("reads");
         assert!((home.lat_deg - world.scenario.geo.lat_deg).abs() < 1e-8);
         assert_eq!(back.len(), items.len());
+        // WPL has no NaN: "keep yaw" reads back as 0.
+        let wpl_params = |p: [f64; 4]| p.map(|x| if x.is_nan() { 0.0 } else { x });
         for (a, b) in back.iter().zip(&items) {
             assert_eq!(
                 (a.command, a.frame, a.params),
-                (b.command, b.frame, b.params)
+                (b.command, b.frame, wpl_params(b.params))
             );
             assert!((a.lat_deg - b.lat_deg).abs() < 1e-8 && (a.lon_deg - b.lon_deg).abs() < 1e-8);
             assert!((a.alt_m - b.alt_m).abs() < 1e-3);
@@ -218,8 +220,20 @@ mod tests {
                 .map(|p| p.len()),
             Some(4)
         );
+        assert!(
+            plan["mission"]["items"][1]["params"][3].is_null(),
+            "yaw is null: keep heading"
+        );
         let back = read_qgc_plan(&plan.to_string()).expect("reads");
-        assert_eq!(back, items);
+        assert_eq!(back.len(), items.len());
+        for (a, b) in back.iter().zip(&items) {
+            assert_eq!((a.command, a.frame), (b.command, b.frame));
+            assert_eq!(a.params.map(f64::to_bits), b.params.map(f64::to_bits));
+            assert_eq!(
+                (a.lat_deg, a.lon_deg, a.alt_m),
+                (b.lat_deg, b.lon_deg, b.alt_m)
+            );
+        }
         let e = read_qgc_plan(r#"{"fileType":"Mission"}"#)
             .expect_err("wrong type")
             .to_string();

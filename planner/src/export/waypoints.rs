@@ -6,7 +6,9 @@
 //! hold time; between them the path is simplified with Ramer–Douglas–Peucker to `tolerance_m`.
 //! The mission is: TAKEOFF to the start altitude, the waypoints (NAV_WAYPOINT, hold in param1),
 //! then LAND at the start. Frame 3 (MAV_FRAME_GLOBAL_RELATIVE_ALT): altitude is ENU z, metres
-//! above home, and home is the scenario's ENU origin.
+//! above home, and home is the scenario's ENU origin. Yaw (param4) is NaN, "keep the current
+//! heading": `null` in the `.plan`; the WPL text format has no NaN, so it writes 0 there, which
+//! ArduPilot ignores for these commands.
 
 use nalgebra::Vector3;
 use serde_json::{Value, json};
@@ -130,17 +132,22 @@ pub fn mission_items(
             alt_m: p.z,
         }
     };
-    let mut items = vec![item(MAV_CMD_NAV_TAKEOFF, [0.0; 4], start_enu_m)];
+    let keep_yaw = f64::NAN;
+    let mut items = vec![item(
+        MAV_CMD_NAV_TAKEOFF,
+        [0.0, 0.0, 0.0, keep_yaw],
+        start_enu_m,
+    )];
     for w in waypoints {
         items.push(item(
             MAV_CMD_NAV_WAYPOINT,
-            [w.hold_s, 0.0, 0.0, 0.0],
+            [w.hold_s, 0.0, 0.0, keep_yaw],
             &w.pos_enu_m,
         ));
     }
     items.push(item(
         MAV_CMD_NAV_LAND,
-        [0.0; 4],
+        [0.0, 0.0, 0.0, keep_yaw],
         &Vector3::new(start_enu_m.x, start_enu_m.y, 0.0),
     ));
     items
@@ -154,16 +161,17 @@ pub fn write_wpl(frame: &LocalFrame, items: &[MissionItem]) -> String {
         "0\t1\t{FRAME_GLOBAL}\t{MAV_CMD_NAV_WAYPOINT}\t0\t0\t0\t0\t{:.8}\t{:.8}\t{:.3}\t1\n",
         home.lat_deg, home.lon_deg, home.alt_m
     ));
+    let wpl = |x: f64| if x.is_nan() { 0.0 } else { x };
     for (k, it) in items.iter().enumerate() {
         out.push_str(&format!(
             "{}\t0\t{}\t{}\t{}\t{}\t{}\t{}\t{:.8}\t{:.8}\t{:.3}\t1\n",
             k + 1,
             it.frame,
             it.command,
-            it.params[0],
-            it.params[1],
-            it.params[2],
-            it.params[3],
+            wpl(it.params[0]),
+            wpl(it.params[1]),
+            wpl(it.params[2]),
+            wpl(it.params[3]),
             it.lat_deg,
             it.lon_deg,
             it.alt_m
@@ -246,7 +254,7 @@ pub fn write_qgc_plan(
                 "command": it.command,
                 "doJumpId": k + 1,
                 "frame": it.frame,
-                "params": [it.params[0], it.params[1], it.params[2], it.params[3], it.lat_deg, it.lon_deg, it.alt_m],
+                "params": [num(it.params[0]), num(it.params[1]), num(it.params[2]), num(it.params[3]), it.lat_deg, it.lon_deg, it.alt_m],
                 "Altitude": it.alt_m,
                 "AltitudeMode": 1,
                 "AMSLAltAboveTerrain": null,
@@ -266,6 +274,8 @@ pub fn write_qgc_plan(
             "version": 2,
             "firmwareType": firmware_type,
             "vehicleType": 2,
+            "globalPlanAltitudeMode": 1,
+            "globalPlanAltitudeMode": 1,
             "cruiseSpeed": cruise_speed_mps,
             "hoverSpeed": cruise_speed_mps,
             "plannedHomePosition": [home.lat_deg, home.lon_deg, home.alt_m],
@@ -282,6 +292,13 @@ pub fn write_qgc_plan(
         },
         "rallyPoints": { "version": 2, "points": [] },
     })
+}
+
+/// A JSON number, or `null` for NaN ("unchanged" in QGC's params).
+fn num(x: f64) -> Value {
+    serde_json::Number::from_f64(x)
+        .map(Value::Number)
+        .unwrap_or(Value::Null)
 }
 
 /// Reads the mission items back from a `.plan`, checking the schema's required fields.
