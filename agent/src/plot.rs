@@ -166,9 +166,10 @@ mod tests {
         for caption in ["top view", "altitude", "delivered data per GU"] {
             assert!(svg.contains(caption), "missing {caption}");
         }
+        // One polygon per building, plus the start marker (a triangle).
         assert_eq!(
             svg.matches("<polygon").count(),
-            world.site.buildings().len()
+            world.site.buildings().len() + 1
         );
         assert_eq!(svg.matches("<circle").count(), world.gus_enu_m.len());
     }
