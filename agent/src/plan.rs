@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 
 use planner::bounds::{BoundConfig, LowerBound, mission_lower_bound};
 use planner::channel::{A2gChannel, ChannelModel};
-use planner::env::{EnvConfig, MissionEnv};
+use planner::env::MissionEnv;
 use planner::evaluate::{Evaluation, evaluate};
 use planner::export::summary::PlanSummary;
 use planner::export::{csv, geo, waypoints};
@@ -79,7 +79,7 @@ pub fn run(
         PlanningChannel::A2g => Arc::new(a2g),
         PlanningChannel::Truth => truth.clone(),
     };
-    let cfg = EnvConfig::default();
+    let cfg = world.scenario.env;
     let mut env = MissionEnv::new(world, planning.clone(), cfg)
         .context("setting up the mission environment")?
         .with_delivery_channel(truth.clone());

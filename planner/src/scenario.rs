@@ -174,6 +174,10 @@ pub struct Scenario {
     pub site: SiteSpec,
     pub gus: GuSpec,
     pub geo: GeoSpec,
+    /// Environment settings: GU slots, return radius, power range, reward weights (defaults if
+    /// the section is absent).
+    #[serde(default)]
+    pub env: crate::env::EnvConfig,
     /// The file this came from (not part of the TOML).
     #[serde(skip)]
     pub source: PathBuf,
@@ -474,6 +478,45 @@ impl Scenario {
             }
             _ => {}
         }
+        let e = &self.env;
+        let n_gus = self
+            .gus
+            .positions_enu_m
+            .as_ref()
+            .map(Vec::len)
+            .or(self.gus.count)
+            .unwrap_or(0);
+        if !(1..=MAX_GUS).contains(&e.max_gus) || n_gus > e.max_gus {
+            return Err(self.invalid(
+                "env.max_gus",
+                e.max_gus,
+                &format!("1 to {MAX_GUS}, and at least the {n_gus} GUs of the scenario"),
+            ));
+        }
+        self.check(
+            "env.return_radius_m",
+            e.return_radius_m,
+            |v| v > 0.0 && v <= a.size_m,
+            "(0, area.size_m] m",
+        )?;
+        self.check(
+            "env.power_range_db",
+            e.power_range_db,
+            |v| (0.0..=100.0).contains(&v),
+            "[0, 100] dB",
+        )?;
+        self.check(
+            "env.reward.gamma",
+            e.reward.gamma,
+            |v| v > 0.0 && v <= 1.0,
+            "(0, 1]",
+        )?;
+        self.check(
+            "env.reward.elevation_threshold_deg",
+            e.reward.elevation_threshold_deg,
+            |v| (0.0..=90.0).contains(&v),
+            "[0, 90]°",
+        )?;
         self.check(
             "geo.lat_deg",
             self.geo.lat_deg,
@@ -702,6 +745,16 @@ mod tests {
             .expect_err("too many GUs")
             .to_string();
         assert!(e.contains("gus.count") && e.contains("500"), "{e}");
+        let e = with(|t| {
+            let env = t
+                .get_mut("env")
+                .and_then(|e| e.as_table_mut())
+                .expect("env section");
+            env.insert("max_gus".into(), toml::Value::Integer(8));
+        })
+        .expect_err("15 GUs in 8 slots")
+        .to_string();
+        assert!(e.contains("env.max_gus") && e.contains('8'), "{e}");
         let e = with(|t| set(t, "radio", "p_min_dbm", toml::Value::Float(40.0)))
             .expect_err("threshold above p_max")
             .to_string();
