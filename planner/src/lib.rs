@@ -16,6 +16,7 @@
 //! - [`env`]: the mission MDP (observation, action, association, reward, termination).
 //! - [`evaluate`]: replaying any trajectory under the ground truth, with constraint margins.
 //! - [`export`]: mission outputs (CSV, GeoJSON, QGC WPL, QGC .plan, summary.json).
+//! - [`features`]: the CKM's input features, shared by training and onboard inference.
 //! - [`vec_env`]: many environments stepped together with rayon.
 //! - [`planners`]: the planner trait, the mission loop and the hover-and-fly heuristic.
 //! - [`scenario`]: mission scenarios in TOML, validated, built into a [`scenario::World`].
@@ -30,6 +31,7 @@ pub mod diffraction;
 pub mod env;
 pub mod evaluate;
 pub mod export;
+pub mod features;
 pub mod geodesy;
 pub mod kinematics;
 pub mod planners;

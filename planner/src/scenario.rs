@@ -9,7 +9,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use nalgebra::Vector3;
-use rand::{Rng, SeedableRng, rngs::StdRng};
+use rand::{SeedableRng, rngs::StdRng};
 use serde::{Deserialize, Serialize};
 use thiserror::Error;
 
@@ -623,28 +623,11 @@ impl Scenario {
                 .seed
                 .unwrap_or_else(|| derive_seed(self.seed, "gus")),
         );
-        // Keep GUs 1 m clear of walls and 10 m inside the area's edge.
-        let (margin, clear) = (10.0f64.min(self.area.size_m / 4.0), 1.0);
-        let on_street = |x: f64, y: f64| {
-            [
-                (0.0, 0.0),
-                (clear, 0.0),
-                (-clear, 0.0),
-                (0.0, clear),
-                (0.0, -clear),
-            ]
-            .iter()
-            .all(|(dx, dy)| !site.is_inside_building([x + dx, y + dy]))
-        };
         let mut gus = Vec::with_capacity(wanted);
-        for _ in 0..wanted * 10_000 {
-            if gus.len() == wanted {
-                break;
-            }
-            let x = rng.random_range(margin..self.area.size_m - margin);
-            let y = rng.random_range(margin..self.area.size_m - margin);
-            if on_street(x, y) {
-                gus.push(Vector3::new(x, y, z));
+        while gus.len() < wanted {
+            match site.random_street_point(&mut rng, self.area.size_m, 10_000) {
+                Some(p) => gus.push(Vector3::new(p[0], p[1], z)),
+                None => break,
             }
         }
         if gus.len() < wanted {

@@ -296,6 +296,49 @@ impl Site {
             .unwrap_or(false)
     }
 
+    /// A uniformly random point on a street of the square `[0, size_m]²`: 10 m inside the edge
+    /// (a quarter of the side for tiny areas) and 1 m clear of every wall; `None` after
+    /// `max_tries` rejections.
+    pub fn random_street_point(
+        &self,
+        rng: &mut impl rand::Rng,
+        size_m: f64,
+        max_tries: usize,
+    ) -> Option<[f64; 2]> {
+        let (margin, clear) = (10.0f64.min(size_m / 4.0), 1.0);
+        (0..max_tries).find_map(|_| {
+            let x = rng.random_range(margin..size_m - margin);
+            let y = rng.random_range(margin..size_m - margin);
+            [
+                (0.0, 0.0),
+                (clear, 0.0),
+                (-clear, 0.0),
+                (0.0, clear),
+                (0.0, -clear),
+            ]
+            .iter()
+            .all(|(dx, dy)| !self.is_inside_building([x + dx, y + dy]))
+            .then_some([x, y])
+        })
+    }
+
+    /// Roof height at a horizontal point, m: the tallest building whose footprint holds it, 0 on
+    /// the street.
+    pub fn roof_height_at(&self, p: [f64; 2]) -> f64 {
+        self.index
+            .cell_of(p)
+            .map(|cell| {
+                self.index
+                    .cell(cell)
+                    .iter()
+                    .map(|&i| &self.buildings[i as usize])
+                    .filter(|b| b.contains_xy(p))
+                    .map(|b| b.height_m)
+                    .fold(0.0, f64::max)
+            })
+            .unwrap_or(0.0)
+    }
+
     /// Calls `f` for every building the segment `p`–`q` passes through below its roof; `f` may
     /// stop the walk early. The walk always runs from the lower end to the upper end, so the answer
     /// does not depend on the order of `p` and `q`.
