@@ -39,6 +39,25 @@ enum Command {
         #[arg(long, default_value = "out/dataset.csv")]
         out: PathBuf,
     },
+    /// Train CKM networks on a dataset's train split (early stopping on val), score them with the
+    /// baselines on the test split, and write report.json, report.md and learning curves
+    /// (curves_<variant>.csv) into `--out`.
+    TrainCkm {
+        /// Dataset CSV from `ckmpilot-train dataset`.
+        #[arg(long)]
+        data: PathBuf,
+        /// The scenario the dataset was drawn on; the built-in paper scenario if omitted.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        #[arg(long, value_enum, default_value = "all")]
+        variant: VariantArg,
+        #[arg(long, default_value_t = 500)]
+        max_epochs: usize,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long, default_value = "out/ckm")]
+        out: PathBuf,
+    },
     /// Fit and score the CKM baselines (A2G preset, A2G least-squares fit, kNN) on a dataset's
     /// train/test split; writes report.json and report.md into `--out`.
     Baselines {
@@ -73,6 +92,14 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum VariantArg {
+    Basic,
+    Kf,
+    Kd,
+    All,
 }
 
 fn main() -> Result<()> {
@@ -143,6 +170,41 @@ fn main() -> Result<()> {
                 count(Split::Test),
                 meta.display()
             );
+            Ok(())
+        }
+        Command::TrainCkm {
+            data,
+            scenario,
+            variant,
+            max_epochs,
+            seed,
+            out,
+        } => {
+            use models::ckm::Variant;
+            let world = load(scenario)?
+                .build()
+                .context("building the scenario's world")?;
+            let samples = models::dataset::read_csv(&data)?;
+            let variants: Vec<Variant> = match variant {
+                VariantArg::Basic => vec![Variant::Basic],
+                VariantArg::Kf => vec![Variant::Kf],
+                VariantArg::Kd => vec![Variant::Kd],
+                VariantArg::All => Variant::ALL.to_vec(),
+            };
+            let cfg = models::ckm::TrainConfig {
+                max_epochs,
+                seed,
+                ..Default::default()
+            };
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            let report = models::report::with_ckms(&world, &samples, 8, &variants, &cfg, &out)?;
+            std::fs::write(
+                out.join("report.json"),
+                serde_json::to_string_pretty(&report)?,
+            )?;
+            let md = models::report::markdown(&report);
+            std::fs::write(out.join("report.md"), &md)?;
+            print!("{md}");
             Ok(())
         }
         Command::Baselines {

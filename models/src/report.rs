@@ -77,6 +77,26 @@ pub fn baselines(world: &World, samples: &[Sample], k: usize) -> CkmReport {
         details: serde_json::json!({ "note": "the floor: only the i.i.d. measurement noise remains" }),
     });
 
+    // The deterministic site part alone: what a perfect map of the buildings predicts, without
+    // the shadowing (correlated, but unknowable at GUs no flight measured) or the noise.
+    let (pred, t) = timed(|| {
+        test.iter()
+            .map(|s| {
+                let l = world.truth.link(&s.gu, &s.uav);
+                -(l.fspl_db + l.excess_db)
+            })
+            .collect::<Vec<f64>>()
+    });
+    rows.push(ModelRow {
+        name: "site geometry only (no shadowing)".into(),
+        kind: "oracle".into(),
+        train_time_s: 0.0,
+        infer_per_link_us: per_link_us(t),
+        params: 0,
+        test: metrics(&pred, &truth_gain),
+        details: serde_json::json!({ "note": "FSPL + η_LoS or diffraction; shadowing and noise remain" }),
+    });
+
     let preset = world.a2g;
     let (pred, t) = timed(|| {
         test.iter()
@@ -132,6 +152,60 @@ pub fn baselines(world: &World, samples: &[Sample], k: usize) -> CkmReport {
         measurement_noise_db: world.scenario.channel.truth.measurement_noise_db,
         rows,
     }
+}
+
+/// The baselines plus trained CKMs; learning curves go to `out/curves_<variant>.csv`.
+pub fn with_ckms(
+    world: &World,
+    samples: &[Sample],
+    k: usize,
+    variants: &[crate::ckm::Variant],
+    cfg: &crate::ckm::TrainConfig,
+    out: &std::path::Path,
+) -> anyhow::Result<CkmReport> {
+    use crate::ckm::{CkmData, predict_db, train};
+    use anyhow::Context as _;
+    let mut report = baselines(world, samples, k);
+    let spec = crate::dataset::feature_spec(world);
+    let fc = world.scenario.radio.carrier_hz;
+    let build = |s: Split| CkmData::build(&world.site, &spec, &world.a2g, fc, &split(samples, s));
+    let (tr, va, te) = (build(Split::Train), build(Split::Val), build(Split::Test));
+    for &v in variants {
+        let bar = indicatif::ProgressBar::new(cfg.max_epochs as u64);
+        bar.set_style(
+            indicatif::ProgressStyle::with_template("{msg} [{bar:30}] epoch {pos}/{len} {prefix}")
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+        );
+        bar.set_message(format!("training {}", v.name()));
+        let model = train(v, &tr, &va, cfg, |log| {
+            bar.set_position(log.epoch as u64);
+            bar.set_prefix(format!("val mse {:.5}, lr {:.1e}", log.val_mse, log.lr));
+        });
+        bar.finish_and_clear();
+        let (pred, t) = timed(|| predict_db(&model, &te));
+        let curves = out.join(format!("curves_{}.csv", v.name()));
+        let mut text = String::from("epoch,train_mse,val_mse,lr\n");
+        for c in &model.curve {
+            let _ = writeln!(text, "{},{},{},{}", c.epoch, c.train_mse, c.val_mse, c.lr);
+        }
+        std::fs::write(&curves, text).with_context(|| format!("writing {}", curves.display()))?;
+        report.rows.push(ModelRow {
+            name: format!("{}-CKM", v.name().to_uppercase()),
+            kind: "ckm".into(),
+            train_time_s: model.train_time_s,
+            infer_per_link_us: 1e6 * t / te.n.max(1) as f64,
+            params: model.params,
+            test: metrics(&pred, &te.gain_db),
+            details: serde_json::json!({
+                "best_epoch": model.best_epoch,
+                "epochs": model.curve.len(),
+                "gain_norm": model.norm,
+                "train_config": cfg,
+                "inference": "burn flex, batches of 4096",
+            }),
+        });
+    }
+    Ok(report)
 }
 
 /// The report as a markdown table.
