@@ -198,13 +198,7 @@ fn main() -> Result<()> {
             };
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             let report = models::report::with_ckms(&world, &samples, 8, &variants, &cfg, &out)?;
-            std::fs::write(
-                out.join("report.json"),
-                serde_json::to_string_pretty(&report)?,
-            )?;
-            let md = models::report::markdown(&report);
-            std::fs::write(out.join("report.md"), &md)?;
-            print!("{md}");
+            print!("{}", models::report::write(&report, &out)?);
             Ok(())
         }
         Command::Baselines {
@@ -219,13 +213,7 @@ fn main() -> Result<()> {
             let samples = models::dataset::read_csv(&data)?;
             let report = models::report::baselines(&world, &samples, k);
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-            std::fs::write(
-                out.join("report.json"),
-                serde_json::to_string_pretty(&report)?,
-            )?;
-            let md = models::report::markdown(&report);
-            std::fs::write(out.join("report.md"), &md)?;
-            print!("{md}");
+            print!("{}", models::report::write(&report, &out)?);
             Ok(())
         }
         Command::Bench {

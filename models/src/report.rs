@@ -208,6 +208,18 @@ pub fn with_ckms(
     Ok(report)
 }
 
+/// Writes `report.json` and `report.md` into `out`; returns the markdown.
+pub fn write(report: &CkmReport, out: &std::path::Path) -> anyhow::Result<String> {
+    use anyhow::Context as _;
+    let json = out.join("report.json");
+    std::fs::write(&json, serde_json::to_string_pretty(report)?)
+        .with_context(|| format!("writing {}", json.display()))?;
+    let md = markdown(report);
+    let md_path = out.join("report.md");
+    std::fs::write(&md_path, &md).with_context(|| format!("writing {}", md_path.display()))?;
+    Ok(md)
+}
+
 /// The report as a markdown table.
 pub fn markdown(r: &CkmReport) -> String {
     let mut s = String::new();

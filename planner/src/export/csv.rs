@@ -4,17 +4,13 @@
 use nalgebra::Vector3;
 
 use super::ExportError;
+use crate::evaluate::TrajectoryPoint;
 use crate::planners::MissionLog;
 
 /// One CSV row, as read back.
 #[derive(Debug, Clone, PartialEq)]
 pub struct CsvRow {
-    pub t_s: f64,
-    pub pos_enu_m: Vector3<f64>,
-    pub vel_enu_mps: Vector3<f64>,
-    pub heading_rad: f64,
-    pub pitch_rad: f64,
-    pub tx_power_dbm: f64,
+    pub point: TrajectoryPoint,
     pub associated: Vec<usize>,
     pub delivered_bits: Vec<f64>,
 }
@@ -127,12 +123,14 @@ pub fn read_trajectory_csv(text: &str) -> Result<Vec<CsvRow>, ExportError> {
             })
             .collect::<Result<Vec<_>, _>>()?;
         rows.push(CsvRow {
-            t_s: num(0)?,
-            pos_enu_m: Vector3::new(num(1)?, num(2)?, num(3)?),
-            vel_enu_mps: Vector3::new(num(4)?, num(5)?, num(6)?),
-            heading_rad: num(7)?,
-            pitch_rad: num(8)?,
-            tx_power_dbm: num(9)?,
+            point: TrajectoryPoint {
+                t_s: num(0)?,
+                pos_enu_m: Vector3::new(num(1)?, num(2)?, num(3)?),
+                vel_enu_mps: Vector3::new(num(4)?, num(5)?, num(6)?),
+                heading_rad: num(7)?,
+                pitch_rad: num(8)?,
+                tx_power_dbm: num(9)?,
+            },
             associated,
             delivered_bits: (12..n_cols).map(num).collect::<Result<Vec<_>, _>>()?,
         });

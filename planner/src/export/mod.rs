@@ -85,10 +85,7 @@ mod tests {
             .zip(&log.trajectory.points)
             .zip(log.associated.iter().zip(&log.delivered_bits))
         {
-            assert_eq!(r.t_s, p.t_s);
-            assert_eq!(r.pos_enu_m, p.pos_enu_m);
-            assert_eq!(r.vel_enu_mps, p.vel_enu_mps);
-            assert_eq!(r.tx_power_dbm, p.tx_power_dbm);
+            assert_eq!(&r.point, p);
             let assoc: Vec<usize> = a
                 .iter()
                 .enumerate()

@@ -285,15 +285,8 @@ impl Site {
 
     /// Whether the horizontal point is inside some building's footprint.
     pub fn is_inside_building(&self, p: [f64; 2]) -> bool {
-        self.index
-            .cell_of(p)
-            .map(|cell| {
-                self.index
-                    .cell(cell)
-                    .iter()
-                    .any(|&i| self.buildings[i as usize].contains_xy(p))
-            })
-            .unwrap_or(false)
+        // Every building is taller than 0 m (checked at construction).
+        self.roof_height_at(p) > 0.0
     }
 
     /// A uniformly random point on a street of the square `[0, size_m]²`: 10 m inside the edge
