@@ -1,6 +1,8 @@
 #!/usr/bin/env bash
 # The project's checks, in the order CI runs them: formatting, lints, the README's test command.
-# Needs only a Rust toolchain with rustfmt and clippy (added with rustup if missing).
+# Needs a Rust toolchain with rustfmt and clippy (added with rustup if missing) and python3 with
+# venv; the interoperability tests' Python packages (scripts/requirements-interop.txt, pinned) are
+# installed into .venv here, and the tests find it through CKMPILOT_PYTHON.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
@@ -10,6 +12,13 @@ for comp in rustfmt clippy; do
     rustup component add "$comp"
   fi
 done
+
+echo "== python venv for the interop tests (.venv, scripts/requirements-interop.txt)"
+if [ ! -x .venv/bin/python ]; then
+  python3 -m venv .venv
+fi
+.venv/bin/python -m pip install --quiet --disable-pip-version-check -r scripts/requirements-interop.txt
+export CKMPILOT_PYTHON="$PWD/.venv/bin/python"
 
 echo "== cargo fmt --check"
 cargo fmt --all --check

@@ -127,9 +127,9 @@ impl CkmData {
 
 #[derive(Module, Debug)]
 pub struct ResBlock {
-    fc1: Linear,
-    fc2: Linear,
-    skip: Linear,
+    pub(crate) fc1: Linear,
+    pub(crate) fc2: Linear,
+    pub(crate) skip: Linear,
 }
 
 impl ResBlock {
@@ -149,15 +149,15 @@ impl ResBlock {
 /// A CKM network.
 #[derive(Module, Debug)]
 pub struct CkmNet {
-    enc1: Linear,
-    bn1: BatchNorm,
-    enc2: Linear,
-    bn2: BatchNorm,
-    input: Linear,
-    blocks: Vec<ResBlock>,
-    head: Linear,
+    pub(crate) enc1: Linear,
+    pub(crate) bn1: BatchNorm,
+    pub(crate) enc2: Linear,
+    pub(crate) bn2: BatchNorm,
+    pub(crate) input: Linear,
+    pub(crate) blocks: Vec<ResBlock>,
+    pub(crate) head: Linear,
     /// 0 basic, 1 KF, 2 KD.
-    variant: usize,
+    pub(crate) variant: usize,
 }
 
 /// Widths of the main network (the paper's 512, 256, 128, 64).

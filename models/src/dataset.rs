@@ -240,6 +240,21 @@ pub fn generate(
     Ok(samples)
 }
 
+/// SHA-256 (hex) of the samples in order — positions, gain, group and split — recorded in every
+/// model card so a model can be traced to its exact training data.
+pub fn samples_hash(samples: &[Sample]) -> String {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    for s in samples {
+        for v in [s.gu.x, s.gu.y, s.gu.z, s.uav.x, s.uav.y, s.uav.z, s.gain_db] {
+            h.update(v.to_le_bytes());
+        }
+        h.update(s.group.to_le_bytes());
+        h.update(s.split.as_str().as_bytes());
+    }
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
 /// The feature spec of a world.
 pub fn feature_spec(world: &World) -> FeatureSpec {
     let s = &world.scenario;

@@ -5,11 +5,15 @@
 //!   flight or region, as CSV.
 //! - [`baselines`]: A2G preset, A2G least-squares fit, kNN; the accuracy metrics.
 //! - [`ckm`]: the basic, KF and KD CKM networks (burn, flex backend) and their training.
+//! - [`onnx`]: a small ONNX writer over tract's prost types, and a tract runner.
+//! - [`ckm_export`]: a trained CKM as ONNX (normalisation inside, BatchNorm folded) + model card.
 //! - [`report`]: the CKM comparison report (JSON and markdown).
 //! - [`bench`]: throughput benchmarks printed by `ckmpilot-train bench`.
 
 pub mod baselines;
 pub mod bench;
 pub mod ckm;
+pub mod ckm_export;
 pub mod dataset;
+pub mod onnx;
 pub mod report;

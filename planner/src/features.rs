@@ -13,7 +13,9 @@
 //! | 8+K | built-up fraction | share of a disc of radius `density_radius_m` around the GU covered by buildings |
 //! | 9+K | mean roof height | mean height over that disc / 50 m |
 //!
-//! The knowledge-featured CKM appends the A2G mean loss `(L̂ − 100 dB)/20 dB` as one more input.
+//! The A2G prior `−L̂` (eq. 3) is not a feature here: the CKM graphs take it as a second input in
+//! dB and normalise it inside the graph like the gain (KF: one more input; KD: added to the output).
+//!
 //! The profile starts at the GU because a link from a street is blocked, if at all, within the
 //! first tens of metres, where the ray is still below the roofs.
 
@@ -142,11 +144,6 @@ pub fn ckm_features(
     }
     out[8 + PROFILE_POINTS] = (built as f64 / inside.max(1) as f64) as f32;
     out[9 + PROFILE_POINTS] = (height / inside.max(1) as f64 / HEIGHT_SCALE_M) as f32;
-}
-
-/// The KF model's extra input: the A2G mean loss, `(L̂ − 100 dB)/20 dB`.
-pub fn a2g_feature(a2g_loss_db: f64) -> f32 {
-    ((a2g_loss_db - 100.0) / 20.0) as f32
 }
 
 #[cfg(test)]

@@ -17,6 +17,7 @@
 //! - [`evaluate`]: replaying any trajectory under the ground truth, with constraint margins.
 //! - [`export`]: mission outputs (CSV, GeoJSON, QGC WPL, QGC .plan, summary.json).
 //! - [`features`]: the CKM's input features, shared by training and onboard inference.
+//! - [`model_card`]: the CKM model card, the contract between the exporter and the loader.
 //! - [`vec_env`]: many environments stepped together with rayon.
 //! - [`planners`]: the planner trait, the mission loop and the hover-and-fly heuristic.
 //! - [`scenario`]: mission scenarios in TOML, validated, built into a [`scenario::World`].
@@ -34,6 +35,7 @@ pub mod export;
 pub mod features;
 pub mod geodesy;
 pub mod kinematics;
+pub mod model_card;
 pub mod planners;
 pub mod scenario;
 pub mod seed;
