@@ -41,9 +41,12 @@ enum Command {
         scenario: Option<PathBuf>,
         #[arg(long, value_enum, default_value = "heuristic")]
         planner: agent::plan::PlannerKind,
-        /// Channel the planner plans with.
+        /// Channel the planner plans with: the A2G model, the ground truth (oracle) or a CKM.
         #[arg(long, value_enum, default_value = "a2g")]
         channel: agent::plan::PlanningChannel,
+        /// CKM (ONNX, card beside it) for `--channel ckm`.
+        #[arg(long, default_value = agent::plan::DEFAULT_CKM)]
+        ckm: PathBuf,
         /// Autopilot the mission files are for (QGC `firmwareType`).
         #[arg(long, value_enum, default_value = "ardupilot")]
         firmware: agent::plan::Firmware,
@@ -80,6 +83,7 @@ fn main() -> Result<()> {
             scenario,
             planner,
             channel,
+            ckm,
             firmware,
             out,
         } => {
@@ -88,7 +92,8 @@ fn main() -> Result<()> {
                 None => Scenario::paper(),
             };
             let world = scenario.build().context("building the scenario's world")?;
-            let outcome = agent::plan::run(&world, planner, channel, firmware, &out)?;
+            let planning = agent::plan::planning_channel(&world, channel, &ckm)?;
+            let outcome = agent::plan::run(&world, planner, planning, firmware, &out)?;
             print!("{}", agent::plan::render(&world, &outcome));
             println!(
                 "\nwrote {} files into {}",

@@ -33,6 +33,39 @@ pub enum PlanningChannel {
     A2g,
     /// The site-specific ground truth itself (an oracle: what perfect channel knowledge buys).
     Truth,
+    /// A trained CKM (ONNX, run by tract; see `--ckm`).
+    Ckm,
+}
+
+/// The default CKM: the shipped knowledge-driven model.
+pub const DEFAULT_CKM: &str = "models/pretrained/ckm_kd.onnx";
+
+/// The planning channel for `channel`; `ckm` is the ONNX file used when it is `Ckm`.
+pub fn planning_channel(
+    world: &World,
+    channel: PlanningChannel,
+    ckm: &Path,
+) -> Result<Arc<dyn ChannelModel>> {
+    Ok(match channel {
+        PlanningChannel::A2g => Arc::new(A2gChannel {
+            params: world.a2g,
+            carrier_hz: world.scenario.radio.carrier_hz,
+        }),
+        PlanningChannel::Truth => Arc::new(world.truth.clone()),
+        PlanningChannel::Ckm => {
+            let s = &world.scenario.area;
+            let spec = planner::features::FeatureSpec::new(s.size_m, s.h_min_m, s.h_max_m);
+            Arc::new(
+                crate::ckm::CkmModel::load(
+                    ckm,
+                    world.site.clone(),
+                    &spec,
+                    world.gus_enu_m.len().max(1),
+                )
+                .with_context(|| format!("loading the CKM {}", ckm.display()))?,
+            )
+        }
+    })
 }
 
 /// The autopilot whose mission files are written.
@@ -66,19 +99,11 @@ pub struct PlanOutcome {
 pub fn run(
     world: &World,
     kind: PlannerKind,
-    channel: PlanningChannel,
+    planning: Arc<dyn ChannelModel>,
     firmware: Firmware,
     out: &Path,
 ) -> Result<PlanOutcome> {
-    let a2g = A2gChannel {
-        params: world.a2g,
-        carrier_hz: world.scenario.radio.carrier_hz,
-    };
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
-    let planning: Arc<dyn ChannelModel> = match channel {
-        PlanningChannel::A2g => Arc::new(a2g),
-        PlanningChannel::Truth => truth.clone(),
-    };
     let cfg = world.scenario.env;
     let mut env = MissionEnv::new(world, planning.clone(), cfg)
         .context("setting up the mission environment")?

@@ -106,3 +106,38 @@ fn plan_into_an_unwritable_folder_names_it() -> Result<()> {
     ensure!(!ok && stderr.contains("genius"), "{stderr}");
     Ok(())
 }
+
+#[test]
+fn plan_with_the_shipped_ckm_completes_and_a_missing_model_is_named() -> Result<()> {
+    let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let ckm = repo.join(agent::plan::DEFAULT_CKM);
+    let ckm_s = ckm.to_str().context("utf-8 path")?;
+    let dir = tempfile::tempdir()?;
+    let out = dir.path().join("plan");
+    let out_s = out.to_str().context("utf-8 path")?;
+    let (ok, stdout, stderr) =
+        ckmpilot(&["plan", "--channel", "ckm", "--ckm", ckm_s, "--out", out_s])?;
+    ensure!(ok, "plan with the CKM failed: {stderr}");
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
+    ensure!(
+        summary.to_string().contains("ckm-kd"),
+        "the summary should name the planning channel: {summary}"
+    );
+    ensure!(stdout.contains("mission time"), "{stdout}");
+
+    let (ok, _, stderr) = ckmpilot(&[
+        "plan",
+        "--channel",
+        "ckm",
+        "--ckm",
+        "/nonexistent/ckm.onnx",
+        "--out",
+        out_s,
+    ])?;
+    ensure!(
+        !ok && stderr.contains("/nonexistent/ckm.onnx"),
+        "a missing CKM must fail naming the file: {stderr}"
+    );
+    Ok(())
+}

@@ -7,6 +7,8 @@
 //! - [`ckm`]: the basic, KF and KD CKM networks (burn, flex backend) and their training.
 //! - [`onnx`]: a small ONNX writer over tract's prost types, and a tract runner.
 //! - [`ckm_export`]: a trained CKM as ONNX (normalisation inside, BatchNorm folded) + model card.
+//! - [`kriging`]: the ordinary-Kriging baseline (exponential covariance, subsample).
+//! - [`plots`]: the radar chart and learning curves (SVG).
 //! - [`report`]: the CKM comparison report (JSON and markdown).
 //! - [`bench`]: throughput benchmarks printed by `ckmpilot-train bench`.
 
@@ -15,5 +17,7 @@ pub mod bench;
 pub mod ckm;
 pub mod ckm_export;
 pub mod dataset;
+pub mod kriging;
 pub mod onnx;
+pub mod plots;
 pub mod report;

@@ -1,5 +1,5 @@
-//! `ckmpilot-train`: offline work — datasets, baselines and benchmarks now; CKM, WGAN and PPO
-//! training follow.
+//! `ckmpilot-train`: offline work — datasets, baselines, CKM training and ONNX export, the
+//! shipped default models, benchmarks. WGAN and PPO training follow.
 
 use std::path::PathBuf;
 
@@ -40,8 +40,9 @@ enum Command {
         out: PathBuf,
     },
     /// Train CKM networks on a dataset's train split (early stopping on val), score them with the
-    /// baselines on the test split, and write report.json, report.md and learning curves
-    /// (curves_<variant>.csv) into `--out`.
+    /// baselines on the test split, export each as ONNX with its model card, and write
+    /// report.json, report.md, radar.svg, learning curves (curves_<variant>.csv, curves.svg)
+    /// and the resolved settings (settings.json, scenario.toml) into `--out`.
     TrainCkm {
         /// Dataset CSV from `ckmpilot-train dataset`.
         #[arg(long)]
@@ -53,12 +54,43 @@ enum Command {
         variant: VariantArg,
         #[arg(long, default_value_t = 500)]
         max_epochs: usize,
+        /// Adam learning rate (halved on validation plateaus).
+        #[arg(long, default_value_t = 1e-3)]
+        lr: f64,
+        /// L2 regularisation (Adam weight decay).
+        #[arg(long, default_value_t = 1e-5)]
+        weight_decay: f32,
         #[arg(long, default_value_t = 1)]
         seed: u64,
         #[arg(long, default_value = "out/ckm")]
         out: PathBuf,
     },
-    /// Fit and score the CKM baselines (A2G preset, A2G least-squares fit, kNN) on a dataset's
+    /// Produce the shipped default CKMs: draw the paper dataset (measurement flights), train the
+    /// basic, KF and KD networks, score them with the baselines, and write
+    /// `ckm_<variant>.onnx` + model cards, report.{json,md}, radar.svg, curves.svg and the
+    /// resolved settings into `--out`. The dataset CSV goes to `--work`.
+    Pretrain {
+        /// Scenario TOML; the built-in paper scenario if omitted.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        #[arg(long, default_value_t = 60_000)]
+        samples: usize,
+        #[arg(long, default_value_t = 500)]
+        max_epochs: usize,
+        /// Adam learning rate (halved on validation plateaus).
+        #[arg(long, default_value_t = 1e-3)]
+        lr: f64,
+        /// L2 regularisation (Adam weight decay).
+        #[arg(long, default_value_t = 1e-5)]
+        weight_decay: f32,
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        #[arg(long, default_value = "models/pretrained")]
+        out: PathBuf,
+        #[arg(long, default_value = "out/pretrain")]
+        work: PathBuf,
+    },
+    /// Fit and score the CKM baselines (A2G preset, A2G least-squares fit, kNN, ordinary Kriging) on a dataset's
     /// train/test split; writes report.json and report.md into `--out`.
     Baselines {
         /// Dataset CSV from `ckmpilot-train dataset`.
@@ -134,16 +166,7 @@ fn main() -> Result<()> {
                 seed,
                 ..Default::default()
             };
-            let bar = indicatif::ProgressBar::new(samples as u64);
-            bar.set_style(
-                indicatif::ProgressStyle::with_template(
-                    "{msg} [{bar:40}] {pos}/{len} samples ({eta})",
-                )
-                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
-            );
-            bar.set_message("measuring");
-            let data = models::dataset::generate(&world, &cfg, |n| bar.set_position(n as u64))?;
-            bar.finish_and_clear();
+            let data = measure(&world, &cfg)?;
             if let Some(dir) = out.parent().filter(|d| !d.as_os_str().is_empty()) {
                 std::fs::create_dir_all(dir)
                     .with_context(|| format!("creating {}", dir.display()))?;
@@ -177,6 +200,8 @@ fn main() -> Result<()> {
             scenario,
             variant,
             max_epochs,
+            lr,
+            weight_decay,
             seed,
             out,
         } => {
@@ -193,13 +218,44 @@ fn main() -> Result<()> {
             };
             let cfg = models::ckm::TrainConfig {
                 max_epochs,
+                lr,
+                weight_decay,
                 seed,
                 ..Default::default()
             };
-            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
-            let report = models::report::with_ckms(&world, &samples, 8, &variants, &cfg, &out)?;
-            print!("{}", models::report::write(&report, &out)?);
-            Ok(())
+            train_and_report(&world, &samples, &data, &variants, &cfg, &out)
+        }
+        Command::Pretrain {
+            scenario,
+            samples,
+            max_epochs,
+            lr,
+            weight_decay,
+            seed,
+            out,
+            work,
+        } => {
+            let world = load(scenario)?
+                .build()
+                .context("building the scenario's world")?;
+            let cfg = models::dataset::DatasetConfig {
+                samples,
+                seed,
+                ..Default::default()
+            };
+            let data = measure(&world, &cfg)?;
+            std::fs::create_dir_all(&work)
+                .with_context(|| format!("creating {}", work.display()))?;
+            let csv = work.join("dataset.csv");
+            models::dataset::write_csv(&csv, &world, &data)?;
+            let cfg = models::ckm::TrainConfig {
+                max_epochs,
+                lr,
+                weight_decay,
+                seed,
+                ..Default::default()
+            };
+            train_and_report(&world, &data, &csv, &models::ckm::Variant::ALL, &cfg, &out)
         }
         Command::Baselines {
             data,
@@ -230,4 +286,51 @@ fn main() -> Result<()> {
             models::bench::environment(&world, envs, steps, seed)
         }
     }
+}
+
+/// Draws a dataset with a progress bar.
+fn measure(
+    world: &planner::scenario::World,
+    cfg: &models::dataset::DatasetConfig,
+) -> Result<Vec<models::dataset::Sample>> {
+    let bar = indicatif::ProgressBar::new(cfg.samples as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template("{msg} [{bar:40}] {pos}/{len} samples ({eta})")
+            .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_message("measuring");
+    let data = models::dataset::generate(world, cfg, |n| bar.set_position(n as u64))?;
+    bar.finish_and_clear();
+    Ok(data)
+}
+
+/// Trains `variants`, writes models, cards, report, plots and the resolved settings into `out`.
+fn train_and_report(
+    world: &planner::scenario::World,
+    samples: &[models::dataset::Sample],
+    data_path: &std::path::Path,
+    variants: &[models::ckm::Variant],
+    cfg: &models::ckm::TrainConfig,
+    out: &std::path::Path,
+) -> Result<()> {
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let toml_path = out.join("scenario.toml");
+    std::fs::write(&toml_path, world.scenario.to_toml())
+        .with_context(|| format!("writing {}", toml_path.display()))?;
+    let settings = serde_json::json!({
+        "producer": format!("ckmpilot-train {}", env!("CARGO_PKG_VERSION")),
+        "data": data_path.display().to_string(),
+        "data_sha256": models::dataset::samples_hash(samples),
+        "scenario_hash": planner::export::summary::scenario_hash(&world.scenario),
+        "variants": variants.iter().map(|v| v.name()).collect::<Vec<_>>(),
+        "train_config": cfg,
+        "kriging_support": models::report::KRIGING_SUPPORT,
+        "knn_k": 8,
+    });
+    let settings_path = out.join("settings.json");
+    std::fs::write(&settings_path, serde_json::to_string_pretty(&settings)?)
+        .with_context(|| format!("writing {}", settings_path.display()))?;
+    let report = models::report::with_ckms(world, samples, 8, variants, cfg, out)?;
+    print!("{}", models::report::write(&report, out)?);
+    Ok(())
 }

@@ -10,6 +10,7 @@ use serde::Serialize;
 use planner::scenario::World;
 
 use crate::baselines::{Metrics, a2g_gain_db, fit_a2g, knn_predict, metrics};
+use crate::ckm::CkmData;
 use crate::dataset::{Sample, Split};
 
 /// One model's row.
@@ -22,6 +23,10 @@ pub struct ModelRow {
     pub train_time_s: f64,
     /// Mean prediction time per link over the test set, µs.
     pub infer_per_link_us: f64,
+    /// Median time of one tract call on 1 and on 15 links (the paper's GU count), µs: the
+    /// exported network alone, features excluded. CKM rows only.
+    pub tract_batch1_us: Option<f64>,
+    pub tract_batch15_us: Option<f64>,
     /// Learned parameters.
     pub params: usize,
     pub test: Metrics,
@@ -41,6 +46,9 @@ pub struct CkmReport {
     pub measurement_noise_db: f64,
     pub rows: Vec<ModelRow>,
 }
+
+/// Support points of the Kriging baselines (the system is dense: O(n³) to fit).
+pub const KRIGING_SUPPORT: usize = 2000;
 
 fn split(samples: &[Sample], s: Split) -> Vec<Sample> {
     samples.iter().filter(|x| x.split == s).cloned().collect()
@@ -72,6 +80,8 @@ pub fn baselines(world: &World, samples: &[Sample], k: usize) -> CkmReport {
         kind: "oracle".into(),
         train_time_s: 0.0,
         infer_per_link_us: per_link_us(t),
+        tract_batch1_us: None,
+        tract_batch15_us: None,
         params: 0,
         test: metrics(&pred, &truth_gain),
         details: serde_json::json!({ "note": "the floor: only the i.i.d. measurement noise remains" }),
@@ -92,6 +102,8 @@ pub fn baselines(world: &World, samples: &[Sample], k: usize) -> CkmReport {
         kind: "oracle".into(),
         train_time_s: 0.0,
         infer_per_link_us: per_link_us(t),
+        tract_batch1_us: None,
+        tract_batch15_us: None,
         params: 0,
         test: metrics(&pred, &truth_gain),
         details: serde_json::json!({ "note": "FSPL + η_LoS or diffraction; shadowing and noise remain" }),
@@ -108,6 +120,8 @@ pub fn baselines(world: &World, samples: &[Sample], k: usize) -> CkmReport {
         kind: "baseline".into(),
         train_time_s: 0.0,
         infer_per_link_us: per_link_us(t),
+        tract_batch1_us: None,
+        tract_batch15_us: None,
         params: 0,
         test: metrics(&pred, &truth_gain),
         details: serde_json::to_value(preset).unwrap_or_default(),
@@ -126,6 +140,8 @@ pub fn baselines(world: &World, samples: &[Sample], k: usize) -> CkmReport {
         kind: "baseline".into(),
         train_time_s: fit_t,
         infer_per_link_us: per_link_us(t),
+        tract_batch1_us: None,
+        tract_batch15_us: None,
         params: 4,
         test: metrics(&pred, &truth_gain),
         details: serde_json::to_value(fitted).unwrap_or_default(),
@@ -138,10 +154,57 @@ pub fn baselines(world: &World, samples: &[Sample], k: usize) -> CkmReport {
         kind: "baseline".into(),
         train_time_s: 0.0,
         infer_per_link_us: per_link_us(t),
+        tract_batch1_us: None,
+        tract_batch15_us: None,
         params: fit_data.len() * 7,
         test: metrics(&pred, &truth_gain),
         details: serde_json::json!({ "k": k, "space": "GU and UAV positions, x,y / X and z / H_max" }),
     });
+
+    // Ordinary Kriging on a subsample, of the gain and of the A2G-fit residual.
+    let support = KRIGING_SUPPORT.min(train.len());
+    let seed = planner::seed::derive_seed(world.scenario.seed, "kriging");
+    for (label, residual) in [("gain", false), ("A2G residual", true)] {
+        let target = |s: &Sample| {
+            if residual {
+                s.gain_db - a2g_gain_db(&fitted, fc, s)
+            } else {
+                s.gain_db
+            }
+        };
+        let (kr, fit_t) =
+            timed(|| crate::kriging::fit_selected(&train, &val, target, support, size, seed));
+        let Some(kr) = kr else {
+            tracing::warn!("Kriging ({label}): no positive-definite covariance; row left out");
+            continue;
+        };
+        let (pred, t) = timed(|| {
+            let p = crate::kriging::predict_samples(&kr, &test, size);
+            if residual {
+                p.iter()
+                    .zip(&test)
+                    .map(|(r, s)| r + a2g_gain_db(&fitted, fc, s))
+                    .collect::<Vec<f64>>()
+            } else {
+                p
+            }
+        });
+        rows.push(ModelRow {
+            name: format!("ordinary Kriging, {label} (n = {support})"),
+            kind: "baseline".into(),
+            train_time_s: fit_t,
+            infer_per_link_us: per_link_us(t),
+            tract_batch1_us: None,
+            tract_batch15_us: None,
+            params: support * 6 + 3,
+            test: metrics(&pred, &truth_gain),
+            details: serde_json::json!({
+                "covariance": "exponential, nugget; range and nugget chosen on validation",
+                "selected": kr.params,
+                "space": "(x_G, y_G, x_U, y_U, z_U) / X",
+            }),
+        });
+    }
 
     CkmReport {
         scenario: world.scenario.name.clone(),
@@ -154,7 +217,39 @@ pub fn baselines(world: &World, samples: &[Sample], k: usize) -> CkmReport {
     }
 }
 
-/// The baselines plus trained CKMs; learning curves go to `out/curves_<variant>.csv`.
+/// Median wall time of `f` over `reps` calls, µs.
+fn median_us(reps: usize, mut f: impl FnMut()) -> f64 {
+    let mut t: Vec<f64> = (0..reps)
+        .map(|_| {
+            let t0 = Instant::now();
+            f();
+            t0.elapsed().as_secs_f64() * 1e6
+        })
+        .collect();
+    t.sort_by(f64::total_cmp);
+    t[t.len() / 2]
+}
+
+/// Median tract call time on `batch` rows of `data`, µs.
+fn tract_time_us(onnx: &[u8], data: &CkmData, batch: usize) -> anyhow::Result<f64> {
+    use planner::features::CKM_FEATURES;
+    let runner = crate::onnx::TractRunner::new(onnx, &[CKM_FEATURES, 1], batch)
+        .map_err(|e| anyhow::anyhow!("tract: {e:#}"))?;
+    let b = batch.min(data.n);
+    anyhow::ensure!(b == batch, "need {batch} test links for the timing");
+    let x = &data.x[..b * CKM_FEATURES];
+    let p: Vec<f32> = data.a2g_gain_db[..b].iter().map(|v| *v as f32).collect();
+    runner
+        .run(&[x, &p])
+        .map_err(|e| anyhow::anyhow!("tract: {e:#}"))?;
+    Ok(median_us(2000, || {
+        let _ = runner.run(&[x, &p]);
+    }))
+}
+
+/// The baselines plus trained CKMs. Into `out`: each variant's learning curve
+/// (`curves_<variant>.csv`), its ONNX model and card (`ckm_<variant>.onnx`/`.json`), and
+/// `curves.svg`.
 pub fn with_ckms(
     world: &World,
     samples: &[Sample],
@@ -163,13 +258,14 @@ pub fn with_ckms(
     cfg: &crate::ckm::TrainConfig,
     out: &std::path::Path,
 ) -> anyhow::Result<CkmReport> {
-    use crate::ckm::{CkmData, predict_db, train};
+    use crate::ckm::{predict_db, train};
     use anyhow::Context as _;
     let mut report = baselines(world, samples, k);
     let spec = crate::dataset::feature_spec(world);
     let fc = world.scenario.radio.carrier_hz;
     let build = |s: Split| CkmData::build(&world.site, &spec, &world.a2g, fc, &split(samples, s));
     let (tr, va, te) = (build(Split::Train), build(Split::Val), build(Split::Test));
+    let mut curves = vec![];
     for &v in variants {
         let bar = indicatif::ProgressBar::new(cfg.max_epochs as u64);
         bar.set_style(
@@ -183,37 +279,68 @@ pub fn with_ckms(
         });
         bar.finish_and_clear();
         let (pred, t) = timed(|| predict_db(&model, &te));
-        let curves = out.join(format!("curves_{}.csv", v.name()));
+        let test = metrics(&pred, &te.gain_db);
+        let path = out.join(format!("curves_{}.csv", v.name()));
         let mut text = String::from("epoch,train_mse,val_mse,lr\n");
         for c in &model.curve {
             let _ = writeln!(text, "{},{},{},{}", c.epoch, c.train_mse, c.val_mse, c.lr);
         }
-        std::fs::write(&curves, text).with_context(|| format!("writing {}", curves.display()))?;
+        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+
+        let card = crate::ckm_export::card(&model, world, samples, cfg, Some(&test));
+        let (onnx_path, _) = crate::ckm_export::write(out, &model.net, &card)?;
+        let onnx = std::fs::read(&onnx_path)?;
+        let (b1, b15) = (
+            tract_time_us(&onnx, &te, 1)?,
+            tract_time_us(&onnx, &te, 15)?,
+        );
+        tracing::info!(
+            "{}: test RMSE {:.2} dB; tract {:.1} µs (1 link), {:.1} µs (15 links); {}",
+            v.name(),
+            test.rmse_db,
+            b1,
+            b15,
+            onnx_path.display()
+        );
         report.rows.push(ModelRow {
             name: format!("{}-CKM", v.name().to_uppercase()),
             kind: "ckm".into(),
             train_time_s: model.train_time_s,
             infer_per_link_us: 1e6 * t / te.n.max(1) as f64,
+            tract_batch1_us: Some(b1),
+            tract_batch15_us: Some(b15),
             params: model.params,
-            test: metrics(&pred, &te.gain_db),
+            test,
             details: serde_json::json!({
                 "best_epoch": model.best_epoch,
                 "epochs": model.curve.len(),
                 "gain_norm": model.norm,
                 "train_config": cfg,
-                "inference": "burn flex, batches of 4096",
+                "inference": "infer_per_link_us: burn flex, batches of 4096",
+                "onnx": onnx_path.file_name().map(|f| f.to_string_lossy().into_owned()),
+                "onnx_bytes": onnx.len(),
             }),
         });
+        curves.push((v.name().to_string(), model.curve));
+    }
+    if !curves.is_empty() {
+        let path = out.join("curves.svg");
+        let svg = crate::plots::curves_svg(&curves).map_err(anyhow::Error::msg)?;
+        std::fs::write(&path, svg).with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(report)
 }
 
-/// Writes `report.json` and `report.md` into `out`; returns the markdown.
+/// Writes `report.json`, `report.md` and the radar chart `radar.svg` into `out`; returns the
+/// markdown.
 pub fn write(report: &CkmReport, out: &std::path::Path) -> anyhow::Result<String> {
     use anyhow::Context as _;
     let json = out.join("report.json");
     std::fs::write(&json, serde_json::to_string_pretty(report)?)
         .with_context(|| format!("writing {}", json.display()))?;
+    let radar = out.join("radar.svg");
+    let svg = crate::plots::radar_svg(report).map_err(anyhow::Error::msg)?;
+    std::fs::write(&radar, svg).with_context(|| format!("writing {}", radar.display()))?;
     let md = markdown(report);
     let md_path = out.join("report.md");
     std::fs::write(&md_path, &md).with_context(|| format!("writing {}", md_path.display()))?;
@@ -235,13 +362,13 @@ pub fn markdown(r: &CkmReport) -> String {
     );
     let _ = writeln!(
         s,
-        "| model | kind | test RMSE (dB) | MSE (dB²) | MAPE (%) | bias (dB) | train (s) | infer (µs/link) | params |"
+        "| model | kind | test RMSE (dB) | MSE (dB²) | MAPE (%) | bias (dB) | train (s) | infer (µs/link) | tract 1 / 15 links (µs) | params |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
     for m in &r.rows {
         let _ = writeln!(
             s,
-            "| {} | {} | {:.2} | {:.2} | {:.2} | {:+.2} | {:.2} | {:.2} | {} |",
+            "| {} | {} | {:.2} | {:.2} | {:.2} | {:+.2} | {:.2} | {:.2} | {} | {} |",
             m.name,
             m.kind,
             m.test.rmse_db,
@@ -250,6 +377,10 @@ pub fn markdown(r: &CkmReport) -> String {
             m.test.mean_error_db,
             m.train_time_s,
             m.infer_per_link_us,
+            match (m.tract_batch1_us, m.tract_batch15_us) {
+                (Some(a), Some(b)) => format!("{a:.1} / {b:.1}"),
+                _ => "–".into(),
+            },
             m.params
         );
     }
