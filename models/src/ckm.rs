@@ -230,7 +230,7 @@ impl Default for TrainConfig {
             patience: 10,
             batch: 256,
             lr: 1e-3,
-            weight_decay: 1e-5,
+            weight_decay: 1e-4,
             plateau_patience: 4,
             min_lr: 1e-5,
             seed: 1,

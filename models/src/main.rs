@@ -57,8 +57,9 @@ enum Command {
         /// Adam learning rate (halved on validation plateaus).
         #[arg(long, default_value_t = 1e-3)]
         lr: f64,
-        /// L2 regularisation (Adam weight decay).
-        #[arg(long, default_value_t = 1e-5)]
+        /// L2 regularisation (Adam weight decay); 1e-4 was chosen over 1e-5 and 1e-3 by
+        /// KD-CKM validation MSE on the paper dataset.
+        #[arg(long, default_value_t = 1e-4)]
         weight_decay: f32,
         #[arg(long, default_value_t = 1)]
         seed: u64,
@@ -80,8 +81,9 @@ enum Command {
         /// Adam learning rate (halved on validation plateaus).
         #[arg(long, default_value_t = 1e-3)]
         lr: f64,
-        /// L2 regularisation (Adam weight decay).
-        #[arg(long, default_value_t = 1e-5)]
+        /// L2 regularisation (Adam weight decay); 1e-4 was chosen over 1e-5 and 1e-3 by
+        /// KD-CKM validation MSE on the paper dataset.
+        #[arg(long, default_value_t = 1e-4)]
         weight_decay: f32,
         #[arg(long, default_value_t = 1)]
         seed: u64,
