@@ -74,7 +74,9 @@ enum Command {
         /// Scenario TOML; the built-in paper scenario if omitted.
         #[arg(long)]
         scenario: Option<PathBuf>,
-        #[arg(long, default_value_t = 60_000)]
+        /// Links drawn in all; the flight split leaves about 59 % for training, so 90,000 gives
+        /// more than 50,000 training links.
+        #[arg(long, default_value_t = 90_000)]
         samples: usize,
         #[arg(long, default_value_t = 500)]
         max_epochs: usize,
