@@ -52,17 +52,8 @@ enum Command {
         scenario: Option<PathBuf>,
         #[arg(long, value_enum, default_value = "all")]
         variant: VariantArg,
-        #[arg(long, default_value_t = 500)]
-        max_epochs: usize,
-        /// Adam learning rate (halved on validation plateaus).
-        #[arg(long, default_value_t = 1e-3)]
-        lr: f64,
-        /// L2 regularisation (Adam weight decay); 1e-4 was chosen over 1e-5 and 1e-3 by
-        /// KD-CKM validation MSE on the paper dataset.
-        #[arg(long, default_value_t = 1e-4)]
-        weight_decay: f32,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
+        #[command(flatten)]
+        train: TrainArgs,
         #[arg(long, default_value = "out/ckm")]
         out: PathBuf,
     },
@@ -78,17 +69,8 @@ enum Command {
         /// more than 50,000 training links.
         #[arg(long, default_value_t = 90_000)]
         samples: usize,
-        #[arg(long, default_value_t = 500)]
-        max_epochs: usize,
-        /// Adam learning rate (halved on validation plateaus).
-        #[arg(long, default_value_t = 1e-3)]
-        lr: f64,
-        /// L2 regularisation (Adam weight decay); 1e-4 was chosen over 1e-5 and 1e-3 by
-        /// KD-CKM validation MSE on the paper dataset.
-        #[arg(long, default_value_t = 1e-4)]
-        weight_decay: f32,
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
+        #[command(flatten)]
+        train: TrainArgs,
         #[arg(long, default_value = "models/pretrained")]
         out: PathBuf,
         #[arg(long, default_value = "out/pretrain")]
@@ -128,6 +110,35 @@ enum Command {
         #[arg(long, default_value_t = 1)]
         seed: u64,
     },
+}
+
+/// CKM training settings shared by `train-ckm` and `pretrain`.
+#[derive(Debug, Clone, Copy, clap::Args)]
+struct TrainArgs {
+    #[arg(long, default_value_t = 500)]
+    max_epochs: usize,
+    /// Adam learning rate (halved on validation plateaus).
+    #[arg(long, default_value_t = 1e-3)]
+    lr: f64,
+    /// L2 regularisation (Adam weight decay); 1e-4 was chosen over 1e-5 and 1e-3 by
+    /// KD-CKM validation MSE on the paper dataset.
+    #[arg(long, default_value_t = 1e-4)]
+    weight_decay: f32,
+    /// Seed of the training (and, for `pretrain`, of the dataset).
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+impl TrainArgs {
+    fn config(&self) -> models::ckm::TrainConfig {
+        models::ckm::TrainConfig {
+            max_epochs: self.max_epochs,
+            lr: self.lr,
+            weight_decay: self.weight_decay,
+            seed: self.seed,
+            ..Default::default()
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -203,10 +214,7 @@ fn main() -> Result<()> {
             data,
             scenario,
             variant,
-            max_epochs,
-            lr,
-            weight_decay,
-            seed,
+            train,
             out,
         } => {
             use models::ckm::Variant;
@@ -220,22 +228,12 @@ fn main() -> Result<()> {
                 VariantArg::Kd => vec![Variant::Kd],
                 VariantArg::All => Variant::ALL.to_vec(),
             };
-            let cfg = models::ckm::TrainConfig {
-                max_epochs,
-                lr,
-                weight_decay,
-                seed,
-                ..Default::default()
-            };
-            train_and_report(&world, &samples, &data, &variants, &cfg, &out)
+            train_and_report(&world, &samples, &data, &variants, &train.config(), &out)
         }
         Command::Pretrain {
             scenario,
             samples,
-            max_epochs,
-            lr,
-            weight_decay,
-            seed,
+            train,
             out,
             work,
         } => {
@@ -244,7 +242,7 @@ fn main() -> Result<()> {
                 .context("building the scenario's world")?;
             let cfg = models::dataset::DatasetConfig {
                 samples,
-                seed,
+                seed: train.seed,
                 ..Default::default()
             };
             let data = measure(&world, &cfg)?;
@@ -252,13 +250,7 @@ fn main() -> Result<()> {
                 .with_context(|| format!("creating {}", work.display()))?;
             let csv = work.join("dataset.csv");
             models::dataset::write_csv(&csv, &world, &data)?;
-            let cfg = models::ckm::TrainConfig {
-                max_epochs,
-                lr,
-                weight_decay,
-                seed,
-                ..Default::default()
-            };
+            let cfg = train.config();
             train_and_report(&world, &data, &csv, &models::ckm::Variant::ALL, &cfg, &out)
         }
         Command::Baselines {
