@@ -5,6 +5,9 @@
 # installed into .venv here, and the tests find it through CKMPILOT_PYTHON.
 set -euo pipefail
 cd "$(dirname "$0")/.."
+t0=$(date +%s)
+# Elapsed seconds since the start, printed at each phase so CI logs show where the time goes.
+phase() { echo "== [$(( $(date +%s) - t0 )) s] $*"; }
 
 for comp in rustfmt clippy; do
   if ! cargo "${comp/rustfmt/fmt}" --version >/dev/null 2>&1; then
@@ -13,20 +16,23 @@ for comp in rustfmt clippy; do
   fi
 done
 
-echo "== python venv for the interop tests (.venv, scripts/requirements-interop.txt)"
+phase "python venv for the interop tests (.venv, scripts/requirements-interop.txt)"
 if [ ! -x .venv/bin/python ]; then
   python3 -m venv .venv
 fi
 .venv/bin/python -m pip install --quiet --disable-pip-version-check -r scripts/requirements-interop.txt
 export CKMPILOT_PYTHON="$PWD/.venv/bin/python"
 
-echo "== cargo fmt --check"
+phase "cargo fmt --check"
 cargo fmt --all --check
 
-echo "== cargo clippy --workspace --all-targets -- -D warnings"
+phase "cargo clippy --workspace --all-targets -- -D warnings"
 cargo clippy --workspace --all-targets -- -D warnings
 
-echo "== cargo test --workspace (the README's test command)"
+phase "cargo test --workspace --no-run (build the test binaries)"
+cargo test --workspace --no-run
+
+phase "cargo test --workspace (the README's test command)"
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
 set +e
@@ -37,4 +43,5 @@ set -e
 # run with 0 tests).
 awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($i ~ /^passed;?$/) p += $(i-1); if ($i ~ /^failed;?$/) f += $(i-1) } }
      END { printf "tests: %d passed, %d failed\n", p, f }' "$log"
+phase "done"
 exit "$status"

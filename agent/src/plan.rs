@@ -11,13 +11,23 @@ use anyhow::{Context, Result};
 use planner::bounds::{BoundConfig, LowerBound, mission_lower_bound};
 use planner::channel::{A2gChannel, ChannelModel};
 use planner::env::MissionEnv;
-use planner::evaluate::{Evaluation, evaluate};
+use planner::evaluate::{Evaluation, Trajectory, TrajectoryPoint, evaluate};
 use planner::export::summary::PlanSummary;
 use planner::export::{csv, geo, waypoints};
 use planner::geodesy::LocalFrame;
 use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::planners::{MissionLog, Planner, run_mission};
 use planner::scenario::World;
+
+/// How the dry run flies the plan.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Engine {
+    /// The onboard control loop (`ckmpilot fly`: supervisor, 10 Hz stream, takeoff and landing)
+    /// against the simulated autopilot over an in-process link, on a virtual clock.
+    Loop,
+    /// The ideal mission MDP (the training environment's kinematics, no autopilot).
+    Mdp,
+}
 
 /// Which planner to run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -95,29 +105,100 @@ pub struct PlanOutcome {
     pub files: Vec<PathBuf>,
 }
 
+/// Flies the plan through the onboard control loop against the simulated autopilot (ArduPilot
+/// rules, GPS origin) over the in-process link, on tokio's paused clock, and returns it as a
+/// mission log: point `j` is the vehicle at planner step `j + 1` with the power chosen at step `j`.
+pub fn fly_in_process(
+    world: &World,
+    kind: PlannerKind,
+    planning: Arc<dyn ChannelModel>,
+    firmware: Firmware,
+) -> Result<(MissionLog, crate::fly::FlightReport)> {
+    let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
+    let delivery_channel = truth.name().to_owned();
+    let mission = crate::setup::mission(world, kind, planning, truth);
+    let flavour = match firmware {
+        Firmware::Ardupilot => crate::flavour::Flavour::Ardupilot,
+        Firmware::Px4 => crate::flavour::Flavour::Px4,
+    };
+    let cfg = crate::fly::FlyConfig {
+        flavour: Some(flavour),
+        ..crate::fly::FlyConfig::default()
+    };
+    let sc = crate::setup::sim_config(world, flavour, true);
+    let rt = tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .start_paused(true)
+        .build()
+        .context("starting the virtual-clock runtime")?;
+    let report = rt.block_on(async {
+        let (a, s) = crate::link::ChannelLink::pair(cfg.identity, sc.identity);
+        let rec = Arc::new(std::sync::Mutex::new(crate::sim::SimRecord::default()));
+        let sim = tokio::spawn(crate::sim::run(Arc::new(s), sc, rec));
+        let r = crate::fly::fly(Arc::new(a), mission, cfg, None).await;
+        sim.abort();
+        r
+    })?;
+    let steps = &report.steps;
+    let mut log = MissionLog {
+        trajectory: Trajectory {
+            planner: report.planner.clone(),
+            dt_s: world.scenario.mission.dt_s,
+            points: vec![],
+        },
+        associated: vec![],
+        delivered_bits: vec![],
+        terminated: report.outcome == crate::fly::Outcome::Completed,
+        truncated: report.outcome != crate::fly::Outcome::Completed,
+        total_reward: 0.0,
+        delivery_channel,
+    };
+    for w in steps.windows(2) {
+        let (a, b) = (&w[0], &w[1]);
+        let v = b.vel_enu_mps;
+        log.trajectory.points.push(TrajectoryPoint {
+            t_s: b.t_s,
+            pos_enu_m: b.pos_enu_m,
+            vel_enu_mps: v,
+            heading_rad: a.setpoint.heading_enu_rad,
+            pitch_rad: -v.z.atan2(v.xy().norm()),
+            tx_power_dbm: a.setpoint.tx_power_dbm,
+        });
+        log.associated.push(b.associated.clone());
+        log.delivered_bits.push(b.delivered_bits.clone());
+    }
+    Ok((log, report))
+}
+
 /// Runs the planner on the world, scores it and writes the outputs into `out`.
 pub fn run(
     world: &World,
     kind: PlannerKind,
     planning: Arc<dyn ChannelModel>,
     firmware: Firmware,
+    engine: Engine,
     out: &Path,
 ) -> Result<PlanOutcome> {
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
     let cfg = world.scenario.env;
-    let mut env = MissionEnv::new(world, planning.clone(), cfg)
-        .context("setting up the mission environment")?
-        .with_delivery_channel(truth.clone());
-    let mut planner: Box<dyn Planner> = match kind {
-        PlannerKind::Heuristic => Box::new(HeuristicPlanner::plan(
-            env.params(),
-            &world.gus_enu_m,
-            planning.as_ref(),
-            HeuristicConfig::default(),
-        )),
+    let params = planner::env::MissionParams::from_world(world);
+    let log = match engine {
+        Engine::Mdp => {
+            let mut env = MissionEnv::new(world, planning.clone(), cfg)
+                .context("setting up the mission environment")?
+                .with_delivery_channel(truth.clone());
+            let mut planner: Box<dyn Planner> = match kind {
+                PlannerKind::Heuristic => Box::new(HeuristicPlanner::plan(
+                    env.params(),
+                    &world.gus_enu_m,
+                    planning.as_ref(),
+                    HeuristicConfig::default(),
+                )),
+            };
+            run_mission(&mut env, planner.as_mut()).context("running the mission")?
+        }
+        Engine::Loop => fly_in_process(world, kind, planning.clone(), firmware)?.0,
     };
-    let log = run_mission(&mut env, planner.as_mut()).context("running the mission")?;
-    let params = env.params().clone();
     let evaluation = evaluate(
         &log.trajectory,
         &params,

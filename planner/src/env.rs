@@ -285,7 +285,8 @@ impl MissionParams {
         }
     }
 
-    fn side_m(&self) -> f64 {
+    /// Side X of the square flight area, m.
+    pub fn side_m(&self) -> f64 {
         self.fence.max_enu_m[0] - self.fence.min_enu_m[0]
     }
 }
@@ -530,46 +531,85 @@ impl<C: ChannelModel> MissionEnv<C> {
 
     /// Writes the observation ([`ObsSpec::layout`]) into `out` (`out.len() == spec().dim()`).
     pub fn observe(&self, out: &mut [f32]) {
-        let p = &self.params;
-        let x_m = p.side_m();
-        let h_m = p.fence.max_enu_m[2] - p.fence.min_enu_m[2];
-        let s = &self.state;
-        let q = s.pos_enu_m;
-        let n = self.gus.len();
-        let done = (0..n).filter(|&i| self.remaining(i) <= 0.0).count();
-        let uav = [
-            q.x / x_m,
-            q.y / x_m,
-            (q.z - p.fence.min_enu_m[2]) / h_m,
-            s.speed_mps / p.limits.v_max_mps,
-            s.yaw_rad.sin(),
-            s.yaw_rad.cos(),
-            s.pitch_rad / FRAC_PI_2,
-            self.t_s / p.t_max_s,
-            (q - p.start_enu_m).norm() / x_m,
-            done as f64 / n as f64,
+        build_observation(
+            &ObsInput {
+                spec: self.spec,
+                params: &self.params,
+                state: &self.state,
+                t_s: self.t_s,
+                gus_enu_m: &self.gus,
+                delivered_bits: &self.delivered,
+                loss_db: &self.loss_db,
+                associated: &self.associated,
+                last_tx_dbm: self.last_tx_dbm,
+            },
+            out,
+        );
+    }
+}
+
+/// Everything the observation is built from: what the UAV knows onboard at one instant.
+#[derive(Debug, Clone, Copy)]
+pub struct ObsInput<'a> {
+    pub spec: ObsSpec,
+    pub params: &'a MissionParams,
+    pub state: &'a UavState,
+    pub t_s: f64,
+    pub gus_enu_m: &'a [Vector3<f64>],
+    /// Bits each GU has acknowledged so far.
+    pub delivered_bits: &'a [f64],
+    /// Planning-channel loss to each GU at the UAV's position, dB.
+    pub loss_db: &'a [f64],
+    /// Which GUs were associated in the last step.
+    pub associated: &'a [bool],
+    /// Transmit power of the last step, dBm.
+    pub last_tx_dbm: f64,
+}
+
+/// The observation ([`ObsSpec::layout`]) of `o` written into `out` (`out.len() == spec.dim()`).
+/// Shared by the training environment and the onboard controller, so a policy sees the same
+/// features in both.
+pub fn build_observation(o: &ObsInput<'_>, out: &mut [f32]) {
+    let p = o.params;
+    let x_m = p.side_m();
+    let h_m = p.fence.max_enu_m[2] - p.fence.min_enu_m[2];
+    let s = o.state;
+    let q = s.pos_enu_m;
+    let n = o.gus_enu_m.len();
+    let remaining = |i: usize| (p.payload_bits - o.delivered_bits[i]).max(0.0);
+    let done = (0..n).filter(|&i| remaining(i) <= 0.0).count();
+    let uav = [
+        q.x / x_m,
+        q.y / x_m,
+        (q.z - p.fence.min_enu_m[2]) / h_m,
+        s.speed_mps / p.limits.v_max_mps,
+        s.yaw_rad.sin(),
+        s.yaw_rad.cos(),
+        s.pitch_rad / FRAC_PI_2,
+        o.t_s / p.t_max_s,
+        (q - p.start_enu_m).norm() / x_m,
+        done as f64 / n.max(1) as f64,
+    ];
+    out.fill(0.0);
+    for (v, u) in out.iter_mut().zip(uav) {
+        *v = u as f32;
+    }
+    for i in 0..n.min(o.spec.max_gus) {
+        let g = o.gus_enu_m[i];
+        let base = ObsSpec::UAV_FEATURES + i * ObsSpec::GU_FEATURES;
+        let rx = received_power_dbm(o.last_tx_dbm, o.loss_db[i]);
+        let f = [
+            (g.x - q.x) / x_m,
+            (g.y - q.y) / x_m,
+            (g.z - q.z) / p.fence.max_enu_m[2],
+            ((rx - p.p_min_dbm) / 40.0).clamp(-5.0, 5.0),
+            ((o.loss_db[i] - 100.0) / 20.0).clamp(-5.0, 5.0),
+            remaining(i) / p.payload_bits,
+            f64::from(u8::from(o.associated[i])),
+            1.0,
         ];
-        out.fill(0.0);
-        for (o, v) in out.iter_mut().zip(uav) {
-            *o = v as f32;
-        }
-        for i in 0..n.min(self.spec.max_gus) {
-            let g = self.gus[i];
-            let base = ObsSpec::UAV_FEATURES + i * ObsSpec::GU_FEATURES;
-            let rx = received_power_dbm(self.last_tx_dbm, self.loss_db[i]);
-            let f = [
-                (g.x - q.x) / x_m,
-                (g.y - q.y) / x_m,
-                (g.z - q.z) / p.fence.max_enu_m[2],
-                ((rx - p.p_min_dbm) / 40.0).clamp(-5.0, 5.0),
-                ((self.loss_db[i] - 100.0) / 20.0).clamp(-5.0, 5.0),
-                self.remaining(i) / p.payload_bits,
-                f64::from(u8::from(self.associated[i])),
-                1.0,
-            ];
-            for (k, v) in f.into_iter().enumerate() {
-                out[base + k] = v as f32;
-            }
+        for (k, v) in f.into_iter().enumerate() {
+            out[base + k] = v as f32;
         }
     }
 }

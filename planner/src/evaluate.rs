@@ -126,7 +126,9 @@ pub fn evaluate(
         Some(t) => params.t_max_s - t,
         None => -span_s,
     };
-    let tol = 1e-6;
+    // Flown trajectories come from MAVLink telemetry in f32 (about 4e-6 m/s resolution at
+    // 50 m/s): a tenth of a millimetre (per second) is noise, not a violation.
+    let tol = 1e-4;
     let success = mission_time_s.is_some()
         && m.speed_mps >= -tol
         && m.accel_mps2 >= -tol

@@ -1,0 +1,228 @@
+//! `ckmpilot bench`: control-step latency and setpoint-stream jitter, printed as figures
+//! (targets: p99 step ≤ 0.5 ms, stream jitter p99 ≤ 2 ms). Timing lives here, never in tests.
+//!
+//! - Control step: what the planner task does each step — the CKM for every GU in one batched
+//!   tract call, the observation, the planner, the DCM velocity and the supervisor — timed over
+//!   views taken from a flown trajectory of the scenario.
+//! - Stream jitter: a real-time flight of the simulated PX4 (which streams from the start) over
+//!   UDP loopback; the intervals between setpoints as the simulator received them, against the
+//!   nominal period.
+
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use serde::Serialize;
+
+use planner::channel::{A2gChannel, ChannelModel};
+use planner::env::{MissionEnv, MissionParams};
+use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
+use planner::planners::run_mission;
+use planner::scenario::World;
+
+use crate::controller::{MissionController, VehicleView};
+use crate::flavour::Flavour;
+use crate::fly::FlyConfig;
+use crate::plan::PlannerKind;
+use crate::sim::SimRecord;
+use crate::supervisor::{Supervisor, SupervisorConfig};
+
+/// Percentiles of a sample, in the sample's unit.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Percentiles {
+    pub n: usize,
+    pub p50: f64,
+    pub p99: f64,
+    pub max: f64,
+}
+
+impl Percentiles {
+    pub fn of(mut v: Vec<f64>) -> Percentiles {
+        v.sort_by(f64::total_cmp);
+        let at = |q: f64| {
+            if v.is_empty() {
+                f64::NAN
+            } else {
+                v[((v.len() as f64 * q) as usize).min(v.len() - 1)]
+            }
+        };
+        Percentiles {
+            n: v.len(),
+            p50: at(0.5),
+            p99: at(0.99),
+            max: v.last().copied().unwrap_or(f64::NAN),
+        }
+    }
+}
+
+/// The benchmark's figures.
+#[derive(Debug, Clone, Serialize)]
+pub struct BenchReport {
+    pub planning_channel: String,
+    pub gus: usize,
+    /// Whole control step (channel + observation + planner + DCM + supervisor), µs.
+    pub step_us: Percentiles,
+    /// The planning channel's batched call alone, µs.
+    pub channel_us: Percentiles,
+    /// Setpoint intervals as received, ms.
+    pub stream_interval_ms: Percentiles,
+    /// |interval − nominal period|, ms.
+    pub stream_jitter_ms: Percentiles,
+    pub stream_nominal_ms: f64,
+}
+
+/// Times `steps` control steps with `planning` as the channel.
+pub fn control_step(
+    world: &World,
+    planning: Arc<dyn ChannelModel>,
+    steps: usize,
+) -> Result<(Percentiles, Percentiles)> {
+    // Realistic views: the heuristic's flight through the ideal environment.
+    let a2g = A2gChannel {
+        params: world.a2g,
+        carrier_hz: world.scenario.radio.carrier_hz,
+    };
+    let mut env = MissionEnv::new(world, a2g, world.scenario.env).context("environment")?;
+    let params = MissionParams::from_world(world);
+    let mut h = HeuristicPlanner::plan(&params, &world.gus_enu_m, &a2g, HeuristicConfig::default());
+    let log = run_mission(&mut env, &mut h).context("reference flight")?;
+    let views: Vec<VehicleView> = log
+        .trajectory
+        .points
+        .iter()
+        .map(|p| VehicleView {
+            t_s: p.t_s,
+            pos_enu_m: p.pos_enu_m,
+            vel_enu_mps: p.vel_enu_mps,
+        })
+        .collect();
+    anyhow::ensure!(!views.is_empty(), "the reference flight has no steps");
+    let planner = HeuristicPlanner::plan(
+        &params,
+        &world.gus_enu_m,
+        planning.as_ref(),
+        HeuristicConfig::default(),
+    );
+    let mut ctl = MissionController::new(
+        Box::new(planner),
+        planning.clone(),
+        params.clone(),
+        world.scenario.env,
+        world.gus_enu_m.clone(),
+    );
+    let mut sup = Supervisor::new(SupervisorConfig {
+        limits: params.limits,
+        fence: params.fence,
+        margin_m: 2.0,
+        horizon_s: params.dt_s,
+        lag_s: 0.5,
+        tx_power_min_dbm: params.p_max_dbm - world.scenario.env.power_range_db,
+        tx_power_max_dbm: params.p_max_dbm,
+        max_bad_outputs: u32::MAX,
+    });
+    let mut loss = vec![0.0; world.gus_enu_m.len()];
+    let (mut step_us, mut channel_us) = (vec![], vec![]);
+    for k in 0..steps + 20 {
+        let v = views[k % views.len()];
+        let t = Instant::now();
+        let out = ctl.step(&v);
+        std::hint::black_box(sup.check(
+            &out.action,
+            &out.setpoint,
+            &v.pos_enu_m,
+            &v.vel_enu_mps,
+            params.dt_s,
+        ));
+        let dt = t.elapsed().as_secs_f64() * 1e6;
+        let t = Instant::now();
+        planning.loss_db_batch(&v.pos_enu_m, &world.gus_enu_m, &mut loss);
+        let dc = t.elapsed().as_secs_f64() * 1e6;
+        // The first calls warm caches and allocate; leave them out.
+        if k >= 20 {
+            step_us.push(dt);
+            channel_us.push(dc);
+        }
+    }
+    Ok((Percentiles::of(step_us), Percentiles::of(channel_us)))
+}
+
+/// Streams for `seconds` of real time against the simulated PX4 over UDP loopback; returns the
+/// intervals between setpoints as received (ms) and the nominal period (ms).
+pub async fn stream_jitter(
+    world: &World,
+    planning: Arc<dyn ChannelModel>,
+    seconds: f64,
+) -> Result<(Vec<f64>, f64)> {
+    let cfg = FlyConfig {
+        flavour: Some(Flavour::Px4),
+        ..FlyConfig::default()
+    };
+    let sc = crate::setup::sim_config(world, Flavour::Px4, true);
+    let (a, s, _) = crate::setup::loopback(
+        crate::setup::Topology::SimListens,
+        cfg.identity,
+        sc.identity,
+        None,
+        None,
+    )
+    .await?;
+    let record = Arc::new(Mutex::new(SimRecord::default()));
+    let sim = tokio::spawn(crate::sim::run(Arc::new(s), sc, record.clone()));
+    let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
+    let mission = crate::setup::mission(world, PlannerKind::Heuristic, planning, truth);
+    let flight = tokio::spawn(crate::fly::fly(Arc::new(a), mission, cfg, None));
+    tokio::time::sleep(std::time::Duration::from_secs_f64(seconds)).await;
+    flight.abort();
+    sim.abort();
+    let r = record
+        .lock()
+        .map_err(|_| anyhow::anyhow!("simulator record poisoned"))?;
+    let t: Vec<f64> = r.setpoints.iter().map(|s| s.t_s).collect();
+    let intervals = t.windows(2).map(|w| (w[1] - w[0]) * 1e3).collect();
+    Ok((intervals, 1e3 / cfg.stream_hz))
+}
+
+/// Both measurements.
+pub async fn run(
+    world: &World,
+    planning: Arc<dyn ChannelModel>,
+    steps: usize,
+    stream_seconds: f64,
+) -> Result<BenchReport> {
+    let (step_us, channel_us) = control_step(world, planning.clone(), steps)?;
+    let (intervals, nominal) = stream_jitter(world, planning.clone(), stream_seconds).await?;
+    let jitter = intervals.iter().map(|i| (i - nominal).abs()).collect();
+    Ok(BenchReport {
+        planning_channel: planning.name().to_owned(),
+        gus: world.gus_enu_m.len(),
+        step_us,
+        channel_us,
+        stream_interval_ms: Percentiles::of(intervals),
+        stream_jitter_ms: Percentiles::of(jitter),
+        stream_nominal_ms: nominal,
+    })
+}
+
+/// The figures as text, with the targets.
+pub fn render(r: &BenchReport) -> String {
+    let verdict = |ok: bool| if ok { "meets" } else { "MISSES" };
+    format!(
+        "control step ({} GUs, channel {}): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs over {} steps — {} the p99 ≤ 500 µs target\n  of which the channel's batched call: p50 {:.1} µs, p99 {:.1} µs\nsetpoint stream (nominal {:.0} ms, {} intervals as received): p50 {:.2} ms; jitter p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms — {} the p99 ≤ 2 ms target\n",
+        r.gus,
+        r.planning_channel,
+        r.step_us.p50,
+        r.step_us.p99,
+        r.step_us.max,
+        r.step_us.n,
+        verdict(r.step_us.p99 <= 500.0),
+        r.channel_us.p50,
+        r.channel_us.p99,
+        r.stream_nominal_ms,
+        r.stream_interval_ms.n,
+        r.stream_interval_ms.p50,
+        r.stream_jitter_ms.p50,
+        r.stream_jitter_ms.p99,
+        r.stream_jitter_ms.max,
+        verdict(r.stream_jitter_ms.p99 <= 2.0),
+    )
+}

@@ -1,0 +1,358 @@
+//! The mission controller: a plain `step(view) -> output` with no I/O, run once per planner step
+//! by the control loop (and by tests and the benchmark directly).
+//!
+//! Each step it rebuilds the UAV state from telemetry, asks the planning channel (the CKM, in one
+//! batched call for every GU) for the loss at the current position, builds the same observation
+//! the training environment builds ([`planner::env::build_observation`]), asks the planner for an
+//! action in [−1, 1]^4 and turns speed + heading + pitch into a velocity through the DCM
+//! (`v = C_BN·(V, 0, 0)`). Once every GU has its payload it flies back to the start
+//! ([`planner::planners::fly_towards`]) and reports `Arrived` within the return radius.
+
+use std::sync::Arc;
+
+use nalgebra::Vector3;
+use serde::Serialize;
+
+use planner::channel::ChannelModel;
+use planner::env::{
+    ACTION_DIM, EnvConfig, MissionParams, ObsInput, ObsSpec, build_observation, map_action,
+};
+use planner::kinematics::UavState;
+use planner::planners::{Planner, PlannerInput, fly_towards};
+
+use crate::supervisor::Setpoint;
+
+/// Where the mission is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Phase {
+    /// Delivering payloads: the planner flies.
+    Serving,
+    /// Every payload delivered (or T_max reached): flying back to the start.
+    Returning,
+    /// Back within the return radius.
+    Arrived,
+}
+
+/// What telemetry says about the UAV, in the scenario's ENU frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VehicleView {
+    /// Mission time: seconds since the mission (not the flight) started.
+    pub t_s: f64,
+    pub pos_enu_m: Vector3<f64>,
+    pub vel_enu_mps: Vector3<f64>,
+}
+
+/// What the radio delivered in the last interval.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct DeliveryReport {
+    pub delivered_bits: Vec<f64>,
+    pub associated: Vec<bool>,
+}
+
+/// One step's result.
+#[derive(Debug, Clone, PartialEq)]
+pub struct StepOutput {
+    pub phase: Phase,
+    /// The planner's raw action (what the supervisor validates).
+    pub action: [f64; ACTION_DIM],
+    pub setpoint: Setpoint,
+}
+
+/// Below this speed the heading and pitch of the velocity are noise; keep the last ones.
+const MIN_SPEED_FOR_ATTITUDE_MPS: f64 = 0.5;
+
+pub struct MissionController {
+    planner: Box<dyn Planner>,
+    channel: Arc<dyn ChannelModel>,
+    params: MissionParams,
+    env: EnvConfig,
+    spec: ObsSpec,
+    gus: Vec<Vector3<f64>>,
+    delivered: Vec<f64>,
+    associated: Vec<bool>,
+    loss_db: Vec<f64>,
+    obs: Vec<f32>,
+    last_tx_dbm: f64,
+    heading_rad: f64,
+    pitch_rad: f64,
+    phase: Phase,
+    steps: u64,
+}
+
+impl std::fmt::Debug for MissionController {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("MissionController")
+            .field("planner", &self.planner.name())
+            .field("channel", &self.channel.name())
+            .field("phase", &self.phase)
+            .field("delivered", &self.delivered)
+            .finish_non_exhaustive()
+    }
+}
+
+impl MissionController {
+    pub fn new(
+        planner: Box<dyn Planner>,
+        channel: Arc<dyn ChannelModel>,
+        params: MissionParams,
+        env: EnvConfig,
+        gus_enu_m: Vec<Vector3<f64>>,
+    ) -> Self {
+        let n = gus_enu_m.len();
+        let spec = ObsSpec::new(env.max_gus);
+        MissionController {
+            planner,
+            channel,
+            last_tx_dbm: params.p_max_dbm,
+            params,
+            env,
+            obs: vec![0.0; spec.dim()],
+            spec,
+            gus: gus_enu_m,
+            delivered: vec![0.0; n],
+            associated: vec![false; n],
+            loss_db: vec![0.0; n],
+            heading_rad: 0.0,
+            pitch_rad: 0.0,
+            phase: Phase::Serving,
+            steps: 0,
+        }
+    }
+
+    pub fn phase(&self) -> Phase {
+        self.phase
+    }
+
+    pub fn params(&self) -> &MissionParams {
+        &self.params
+    }
+
+    pub fn gus(&self) -> &[Vector3<f64>] {
+        &self.gus
+    }
+
+    pub fn delivered_bits(&self) -> &[f64] {
+        &self.delivered
+    }
+
+    pub fn associated(&self) -> &[bool] {
+        &self.associated
+    }
+
+    /// The planning channel's loss to each GU at the last step, dB.
+    pub fn loss_db(&self) -> &[f64] {
+        &self.loss_db
+    }
+
+    pub fn planner_name(&self) -> &str {
+        self.planner.name()
+    }
+
+    pub fn channel_name(&self) -> &str {
+        self.channel.name()
+    }
+
+    /// Transmit power of the current step, dBm.
+    pub fn tx_power_dbm(&self) -> f64 {
+        self.last_tx_dbm
+    }
+
+    /// GUs whose payload is complete.
+    pub fn gus_done(&self) -> usize {
+        self.delivered
+            .iter()
+            .filter(|d| **d >= self.params.payload_bits)
+            .count()
+    }
+
+    /// Adds what the radio delivered (acknowledged bits) in the interval that just ended.
+    pub fn record_delivery(&mut self, report: &DeliveryReport) {
+        for (d, b) in self.delivered.iter_mut().zip(&report.delivered_bits) {
+            if b.is_finite() && *b > 0.0 {
+                *d = (*d + b).min(self.params.payload_bits);
+            }
+        }
+        if report.associated.len() == self.associated.len() {
+            self.associated.clone_from(&report.associated);
+        }
+    }
+
+    /// The UAV state the planner sees, from telemetry: speed and the velocity's direction as
+    /// heading and pitch (pitch is nose-down positive, so a climb is negative).
+    fn uav_state(&mut self, view: &VehicleView) -> UavState {
+        let v = view.vel_enu_mps;
+        let speed = v.norm();
+        if speed >= MIN_SPEED_FOR_ATTITUDE_MPS {
+            let horiz = v.xy().norm();
+            if horiz >= MIN_SPEED_FOR_ATTITUDE_MPS {
+                self.heading_rad = v.y.atan2(v.x);
+            }
+            self.pitch_rad = -v.z.atan2(horiz);
+        }
+        UavState {
+            pos_enu_m: view.pos_enu_m,
+            speed_mps: speed.min(self.params.limits.v_max_mps),
+            roll_rad: 0.0,
+            pitch_rad: self.pitch_rad,
+            yaw_rad: self.heading_rad,
+        }
+    }
+
+    /// One planner step at `view`.
+    pub fn step(&mut self, view: &VehicleView) -> StepOutput {
+        self.steps += 1;
+        let state = self.uav_state(view);
+        self.channel
+            .loss_db_batch(&view.pos_enu_m, &self.gus, &mut self.loss_db);
+        let all_done = self.gus_done() == self.gus.len();
+        let home = (view.pos_enu_m - self.params.start_enu_m).norm() <= self.env.return_radius_m;
+        if self.phase == Phase::Serving && (all_done || view.t_s >= self.params.t_max_s) {
+            self.phase = Phase::Returning;
+        }
+        if self.phase == Phase::Returning && home && view.vel_enu_mps.norm() < 1.0 {
+            self.phase = Phase::Arrived;
+        }
+        let action = match self.phase {
+            Phase::Serving => {
+                build_observation(
+                    &ObsInput {
+                        spec: self.spec,
+                        params: &self.params,
+                        state: &state,
+                        t_s: view.t_s,
+                        gus_enu_m: &self.gus,
+                        delivered_bits: &self.delivered,
+                        loss_db: &self.loss_db,
+                        associated: &self.associated,
+                        last_tx_dbm: self.last_tx_dbm,
+                    },
+                    &mut self.obs,
+                );
+                self.planner.act(&PlannerInput {
+                    obs: &self.obs,
+                    state: &state,
+                    t_s: view.t_s,
+                    gus_enu_m: &self.gus,
+                    delivered_bits: &self.delivered,
+                    params: &self.params,
+                })
+            }
+            Phase::Returning => fly_towards(&state, &self.params.start_enu_m, &self.params),
+            Phase::Arrived => [-1.0, state.yaw_rad / std::f64::consts::PI, 0.0, 1.0],
+        };
+        let act = map_action(
+            &action,
+            self.params.limits.v_max_mps,
+            self.params.p_max_dbm,
+            self.env.power_range_db,
+        );
+        let dir = UavState {
+            speed_mps: act.speed_mps,
+            pitch_rad: act.pitch_rad,
+            yaw_rad: act.heading_rad,
+            ..state
+        };
+        // The raw action may be NaN; map_action zeroes that, but the supervisor must see it.
+        let setpoint = if action.iter().all(|a| a.is_finite()) {
+            Setpoint {
+                vel_enu_mps: dir.vel_enu_mps(),
+                heading_enu_rad: act.heading_rad,
+                tx_power_dbm: act.tx_power_dbm,
+            }
+        } else {
+            Setpoint {
+                vel_enu_mps: Vector3::repeat(f64::NAN),
+                heading_enu_rad: f64::NAN,
+                tx_power_dbm: f64::NAN,
+            }
+        };
+        if setpoint.tx_power_dbm.is_finite() {
+            self.last_tx_dbm = setpoint.tx_power_dbm;
+        }
+        StepOutput {
+            phase: self.phase,
+            action,
+            setpoint,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use planner::channel::A2gChannel;
+    use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
+    use planner::scenario::Scenario;
+
+    fn controller() -> (MissionController, MissionParams) {
+        let world = Scenario::paper().build().expect("world");
+        let ch: Arc<dyn ChannelModel> = Arc::new(A2gChannel {
+            params: world.a2g,
+            carrier_hz: world.scenario.radio.carrier_hz,
+        });
+        let params = MissionParams::from_world(&world);
+        let planner = HeuristicPlanner::plan(
+            &params,
+            &world.gus_enu_m,
+            ch.as_ref(),
+            HeuristicConfig::default(),
+        );
+        (
+            MissionController::new(
+                Box::new(planner),
+                ch,
+                params.clone(),
+                world.scenario.env,
+                world.gus_enu_m.clone(),
+            ),
+            params,
+        )
+    }
+
+    #[test]
+    fn the_setpoint_is_the_dcm_velocity_of_the_action() {
+        let (mut c, p) = controller();
+        let out = c.step(&VehicleView {
+            t_s: 0.0,
+            pos_enu_m: p.start_enu_m,
+            vel_enu_mps: Vector3::zeros(),
+        });
+        assert_eq!(out.phase, Phase::Serving);
+        let act = map_action(&out.action, p.limits.v_max_mps, p.p_max_dbm, 30.0);
+        let v = out.setpoint.vel_enu_mps;
+        assert!((v.norm() - act.speed_mps).abs() < 1e-9);
+        if act.speed_mps > 0.0 {
+            assert!((v.y.atan2(v.x) - act.heading_rad).abs() < 1e-9);
+        }
+        assert!(c.loss_db().iter().all(|l| l.is_finite() && *l > 0.0));
+    }
+
+    #[test]
+    fn delivered_payloads_send_it_home() {
+        let (mut c, p) = controller();
+        let n = c.gus().len();
+        c.record_delivery(&DeliveryReport {
+            delivered_bits: vec![p.payload_bits * 2.0; n],
+            associated: vec![false; n],
+        });
+        assert_eq!(c.gus_done(), n);
+        let away = p.start_enu_m + Vector3::new(300.0, 400.0, 0.0);
+        let out = c.step(&VehicleView {
+            t_s: 10.0,
+            pos_enu_m: away,
+            vel_enu_mps: Vector3::zeros(),
+        });
+        assert_eq!(out.phase, Phase::Returning);
+        let dir = out.setpoint.vel_enu_mps.normalize();
+        let want = (p.start_enu_m - away).normalize();
+        assert!((dir - want).norm() < 1e-6, "{dir:?} vs {want:?}");
+        let home = c.step(&VehicleView {
+            t_s: 30.0,
+            pos_enu_m: p.start_enu_m,
+            vel_enu_mps: Vector3::zeros(),
+        });
+        assert_eq!(home.phase, Phase::Arrived);
+        assert_eq!(home.setpoint.vel_enu_mps.norm(), 0.0);
+    }
+}

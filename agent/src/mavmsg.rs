@@ -1,0 +1,254 @@
+//! MAVLink message ids, command ids and constructors used by the agent and the simulator, in one
+//! place so both build the same frames (field names are rust-mavlink's generated ones).
+
+use mavlink::dialects::ardupilotmega::{
+    self as mav, MavAutopilot, MavCmd, MavFrame, MavModeFlag, MavResult, MavSeverity, MavState,
+    MavType, PositionTargetTypemask,
+};
+use nalgebra::Vector3;
+
+use planner::geodesy::GeoPoint;
+
+use crate::link::Msg;
+
+pub const ID_SYS_STATUS: u32 = 1;
+pub const ID_ATTITUDE: u32 = 30;
+pub const ID_LOCAL_POSITION_NED: u32 = 32;
+pub const ID_GLOBAL_POSITION_INT: u32 = 33;
+pub const ID_GPS_GLOBAL_ORIGIN: u32 = 49;
+pub const ID_HOME_POSITION: u32 = 242;
+
+pub const CMD_NAV_RETURN_TO_LAUNCH: u32 = 20;
+pub const CMD_NAV_LAND: u32 = 21;
+pub const CMD_NAV_TAKEOFF: u32 = 22;
+pub const CMD_DO_SET_MODE: u32 = 176;
+pub const CMD_COMPONENT_ARM_DISARM: u32 = 400;
+pub const CMD_SET_MESSAGE_INTERVAL: u32 = 511;
+pub const CMD_REQUEST_MESSAGE: u32 = 512;
+
+/// SET_POSITION_TARGET_LOCAL_NED type mask: velocity + yaw (ignore position, acceleration,
+/// force and yaw rate) = 0x09C7.
+pub const TYPE_MASK_VELOCITY_YAW: u16 = 0x09C7;
+/// MAV_FRAME_LOCAL_NED.
+pub const FRAME_LOCAL_NED: u8 = 1;
+/// MAV_TYPE_ONBOARD_CONTROLLER.
+pub const MAV_TYPE_ONBOARD_CONTROLLER: u8 = 18;
+
+/// MAV_CMD of a number, if the dialect knows it.
+pub fn mav_cmd(id: u32) -> Option<MavCmd> {
+    num_traits::FromPrimitive::from_u32(id)
+}
+
+/// A MAV_RESULT as its number.
+pub fn result_code(r: MavResult) -> u8 {
+    r as u8
+}
+
+fn mav_result(code: u8) -> MavResult {
+    num_traits::FromPrimitive::from_u8(code).unwrap_or(MavResult::MAV_RESULT_FAILED)
+}
+
+/// The agent's HEARTBEAT: an onboard controller, not an autopilot.
+pub fn heartbeat_onboard() -> Msg {
+    Msg::HEARTBEAT(mav::HEARTBEAT_DATA {
+        custom_mode: 0,
+        mavtype: MavType::MAV_TYPE_ONBOARD_CONTROLLER,
+        autopilot: MavAutopilot::MAV_AUTOPILOT_INVALID,
+        base_mode: MavModeFlag::empty(),
+        system_status: MavState::MAV_STATE_ACTIVE,
+        mavlink_version: 3,
+    })
+}
+
+/// An autopilot's HEARTBEAT (the simulator's).
+pub fn heartbeat_autopilot(autopilot: u8, base_mode: u8, custom_mode: u32, armed: bool) -> Msg {
+    Msg::HEARTBEAT(mav::HEARTBEAT_DATA {
+        custom_mode,
+        mavtype: MavType::MAV_TYPE_QUADROTOR,
+        autopilot: num_traits::FromPrimitive::from_u8(autopilot)
+            .unwrap_or(MavAutopilot::MAV_AUTOPILOT_GENERIC),
+        base_mode: MavModeFlag::from_bits_truncate(base_mode),
+        system_status: if armed {
+            MavState::MAV_STATE_ACTIVE
+        } else {
+            MavState::MAV_STATE_STANDBY
+        },
+        mavlink_version: 3,
+    })
+}
+
+pub fn command_long(target: (u8, u8), command: MavCmd, p: [f32; 7], confirmation: u8) -> Msg {
+    Msg::COMMAND_LONG(mav::COMMAND_LONG_DATA {
+        param1: p[0],
+        param2: p[1],
+        param3: p[2],
+        param4: p[3],
+        param5: p[4],
+        param6: p[5],
+        param7: p[6],
+        command,
+        target_system: target.0,
+        target_component: target.1,
+        confirmation,
+    })
+}
+
+pub fn command_ack(command: MavCmd, result: u8) -> Msg {
+    Msg::COMMAND_ACK(mav::COMMAND_ACK_DATA {
+        command,
+        result: mav_result(result),
+    })
+}
+
+/// STATUSTEXT with MAV_SEVERITY `severity` (3 error, 4 warning, 6 info); longer text is cut at
+/// the field's 50 bytes.
+pub fn statustext(severity: u8, text: &str) -> Msg {
+    let mut buf = [0u8; 50];
+    for (b, c) in buf.iter_mut().zip(text.bytes()) {
+        *b = c;
+    }
+    Msg::STATUSTEXT(mav::STATUSTEXT_DATA {
+        severity: num_traits::FromPrimitive::from_u8(severity)
+            .unwrap_or(MavSeverity::MAV_SEVERITY_INFO),
+        text: buf.into(),
+    })
+}
+
+/// The text of a STATUSTEXT.
+pub fn statustext_str(s: &mav::STATUSTEXT_DATA) -> String {
+    let bytes: &[u8] = s.text.as_ref();
+    let end = bytes.iter().position(|b| *b == 0).unwrap_or(bytes.len());
+    String::from_utf8_lossy(&bytes[..end]).into_owned()
+}
+
+/// NAMED_VALUE_FLOAT (name cut at 10 bytes) for the ground station.
+pub fn named_value_float(time_boot_ms: u32, name: &str, value: f32) -> Msg {
+    let mut buf = [0u8; 10];
+    for (b, c) in buf.iter_mut().zip(name.bytes()) {
+        *b = c;
+    }
+    Msg::NAMED_VALUE_FLOAT(mav::NAMED_VALUE_FLOAT_DATA {
+        time_boot_ms,
+        value,
+        name: buf.into(),
+    })
+}
+
+/// SET_POSITION_TARGET_LOCAL_NED: a LOCAL_NED velocity with absolute yaw (rad, 0 = north).
+pub fn velocity_setpoint(
+    target: (u8, u8),
+    time_boot_ms: u32,
+    vel_ned_mps: [f32; 3],
+    yaw_rad: f32,
+) -> Msg {
+    Msg::SET_POSITION_TARGET_LOCAL_NED(mav::SET_POSITION_TARGET_LOCAL_NED_DATA {
+        time_boot_ms,
+        x: 0.0,
+        y: 0.0,
+        z: 0.0,
+        vx: vel_ned_mps[0],
+        vy: vel_ned_mps[1],
+        vz: vel_ned_mps[2],
+        afx: 0.0,
+        afy: 0.0,
+        afz: 0.0,
+        yaw: yaw_rad,
+        yaw_rate: 0.0,
+        type_mask: PositionTargetTypemask::from_bits_truncate(TYPE_MASK_VELOCITY_YAW),
+        target_system: target.0,
+        target_component: target.1,
+        coordinate_frame: MavFrame::MAV_FRAME_LOCAL_NED,
+    })
+}
+
+/// SET_GPS_GLOBAL_ORIGIN: MAVLink marks it superseded by MAV_CMD_DO_SET_GLOBAL_ORIGIN (2025-04),
+/// but it is what ArduPilot and PX4 releases in the field act on.
+#[allow(deprecated)]
+pub fn set_gps_global_origin(target_system: u8, g: &GeoPoint) -> Msg {
+    Msg::SET_GPS_GLOBAL_ORIGIN(mav::SET_GPS_GLOBAL_ORIGIN_DATA {
+        latitude: (g.lat_deg * 1e7).round() as i32,
+        longitude: (g.lon_deg * 1e7).round() as i32,
+        altitude: (g.alt_m * 1e3).round() as i32,
+        target_system,
+    })
+}
+
+pub fn gps_global_origin(g: &GeoPoint) -> Msg {
+    Msg::GPS_GLOBAL_ORIGIN(mav::GPS_GLOBAL_ORIGIN_DATA {
+        latitude: (g.lat_deg * 1e7).round() as i32,
+        longitude: (g.lon_deg * 1e7).round() as i32,
+        altitude: (g.alt_m * 1e3).round() as i32,
+    })
+}
+
+/// The geodetic point of a GPS_GLOBAL_ORIGIN.
+pub fn origin_of(o: &mav::GPS_GLOBAL_ORIGIN_DATA) -> GeoPoint {
+    GeoPoint {
+        lat_deg: f64::from(o.latitude) * 1e-7,
+        lon_deg: f64::from(o.longitude) * 1e-7,
+        alt_m: f64::from(o.altitude) * 1e-3,
+    }
+}
+
+pub fn local_position_ned(time_boot_ms: u32, p: Vector3<f64>, v: Vector3<f64>) -> Msg {
+    Msg::LOCAL_POSITION_NED(mav::LOCAL_POSITION_NED_DATA {
+        time_boot_ms,
+        x: p.x as f32,
+        y: p.y as f32,
+        z: p.z as f32,
+        vx: v.x as f32,
+        vy: v.y as f32,
+        vz: v.z as f32,
+    })
+}
+
+pub fn attitude(time_boot_ms: u32, yaw_rad: f64) -> Msg {
+    Msg::ATTITUDE(mav::ATTITUDE_DATA {
+        time_boot_ms,
+        yaw: yaw_rad as f32,
+        ..Default::default()
+    })
+}
+
+pub fn global_position_int(
+    time_boot_ms: u32,
+    g: &GeoPoint,
+    relative_alt_m: f64,
+    vel_ned_mps: Vector3<f64>,
+    yaw_rad: f64,
+) -> Msg {
+    let hdg = (yaw_rad.to_degrees().rem_euclid(360.0) * 100.0) as u16;
+    Msg::GLOBAL_POSITION_INT(mav::GLOBAL_POSITION_INT_DATA {
+        time_boot_ms,
+        lat: (g.lat_deg * 1e7).round() as i32,
+        lon: (g.lon_deg * 1e7).round() as i32,
+        alt: (g.alt_m * 1e3).round() as i32,
+        relative_alt: (relative_alt_m * 1e3).round() as i32,
+        vx: (vel_ned_mps.x * 100.0) as i16,
+        vy: (vel_ned_mps.y * 100.0) as i16,
+        vz: (vel_ned_mps.z * 100.0) as i16,
+        hdg,
+    })
+}
+
+pub fn home_position(g: &GeoPoint, home_ned_m: Vector3<f64>) -> Msg {
+    Msg::HOME_POSITION(mav::HOME_POSITION_DATA {
+        latitude: (g.lat_deg * 1e7).round() as i32,
+        longitude: (g.lon_deg * 1e7).round() as i32,
+        altitude: (g.alt_m * 1e3).round() as i32,
+        x: home_ned_m.x as f32,
+        y: home_ned_m.y as f32,
+        z: home_ned_m.z as f32,
+        q: [1.0, 0.0, 0.0, 0.0],
+        ..Default::default()
+    })
+}
+
+pub fn sys_status() -> Msg {
+    Msg::SYS_STATUS(mav::SYS_STATUS_DATA {
+        voltage_battery: 16_800,
+        current_battery: -1,
+        battery_remaining: 90,
+        ..Default::default()
+    })
+}

@@ -1,0 +1,102 @@
+//! Wiring shared by `ckmpilot fly`, `sim`, `demo` and `plan` and by the end-to-end tests: a
+//! [`Mission`] from a scenario's world, the simulator's settings for it, and UDP loopback pairs.
+
+use std::net::UdpSocket;
+use std::sync::Arc;
+
+use planner::channel::ChannelModel;
+use planner::env::MissionParams;
+use planner::planners::Planner;
+use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
+use planner::scenario::World;
+
+use crate::flavour::Flavour;
+use crate::fly::Mission;
+use crate::link::{Identity, LinkError, MavLink, Signing};
+use crate::plan::PlannerKind;
+use crate::radio::ChannelRadio;
+use crate::sim::SimConfig;
+use crate::sim::vehicle::VehicleConfig;
+
+/// The mission for `world`: the planner plans with `planning`; the simulated radio delivers by
+/// `delivery` (the ground truth in simulation).
+pub fn mission(
+    world: &World,
+    kind: PlannerKind,
+    planning: Arc<dyn ChannelModel>,
+    delivery: Arc<dyn ChannelModel>,
+) -> Mission {
+    let params = MissionParams::from_world(world);
+    let planner: Box<dyn Planner> = match kind {
+        PlannerKind::Heuristic => Box::new(HeuristicPlanner::plan(
+            &params,
+            &world.gus_enu_m,
+            planning.as_ref(),
+            HeuristicConfig::default(),
+        )),
+    };
+    Mission {
+        radio: Box::new(ChannelRadio::new(
+            delivery,
+            params.clone(),
+            world.gus_enu_m.clone(),
+        )),
+        params,
+        env: world.scenario.env,
+        gus_enu_m: world.gus_enu_m.clone(),
+        geo: world.scenario.origin(),
+        planner,
+        channel: planning,
+    }
+}
+
+/// The simulated aircraft for `world`: the scenario's V_max and a_max; it boots on the ground
+/// below the start point. `gps`: it has an EKF origin (the scenario's `[geo]`) at boot; without,
+/// the agent must set one.
+pub fn sim_config(world: &World, flavour: Flavour, gps: bool) -> SimConfig {
+    let geo = world.scenario.origin();
+    let mut v = VehicleConfig::new(flavour, world.limits, gps.then_some(geo));
+    let s = world.start_enu_m;
+    v.boot_pos_ned_m = [s.y, s.x, 0.0];
+    SimConfig::new(v, geo)
+}
+
+/// Which end listens on loopback.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Topology {
+    /// The simulator listens (`ckmpilot sim --listen`), the agent sends to it (`udpout`).
+    SimListens,
+    /// The agent listens (`udpin`, as with a SITL that sends to 14550), the simulator sends.
+    AgentListens,
+}
+
+/// Two linked MAVLink endpoints on 127.0.0.1 with kernel-chosen ports: (agent, simulator, the
+/// listening end's port).
+pub async fn loopback(
+    topology: Topology,
+    agent_id: Identity,
+    sim_id: Identity,
+    agent_signing: Option<Signing>,
+    sim_signing: Option<Signing>,
+) -> Result<(MavLink, MavLink, u16), LinkError> {
+    let io = |e: std::io::Error| LinkError::Open {
+        address: "127.0.0.1:0".into(),
+        source: e,
+    };
+    let listener = UdpSocket::bind("127.0.0.1:0").map_err(io)?;
+    let port = listener.local_addr().map_err(io)?.port();
+    let sender = UdpSocket::bind("127.0.0.1:0").map_err(io)?;
+    sender.connect(("127.0.0.1", port)).map_err(io)?;
+    Ok(match topology {
+        Topology::SimListens => (
+            MavLink::from_socket(sender, false, agent_id, agent_signing).await?,
+            MavLink::from_socket(listener, true, sim_id, sim_signing).await?,
+            port,
+        ),
+        Topology::AgentListens => (
+            MavLink::from_socket(listener, true, agent_id, agent_signing).await?,
+            MavLink::from_socket(sender, false, sim_id, sim_signing).await?,
+            port,
+        ),
+    })
+}

@@ -1,0 +1,570 @@
+//! The simulated aircraft and its autopilot's rules, free of I/O: a point mass in LOCAL_NED whose
+//! velocity follows the commanded one through a first-order response (time constant `tau_s`)
+//! limited to a_max and V_max (the planner's limits, eqs. 13f–13g), plus each flavour's rules for
+//! modes, arming, takeoff, landing and velocity setpoints:
+//!
+//! - ArduPilot: setpoints only in GUIDED while airborne; a velocity is held for GUID_TIMEOUT
+//!   (3 s) and then the vehicle stops; arming needs a position estimate (an EKF origin);
+//!   NAV_TAKEOFF in GUIDED and armed climbs to param7 m above home; auto-disarm 10 s after arming
+//!   on the ground without a takeoff.
+//! - PX4: OFFBOARD is refused without a live setpoint stream (one in the last 0.5 s); in OFFBOARD a
+//!   stream gap over COM_OF_LOSS_T (1 s) switches to AUTO.LOITER (hold), as COM_OBL_RC_ACT's
+//!   default does; takeoff is by OFFBOARD velocity (NAV_TAKEOFF is unsupported here).
+//! - Both: LAND descends and disarms on touchdown; RTL flies home at `rtl_speed_mps` and lands.
+
+use nalgebra::Vector3;
+use serde::Serialize;
+
+use planner::geodesy::GeoPoint;
+use planner::kinematics::{KinematicLimits, wrap_pi};
+
+use crate::flavour::{Flavour, Mode};
+
+/// The simulated aircraft.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct VehicleConfig {
+    pub flavour: Flavour,
+    pub limits: KinematicLimits,
+    /// First-order velocity response time constant, s.
+    pub tau_s: f64,
+    /// Takeoff climb rate (ArduPilot's WPNAV_SPEED_UP), m/s.
+    pub climb_mps: f64,
+    /// LAND descent rate, m/s.
+    pub descend_mps: f64,
+    /// RTL horizontal speed, m/s.
+    pub rtl_speed_mps: f64,
+    /// ArduPilot GUID_TIMEOUT, s.
+    pub guided_timeout_s: f64,
+    /// PX4 COM_OF_LOSS_T, s.
+    pub offboard_loss_s: f64,
+    /// Yaw rate limit, rad/s.
+    pub yaw_rate_radps: f64,
+    /// The EKF origin at boot (a GPS fix); `None` until SET_GPS_GLOBAL_ORIGIN.
+    pub origin: Option<GeoPoint>,
+    /// Where the vehicle boots, LOCAL_NED metres from the origin.
+    pub boot_pos_ned_m: [f64; 3],
+}
+
+impl VehicleConfig {
+    pub fn new(flavour: Flavour, limits: KinematicLimits, origin: Option<GeoPoint>) -> Self {
+        VehicleConfig {
+            flavour,
+            limits,
+            tau_s: 0.3,
+            climb_mps: 10.0,
+            descend_mps: 10.0,
+            rtl_speed_mps: 15.0,
+            guided_timeout_s: 3.0,
+            offboard_loss_s: 1.0,
+            yaw_rate_radps: 90f64.to_radians(),
+            origin,
+            boot_pos_ned_m: [0.0, 0.0, 0.0],
+        }
+    }
+}
+
+/// What the vehicle is trying to do.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Target {
+    Hold,
+    Velocity {
+        vel_ned_mps: Vector3<f64>,
+        yaw_rad: Option<f64>,
+        at_s: f64,
+    },
+    Takeoff {
+        alt_m: f64,
+    },
+    Land,
+    Rtl,
+}
+
+/// MAV_RESULT of a command, and the STATUSTEXT an autopilot would send with a refusal.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct CommandOutcome {
+    /// 0 accepted, 1 temporarily rejected, 2 denied, 3 unsupported, 4 failed.
+    pub result: u8,
+    pub text: Option<String>,
+}
+
+impl CommandOutcome {
+    fn ok() -> Self {
+        CommandOutcome {
+            result: 0,
+            text: None,
+        }
+    }
+    fn no(result: u8, text: &str) -> Self {
+        CommandOutcome {
+            result,
+            text: Some(text.to_owned()),
+        }
+    }
+}
+
+/// One SET_POSITION_TARGET_LOCAL_NED as received.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SetpointRecord {
+    pub t_s: f64,
+    pub vel_ned_mps: [f64; 3],
+    pub yaw_rad: f64,
+    pub type_mask: u16,
+    pub frame: u8,
+    /// Where the vehicle was when it arrived, LOCAL_NED m.
+    pub pos_ned_m: [f64; 3],
+    /// Whether the autopilot followed it (mode, arming and frame rules).
+    pub accepted: bool,
+}
+
+/// Counters of rule-driven events.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct VehicleEvents {
+    pub guided_timeouts: u64,
+    pub offboard_losses: u64,
+    pub takeoffs: u64,
+    pub landings: u64,
+}
+
+/// The position loop of a target approach: speed `d / (4τ)` makes the first-order velocity
+/// response critically damped (`τ·s² + s + 1/(4τ)` has a double root), so the vehicle arrives
+/// without overshoot.
+fn approach_speed(d_m: f64, tau_s: f64) -> f64 {
+    d_m.max(0.0) / (4.0 * tau_s.max(1e-3))
+}
+
+/// The simulated vehicle.
+#[derive(Debug, Clone)]
+pub struct VehicleSim {
+    cfg: VehicleConfig,
+    t_s: f64,
+    pos_ned: Vector3<f64>,
+    vel_ned: Vector3<f64>,
+    yaw_rad: f64,
+    armed: bool,
+    armed_at_s: f64,
+    custom_mode: u32,
+    target: Target,
+    last_setpoint_s: f64,
+    origin: Option<GeoPoint>,
+    home_ned: Vector3<f64>,
+    events: VehicleEvents,
+    texts: Vec<String>,
+}
+
+/// The type-mask bits that must be set (ignored) for a velocity setpoint: position and
+/// acceleration (and force).
+const IGNORE_POS_ACC: u16 = 0b0000_0001_1100_0111;
+const IGNORE_YAW: u16 = 1024;
+
+impl VehicleSim {
+    pub fn new(cfg: VehicleConfig) -> Self {
+        let start_mode = cfg.flavour.custom_mode(match cfg.flavour {
+            Flavour::Ardupilot => Mode::Manual,
+            Flavour::Px4 => Mode::Manual,
+        });
+        let boot = Vector3::from(cfg.boot_pos_ned_m);
+        VehicleSim {
+            cfg,
+            t_s: 0.0,
+            pos_ned: boot,
+            vel_ned: Vector3::zeros(),
+            yaw_rad: 0.0,
+            armed: false,
+            armed_at_s: 0.0,
+            custom_mode: start_mode,
+            target: Target::Hold,
+            last_setpoint_s: f64::NEG_INFINITY,
+            origin: cfg.origin,
+            home_ned: boot,
+            events: VehicleEvents::default(),
+            texts: vec![],
+        }
+    }
+
+    pub fn flavour(&self) -> Flavour {
+        self.cfg.flavour
+    }
+    pub fn time_s(&self) -> f64 {
+        self.t_s
+    }
+    pub fn pos_ned_m(&self) -> Vector3<f64> {
+        self.pos_ned
+    }
+    pub fn vel_ned_mps(&self) -> Vector3<f64> {
+        self.vel_ned
+    }
+    pub fn yaw_rad(&self) -> f64 {
+        self.yaw_rad
+    }
+    pub fn armed(&self) -> bool {
+        self.armed
+    }
+    pub fn custom_mode(&self) -> u32 {
+        self.custom_mode
+    }
+    pub fn mode(&self) -> Mode {
+        self.cfg.flavour.decode_mode(self.custom_mode)
+    }
+    pub fn origin(&self) -> Option<GeoPoint> {
+        self.origin
+    }
+    pub fn home_ned_m(&self) -> Vector3<f64> {
+        self.home_ned
+    }
+    pub fn events(&self) -> VehicleEvents {
+        self.events
+    }
+    /// On the ground (within 5 cm).
+    pub fn landed(&self) -> bool {
+        self.pos_ned.z >= -0.05
+    }
+
+    /// STATUSTEXTs raised since the last call.
+    pub fn take_texts(&mut self) -> Vec<String> {
+        std::mem::take(&mut self.texts)
+    }
+
+    /// SET_GPS_GLOBAL_ORIGIN: taken only while there is none (an EKF origin, once set, stays,
+    /// as in ArduPilot). Returns the origin in use.
+    pub fn set_origin(&mut self, origin: GeoPoint) -> GeoPoint {
+        *self.origin.get_or_insert(origin)
+    }
+
+    /// A mode change from outside the command protocol (the pilot's switch, a failsafe).
+    pub fn force_mode(&mut self, mode: Mode) {
+        self.enter_mode(self.cfg.flavour.custom_mode(mode));
+    }
+
+    fn enter_mode(&mut self, custom: u32) {
+        self.custom_mode = custom;
+        self.target = match self.mode() {
+            Mode::Land => Target::Land,
+            Mode::Rtl => Target::Rtl,
+            _ => Target::Hold,
+        };
+    }
+
+    fn stream_live(&self) -> bool {
+        self.t_s - self.last_setpoint_s <= 0.5
+    }
+
+    /// MAV_CMD_DO_SET_MODE (or SET_MODE) asking for `custom`.
+    pub fn set_mode(&mut self, custom: u32) -> CommandOutcome {
+        let mode = self.cfg.flavour.decode_mode(custom);
+        if let Mode::Other(_) = mode {
+            return CommandOutcome::no(4, "Mode change failed: unknown mode");
+        }
+        if self.cfg.flavour == Flavour::Px4 && mode == Mode::Guided && !self.stream_live() {
+            return CommandOutcome::no(2, "Switching to Offboard rejected: no offboard signal");
+        }
+        self.enter_mode(custom);
+        CommandOutcome::ok()
+    }
+
+    /// MAV_CMD_COMPONENT_ARM_DISARM.
+    pub fn arm(&mut self, arm: bool, force: bool) -> CommandOutcome {
+        if arm {
+            if self.armed {
+                return CommandOutcome::ok();
+            }
+            if self.origin.is_none() && !force {
+                return CommandOutcome::no(
+                    2,
+                    match self.cfg.flavour {
+                        Flavour::Ardupilot => "PreArm: Need Position Estimate",
+                        Flavour::Px4 => "Arming denied: no global position",
+                    },
+                );
+            }
+            self.armed = true;
+            self.armed_at_s = self.t_s;
+            self.home_ned = self.pos_ned;
+            CommandOutcome::ok()
+        } else {
+            if !self.landed() && !force {
+                return CommandOutcome::no(2, "Disarming denied: not landed");
+            }
+            self.armed = false;
+            CommandOutcome::ok()
+        }
+    }
+
+    /// MAV_CMD_NAV_TAKEOFF to `alt_m` above home.
+    pub fn takeoff(&mut self, alt_m: f64) -> CommandOutcome {
+        if self.cfg.flavour == Flavour::Px4 {
+            return CommandOutcome::no(3, "Takeoff: this simulator takes PX4 off in OFFBOARD only");
+        }
+        if self.mode() != Mode::Guided {
+            return CommandOutcome::no(4, "Takeoff: not in GUIDED");
+        }
+        if !self.armed {
+            return CommandOutcome::no(4, "Takeoff: not armed");
+        }
+        if !alt_m.is_finite() || alt_m <= 0.0 {
+            return CommandOutcome::no(4, "Takeoff: bad altitude");
+        }
+        self.target = Target::Takeoff { alt_m };
+        self.events.takeoffs += 1;
+        CommandOutcome::ok()
+    }
+
+    /// SET_POSITION_TARGET_LOCAL_NED. Returns the record (accepted or not).
+    pub fn velocity_setpoint(
+        &mut self,
+        vel_ned_mps: [f32; 3],
+        yaw_rad: f32,
+        type_mask: u16,
+        frame: u8,
+    ) -> SetpointRecord {
+        self.last_setpoint_s = self.t_s;
+        let v = Vector3::new(
+            f64::from(vel_ned_mps[0]),
+            f64::from(vel_ned_mps[1]),
+            f64::from(vel_ned_mps[2]),
+        );
+        let velocity_only = type_mask & IGNORE_POS_ACC == IGNORE_POS_ACC;
+        let use_yaw = type_mask & IGNORE_YAW == 0;
+        let mode_ok = match self.cfg.flavour {
+            Flavour::Ardupilot => self.mode() == Mode::Guided && self.armed && !self.landed(),
+            Flavour::Px4 => self.mode() == Mode::Guided && self.armed,
+        };
+        let sane = v.iter().all(|x| x.is_finite() && x.abs() <= 1000.0);
+        let accepted = frame == 1 && velocity_only && mode_ok;
+        if accepted {
+            // ArduPilot stops on NaN or absurd velocities; so do we, for both.
+            self.target = if sane {
+                Target::Velocity {
+                    vel_ned_mps: v,
+                    yaw_rad: (use_yaw && yaw_rad.is_finite()).then_some(f64::from(yaw_rad)),
+                    at_s: self.t_s,
+                }
+            } else {
+                Target::Hold
+            };
+        }
+        SetpointRecord {
+            t_s: self.t_s,
+            vel_ned_mps: [v.x, v.y, v.z],
+            yaw_rad: f64::from(yaw_rad),
+            type_mask,
+            frame,
+            pos_ned_m: [self.pos_ned.x, self.pos_ned.y, self.pos_ned.z],
+            accepted,
+        }
+    }
+
+    /// Advances the simulation by `dt_s`.
+    pub fn step(&mut self, dt_s: f64) {
+        self.t_s += dt_s;
+        let c = self.cfg;
+        // Flavour timeouts.
+        if let Target::Velocity { at_s, .. } = self.target
+            && c.flavour == Flavour::Ardupilot
+            && self.t_s - at_s > c.guided_timeout_s
+        {
+            self.target = Target::Hold;
+            self.events.guided_timeouts += 1;
+        }
+        if c.flavour == Flavour::Px4
+            && self.mode() == Mode::Guided
+            && self.armed
+            && self.t_s - self.last_setpoint_s > c.offboard_loss_s
+        {
+            self.force_mode(Mode::Loiter);
+            self.events.offboard_losses += 1;
+            self.texts
+                .push("Failsafe: offboard signal lost, holding".into());
+        }
+        if c.flavour == Flavour::Ardupilot
+            && self.armed
+            && self.landed()
+            && self.events.takeoffs == 0
+            && self.t_s - self.armed_at_s > 10.0
+        {
+            self.armed = false;
+            self.texts
+                .push("Disarming: auto-disarm on the ground".into());
+        }
+
+        let mut yaw_target = None;
+        let cmd = if !self.armed {
+            Vector3::zeros()
+        } else {
+            match self.target {
+                Target::Hold => Vector3::zeros(),
+                Target::Velocity {
+                    vel_ned_mps,
+                    yaw_rad,
+                    ..
+                } => {
+                    yaw_target = yaw_rad;
+                    vel_ned_mps
+                }
+                Target::Takeoff { alt_m } => {
+                    let up_to_go = alt_m - (self.home_ned.z - self.pos_ned.z);
+                    if up_to_go <= 0.05 {
+                        self.target = Target::Hold;
+                        Vector3::zeros()
+                    } else {
+                        Vector3::new(
+                            0.0,
+                            0.0,
+                            -c.climb_mps.min(approach_speed(up_to_go, c.tau_s)),
+                        )
+                    }
+                }
+                Target::Land => Vector3::new(0.0, 0.0, c.descend_mps),
+                Target::Rtl => {
+                    let d = self.home_ned - self.pos_ned;
+                    let horiz = Vector3::new(d.x, d.y, 0.0);
+                    if horiz.norm() > 1.0 {
+                        let speed = c.rtl_speed_mps.min(approach_speed(horiz.norm(), c.tau_s));
+                        horiz.normalize() * speed
+                    } else {
+                        self.target = Target::Land;
+                        Vector3::new(0.0, 0.0, c.descend_mps)
+                    }
+                }
+            }
+        };
+        // First-order response, limited to a_max and V_max.
+        let mut dv = (cmd - self.vel_ned) * (dt_s / c.tau_s.max(dt_s));
+        let dv_max = c.limits.a_max_mps2 * dt_s;
+        if dv.norm() > dv_max {
+            dv *= dv_max / dv.norm();
+        }
+        self.vel_ned += dv;
+        if self.vel_ned.norm() > c.limits.v_max_mps {
+            self.vel_ned *= c.limits.v_max_mps / self.vel_ned.norm();
+        }
+        self.pos_ned += self.vel_ned * dt_s;
+        if self.pos_ned.z >= 0.0 {
+            // The ground.
+            self.pos_ned.z = 0.0;
+            if self.vel_ned.z > 0.0 {
+                self.vel_ned.z = 0.0;
+            }
+            if matches!(self.target, Target::Land) || !self.armed {
+                self.vel_ned = Vector3::zeros();
+            }
+            if matches!(self.target, Target::Land) && self.armed {
+                self.armed = false;
+                self.events.landings += 1;
+                self.texts.push("Land complete, disarmed".into());
+            }
+        }
+        // Yaw towards the target (or along a fast horizontal velocity without one).
+        let want = yaw_target.or_else(|| {
+            let h = Vector3::new(self.vel_ned.x, self.vel_ned.y, 0.0);
+            (h.norm() > 2.0 && matches!(self.target, Target::Rtl)).then(|| h.y.atan2(h.x))
+        });
+        if let Some(y) = want {
+            let err = wrap_pi(y - self.yaw_rad);
+            let max = c.yaw_rate_radps * dt_s;
+            self.yaw_rad = wrap_pi(self.yaw_rad + err.clamp(-max, max));
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn cfg(f: Flavour) -> VehicleConfig {
+        VehicleConfig::new(
+            f,
+            KinematicLimits {
+                v_max_mps: 50.0,
+                a_max_mps2: 20.0,
+            },
+            Some(GeoPoint {
+                lat_deg: -35.36,
+                lon_deg: 149.16,
+                alt_m: 584.0,
+            }),
+        )
+    }
+
+    fn run(v: &mut VehicleSim, s: f64) {
+        for _ in 0..(s / 0.02).round() as usize {
+            v.step(0.02);
+        }
+    }
+
+    const MASK: u16 = 0x09C7;
+
+    #[test]
+    fn ardupilot_guided_takeoff_velocity_timeout_and_land() {
+        let mut v = VehicleSim::new(cfg(Flavour::Ardupilot));
+        assert_eq!(v.takeoff(50.0).result, 4, "not in GUIDED");
+        assert_eq!(v.set_mode(4).result, 0);
+        assert_eq!(v.takeoff(50.0).result, 4, "not armed");
+        assert_eq!(v.arm(true, false).result, 0);
+        assert_eq!(v.takeoff(50.0).result, 0);
+        run(&mut v, 10.0);
+        assert!((v.pos_ned_m().z + 50.0).abs() < 0.5, "{:?}", v.pos_ned_m());
+        let r = v.velocity_setpoint([10.0, 0.0, 0.0], 0.0, MASK, 1);
+        assert!(r.accepted);
+        run(&mut v, 2.0);
+        assert!((v.vel_ned_mps().x - 10.0).abs() < 0.1);
+        // GUID_TIMEOUT: after 3 s without a new setpoint the vehicle stops.
+        run(&mut v, 3.0);
+        assert_eq!(v.events().guided_timeouts, 1);
+        assert!(v.vel_ned_mps().norm() < 0.5, "{:?}", v.vel_ned_mps());
+        assert_eq!(v.set_mode(9).result, 0);
+        run(&mut v, 10.0);
+        assert!(v.landed() && !v.armed());
+        assert_eq!(v.events().landings, 1);
+    }
+
+    #[test]
+    fn ardupilot_ignores_setpoints_outside_guided_and_refuses_to_arm_without_origin() {
+        let mut c = cfg(Flavour::Ardupilot);
+        c.origin = None;
+        let mut v = VehicleSim::new(c);
+        assert_eq!(v.arm(true, false).result, 2);
+        assert!(v.arm(true, false).text.expect("text").contains("Position"));
+        assert!(!v.velocity_setpoint([1.0, 0.0, 0.0], 0.0, MASK, 1).accepted);
+    }
+
+    #[test]
+    fn px4_offboard_needs_a_stream_and_falls_back_to_hold() {
+        let mut v = VehicleSim::new(cfg(Flavour::Px4));
+        let offboard = Flavour::Px4.custom_mode(Mode::Guided);
+        assert_eq!(v.set_mode(offboard).result, 2, "no stream yet");
+        for _ in 0..20 {
+            v.velocity_setpoint([0.0, 0.0, -5.0], 0.0, MASK, 1);
+            run(&mut v, 0.1);
+        }
+        assert_eq!(v.set_mode(offboard).result, 0);
+        assert_eq!(v.arm(true, false).result, 0);
+        for _ in 0..30 {
+            v.velocity_setpoint([0.0, 0.0, -5.0], 0.0, MASK, 1);
+            run(&mut v, 0.1);
+        }
+        assert!(v.pos_ned_m().z < -10.0, "climbed: {:?}", v.pos_ned_m());
+        run(&mut v, 1.2);
+        assert_eq!(v.mode(), Mode::Loiter);
+        assert_eq!(v.events().offboard_losses, 1);
+    }
+
+    #[test]
+    fn velocity_response_respects_the_limits() {
+        let mut v = VehicleSim::new(cfg(Flavour::Px4));
+        for _ in 0..10 {
+            v.velocity_setpoint([0.0, 0.0, 0.0], 0.0, MASK, 1);
+            run(&mut v, 0.1);
+        }
+        v.set_mode(Flavour::Px4.custom_mode(Mode::Guided));
+        v.arm(true, false);
+        let mut prev = v.vel_ned_mps();
+        for _ in 0..200 {
+            v.velocity_setpoint([400.0, 0.0, -30.0], 0.0, MASK, 1);
+            v.step(0.02);
+            let now = v.vel_ned_mps();
+            assert!(now.norm() <= 50.0 + 1e-9);
+            assert!((now - prev).norm() <= 20.0 * 0.02 + 1e-9);
+            prev = now;
+        }
+    }
+}

@@ -1,0 +1,385 @@
+//! The safety supervisor: every setpoint passes through it between the planner and the link, and
+//! none of its checks can be switched off.
+//!
+//! - A planner output with NaN/Inf, or an action outside [−1, 1], is replaced by a hold (zero
+//!   velocity); `max_bad_outputs` such outputs in a row abort the mission (RTL).
+//! - Speed is clamped to V_max, the change from the last setpoint to `a_max·dt`.
+//! - The geofence: on each axis the velocity towards a wall is limited so that flying it for the
+//!   look-ahead `T = horizon_s + lag_s` (the planner step plus the autopilot's response lag) and
+//!   then braking at `a_max` stops inside the box less `margin_m`, after the distance the vehicle
+//!   still covers while its measured velocity `u` towards the wall settles (`u·lag_s`):
+//!   `v·T + v²/(2a) ≤ d − u·lag`, i.e. `v ≤ a·(√(T² + 2d'/a) − T)`. The box's floor is H_min, so
+//!   the mission never descends below it; outside the box only motion back inwards is allowed.
+//! - Transmit power is clamped to the radio's range.
+
+use nalgebra::Vector3;
+use serde::Serialize;
+
+use planner::kinematics::{FlightBox, KinematicLimits, wrap_pi};
+
+/// What the controller wants flown until the next planner step.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct Setpoint {
+    pub vel_enu_mps: Vector3<f64>,
+    /// ENU heading (rad, from east, counter-clockwise) the nose should point.
+    pub heading_enu_rad: f64,
+    pub tx_power_dbm: f64,
+}
+
+impl Setpoint {
+    pub fn hold(heading_enu_rad: f64, tx_power_dbm: f64) -> Self {
+        Setpoint {
+            vel_enu_mps: Vector3::zeros(),
+            heading_enu_rad,
+            tx_power_dbm,
+        }
+    }
+
+    fn is_finite(&self) -> bool {
+        self.vel_enu_mps.iter().all(|v| v.is_finite())
+            && self.heading_enu_rad.is_finite()
+            && self.tx_power_dbm.is_finite()
+    }
+}
+
+/// The supervisor's limits.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct SupervisorConfig {
+    pub limits: KinematicLimits,
+    pub fence: FlightBox,
+    /// Keep this far inside the fence, m.
+    pub margin_m: f64,
+    /// Look-ahead: the planner step, s.
+    pub horizon_s: f64,
+    /// The autopilot's velocity response lag, s.
+    pub lag_s: f64,
+    /// Transmit power range, dBm.
+    pub tx_power_min_dbm: f64,
+    pub tx_power_max_dbm: f64,
+    /// Consecutive bad planner outputs that abort the mission.
+    pub max_bad_outputs: u32,
+}
+
+/// Which limits changed a setpoint.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct Clamps {
+    pub speed: bool,
+    pub accel: bool,
+    pub fence: bool,
+    pub power: bool,
+}
+
+/// The supervisor's ruling on one planner output.
+#[derive(Debug, Clone, PartialEq)]
+pub enum Verdict {
+    /// Fly this (possibly clamped) setpoint.
+    Fly(Setpoint, Clamps),
+    /// The output was unusable: hold still this step.
+    Hold { setpoint: Setpoint, reason: String },
+    /// Too many unusable outputs in a row: abort (RTL).
+    Abort { reason: String },
+}
+
+/// Counters for the log and the mission report.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize)]
+pub struct SupervisorStats {
+    pub checked: u64,
+    pub clamped_speed: u64,
+    pub clamped_accel: u64,
+    pub clamped_fence: u64,
+    pub clamped_power: u64,
+    pub holds: u64,
+}
+
+#[derive(Debug, Clone)]
+pub struct Supervisor {
+    cfg: SupervisorConfig,
+    last_vel_enu_mps: Vector3<f64>,
+    bad_in_a_row: u32,
+    stats: SupervisorStats,
+}
+
+/// The largest speed towards a wall `d_m` away from which the UAV still stops before it:
+/// `v·T + v²/(2a) ≤ d`.
+pub fn max_speed_towards_wall(d_m: f64, horizon_s: f64, a_max_mps2: f64) -> f64 {
+    if d_m <= 0.0 {
+        return 0.0;
+    }
+    let (t, a) = (horizon_s.max(0.0), a_max_mps2);
+    a * ((t * t + 2.0 * d_m / a).sqrt() - t)
+}
+
+impl Supervisor {
+    pub fn new(cfg: SupervisorConfig) -> Self {
+        Supervisor {
+            cfg,
+            last_vel_enu_mps: Vector3::zeros(),
+            bad_in_a_row: 0,
+            stats: SupervisorStats::default(),
+        }
+    }
+
+    pub fn config(&self) -> &SupervisorConfig {
+        &self.cfg
+    }
+
+    pub fn stats(&self) -> SupervisorStats {
+        self.stats
+    }
+
+    /// Forgets the last setpoint (after a hold by someone else, e.g. the autopilot's takeoff):
+    /// the acceleration limit then starts from the vehicle's measured velocity.
+    pub fn reset_to(&mut self, vel_enu_mps: Vector3<f64>) {
+        self.last_vel_enu_mps = if vel_enu_mps.iter().all(|v| v.is_finite()) {
+            vel_enu_mps
+        } else {
+            Vector3::zeros()
+        };
+    }
+
+    /// Rules on the planner's `action` (its raw output in [−1, 1]) and the `proposed` setpoint
+    /// made from it, for a UAV at `pos_enu_m` flying `vel_enu_mps` (measured); `dt_s` is the time
+    /// since the last ruling.
+    pub fn check(
+        &mut self,
+        action: &[f64],
+        proposed: &Setpoint,
+        pos_enu_m: &Vector3<f64>,
+        vel_enu_mps: &Vector3<f64>,
+        dt_s: f64,
+    ) -> Verdict {
+        self.stats.checked += 1;
+        let bad = if !action.iter().all(|a| a.is_finite()) || !proposed.is_finite() {
+            Some(format!(
+                "non-finite planner output {action:?} → {proposed:?}"
+            ))
+        } else if let Some(a) = action.iter().find(|a| a.abs() > 1.0 + 1e-6) {
+            Some(format!("planner action {a} outside [−1, 1] in {action:?}"))
+        } else if !pos_enu_m.iter().all(|p| p.is_finite()) {
+            Some(format!("no valid position ({pos_enu_m:?})"))
+        } else {
+            None
+        };
+        if let Some(reason) = bad {
+            self.bad_in_a_row += 1;
+            self.stats.holds += 1;
+            if self.bad_in_a_row >= self.cfg.max_bad_outputs {
+                return Verdict::Abort {
+                    reason: format!(
+                        "{} bad planner outputs in a row; last: {reason}",
+                        self.bad_in_a_row
+                    ),
+                };
+            }
+            let heading = if proposed.heading_enu_rad.is_finite() {
+                proposed.heading_enu_rad
+            } else {
+                0.0
+            };
+            let setpoint = Setpoint::hold(heading, self.cfg.tx_power_max_dbm);
+            self.last_vel_enu_mps = Vector3::zeros();
+            return Verdict::Hold { setpoint, reason };
+        }
+        self.bad_in_a_row = 0;
+        let vel = if vel_enu_mps.iter().all(|v| v.is_finite()) {
+            *vel_enu_mps
+        } else {
+            Vector3::zeros()
+        };
+        let (sp, clamps) = self.clamp(proposed, pos_enu_m, &vel, dt_s);
+        self.last_vel_enu_mps = sp.vel_enu_mps;
+        Verdict::Fly(sp, clamps)
+    }
+
+    fn clamp(
+        &mut self,
+        p: &Setpoint,
+        pos: &Vector3<f64>,
+        vel: &Vector3<f64>,
+        dt_s: f64,
+    ) -> (Setpoint, Clamps) {
+        let c = &self.cfg;
+        let mut clamps = Clamps::default();
+        let mut v = p.vel_enu_mps;
+        let v_max = c.limits.v_max_mps;
+        if v.norm() > v_max {
+            v *= v_max / v.norm();
+            clamps.speed = true;
+        }
+        // The fence-feasible box of velocities at this position.
+        let (mut lo, mut hi) = ([0.0; 3], [0.0; 3]);
+        let t = c.horizon_s + c.lag_s;
+        for k in 0..3 {
+            let wall_lo = c.fence.min_enu_m[k] + c.margin_m;
+            let wall_hi = c.fence.max_enu_m[k] - c.margin_m;
+            let d_hi = wall_hi - pos[k] - vel[k].max(0.0) * c.lag_s;
+            let d_lo = pos[k] - wall_lo - (-vel[k]).max(0.0) * c.lag_s;
+            hi[k] = max_speed_towards_wall(d_hi, t, c.limits.a_max_mps2);
+            lo[k] = -max_speed_towards_wall(d_lo, t, c.limits.a_max_mps2);
+        }
+        let into_box = |v: &mut Vector3<f64>| {
+            let mut changed = false;
+            for k in 0..3 {
+                let x = v[k].clamp(lo[k], hi[k]);
+                changed |= x != v[k];
+                v[k] = x;
+            }
+            changed
+        };
+        clamps.fence = into_box(&mut v);
+        // Move from the last setpoint towards the feasible target by at most a_max·dt: the
+        // result lies between two points of the (convex) box and the V_max ball, so it stays in
+        // both whenever the last setpoint does.
+        let dv_max = c.limits.a_max_mps2 * dt_s.max(0.0);
+        let dv = v - self.last_vel_enu_mps;
+        if dv.norm() > dv_max + 1e-9 {
+            v = self.last_vel_enu_mps + dv * (dv_max / dv.norm());
+            clamps.accel = true;
+            if v.norm() > v_max {
+                v *= v_max / v.norm();
+            }
+            // The last setpoint may lie outside the box the UAV has moved into: the fence wins.
+            clamps.fence |= into_box(&mut v);
+        }
+        let tx = p.tx_power_dbm.clamp(c.tx_power_min_dbm, c.tx_power_max_dbm);
+        clamps.power = tx != p.tx_power_dbm;
+        let s = &mut self.stats;
+        s.clamped_speed += u64::from(clamps.speed);
+        s.clamped_accel += u64::from(clamps.accel);
+        s.clamped_fence += u64::from(clamps.fence);
+        s.clamped_power += u64::from(clamps.power);
+        (
+            Setpoint {
+                vel_enu_mps: v,
+                heading_enu_rad: wrap_pi(p.heading_enu_rad),
+                tx_power_dbm: tx,
+            },
+            clamps,
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn cfg() -> SupervisorConfig {
+        SupervisorConfig {
+            limits: KinematicLimits {
+                v_max_mps: 50.0,
+                a_max_mps2: 20.0,
+            },
+            fence: FlightBox {
+                min_enu_m: [0.0, 0.0, 250.0],
+                max_enu_m: [1000.0, 1000.0, 750.0],
+            },
+            margin_m: 2.0,
+            horizon_s: 1.0,
+            lag_s: 0.5,
+            tx_power_min_dbm: 3.0,
+            tx_power_max_dbm: 33.0,
+            max_bad_outputs: 3,
+        }
+    }
+
+    fn sp(v: [f64; 3]) -> Setpoint {
+        Setpoint {
+            vel_enu_mps: Vector3::from(v),
+            heading_enu_rad: 0.0,
+            tx_power_dbm: 33.0,
+        }
+    }
+
+    #[test]
+    fn wall_speed_solves_the_braking_quadratic() {
+        let v = max_speed_towards_wall(100.0, 1.0, 20.0);
+        assert!((v * 1.0 + v * v / 40.0 - 100.0).abs() < 1e-9, "{v}");
+        assert_eq!(max_speed_towards_wall(-3.0, 1.0, 20.0), 0.0);
+    }
+
+    #[test]
+    fn nan_holds_and_repeats_abort() {
+        let mut s = Supervisor::new(cfg());
+        let pos = Vector3::new(500.0, 500.0, 400.0);
+        let nan = [f64::NAN, 0.0, 0.0, 0.0];
+        assert!(matches!(
+            s.check(&nan, &sp([1.0, 0.0, 0.0]), &pos, &Vector3::zeros(), 1.0),
+            Verdict::Hold { .. }
+        ));
+        // A good output in between resets the count.
+        assert!(matches!(
+            s.check(
+                &[0.0; 4],
+                &sp([1.0, 0.0, 0.0]),
+                &pos,
+                &Vector3::zeros(),
+                1.0
+            ),
+            Verdict::Fly(..)
+        ));
+        let wild = [0.0, 3.0, 0.0, 0.0];
+        for _ in 0..2 {
+            match s.check(&wild, &sp([1.0, 0.0, 0.0]), &pos, &Vector3::zeros(), 1.0) {
+                Verdict::Hold { setpoint, .. } => {
+                    assert_eq!(setpoint.vel_enu_mps, Vector3::zeros())
+                }
+                v => panic!("{v:?}"),
+            }
+        }
+        assert!(matches!(
+            s.check(&wild, &sp([1.0, 0.0, 0.0]), &pos, &Vector3::zeros(), 1.0),
+            Verdict::Abort { .. }
+        ));
+        assert_eq!(s.stats().holds, 4);
+    }
+
+    #[test]
+    fn never_descends_below_h_min() {
+        let mut s = Supervisor::new(cfg());
+        s.reset_to(Vector3::new(0.0, 0.0, -10.0));
+        let at_floor = Vector3::new(500.0, 500.0, 252.0);
+        match s.check(
+            &[0.0; 4],
+            &sp([0.0, 0.0, -10.0]),
+            &at_floor,
+            &Vector3::zeros(),
+            1.0,
+        ) {
+            Verdict::Fly(p, c) => {
+                assert_eq!(p.vel_enu_mps.z, 0.0);
+                assert!(c.fence);
+            }
+            v => panic!("{v:?}"),
+        }
+    }
+
+    proptest! {
+        /// Whatever the planner asks, flying the ruling for the look-ahead and then braking at
+        /// a_max stays inside the fence, and speed and acceleration stay within their limits.
+        #[test]
+        fn setpoints_stay_within_limits_and_fence(
+            x in 0.0f64..1000.0, y in 0.0f64..1000.0, z in 250.0f64..750.0,
+            asks in prop::collection::vec((-200.0f64..200.0, -200.0f64..200.0, -200.0f64..200.0), 1..20),
+        ) {
+            let c = cfg();
+            let mut s = Supervisor::new(c);
+            let pos = Vector3::new(x, y, z);
+            let mut last = Vector3::zeros();
+            for (vx, vy, vz) in asks {
+                let Verdict::Fly(p, _) = s.check(&[0.0; 4], &sp([vx, vy, vz]), &pos, &Vector3::zeros(), 1.0) else {
+                    panic!("finite output held");
+                };
+                let v = p.vel_enu_mps;
+                prop_assert!(v.norm() <= 50.0 + 1e-9);
+                prop_assert!((v - last).norm() <= 20.0 + 1e-6);
+                for k in 0..3 {
+                    let stop = pos[k] + v[k] * (c.horizon_s + c.lag_s) + v[k] * v[k].abs() / (2.0 * 20.0);
+                    prop_assert!(stop >= c.fence.min_enu_m[k] - 1e-6 && stop <= c.fence.max_enu_m[k] + 1e-6,
+                        "axis {k}: stops at {stop}");
+                }
+                last = v;
+            }
+        }
+    }
+}
