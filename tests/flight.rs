@@ -16,6 +16,7 @@ use agent::plan::PlannerKind;
 use agent::setup::{Topology, loopback, mission, sim_config};
 use agent::sim::{Faults, SimRecord};
 use planner::channel::{A2gChannel, ChannelModel};
+use planner::planners::{Planner, PlannerInput};
 use planner::scenario::{Scenario, World};
 
 const AGENT: Identity = Identity {
@@ -48,6 +49,8 @@ struct Opts {
     inject: Option<(f64, Vec<agent::link::Msg>)>,
     /// Capture the agent's link to this telemetry log.
     tlog: Option<std::path::PathBuf>,
+    /// Replace the heuristic planner.
+    planner: Option<Box<dyn Planner>>,
 }
 
 async fn run(flavour: Flavour, o: Opts) -> Result<Run> {
@@ -57,7 +60,10 @@ async fn run(flavour: Flavour, o: Opts) -> Result<Run> {
         carrier_hz: world.scenario.radio.carrier_hz,
     });
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
-    let m = mission(&world, PlannerKind::Heuristic, planning, truth);
+    let mut m = mission(&world, PlannerKind::Heuristic, planning, truth);
+    if let Some(p) = o.planner {
+        m.planner = p;
+    }
     let topology = o.topology.unwrap_or(Topology::SimListens);
     let (sa, ss) = o
         .signing
@@ -86,7 +92,13 @@ async fn run(flavour: Flavour, o: Opts) -> Result<Run> {
     });
     let mut cfg = o.cfg.unwrap_or_default();
     cfg.flavour = Some(flavour);
-    let report = fly(Arc::new(agent_link), m, cfg, None).await?;
+    let report = match fly(Arc::new(agent_link), m, cfg, None).await {
+        Ok(r) => r,
+        Err(e) => {
+            sim.abort();
+            return Err(e.into());
+        }
+    };
     // Watch what the autopilot does for a while after the agent let go.
     tokio::time::sleep(std::time::Duration::from_secs(6)).await;
     sim.abort();
@@ -238,12 +250,13 @@ async fn px4_flies_the_mission_and_lands() -> Result<()> {
 }
 
 #[tokio::test(start_paused = true)]
-async fn twenty_percent_packet_loss_still_completes() -> Result<()> {
+async fn twenty_percent_packet_loss_and_latency_still_complete() -> Result<()> {
     let r = run(
         Flavour::Ardupilot,
         Opts {
             faults: Faults {
                 loss: 0.2,
+                latency_s: 0.05,
                 seed: 7,
                 ..Faults::default()
             },
@@ -478,5 +491,106 @@ async fn pymavlink_decodes_and_verifies_the_signed_stream() -> Result<()> {
     assert_eq!(v["type_masks"], serde_json::json!([2503]));
     assert_eq!(v["frames"], serde_json::json!([1]));
     assert_eq!(v["wrong_key_verified"], 0);
+    Ok(())
+}
+
+#[tokio::test(start_paused = true)]
+async fn rtl_finish_brings_it_home_and_lands() -> Result<()> {
+    let r = run(
+        Flavour::Px4,
+        Opts {
+            gps: true,
+            cfg: Some(FlyConfig {
+                finish: agent::fly::Finish::Rtl,
+                ..FlyConfig::default()
+            }),
+            ..Opts::default()
+        },
+    )
+    .await?;
+    completed(&r);
+    assert!(
+        r.sim
+            .modes
+            .iter()
+            .any(|(_, m)| Flavour::Px4.decode_mode(*m) == Mode::Rtl)
+    );
+    Ok(())
+}
+
+/// A planner that works for a while and then emits NaN.
+struct BreaksAfter(u32);
+
+impl Planner for BreaksAfter {
+    fn name(&self) -> &str {
+        "breaks"
+    }
+    fn act(&mut self, i: &PlannerInput<'_>) -> [f64; 4] {
+        if self.0 == 0 {
+            return [f64::NAN; 4];
+        }
+        self.0 -= 1;
+        planner::planners::fly_towards(i.state, &Vector3::new(500.0, 500.0, 400.0), i.params)
+    }
+}
+
+#[tokio::test(start_paused = true)]
+async fn repeated_nan_outputs_hold_then_abort_to_rtl() -> Result<()> {
+    let r = run(
+        Flavour::Ardupilot,
+        Opts {
+            planner: Some(Box::new(BreaksAfter(10))),
+            ..Opts::default()
+        },
+    )
+    .await?;
+    assert!(
+        matches!(r.report.outcome, Outcome::Aborted { .. }),
+        "{:?}",
+        r.report.outcome
+    );
+    // Two holds (zero velocity), then the third bad output in a row aborted.
+    assert_eq!(r.report.supervisor.holds, 3, "{:?}", r.report.supervisor);
+    let held: Vec<_> = r.report.steps.iter().skip(10).collect();
+    assert_eq!(held.len(), 2);
+    assert!(
+        held.iter()
+            .all(|s| s.setpoint.vel_enu_mps == Vector3::zeros())
+    );
+    // RTL brought it back and landed it at home.
+    assert!(
+        r.sim
+            .modes
+            .iter()
+            .any(|(_, m)| Flavour::Ardupilot.decode_mode(*m) == Mode::Rtl)
+    );
+    let last = r.sim.track.last().expect("track");
+    assert!(
+        !last.armed && Vector3::from(last.pos_ned_m).norm() < 2.0,
+        "{last:?}"
+    );
+    Ok(())
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_refused_command_reports_the_autopilots_reason() -> Result<()> {
+    let e = run(
+        Flavour::Ardupilot,
+        Opts {
+            faults: Faults {
+                refuse_arm: true,
+                ..Faults::default()
+            },
+            ..Opts::default()
+        },
+    )
+    .await
+    .err()
+    .context("arming should fail")?;
+    let msg = format!("{e:#}");
+    assert!(
+        msg.contains("DENIED") && msg.contains("PreArm: Battery below minimum arming voltage"),
+        "{msg}"
+    );
     Ok(())
 }

@@ -945,7 +945,7 @@ impl<L: VehicleLink> Flight<L> {
             }
         }
         let planner_name = mission.planner.name().to_owned();
-        let mut ctl = MissionController::new(
+        let ctl = MissionController::new(
             std::mem::replace(&mut mission.planner, Box::new(NoPlanner)),
             mission.channel.clone(),
             mission.params.clone(),
@@ -958,6 +958,8 @@ impl<L: VehicleLink> Flight<L> {
             // Nothing streamed yet (ArduPilot's own takeoff): start from the measured velocity.
             sup.reset_to(v.vel_enu_mps);
         }
+        let radio = std::mem::replace(&mut mission.radio, Box::new(NoRadio));
+        let mut brain = Some(Brain { ctl, sup, radio });
         let dt = mission.params.dt_s;
         let mut steps = vec![];
         let mut next_step = Instant::now();
@@ -1010,62 +1012,62 @@ impl<L: VehicleLink> Flight<L> {
                 last_step = Some(Instant::now());
                 let since_check = last_check.map_or(dt, |t| (Instant::now() - t).as_secs_f64());
                 last_check = Some(Instant::now());
-                let report: DeliveryReport =
-                    mission
-                        .radio
-                        .deliver(&view.pos_enu_m, since, ctl.delivered_bits());
-                ctl.record_delivery(&report);
-                if payload_at.is_none() && ctl.gus_done() == mission.gus_enu_m.len() {
-                    payload_at = Some(view.t_s);
-                }
-                let out = ctl.step(&view);
-                let verdict = sup.check(
-                    &out.action,
-                    &out.setpoint,
-                    &view.pos_enu_m,
-                    &view.vel_enu_mps,
-                    since_check,
-                );
-                let (sp, clamps) = match verdict {
-                    Verdict::Fly(sp, c) => (sp, c),
-                    Verdict::Hold { setpoint, reason } => {
-                        self.s().event(format!("supervisor hold: {reason}"));
-                        (setpoint, crate::supervisor::Clamps::default())
+                // The step's computing (CKM inference, planner, supervisor) runs on the blocking
+                // pool so it never holds up the streamer or the link on the async workers.
+                let Some(mut b) = brain.take() else { break };
+                let view_c = view;
+                let joined = tokio::task::spawn_blocking(move || {
+                    let t = b.think(&view_c, since, since_check);
+                    (b, t)
+                })
+                .await;
+                let (b, thought) = match joined {
+                    Ok(x) => x,
+                    Err(e) => {
+                        return Err(FlyError::Supervisor(format!("planner step failed: {e}")));
                     }
-                    Verdict::Abort { reason } => {
+                };
+                brain = Some(b);
+                let step = match thought {
+                    Thought::Abort { reason } => {
                         self.s().event(format!("supervisor abort: {reason}"));
                         outcome = Some(Outcome::Aborted { reason });
                         break;
                     }
+                    Thought::Fly {
+                        step,
+                        hold,
+                        payload_done,
+                    } => {
+                        if let Some(reason) = hold {
+                            self.s().event(format!("supervisor hold: {reason}"));
+                        }
+                        if payload_done && payload_at.is_none() {
+                            payload_at = Some(view.t_s);
+                        }
+                        step
+                    }
                 };
-                mission.radio.set_tx_power(sp.tx_power_dbm);
+                let sp = step.setpoint;
                 self.publish(sp);
-                steps.push(FlownStep {
-                    t_s: view.t_s,
-                    pos_enu_m: view.pos_enu_m,
-                    vel_enu_mps: view.vel_enu_mps,
-                    setpoint: sp,
-                    clamps,
-                    phase: out.phase,
-                    gus_done: ctl.gus_done(),
-                    delivered_bits: ctl.delivered_bits().to_vec(),
-                    associated: ctl.associated().to_vec(),
-                });
+                let (gus_done_now, phase_now) = (step.gus_done, step.phase);
+                let delivered_now = step.delivered_bits.clone();
+                let associated_now = step.associated.clone();
+                steps.push(step);
                 // The radio's state for the ground station: power, GUs done, the association
                 // bitmask (bit i = GU i; exact in an f32 up to 24 GUs) and each GU's progress.
                 let ms = (Instant::now() - started).as_millis() as u32;
-                let mask = ctl
-                    .associated()
+                let mask = associated_now
                     .iter()
                     .enumerate()
                     .filter(|(_, a)| **a)
                     .fold(0u32, |m, (i, _)| m | (1 << i.min(31)));
                 let mut values = vec![
                     ("tx_dbm".to_owned(), sp.tx_power_dbm as f32),
-                    ("gus_done".to_owned(), ctl.gus_done() as f32),
+                    ("gus_done".to_owned(), gus_done_now as f32),
                     ("assoc_mask".to_owned(), mask as f32),
                 ];
-                for (i, d) in ctl.delivered_bits().iter().enumerate() {
+                for (i, d) in delivered_now.iter().enumerate() {
                     values.push((
                         format!("gu{i:02}_pct"),
                         (100.0 * d / mission.params.payload_bits) as f32,
@@ -1079,11 +1081,11 @@ impl<L: VehicleLink> Flight<L> {
                 show(
                     "mission",
                     view.t_s,
-                    ctl.gus_done(),
+                    gus_done_now,
                     view.pos_enu_m,
                     sp.tx_power_dbm,
                 );
-                if out.phase == Phase::Arrived {
+                if phase_now == Phase::Arrived {
                     arrived_at = Some(view.t_s);
                     break;
                 }
@@ -1096,7 +1098,11 @@ impl<L: VehicleLink> Flight<L> {
             }
             self.sleep(0.01).await;
         }
-        mission.planner = Box::new(NoPlanner);
+        let Some(brain) = brain else {
+            return Err(FlyError::Supervisor("the planner state was lost".into()));
+        };
+        let Brain { ctl, sup, radio } = brain;
+        mission.radio = radio;
         let delivered = ctl.delivered_bits().to_vec();
         let done = ctl.gus_done();
 
@@ -1183,6 +1189,83 @@ fn result_name(r: u8) -> String {
         _ => "unknown result",
     }
     .to_owned()
+}
+
+/// The planner step's state, moved onto the blocking pool and back each step.
+struct Brain {
+    ctl: MissionController,
+    sup: Supervisor,
+    radio: Box<dyn Radio>,
+}
+
+/// What one planner step decided.
+enum Thought {
+    Fly {
+        step: FlownStep,
+        hold: Option<String>,
+        payload_done: bool,
+    },
+    Abort {
+        reason: String,
+    },
+}
+
+impl Brain {
+    /// Radio → controller → supervisor for `view`; `since_s` since the last step (delivery),
+    /// `since_check_s` since the last supervisor ruling.
+    fn think(&mut self, view: &VehicleView, since_s: f64, since_check_s: f64) -> Thought {
+        let report: DeliveryReport =
+            self.radio
+                .deliver(&view.pos_enu_m, since_s, self.ctl.delivered_bits());
+        self.ctl.record_delivery(&report);
+        let payload_done = self.ctl.gus_done() == self.ctl.gus().len();
+        let out = self.ctl.step(view);
+        let (sp, clamps, hold) = match self.sup.check(
+            &out.action,
+            &out.setpoint,
+            &view.pos_enu_m,
+            &view.vel_enu_mps,
+            since_check_s,
+        ) {
+            Verdict::Fly(sp, c) => (sp, c, None),
+            Verdict::Hold { setpoint, reason } => {
+                (setpoint, crate::supervisor::Clamps::default(), Some(reason))
+            }
+            Verdict::Abort { reason } => return Thought::Abort { reason },
+        };
+        self.radio.set_tx_power(sp.tx_power_dbm);
+        Thought::Fly {
+            step: FlownStep {
+                t_s: view.t_s,
+                pos_enu_m: view.pos_enu_m,
+                vel_enu_mps: view.vel_enu_mps,
+                setpoint: sp,
+                clamps,
+                phase: out.phase,
+                gus_done: self.ctl.gus_done(),
+                delivered_bits: self.ctl.delivered_bits().to_vec(),
+                associated: self.ctl.associated().to_vec(),
+            },
+            hold,
+            payload_done,
+        }
+    }
+}
+
+/// Stands in for the radio while the planner step owns it.
+struct NoRadio;
+
+impl Radio for NoRadio {
+    fn name(&self) -> &str {
+        "none"
+    }
+    fn set_tx_power(&mut self, _: f64) {}
+    fn deliver(&mut self, _: &Vector3<f64>, _: f64, d: &[f64]) -> DeliveryReport {
+        DeliveryReport {
+            delivered_bits: vec![0.0; d.len()],
+            associated: vec![false; d.len()],
+        }
+    }
 }
 
 /// Stands in for the planner once the controller owns it.

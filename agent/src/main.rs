@@ -166,6 +166,9 @@ struct FaultArgs {
     /// The "pilot" switches mode at T seconds ("T:MODE", MODE = loiter|manual|land|rtl).
     #[arg(long)]
     pilot_mode: Option<String>,
+    /// Fail the pre-arm checks: arming is denied with a STATUSTEXT reason.
+    #[arg(long)]
+    refuse_arm: bool,
     /// Seed of the loss process.
     #[arg(long, default_value_t = 0)]
     seed: u64,
@@ -228,6 +231,7 @@ impl FaultArgs {
             latency_s: self.latency_ms / 1000.0,
             silence_s,
             pilot_mode,
+            refuse_arm: self.refuse_arm,
             seed: self.seed,
         })
     }

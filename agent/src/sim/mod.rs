@@ -39,6 +39,8 @@ pub struct Faults {
     pub silence_s: Option<(f64, f64)>,
     /// At this time the "pilot" switches to this mode.
     pub pilot_mode: Option<(f64, Mode)>,
+    /// A pre-arm check fails: arming is denied with a STATUSTEXT reason.
+    pub refuse_arm: bool,
     pub seed: u64,
 }
 
@@ -49,6 +51,7 @@ impl Default for Faults {
             latency_s: 0.0,
             silence_s: None,
             pilot_mode: None,
+            refuse_arm: false,
             seed: 0,
         }
     }
@@ -430,6 +433,9 @@ impl<L: VehicleLink> Endpoint<L> {
                 Some(custom) => self.v.set_mode(custom),
                 None => no(2, "Mode change failed: not a custom mode"),
             },
+            mavmsg::CMD_COMPONENT_ARM_DISARM if p[0] > 0.5 && self.cfg.faults.refuse_arm => {
+                no(2, "PreArm: Battery below minimum arming voltage")
+            }
             mavmsg::CMD_COMPONENT_ARM_DISARM => {
                 self.v.arm(p[0] > 0.5, (p[1] - 21196.0).abs() < 0.5)
             }
