@@ -26,11 +26,17 @@ export CKMPILOT_PYTHON="$PWD/.venv/bin/python"
 phase "cargo fmt --check"
 cargo fmt --all --check
 
-phase "cargo clippy --workspace --all-targets -- -D warnings"
-cargo clippy --workspace --all-targets -- -D warnings
-
-phase "cargo test --workspace --no-run (build the test binaries)"
-cargo test --workspace --no-run
+# Lint while building: clippy-driver is rustc plus clippy's lint passes, so making it the
+# compiler of the workspace crates lints every target (what `cargo clippy --all-targets` checks)
+# in the same build the tests use, and the dependencies are compiled once instead of once in
+# check mode for clippy and again for the tests. `-D warnings` reaches only our crates: cargo caps
+# the lints of dependencies. A target dir of its own keeps these artifacts (built with these
+# flags) apart from plain `cargo build` ones.
+export RUSTC_WORKSPACE_WRAPPER="$(command -v clippy-driver)"
+export RUSTFLAGS="-D warnings"
+export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target/check}"
+phase "clippy -D warnings + build of every target (cargo test --workspace --all-targets --no-run)"
+cargo test --workspace --all-targets --no-run
 
 phase "cargo test --workspace (the README's test command)"
 log=$(mktemp)

@@ -8,7 +8,7 @@
 //!   UDP loopback; the intervals between setpoints as the simulator received them, against the
 //!   nominal period.
 
-use std::sync::{Arc, Mutex};
+use std::sync::Arc;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
@@ -24,7 +24,6 @@ use crate::controller::{MissionController, VehicleView};
 use crate::flavour::Flavour;
 use crate::fly::FlyConfig;
 use crate::plan::PlannerKind;
-use crate::sim::SimRecord;
 use crate::supervisor::{Supervisor, SupervisorConfig};
 
 /// Percentiles of a sample, in the sample's unit.
@@ -158,23 +157,15 @@ pub async fn stream_jitter(
         ..FlyConfig::default()
     };
     let sc = crate::setup::sim_config(world, Flavour::Px4, true);
-    let (a, s, _) = crate::setup::loopback(
-        crate::setup::Topology::SimListens,
-        cfg.identity,
-        sc.identity,
-        None,
-        None,
-    )
-    .await?;
-    let record = Arc::new(Mutex::new(SimRecord::default()));
-    let sim = tokio::spawn(crate::sim::run(Arc::new(s), sc, record.clone()));
+    let lb = crate::setup::start_loopback_sim(cfg.identity, sc).await?;
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
     let mission = crate::setup::mission(world, PlannerKind::Heuristic, planning, truth);
-    let flight = tokio::spawn(crate::fly::fly(Arc::new(a), mission, cfg, None));
+    let flight = tokio::spawn(crate::fly::fly(Arc::new(lb.agent), mission, cfg, None));
     tokio::time::sleep(std::time::Duration::from_secs_f64(seconds)).await;
     flight.abort();
-    sim.abort();
-    let r = record
+    lb.task.abort();
+    let r = lb
+        .record
         .lock()
         .map_err(|_| anyhow::anyhow!("simulator record poisoned"))?;
     let t: Vec<f64> = r.setpoints.iter().map(|s| s.t_s).collect();

@@ -612,6 +612,17 @@ impl<L: VehicleLink> Flight<L> {
         })
     }
 
+    /// MAV_CMD_COMPONENT_ARM_DISARM (arm, not forced).
+    async fn arm(&self) -> Result<(), FlyError> {
+        self.command(
+            mavmsg::CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        )
+        .await?;
+        self.s().event("armed".into());
+        Ok(())
+    }
+
     /// DO_SET_MODE, then waits until the heartbeat shows the mode.
     async fn set_mode(&self, mode: Mode) -> Result<(), FlyError> {
         let fl = self.s().flavour.unwrap_or(Flavour::Ardupilot);
@@ -851,12 +862,7 @@ impl<L: VehicleLink> Flight<L> {
         match fl {
             Flavour::Ardupilot => {
                 self.set_mode(Mode::Guided).await?;
-                self.command(
-                    mavmsg::CMD_COMPONENT_ARM_DISARM,
-                    [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                )
-                .await?;
-                self.s().event("armed".into());
+                self.arm().await?;
                 let climb = (target_z - here.z) as f32;
                 self.command(
                     mavmsg::CMD_NAV_TAKEOFF,
@@ -874,12 +880,7 @@ impl<L: VehicleLink> Flight<L> {
                     self.sleep(0.1).await;
                 }
                 self.set_mode(Mode::Guided).await?;
-                self.command(
-                    mavmsg::CMD_COMPONENT_ARM_DISARM,
-                    [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-                )
-                .await?;
-                self.s().event("armed".into());
+                self.arm().await?;
             }
         }
         if fl == Flavour::Ardupilot {

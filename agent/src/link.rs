@@ -294,13 +294,18 @@ impl MavLink {
     }
 }
 
+/// The header of our next frame: our identity and the next sequence number.
+fn next_header(id: Identity, seq: &AtomicU8) -> MavHeader {
+    MavHeader {
+        system_id: u32::from(id.system_id),
+        component_id: id.component_id,
+        sequence: seq.fetch_add(1, Ordering::Relaxed),
+    }
+}
+
 impl VehicleLink for MavLink {
     async fn send(&self, msg: &Msg) -> Result<(), LinkError> {
-        let header = MavHeader {
-            system_id: u32::from(self.id.system_id),
-            component_id: self.id.component_id,
-            sequence: self.seq.fetch_add(1, Ordering::Relaxed),
-        };
+        let header = next_header(self.id, &self.seq);
         let mut raw = MAVLinkV2MessageRaw::new();
         match &self.signing {
             Some(s) => {
@@ -391,11 +396,7 @@ impl ChannelLink {
 
 impl VehicleLink for ChannelLink {
     async fn send(&self, msg: &Msg) -> Result<(), LinkError> {
-        let header = MavHeader {
-            system_id: u32::from(self.id.system_id),
-            component_id: self.id.component_id,
-            sequence: self.seq.fetch_add(1, Ordering::Relaxed),
-        };
+        let header = next_header(self.id, &self.seq);
         match self.tx.try_send((header, msg.clone())) {
             Ok(()) | Err(mpsc::error::TrySendError::Full(_)) => {
                 self.counters.tx.fetch_add(1, Ordering::Relaxed);

@@ -558,26 +558,18 @@ fn run(cmd: Command) -> Result<std::process::ExitCode> {
                 flavour: Some(flavour),
                 ..FlyConfig::default()
             };
-            let rec = Arc::new(Mutex::new(SimRecord::default()));
             let rt = runtime(virtual_time)?;
-            let report = rt.block_on(async {
-                let (a, s, port) = agent::setup::loopback(
-                    agent::setup::Topology::SimListens,
-                    cfg.identity,
-                    sc.identity,
-                    None,
-                    None,
-                )
-                .await?;
+            let (report, rec) = rt.block_on(async {
+                let lb = agent::setup::start_loopback_sim(cfg.identity, sc).await?;
                 eprintln!(
-                    "simulated {flavour} on 127.0.0.1:{port}; the agent connects with udpout"
+                    "simulated {flavour} on 127.0.0.1:{}; the agent connects with udpout",
+                    lb.port
                 );
-                let sim = tokio::spawn(agent::sim::run(Arc::new(s), sc, rec.clone()));
                 let (bar, progress) = progress_bar(world.gus_enu_m.len());
-                let r = agent::fly::fly(Arc::new(a), mission, cfg, Some(progress)).await;
+                let r = agent::fly::fly(Arc::new(lb.agent), mission, cfg, Some(progress)).await;
                 bar.finish_and_clear();
-                sim.abort();
-                anyhow::Ok(r?)
+                lb.task.abort();
+                anyhow::Ok((r?, lb.record))
             })?;
             std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
             write_json(&out.join("flight.json"), &report)?;

@@ -70,6 +70,33 @@ pub enum Topology {
     AgentListens,
 }
 
+/// The simulated autopilot running over UDP loopback (it listens, the agent sends to it).
+#[derive(Debug)]
+pub struct LoopbackSim {
+    /// The agent's end of the link.
+    pub agent: MavLink,
+    pub task: tokio::task::JoinHandle<Result<(), LinkError>>,
+    pub record: std::sync::Arc<std::sync::Mutex<crate::sim::SimRecord>>,
+    pub port: u16,
+}
+
+/// Starts the simulator `sim` on loopback for an agent speaking as `agent_id` (no signing).
+pub async fn start_loopback_sim(
+    agent_id: Identity,
+    sim: SimConfig,
+) -> Result<LoopbackSim, LinkError> {
+    let (agent, s, port) =
+        loopback(Topology::SimListens, agent_id, sim.identity, None, None).await?;
+    let record = Arc::new(std::sync::Mutex::new(crate::sim::SimRecord::default()));
+    let task = tokio::spawn(crate::sim::run(Arc::new(s), sim, record.clone()));
+    Ok(LoopbackSim {
+        agent,
+        task,
+        record,
+        port,
+    })
+}
+
 /// Two linked MAVLink endpoints on 127.0.0.1 with kernel-chosen ports: (agent, simulator, the
 /// listening end's port).
 pub async fn loopback(

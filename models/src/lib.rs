@@ -9,6 +9,7 @@
 //! - [`ckm_export`]: a trained CKM as ONNX (normalisation inside, BatchNorm folded) + model card.
 //! - [`kriging`]: the ordinary-Kriging baseline (exponential covariance, subsample).
 //! - [`plots`]: the radar chart and learning curves (SVG).
+//! - [`ppo`]: PPO for the trajectory policy (so far: GAE).
 //! - [`report`]: the CKM comparison report (JSON and markdown).
 //! - [`bench`]: throughput benchmarks printed by `ckmpilot-train bench`.
 
@@ -20,4 +21,5 @@ pub mod dataset;
 pub mod kriging;
 pub mod onnx;
 pub mod plots;
+pub mod ppo;
 pub mod report;
