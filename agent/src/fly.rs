@@ -1007,9 +1007,11 @@ impl<L: VehicleLink> Flight<L> {
                     continue;
                 };
                 self.s().telemetry_gap = false;
+                // Delivery counts from the mission start: the first step has had no interval
+                // yet (the evaluation's replay starts at t = dt the same way).
                 let since = last_step
                     .map(|t| (Instant::now() - t).as_secs_f64())
-                    .unwrap_or(dt);
+                    .unwrap_or(0.0);
                 last_step = Some(Instant::now());
                 let since_check = last_check.map_or(dt, |t| (Instant::now() - t).as_secs_f64());
                 last_check = Some(Instant::now());
