@@ -160,23 +160,8 @@ fn check_limits(r: &Run) {
         .unwrap_or(f64::INFINITY);
     let worst = r
         .sim
-        .track
-        .iter()
-        .filter(|p| p.t_s >= mission_from && p.t_s < land_at)
-        .map(|p| {
-            let e = agent::frame::vec_enu([
-                p.pos_ned_m[0] as f32,
-                p.pos_ned_m[1] as f32,
-                p.pos_ned_m[2] as f32,
-            ]);
-            let out = (0..3)
-                .map(|k| (r.world.fence.min_enu_m[k] - e[k]).max(e[k] - r.world.fence.max_enu_m[k]))
-                .fold(f64::NEG_INFINITY, f64::max);
-            (out, p.t_s, e)
-        })
-        .fold((f64::NEG_INFINITY, 0.0, Vector3::zeros()), |a, b| {
-            if b.0 > a.0 { b } else { a }
-        });
+        .worst_fence_point(&r.world.fence, mission_from, land_at)
+        .expect("track during the mission");
     // f32 telemetry: a millimetre of slack.
     assert!(
         worst.0 <= 1e-3,

@@ -114,31 +114,30 @@ pub struct SimRecord {
 }
 
 impl SimRecord {
-    /// The largest distance (m) any tracked position lay outside `fence` (ENU box, after
-    /// converting the NED track with an origin at the ENU origin); 0 if always inside.
-    pub fn max_fence_excursion_m(
+    /// The tracked position that lay farthest outside `fence` (ENU box; the NED track converted
+    /// with its origin at the ENU origin) between `from_s` and `to_s`: (distance outside in m,
+    /// negative while inside; time; ENU position). `None` without a tracked point in the window.
+    pub fn worst_fence_point(
         &self,
         fence: &planner::kinematics::FlightBox,
         from_s: f64,
-    ) -> f64 {
+        to_s: f64,
+    ) -> Option<(f64, f64, nalgebra::Vector3<f64>)> {
         self.track
             .iter()
-            .filter(|p| p.t_s >= from_s)
+            .filter(|p| p.t_s >= from_s && p.t_s < to_s)
             .map(|p| {
                 let e = crate::frame::vec_enu([
                     p.pos_ned_m[0] as f32,
                     p.pos_ned_m[1] as f32,
                     p.pos_ned_m[2] as f32,
                 ]);
-                (0..3)
-                    .map(|k| {
-                        (fence.min_enu_m[k] - e[k])
-                            .max(e[k] - fence.max_enu_m[k])
-                            .max(0.0)
-                    })
-                    .fold(0.0, f64::max)
+                let out = (0..3)
+                    .map(|k| (fence.min_enu_m[k] - e[k]).max(e[k] - fence.max_enu_m[k]))
+                    .fold(f64::NEG_INFINITY, f64::max);
+                (out, p.t_s, e)
             })
-            .fold(0.0, f64::max)
+            .max_by(|a, b| a.0.total_cmp(&b.0))
     }
 }
 
@@ -491,9 +490,4 @@ impl<L: VehicleLink> Endpoint<L> {
             self.queue(m);
         }
     }
-}
-
-/// The flavour's name for `custom_mode` (for logs).
-pub fn mode_name(f: Flavour, custom_mode: u32) -> String {
-    f.decode_mode(custom_mode).to_string()
 }
