@@ -43,7 +43,7 @@ fn trained(v: Variant) -> Result<Trained> {
         batch: 64,
         ..TrainConfig::default()
     };
-    let model = train(v, &data, &data, &cfg, |_| {});
+    let model = train(v, models::ckm::Size::Paper, &data, &data, &cfg, |_| {});
     let card = models::ckm_export::card(&model, &world, &samples, &cfg, None);
     Ok(Trained {
         world,

@@ -168,7 +168,9 @@ pub async fn stream_jitter(
         .record
         .lock()
         .map_err(|_| anyhow::anyhow!("simulator record poisoned"))?;
-    let t: Vec<f64> = r.setpoints.iter().map(|s| s.t_s).collect();
+    // Arrival times at clock resolution: the vehicle's own `t_s` moves in 20 ms ticks, which
+    // would show phase drift between the stream and the tick as ±20 ms "jitter".
+    let t: Vec<f64> = r.setpoints.iter().map(|s| s.received_s).collect();
     let intervals = t.windows(2).map(|w| (w[1] - w[0]) * 1e3).collect();
     Ok((intervals, 1e3 / cfg.stream_hz))
 }

@@ -217,7 +217,19 @@ impl CkmModel {
         let plan = model.into_runnable().map_err(|e| onnx_err(onnx, e))?;
         let state = plan.spawn().map_err(|e| onnx_err(onnx, e))?;
         Ok(CkmModel {
-            name: format!("ckm-{}", card.variant),
+            // Widths go into the name only when they are not the paper's, so reports tell the
+            // compact onboard network from the paper-width one.
+            name: match card.widths.as_slice() {
+                [] | [512, 256, 128, 64] => format!("ckm-{}", card.variant),
+                w => format!(
+                    "ckm-{}-{}",
+                    card.variant,
+                    w.iter()
+                        .map(|x| x.to_string())
+                        .collect::<Vec<_>>()
+                        .join("/")
+                ),
+            },
             card,
             site,
             batch,

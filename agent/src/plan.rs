@@ -47,8 +47,10 @@ pub enum PlanningChannel {
     Ckm,
 }
 
-/// The default CKM: the shipped knowledge-driven model.
-pub const DEFAULT_CKM: &str = "models/pretrained/ckm_kd.onnx";
+/// The default CKM: the shipped compact knowledge-driven model (128/64/32/16 wide; as accurate
+/// on the test split as the paper-width KD-CKM at about 1/4 of its inference time, which keeps
+/// the control step for 15 GUs within 0.5 ms).
+pub const DEFAULT_CKM: &str = "models/pretrained/ckm_kd_compact.onnx";
 
 /// The planning channel for `channel`; `ckm` is the ONNX file used when it is `Ckm`.
 pub fn planning_channel(

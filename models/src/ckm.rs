@@ -162,23 +162,61 @@ pub struct CkmNet {
 
 /// Widths of the main network (the paper's 512, 256, 128, 64).
 pub const WIDTHS: [usize; 4] = [512, 256, 128, 64];
+/// Widths of the compact network flown onboard: the same layout with ~1/4 of the paper's
+/// per-link multiply-adds, so 15 GUs fit the agent's 0.5 ms control step (issue 4).
+pub const COMPACT_WIDTHS: [usize; 4] = [128, 64, 32, 16];
+
+/// Width of the main network.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum Size {
+    /// The paper's widths, [`WIDTHS`].
+    Paper,
+    /// [`COMPACT_WIDTHS`], for onboard inference.
+    Compact,
+}
+
+impl Size {
+    pub fn widths(self) -> [usize; 4] {
+        match self {
+            Size::Paper => WIDTHS,
+            Size::Compact => COMPACT_WIDTHS,
+        }
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Size::Paper => "paper",
+            Size::Compact => "compact",
+        }
+    }
+
+    /// File stem of a model of this size: `ckm_<variant>` (paper) or `ckm_<variant>_compact`.
+    pub fn stem(self, variant: Variant) -> String {
+        match self {
+            Size::Paper => format!("ckm_{}", variant.name()),
+            Size::Compact => format!("ckm_{}_compact", variant.name()),
+        }
+    }
+}
 /// Widths of the environment encoder.
 pub const ENCODER: [usize; 2] = [64, 32];
 
 impl CkmNet {
-    pub fn new(variant: Variant, device: &Device) -> Self {
+    pub fn new(variant: Variant, size: Size, device: &Device) -> Self {
+        let widths = size.widths();
         let extra = usize::from(variant == Variant::Kf);
         CkmNet {
             enc1: LinearConfig::new(ENV_FEATURES, ENCODER[0]).init(device),
             bn1: BatchNormConfig::new(ENCODER[0]).init(device),
             enc2: LinearConfig::new(ENCODER[0], ENCODER[1]).init(device),
             bn2: BatchNormConfig::new(ENCODER[1]).init(device),
-            input: LinearConfig::new(POS_FEATURES + ENCODER[1] + extra, WIDTHS[0]).init(device),
-            blocks: WIDTHS
+            input: LinearConfig::new(POS_FEATURES + ENCODER[1] + extra, widths[0]).init(device),
+            blocks: widths
                 .windows(2)
                 .map(|w| ResBlock::new(w[0], w[1], device))
                 .collect(),
-            head: LinearConfig::new(WIDTHS[3], 1).init(device),
+            head: LinearConfig::new(widths[3], 1).init(device),
             variant: match variant {
                 Variant::Basic => 0,
                 Variant::Kf => 1,
@@ -251,6 +289,7 @@ pub struct EpochLog {
 #[derive(Debug)]
 pub struct TrainedCkm {
     pub variant: Variant,
+    pub size: Size,
     pub net: CkmNet,
     pub norm: GainNorm,
     pub curve: Vec<EpochLog>,
@@ -318,6 +357,7 @@ fn mse_unit(net: &CkmNet, data: &CkmData, norm: &GainNorm) -> f64 {
 /// Trains one variant. `progress(epoch, log)` is called after each epoch.
 pub fn train(
     variant: Variant,
+    size: Size,
     train_set: &CkmData,
     val_set: &CkmData,
     cfg: &TrainConfig,
@@ -327,7 +367,7 @@ pub fn train(
     let device = Device::flex().autodiff();
     device.seed(cfg.seed);
     let norm = GainNorm::fit(&train_set.gain_db);
-    let mut net = CkmNet::new(variant, &device);
+    let mut net = CkmNet::new(variant, size, &device);
     let params = net.num_params();
     let mut optim = AdamConfig::new()
         .with_weight_decay(Some(WeightDecayConfig::new(cfg.weight_decay)))
@@ -385,6 +425,7 @@ pub fn train(
     }
     TrainedCkm {
         variant,
+        size,
         net: best_net.to_device(&Device::flex()),
         norm,
         curve,
@@ -441,7 +482,7 @@ mod tests {
                 batch: 64,
                 ..TrainConfig::default()
             };
-            let m = train(v, &tr, &va, &cfg, |_| {});
+            let m = train(v, Size::Paper, &tr, &va, &cfg, |_| {});
             let first = m.curve[0].val_mse;
             let best = m
                 .curve
@@ -460,7 +501,7 @@ mod tests {
         let (tr, _) = small(Split::Test, 64);
         let device = Device::flex();
         let norm = GainNorm::fit(&tr.gain_db);
-        let net = CkmNet::new(Variant::Kd, &device);
+        let net = CkmNet::new(Variant::Kd, Size::Paper, &device);
         let mut net = net;
         net.head = LinearConfig::new(WIDTHS[3], 1)
             .with_initializer(burn::nn::Initializer::Zeros)

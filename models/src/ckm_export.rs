@@ -20,7 +20,7 @@ use planner::model_card::{
 use planner::scenario::World;
 
 use crate::baselines::Metrics;
-use crate::ckm::{CkmNet, ENV_FEATURES, POS_FEATURES, TrainConfig, TrainedCkm};
+use crate::ckm::{CkmNet, ENV_FEATURES, POS_FEATURES, Size, TrainConfig, TrainedCkm, Variant};
 use crate::dataset::{Sample, Split};
 use crate::onnx::{Dim, GraphBuilder, encode, value_info};
 
@@ -106,7 +106,7 @@ pub fn to_onnx(net: &CkmNet, card: &CkmCard) -> Result<Vec<u8>> {
     g.affine_out(&out, range as f32, min as f32, OUTPUT_GAIN);
     let card_json = serde_json::to_string(card)?;
     let model = g.finish(
-        &format!("ckm_{}", card.variant),
+        &stem(card),
         vec![
             value_info(
                 INPUT_FEATURES,
@@ -163,6 +163,7 @@ pub fn card(
         gain_max_db: model.norm.max_db,
         a2g: world.a2g,
         carrier_hz: world.scenario.radio.carrier_hz,
+        widths: model.size.widths().to_vec(),
         params: model.params,
         metrics: metrics.map(|m| CardMetrics {
             n: m.n,
@@ -188,12 +189,27 @@ pub fn card(
     }
 }
 
-/// Writes `ckm_<variant>.onnx` and its card `ckm_<variant>.json` into `dir`.
+/// `ckm_<variant>` for the paper's widths, `ckm_<variant>_compact` for the compact network.
+pub fn stem(card: &CkmCard) -> String {
+    let variant = match card.variant.as_str() {
+        "basic" => Variant::Basic,
+        "kf" => Variant::Kf,
+        _ => Variant::Kd,
+    };
+    let size = if card.widths == Size::Compact.widths() {
+        Size::Compact
+    } else {
+        Size::Paper
+    };
+    size.stem(variant)
+}
+
+/// Writes `<stem>.onnx` and its card `<stem>.json` into `dir` (see [`stem`]).
 pub fn write(dir: &Path, net: &CkmNet, card: &CkmCard) -> Result<(PathBuf, PathBuf)> {
     let bytes = to_onnx(net, card)?;
     ensure!(!bytes.is_empty(), "empty ONNX encoding");
-    let onnx = dir.join(format!("ckm_{}.onnx", card.variant));
-    let json = dir.join(format!("ckm_{}.json", card.variant));
+    let onnx = dir.join(format!("{}.onnx", stem(card)));
+    let json = dir.join(format!("{}.json", stem(card)));
     std::fs::write(&onnx, &bytes).with_context(|| format!("writing {}", onnx.display()))?;
     std::fs::write(&json, serde_json::to_string_pretty(card)?)
         .with_context(|| format!("writing {}", json.display()))?;
@@ -229,10 +245,14 @@ mod tests {
             batch: 64,
             ..TrainConfig::default()
         };
-        for v in crate::ckm::Variant::ALL {
+        let models = Variant::ALL
+            .map(|v| (v, Size::Paper))
+            .into_iter()
+            .chain([(Variant::Kd, Size::Compact)]);
+        for (v, size) in models {
             // Two epochs move the BatchNorm running statistics away from (0, 1), so the fold is
             // exercised with real values.
-            let m = train(v, &data, &data, &cfg, |_| {});
+            let m = train(v, size, &data, &data, &cfg, |_| {});
             let card = card(&m, &world, &samples, &cfg, None);
             let bytes = to_onnx(&m.net, &card).expect("export");
             let n = 50;
@@ -255,7 +275,7 @@ mod tests {
                 .fold(0.0, f64::max);
             assert!(
                 worst <= 1e-5,
-                "{v:?}: worst |onnx − burn| = {worst} (normalised gain)"
+                "{v:?} {size:?}: worst |onnx − burn| = {worst} (normalised gain)"
             );
         }
     }

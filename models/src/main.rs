@@ -52,14 +52,18 @@ enum Command {
         scenario: Option<PathBuf>,
         #[arg(long, value_enum, default_value = "all")]
         variant: VariantArg,
+        /// Main-network widths: `paper` (512/256/128/64) or `compact` (128/64/32/16, the
+        /// onboard model: about 1/4 of the multiply-adds).
+        #[arg(long, value_enum, default_value = "paper")]
+        size: models::ckm::Size,
         #[command(flatten)]
         train: TrainArgs,
         #[arg(long, default_value = "out/ckm")]
         out: PathBuf,
     },
     /// Produce the shipped default CKMs: draw the paper dataset (measurement flights), train the
-    /// basic, KF and KD networks, score them with the baselines, and write
-    /// `ckm_<variant>.onnx` + model cards, report.{json,md}, radar.svg, curves.svg and the
+    /// basic, KF and KD networks at the paper's widths and the compact KD network flown onboard,
+    /// score them with the baselines, and write `ckm_<variant>[_compact].onnx` + model cards, report.{json,md}, radar.svg, curves.svg and the
     /// resolved settings into `--out`. The dataset CSV goes to `--work`.
     Pretrain {
         /// Scenario TOML; the built-in paper scenario if omitted.
@@ -214,6 +218,7 @@ fn main() -> Result<()> {
             data,
             scenario,
             variant,
+            size,
             train,
             out,
         } => {
@@ -228,6 +233,7 @@ fn main() -> Result<()> {
                 VariantArg::Kd => vec![Variant::Kd],
                 VariantArg::All => Variant::ALL.to_vec(),
             };
+            let variants: Vec<_> = variants.into_iter().map(|v| (v, size)).collect();
             train_and_report(&world, &samples, &data, &variants, &train.config(), &out)
         }
         Command::Pretrain {
@@ -251,7 +257,13 @@ fn main() -> Result<()> {
             let csv = work.join("dataset.csv");
             models::dataset::write_csv(&csv, &world, &data)?;
             let cfg = train.config();
-            train_and_report(&world, &data, &csv, &models::ckm::Variant::ALL, &cfg, &out)
+            use models::ckm::{Size, Variant};
+            let models: Vec<_> = Variant::ALL
+                .map(|v| (v, Size::Paper))
+                .into_iter()
+                .chain([(Variant::Kd, Size::Compact)])
+                .collect();
+            train_and_report(&world, &data, &csv, &models, &cfg, &out)
         }
         Command::Baselines {
             data,
@@ -305,7 +317,7 @@ fn train_and_report(
     world: &planner::scenario::World,
     samples: &[models::dataset::Sample],
     data_path: &std::path::Path,
-    variants: &[models::ckm::Variant],
+    variants: &[(models::ckm::Variant, models::ckm::Size)],
     cfg: &models::ckm::TrainConfig,
     out: &std::path::Path,
 ) -> Result<()> {
@@ -318,7 +330,7 @@ fn train_and_report(
         "data": data_path.display().to_string(),
         "data_sha256": models::dataset::samples_hash(samples),
         "scenario_hash": planner::export::summary::scenario_hash(&world.scenario),
-        "variants": variants.iter().map(|v| v.name()).collect::<Vec<_>>(),
+        "models": variants.iter().map(|(v, s)| s.stem(*v)).collect::<Vec<_>>(),
         "train_config": cfg,
         "kriging_support": models::report::KRIGING_SUPPORT,
         "knn_k": 8,

@@ -254,7 +254,7 @@ pub fn with_ckms(
     world: &World,
     samples: &[Sample],
     k: usize,
-    variants: &[crate::ckm::Variant],
+    models: &[(crate::ckm::Variant, crate::ckm::Size)],
     cfg: &crate::ckm::TrainConfig,
     out: &std::path::Path,
 ) -> anyhow::Result<CkmReport> {
@@ -266,21 +266,30 @@ pub fn with_ckms(
     let build = |s: Split| CkmData::build(&world.site, &spec, &world.a2g, fc, &split(samples, s));
     let (tr, va, te) = (build(Split::Train), build(Split::Val), build(Split::Test));
     let mut curves = vec![];
-    for &v in variants {
+    for &(v, size) in models {
+        let stem = size.stem(v);
+        let label = match size {
+            crate::ckm::Size::Paper => format!("{}-CKM", v.name().to_uppercase()),
+            crate::ckm::Size::Compact => format!(
+                "{}-CKM compact ({})",
+                v.name().to_uppercase(),
+                size.widths().map(|w| w.to_string()).join("/")
+            ),
+        };
         let bar = indicatif::ProgressBar::new(cfg.max_epochs as u64);
         bar.set_style(
             indicatif::ProgressStyle::with_template("{msg} [{bar:30}] epoch {pos}/{len} {prefix}")
                 .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
         );
-        bar.set_message(format!("training {}", v.name()));
-        let model = train(v, &tr, &va, cfg, |log| {
+        bar.set_message(format!("training {stem}"));
+        let model = train(v, size, &tr, &va, cfg, |log| {
             bar.set_position(log.epoch as u64);
             bar.set_prefix(format!("val mse {:.5}, lr {:.1e}", log.val_mse, log.lr));
         });
         bar.finish_and_clear();
         let (pred, t) = timed(|| predict_db(&model, &te));
         let test = metrics(&pred, &te.gain_db);
-        let path = out.join(format!("curves_{}.csv", v.name()));
+        let path = out.join(format!("curves_{}.csv", stem.trim_start_matches("ckm_")));
         let mut text = String::from("epoch,train_mse,val_mse,lr\n");
         for c in &model.curve {
             let _ = writeln!(text, "{},{},{},{}", c.epoch, c.train_mse, c.val_mse, c.lr);
@@ -296,14 +305,14 @@ pub fn with_ckms(
         );
         tracing::info!(
             "{}: test RMSE {:.2} dB; tract {:.1} µs (1 link), {:.1} µs (15 links); {}",
-            v.name(),
+            stem,
             test.rmse_db,
             b1,
             b15,
             onnx_path.display()
         );
         report.rows.push(ModelRow {
-            name: format!("{}-CKM", v.name().to_uppercase()),
+            name: label,
             kind: "ckm".into(),
             train_time_s: model.train_time_s,
             infer_per_link_us: 1e6 * t / te.n.max(1) as f64,
@@ -321,7 +330,7 @@ pub fn with_ckms(
                 "onnx_bytes": onnx.len(),
             }),
         });
-        curves.push((v.name().to_string(), model.curve));
+        curves.push((stem.trim_start_matches("ckm_").to_string(), model.curve));
     }
     if !curves.is_empty() {
         let path = out.join("curves.svg");

@@ -92,6 +92,10 @@ pub struct CkmCard {
     /// The A2G parameters and carrier the prior input must be computed with.
     pub a2g: A2gParams,
     pub carrier_hz: f64,
+    /// Widths of the main network's layers (the paper's 512/256/128/64, or the compact
+    /// onboard network); empty in cards written before the field existed.
+    #[serde(default)]
+    pub widths: Vec<usize>,
     pub params: usize,
     pub metrics: Option<CardMetrics>,
     pub provenance: Provenance,
@@ -247,6 +251,7 @@ mod tests {
             gain_max_db: -70.0,
             a2g: crate::a2g::A2gEnvironment::Urban.params(),
             carrier_hz: 2e9,
+            widths: vec![512, 256, 128, 64],
             params: 1,
             metrics: None,
             provenance: Provenance {

@@ -414,7 +414,10 @@ impl<L: VehicleLink> Endpoint<L> {
                     s.type_mask.bits(),
                     s.coordinate_frame as u8,
                 );
-                self.log().setpoints.push(rec);
+                let received_s = self.now_s();
+                self.log()
+                    .setpoints
+                    .push(vehicle::SetpointRecord { received_s, ..rec });
             }
             _ => {}
         }

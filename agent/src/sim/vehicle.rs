@@ -105,7 +105,12 @@ impl CommandOutcome {
 /// One SET_POSITION_TARGET_LOCAL_NED as received.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct SetpointRecord {
+    /// Vehicle (physics) time: advances in ticks, so it is quantised to the tick period.
     pub t_s: f64,
+    /// When the endpoint received it, s since the simulator started, at clock resolution (the
+    /// vehicle alone fills in `t_s`; the simulator endpoint sets this on receipt). Stream jitter
+    /// is measured on this, not on the tick-quantised `t_s`.
+    pub received_s: f64,
     pub vel_ned_mps: [f64; 3],
     pub yaw_rad: f64,
     pub type_mask: u16,
@@ -344,6 +349,7 @@ impl VehicleSim {
         }
         SetpointRecord {
             t_s: self.t_s,
+            received_s: self.t_s,
             vel_ned_mps: [v.x, v.y, v.z],
             yaw_rad: f64::from(yaw_rad),
             type_mask,
