@@ -12,7 +12,7 @@ use agent::flavour::{Flavour, Mode};
 use agent::fly::{FlightReport, FlyConfig, Outcome, fly};
 use agent::link::{Identity, Signing, SigningKey, VehicleLink};
 use agent::mavmsg;
-use agent::plan::PlannerKind;
+use agent::plan::PlannerChoice;
 use agent::setup::{Topology, loopback, mission, sim_config};
 use agent::sim::{Faults, SimRecord};
 use planner::channel::{A2gChannel, ChannelModel};
@@ -60,7 +60,7 @@ async fn run(flavour: Flavour, o: Opts) -> Result<Run> {
         carrier_hz: world.scenario.radio.carrier_hz,
     });
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
-    let mut m = mission(&world, PlannerKind::Heuristic, planning, truth);
+    let mut m = mission(&world, &PlannerChoice::Heuristic, planning, truth).expect("mission");
     if let Some(p) = o.planner {
         m.planner = p;
     }

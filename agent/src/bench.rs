@@ -23,7 +23,7 @@ use planner::scenario::World;
 use crate::controller::{MissionController, VehicleView};
 use crate::flavour::Flavour;
 use crate::fly::FlyConfig;
-use crate::plan::PlannerKind;
+use crate::plan::PlannerChoice;
 use crate::supervisor::{Supervisor, SupervisorConfig};
 
 /// Percentiles of a sample, in the sample's unit.
@@ -58,6 +58,7 @@ impl Percentiles {
 #[derive(Debug, Clone, Serialize)]
 pub struct BenchReport {
     pub planning_channel: String,
+    pub planner: String,
     pub gus: usize,
     /// Whole control step (channel + observation + planner + DCM + supervisor), µs.
     pub step_us: Percentiles,
@@ -73,6 +74,7 @@ pub struct BenchReport {
 /// Times `steps` control steps with `planning` as the channel.
 pub fn control_step(
     world: &World,
+    choice: &PlannerChoice,
     planning: Arc<dyn ChannelModel>,
     steps: usize,
 ) -> Result<(Percentiles, Percentiles)> {
@@ -96,14 +98,9 @@ pub fn control_step(
         })
         .collect();
     anyhow::ensure!(!views.is_empty(), "the reference flight has no steps");
-    let planner = HeuristicPlanner::plan(
-        &params,
-        &world.gus_enu_m,
-        planning.as_ref(),
-        HeuristicConfig::default(),
-    );
+    let planner = choice.build(world, planning.as_ref())?;
     let mut ctl = MissionController::new(
-        Box::new(planner),
+        planner,
         planning.clone(),
         params.clone(),
         world.scenario.env,
@@ -149,6 +146,7 @@ pub fn control_step(
 /// intervals between setpoints as received (ms) and the nominal period (ms).
 pub async fn stream_jitter(
     world: &World,
+    choice: &PlannerChoice,
     planning: Arc<dyn ChannelModel>,
     seconds: f64,
 ) -> Result<(Vec<f64>, f64)> {
@@ -159,7 +157,7 @@ pub async fn stream_jitter(
     let sc = crate::setup::sim_config(world, Flavour::Px4, true);
     let lb = crate::setup::start_loopback_sim(cfg.identity, sc).await?;
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
-    let mission = crate::setup::mission(world, PlannerKind::Heuristic, planning, truth);
+    let mission = crate::setup::mission(world, choice, planning, truth)?;
     let flight = tokio::spawn(crate::fly::fly(Arc::new(lb.agent), mission, cfg, None));
     tokio::time::sleep(std::time::Duration::from_secs_f64(seconds)).await;
     flight.abort();
@@ -178,15 +176,19 @@ pub async fn stream_jitter(
 /// Both measurements.
 pub async fn run(
     world: &World,
+    choice: &PlannerChoice,
     planning: Arc<dyn ChannelModel>,
     steps: usize,
     stream_seconds: f64,
 ) -> Result<BenchReport> {
-    let (step_us, channel_us) = control_step(world, planning.clone(), steps)?;
-    let (intervals, nominal) = stream_jitter(world, planning.clone(), stream_seconds).await?;
+    let planner = choice.build(world, planning.as_ref())?.name().to_owned();
+    let (step_us, channel_us) = control_step(world, choice, planning.clone(), steps)?;
+    let (intervals, nominal) =
+        stream_jitter(world, choice, planning.clone(), stream_seconds).await?;
     let jitter = intervals.iter().map(|i| (i - nominal).abs()).collect();
     Ok(BenchReport {
         planning_channel: planning.name().to_owned(),
+        planner,
         gus: world.gus_enu_m.len(),
         step_us,
         channel_us,
@@ -200,9 +202,10 @@ pub async fn run(
 pub fn render(r: &BenchReport) -> String {
     let verdict = |ok: bool| if ok { "meets" } else { "MISSES" };
     format!(
-        "control step ({} GUs, channel {}): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs over {} steps — {} the p99 ≤ 500 µs target\n  of which the channel's batched call: p50 {:.1} µs, p99 {:.1} µs\nsetpoint stream (nominal {:.0} ms, {} intervals as received): p50 {:.2} ms; jitter p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms — {} the p99 ≤ 2 ms target\n",
+        "control step ({} GUs, channel {}, planner {}): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs over {} steps — {} the p99 ≤ 500 µs target\n  of which the channel's batched call: p50 {:.1} µs, p99 {:.1} µs\nsetpoint stream (nominal {:.0} ms, {} intervals as received): p50 {:.2} ms; jitter p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms — {} the p99 ≤ 2 ms target\n",
         r.gus,
         r.planning_channel,
+        r.planner,
         r.step_us.p50,
         r.step_us.p99,
         r.step_us.max,

@@ -1287,7 +1287,7 @@ impl Planner for NoPlanner {
 mod tests {
     use super::*;
     use crate::link::ChannelLink;
-    use crate::plan::PlannerKind;
+    use crate::plan::PlannerChoice;
     use crate::sim::SimRecord;
     use planner::channel::A2gChannel;
     use planner::scenario::Scenario;
@@ -1301,7 +1301,8 @@ mod tests {
             carrier_hz: world.scenario.radio.carrier_hz,
         });
         let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
-        let mission = crate::setup::mission(&world, PlannerKind::Heuristic, a2g, truth);
+        let mission = crate::setup::mission(&world, &PlannerChoice::Heuristic, a2g, truth)
+            .expect("heuristic mission");
         let cfg = FlyConfig::default();
         let sc = crate::setup::sim_config(&world, Flavour::Px4, true);
         let (a, s) = ChannelLink::pair(cfg.identity, sc.identity);

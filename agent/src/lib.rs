@@ -13,13 +13,14 @@
 //! - [`setup`]: wiring shared by the CLI and tests (mission from a world, loopback pairs).
 //! - [`sim`]: the simulated autopilot ([`sim::vehicle`]: the aircraft and its rules).
 //! - [`bench`]: control-step latency and stream jitter (`ckmpilot bench`).
-//! - [`ckm`]: the exported CKM (ONNX) run by tract behind the planner's `ChannelModel`.
+//! - [`ckm`], [`policy`]: the exported CKM and PPO policy (ONNX, run by tract), from the
+//!   `inference` crate.
 //! - [`survey`]: the scenario survey (coverage and a single-hover plan).
 //! - [`plan`]: the dry run behind `ckmpilot plan` (plan, fly against the truth, score, write).
 //! - [`plot`]: the mission picture (SVG).
 
 pub mod bench;
-pub mod ckm;
+pub use inference::{ckm, policy};
 pub mod controller;
 pub mod flavour;
 pub mod fly;

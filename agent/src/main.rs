@@ -10,7 +10,7 @@ use clap::{Args, Parser, Subcommand};
 use agent::flavour::{Flavour, Mode};
 use agent::fly::{Finish, FlightReport, FlyConfig, Outcome, Progress, ProgressFn};
 use agent::link::{Identity, MavLink, Signing, SigningKey};
-use agent::plan::{DEFAULT_CKM, PlannerKind, PlanningChannel};
+use agent::plan::{DEFAULT_CKM, PlannerChoice, PlannerKind, PlanningChannel};
 use agent::sim::{Faults, SimRecord};
 use planner::channel::ChannelModel;
 use planner::scenario::{Scenario, World};
@@ -52,6 +52,23 @@ struct ChannelArgs {
     /// CKM (ONNX, card beside it) for `--channel ckm`.
     #[arg(long, default_value = DEFAULT_CKM)]
     ckm: PathBuf,
+}
+
+#[derive(Debug, Args)]
+struct PlannerArgs {
+    /// heuristic: hover-and-fly over a planned tour; policy: a trained PPO policy (`--policy`).
+    #[arg(long, value_enum, default_value = "heuristic")]
+    planner: PlannerKind,
+    /// Policy (ONNX, card beside it) for `--planner policy`; giving one selects that planner.
+    /// Default: the shipped models/pretrained/policy_ckm.onnx.
+    #[arg(long)]
+    policy: Option<PathBuf>,
+}
+
+impl PlannerArgs {
+    fn choice(&self) -> PlannerChoice {
+        PlannerChoice::new(self.planner, self.policy.as_deref())
+    }
 }
 
 #[derive(Debug, Args)]
@@ -251,6 +268,8 @@ enum Command {
         scenario: ScenarioArg,
         #[command(flatten)]
         channel: ChannelArgs,
+        #[command(flatten)]
+        planner: PlannerArgs,
         /// What decides delivery (the radio): the scenario's ground truth (simulation), or the
         /// planning channel's estimate (a real flight without radio feedback).
         #[arg(long, value_enum, default_value = "truth")]
@@ -291,6 +310,8 @@ enum Command {
         #[command(flatten)]
         channel: ChannelArgs,
         #[command(flatten)]
+        planner: PlannerArgs,
+        #[command(flatten)]
         faults: FaultArgs,
         /// Run on a virtual clock (as fast as the CPU allows) instead of real time.
         #[arg(long)]
@@ -307,6 +328,8 @@ enum Command {
         scenario: ScenarioArg,
         #[command(flatten)]
         channel: ChannelArgs,
+        #[command(flatten)]
+        planner: PlannerArgs,
         /// Control steps to time.
         #[arg(long, default_value_t = 2000)]
         steps: usize,
@@ -333,8 +356,8 @@ enum Command {
     Plan {
         #[command(flatten)]
         scenario: ScenarioArg,
-        #[arg(long, value_enum, default_value = "heuristic")]
-        planner: PlannerKind,
+        #[command(flatten)]
+        planner: PlannerArgs,
         /// Channel the planner plans with: the A2G model, the ground truth (oracle) or a CKM.
         #[arg(long, value_enum, default_value = "a2g")]
         channel: PlanningChannel,
@@ -478,6 +501,7 @@ fn run(cmd: Command) -> Result<std::process::ExitCode> {
             connect,
             scenario,
             channel,
+            planner,
             delivery,
             fly,
             signing,
@@ -489,7 +513,7 @@ fn run(cmd: Command) -> Result<std::process::ExitCode> {
                 Delivery::Truth => Arc::new(world.truth.clone()),
                 Delivery::Planning => plan_ch.clone(),
             };
-            let mission = agent::setup::mission(&world, PlannerKind::Heuristic, plan_ch, deliver);
+            let mission = agent::setup::mission(&world, &planner.choice(), plan_ch, deliver)?;
             let signing = signing.signing()?;
             let rt = runtime(false)?;
             let report = rt.block_on(async {
@@ -544,6 +568,7 @@ fn run(cmd: Command) -> Result<std::process::ExitCode> {
             scenario,
             flavour,
             channel,
+            planner,
             faults,
             virtual_time,
             out,
@@ -551,7 +576,7 @@ fn run(cmd: Command) -> Result<std::process::ExitCode> {
             let world = scenario.world()?;
             let plan_ch = planning(&world, &channel)?;
             let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
-            let mission = agent::setup::mission(&world, PlannerKind::Heuristic, plan_ch, truth);
+            let mission = agent::setup::mission(&world, &planner.choice(), plan_ch, truth)?;
             let mut sc = agent::setup::sim_config(&world, flavour, true);
             sc.faults = faults.faults()?;
             let cfg = FlyConfig {
@@ -588,6 +613,7 @@ fn run(cmd: Command) -> Result<std::process::ExitCode> {
         Command::Bench {
             scenario,
             channel,
+            planner,
             steps,
             stream_seconds,
             out,
@@ -605,7 +631,13 @@ fn run(cmd: Command) -> Result<std::process::ExitCode> {
             let world = scenario.world()?;
             let plan_ch = planning(&world, &channel)?;
             let rt = runtime(false)?;
-            let r = rt.block_on(agent::bench::run(&world, plan_ch, steps, stream_seconds))?;
+            let r = rt.block_on(agent::bench::run(
+                &world,
+                &planner.choice(),
+                plan_ch,
+                steps,
+                stream_seconds,
+            ))?;
             print!("{}", agent::bench::render(&r));
             if let Some(p) = out {
                 write_json(&p, &r)?;
@@ -633,7 +665,8 @@ fn run(cmd: Command) -> Result<std::process::ExitCode> {
         } => {
             let world = scenario.world()?;
             let planning = agent::plan::planning_channel(&world, channel, &ckm)?;
-            let outcome = agent::plan::run(&world, planner, planning, firmware, engine, &out)?;
+            let outcome =
+                agent::plan::run(&world, &planner.choice(), planning, firmware, engine, &out)?;
             print!("{}", agent::plan::render(&world, &outcome));
             println!(
                 "\nwrote {} files into {}",

@@ -34,6 +34,53 @@ pub enum Engine {
 pub enum PlannerKind {
     /// Hover-and-fly: greedy service points, NN + 2-opt tour, hover until served.
     Heuristic,
+    /// A trained PPO policy (ONNX, run by tract; see `--policy`).
+    Policy,
+}
+
+/// The default policy: the shipped PPO policy trained with the default CKM as its channel.
+pub const DEFAULT_POLICY: &str = "models/pretrained/policy_ckm.onnx";
+
+/// A planner to build for a mission.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum PlannerChoice {
+    Heuristic,
+    /// The exported policy in this file (card beside it or embedded).
+    Policy(PathBuf),
+}
+
+impl PlannerChoice {
+    /// `kind` with the policy file `policy` (default [`DEFAULT_POLICY`]); giving a policy file
+    /// means the policy planner.
+    pub fn new(kind: PlannerKind, policy: Option<&Path>) -> Self {
+        match (kind, policy) {
+            (_, Some(p)) => PlannerChoice::Policy(p.to_path_buf()),
+            (PlannerKind::Policy, None) => PlannerChoice::Policy(PathBuf::from(DEFAULT_POLICY)),
+            (PlannerKind::Heuristic, None) => PlannerChoice::Heuristic,
+        }
+    }
+
+    /// The planner for `world`'s mission; the heuristic plans its tour with `planning`.
+    pub fn build(&self, world: &World, planning: &dyn ChannelModel) -> Result<Box<dyn Planner>> {
+        let params = planner::env::MissionParams::from_world(world);
+        Ok(match self {
+            PlannerChoice::Heuristic => Box::new(HeuristicPlanner::plan(
+                &params,
+                &world.gus_enu_m,
+                planning,
+                HeuristicConfig::default(),
+            )),
+            PlannerChoice::Policy(path) => {
+                let env = world.scenario.env;
+                let spec = planner::env::ObsSpec::new(env.max_gus);
+                let mission = planner::policy_card::TrainedFor::of(&params, env.power_range_db);
+                Box::new(
+                    crate::policy::PolicyModel::load(path, spec, &mission)
+                        .with_context(|| format!("loading the policy {}", path.display()))?,
+                )
+            }
+        })
+    }
 }
 
 /// The channel a planner plans with.
@@ -112,13 +159,13 @@ pub struct PlanOutcome {
 /// mission log: point `j` is the vehicle at planner step `j + 1` with the power chosen at step `j`.
 pub fn fly_in_process(
     world: &World,
-    kind: PlannerKind,
+    choice: &PlannerChoice,
     planning: Arc<dyn ChannelModel>,
     firmware: Firmware,
 ) -> Result<(MissionLog, crate::fly::FlightReport)> {
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
     let delivery_channel = truth.name().to_owned();
-    let mission = crate::setup::mission(world, kind, planning, truth);
+    let mission = crate::setup::mission(world, choice, planning, truth)?;
     let flavour = match firmware {
         Firmware::Ardupilot => crate::flavour::Flavour::Ardupilot,
         Firmware::Px4 => crate::flavour::Flavour::Px4,
@@ -175,7 +222,7 @@ pub fn fly_in_process(
 /// Runs the planner on the world, scores it and writes the outputs into `out`.
 pub fn run(
     world: &World,
-    kind: PlannerKind,
+    choice: &PlannerChoice,
     planning: Arc<dyn ChannelModel>,
     firmware: Firmware,
     engine: Engine,
@@ -189,17 +236,10 @@ pub fn run(
             let mut env = MissionEnv::new(world, planning.clone(), cfg)
                 .context("setting up the mission environment")?
                 .with_delivery_channel(truth.clone());
-            let mut planner: Box<dyn Planner> = match kind {
-                PlannerKind::Heuristic => Box::new(HeuristicPlanner::plan(
-                    env.params(),
-                    &world.gus_enu_m,
-                    planning.as_ref(),
-                    HeuristicConfig::default(),
-                )),
-            };
+            let mut planner = choice.build(world, planning.as_ref())?;
             run_mission(&mut env, planner.as_mut()).context("running the mission")?
         }
-        Engine::Loop => fly_in_process(world, kind, planning.clone(), firmware)?.0,
+        Engine::Loop => fly_in_process(world, choice, planning.clone(), firmware)?.0,
     };
     let evaluation = evaluate(
         &log.trajectory,

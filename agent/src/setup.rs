@@ -6,14 +6,12 @@ use std::sync::Arc;
 
 use planner::channel::ChannelModel;
 use planner::env::MissionParams;
-use planner::planners::Planner;
-use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::scenario::World;
 
 use crate::flavour::Flavour;
 use crate::fly::Mission;
 use crate::link::{Identity, LinkError, MavLink, Signing};
-use crate::plan::PlannerKind;
+use crate::plan::PlannerChoice;
 use crate::radio::ChannelRadio;
 use crate::sim::SimConfig;
 use crate::sim::vehicle::VehicleConfig;
@@ -22,20 +20,13 @@ use crate::sim::vehicle::VehicleConfig;
 /// `delivery` (the ground truth in simulation).
 pub fn mission(
     world: &World,
-    kind: PlannerKind,
+    choice: &PlannerChoice,
     planning: Arc<dyn ChannelModel>,
     delivery: Arc<dyn ChannelModel>,
-) -> Mission {
+) -> anyhow::Result<Mission> {
     let params = MissionParams::from_world(world);
-    let planner: Box<dyn Planner> = match kind {
-        PlannerKind::Heuristic => Box::new(HeuristicPlanner::plan(
-            &params,
-            &world.gus_enu_m,
-            planning.as_ref(),
-            HeuristicConfig::default(),
-        )),
-    };
-    Mission {
+    let planner = choice.build(world, planning.as_ref())?;
+    Ok(Mission {
         radio: Box::new(ChannelRadio::new(
             delivery,
             params.clone(),
@@ -47,7 +38,7 @@ pub fn mission(
         geo: world.scenario.origin(),
         planner,
         channel: planning,
-    }
+    })
 }
 
 /// The simulated aircraft for `world`: the scenario's V_max and a_max; it boots on the ground

@@ -95,8 +95,54 @@ enum Command {
         #[arg(long, default_value = "out/baselines")]
         out: PathBuf,
     },
+    /// Train a PPO trajectory policy (Gaussian actor-critic, burn) over random GU layouts of the
+    /// scenario with the given planning channel, and write into `--out`: train_log.csv
+    /// (CleanRL's metric names), validation.json, learning_curve.svg, checkpoint/ (resume with
+    /// `--resume`), policy.onnx + policy.json (the deterministic policy with its card) and the
+    /// resolved settings (settings.json, scenario.toml).
+    TrainPolicy {
+        /// Scenario TOML; the built-in paper scenario if omitted.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// Planning channel: `a2g` (the scenario's A2G model), `ckm` (the shipped compact
+        /// KD-CKM, run by tract) or `ckm:FILE.onnx`.
+        #[arg(long, default_value = "ckm")]
+        channel: models::ppo::session::TrainChannel,
+        #[command(flatten)]
+        ppo: PpoArgs,
+        /// Continue from a checkpoint folder (weights, Adam state, statistics; fresh episodes).
+        #[arg(long)]
+        resume: Option<PathBuf>,
+        #[arg(long, default_value = "out/policy")]
+        out: PathBuf,
+    },
+    /// Evaluate policies against the heuristic planner on held-out GU layouts of the scenario
+    /// (never seen in training), scored under the ground truth; writes eval.json and eval.md.
+    EvalPolicy {
+        /// Scenario TOML; the built-in paper scenario if omitted.
+        #[arg(long)]
+        scenario: Option<PathBuf>,
+        /// The policy trained with the CKM channel.
+        #[arg(long, default_value = "models/pretrained/policy_ckm.onnx")]
+        ckm_policy: PathBuf,
+        /// The policy trained with the A2G channel.
+        #[arg(long, default_value = "models/pretrained/policy_a2g.onnx")]
+        a2g_policy: PathBuf,
+        /// The CKM the ckm-PPO policy and the CKM heuristic observe.
+        #[arg(long, default_value = models::ppo::session::DEFAULT_CKM)]
+        ckm: PathBuf,
+        /// Held-out layouts (at least 20 for the record).
+        #[arg(long, default_value_t = 20)]
+        layouts: usize,
+        /// Seed of the held-out layouts.
+        #[arg(long, default_value_t = 2026)]
+        seed: u64,
+        #[arg(long, default_value = "out/eval-policy")]
+        out: PathBuf,
+    },
     /// Print throughput figures: ground-truth link evaluations per second on a scenario's site,
-    /// and environment steps per second (one and many environments, A2G channel).
+    /// environment steps per second (one and many environments, A2G channel), and PPO training
+    /// throughput (environment steps per second, A2G and CKM channels).
     Bench {
         /// Scenario TOML (ENU metres); the built-in paper scenario if omitted.
         #[arg(long)]
@@ -113,7 +159,74 @@ enum Command {
         /// Seed of the random UAV positions and actions.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// PPO updates timed per planning channel (0: skip the PPO figures).
+        #[arg(long, default_value_t = 3)]
+        ppo_updates: usize,
+        /// The CKM of the ckm channel's PPO figure.
+        #[arg(long, default_value = models::ppo::session::DEFAULT_CKM)]
+        ckm: PathBuf,
     },
+}
+
+/// PPO settings (defaults: CleanRL's continuous PPO, 16 environments × 128 steps).
+#[derive(Debug, Clone, clap::Args)]
+struct PpoArgs {
+    /// Environment steps in all.
+    #[arg(long, default_value_t = 1_000_000)]
+    total_steps: usize,
+    #[arg(long, default_value_t = 16)]
+    n_envs: usize,
+    /// Steps per environment per rollout.
+    #[arg(long, default_value_t = 128)]
+    n_steps: usize,
+    #[arg(long, default_value_t = 32)]
+    minibatches: usize,
+    #[arg(long, default_value_t = 10)]
+    epochs: usize,
+    /// Adam learning rate (annealed linearly to 0).
+    #[arg(long, default_value_t = 3e-4)]
+    lr: f64,
+    #[arg(long, default_value_t = 0.0)]
+    ent_coef: f32,
+    /// Hidden widths of both MLPs, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = "64,64")]
+    hidden: Vec<usize>,
+    /// GUs per training layout: min and max (the scenario's count if omitted).
+    #[arg(long)]
+    min_gus: Option<usize>,
+    #[arg(long)]
+    max_gus: Option<usize>,
+    /// Validate on held-out layouts every this many updates.
+    #[arg(long, default_value_t = 10)]
+    eval_every: usize,
+    #[arg(long, default_value_t = 8)]
+    eval_layouts: usize,
+    #[arg(long, default_value_t = 10)]
+    checkpoint_every: usize,
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
+}
+
+impl PpoArgs {
+    fn config(&self, world: &planner::scenario::World) -> models::ppo::train::PpoConfig {
+        let n = world.gus_enu_m.len();
+        models::ppo::train::PpoConfig {
+            total_steps: self.total_steps,
+            n_envs: self.n_envs,
+            n_steps: self.n_steps,
+            minibatches: self.minibatches,
+            epochs: self.epochs,
+            lr: self.lr,
+            ent_coef: self.ent_coef,
+            hidden: self.hidden.clone(),
+            seed: self.seed,
+            layouts: planner::layouts::LayoutConfig {
+                min_gus: self.min_gus.unwrap_or(n),
+                max_gus: self.max_gus.unwrap_or(n),
+            },
+            ..Default::default()
+        }
+    }
 }
 
 /// CKM training settings shared by `train-ckm` and `pretrain`.
@@ -280,20 +393,190 @@ fn main() -> Result<()> {
             print!("{}", models::report::write(&report, &out)?);
             Ok(())
         }
+        Command::TrainPolicy {
+            scenario,
+            channel,
+            ppo,
+            resume,
+            out,
+        } => {
+            let world = load(scenario)?
+                .build()
+                .context("building the scenario's world")?;
+            let cfg = ppo.config(&world);
+            let session = models::ppo::session::SessionConfig {
+                channel: channel.label(),
+                eval_every: ppo.eval_every,
+                eval_layouts: ppo.eval_layouts,
+                checkpoint_every: ppo.checkpoint_every,
+            };
+            let bar = indicatif::ProgressBar::new(cfg.updates() as u64);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{msg} [{bar:30}] update {pos}/{len} ({eta}) {prefix}",
+                )
+                .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+            );
+            bar.set_message(format!("PPO ({})", channel.label()));
+            let r = models::ppo::session::train_policy(
+                &world,
+                &channel,
+                cfg,
+                &session,
+                resume.as_deref(),
+                &out,
+                |log, val| {
+                    bar.set_position(log.update as u64);
+                    bar.set_prefix(format!(
+                        "return {:.2}, success {:.0} %, SPS {:.0}",
+                        log.episodic_return,
+                        100.0 * log.success_rate,
+                        log.sps
+                    ));
+                    if let Some(v) = val {
+                        bar.println(format!(
+                            "update {} ({} steps): validation success {:.0} %, mean time {}, return {:.2}",
+                            v.update,
+                            v.global_step,
+                            100.0 * v.success_rate,
+                            v.mean_mission_time_s
+                                .map_or("–".into(), |t| format!("{t:.1} s")),
+                            v.mean_return
+                        ));
+                    }
+                },
+            )?;
+            bar.finish_and_clear();
+            println!(
+                "trained in {:.0} s; wrote {} and {} (validation: {})",
+                r.train_time_s,
+                r.policy.display(),
+                r.card.display(),
+                r.validation.map_or("none".into(), |v| format!(
+                    "success {:.0} %, mean time {}",
+                    100.0 * v.success_rate,
+                    v.mean_mission_time_s
+                        .map_or("–".into(), |t| format!("{t:.1} s"))
+                ))
+            );
+            Ok(())
+        }
+        Command::EvalPolicy {
+            scenario,
+            ckm_policy,
+            a2g_policy,
+            ckm,
+            layouts,
+            seed,
+            out,
+        } => {
+            let world = load(scenario)?
+                .build()
+                .context("building the scenario's world")?;
+            let c = eval_policies(&world, &ckm_policy, &a2g_policy, &ckm, layouts, seed)?;
+            std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+            let json = out.join("eval.json");
+            std::fs::write(&json, serde_json::to_string_pretty(&c)?)
+                .with_context(|| format!("writing {}", json.display()))?;
+            let md = models::ppo::compare::render(&c);
+            std::fs::write(out.join("eval.md"), &md)
+                .with_context(|| format!("writing {}", out.join("eval.md").display()))?;
+            print!("{md}");
+            Ok(())
+        }
         Command::Bench {
             scenario,
             links,
             steps,
             envs,
             seed,
+            ppo_updates,
+            ckm,
         } => {
             let world = load(scenario)?
                 .build()
                 .context("building the scenario's world")?;
             models::bench::ground_truth(&world, links, seed);
-            models::bench::environment(&world, envs, steps, seed)
+            models::bench::environment(&world, envs, steps, seed)?;
+            if ppo_updates > 0 {
+                use models::ppo::session::TrainChannel;
+                models::bench::ppo(
+                    &world,
+                    &[TrainChannel::A2g, TrainChannel::Ckm(ckm)],
+                    ppo_updates,
+                    seed,
+                )?;
+            }
+            Ok(())
         }
     }
+}
+
+/// The held-out comparison: ckm-PPO, a2g-PPO and the heuristic planner (with the A2G model and
+/// with the CKM).
+fn eval_policies(
+    world: &planner::scenario::World,
+    ckm_policy: &std::path::Path,
+    a2g_policy: &std::path::Path,
+    ckm: &std::path::Path,
+    layouts: usize,
+    seed: u64,
+) -> Result<models::ppo::compare::Comparison> {
+    use models::ppo::compare::Method;
+    use models::ppo::session::TrainChannel;
+    use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
+    anyhow::ensure!(layouts >= 1, "--layouts must be at least 1");
+    let held =
+        planner::layouts::held_out(world, layouts, seed).context("drawing the held-out layouts")?;
+    let batch = world.scenario.env.max_gus;
+    let a2g = TrainChannel::A2g.build(world, batch)?;
+    let ckm_ch = TrainChannel::Ckm(ckm.to_path_buf()).build(world, batch)?;
+    let params = planner::env::MissionParams::from_world(world);
+    let env = world.scenario.env;
+    let spec = planner::env::ObsSpec::new(env.max_gus);
+    let mission = planner::policy_card::TrainedFor::of(&params, env.power_range_db);
+    let policy = |path: &std::path::Path| -> Result<Box<models::ppo::compare::MakePlanner>> {
+        // Loaded once up front so a bad file fails before any flying.
+        inference::policy::PolicyModel::load(path, spec, &mission)
+            .with_context(|| format!("loading the policy {}", path.display()))?;
+        let path = path.to_path_buf();
+        Ok(Box::new(move |_gus: &[nalgebra::Vector3<f64>]| {
+            Ok(
+                Box::new(inference::policy::PolicyModel::load(&path, spec, &mission)?)
+                    as Box<dyn planner::planners::Planner>,
+            )
+        }))
+    };
+    let heuristic = |ch: std::sync::Arc<dyn planner::channel::ChannelModel>| -> Box<models::ppo::compare::MakePlanner> {
+        let params = params.clone();
+        Box::new(move |gus: &[nalgebra::Vector3<f64>]| {
+            Ok(Box::new(HeuristicPlanner::plan(&params, gus, ch.as_ref(), HeuristicConfig::default()))
+                as Box<dyn planner::planners::Planner>)
+        })
+    };
+    let methods = vec![
+        Method {
+            name: "ckm-PPO".into(),
+            planning: ckm_ch.clone(),
+            make: policy(ckm_policy)?,
+        },
+        Method {
+            name: "a2g-PPO".into(),
+            planning: a2g.clone(),
+            make: policy(a2g_policy)?,
+        },
+        Method {
+            name: "heuristic (A2G)".into(),
+            planning: a2g.clone(),
+            make: heuristic(a2g.clone()),
+        },
+        Method {
+            name: "heuristic (CKM)".into(),
+            planning: ckm_ch.clone(),
+            make: heuristic(ckm_ch.clone()),
+        },
+    ];
+    models::ppo::compare::compare(world, &held, seed, &methods)
 }
 
 /// Draws a dataset with a progress bar.

@@ -144,6 +144,26 @@ impl GraphBuilder {
         self.node("Relu", &[x], vec![])
     }
 
+    pub fn tanh(&mut self, x: &str) -> String {
+        self.node("Tanh", &[x], vec![])
+    }
+
+    /// `min(max(x, lo), hi)` elementwise.
+    pub fn clip(&mut self, x: &str, lo: f32, hi: f32) -> String {
+        let lo = self.constant_f32("lo", &[], &[lo]);
+        let hi = self.constant_f32("hi", &[], &[hi]);
+        self.node("Clip", &[x, &lo, &hi], vec![])
+    }
+
+    /// `(x − offset)·scale` per column of a `[batch, n]` tensor (`offset`, `scale` of length n).
+    pub fn affine_columns(&mut self, x: &str, offset: &[f32], scale: &[f32]) -> String {
+        let n = offset.len() as i64;
+        let o = self.constant_f32("offset", &[n], offset);
+        let s = self.constant_f32("scale", &[n], scale);
+        let d = self.node("Sub", &[x, &o], vec![]);
+        self.node("Mul", &[&d, &s], vec![])
+    }
+
     pub fn add(&mut self, a: &str, b: &str) -> String {
         self.node("Add", &[a, b], vec![])
     }

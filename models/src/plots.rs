@@ -185,6 +185,108 @@ fn draw_curves(
     Ok(())
 }
 
+/// The columns of a PPO `train_log.csv` the learning-curve plot uses.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+pub struct CurveRow {
+    pub global_step: usize,
+    #[serde(rename = "charts/episodic_return")]
+    pub episodic_return: f64,
+    #[serde(rename = "charts/success_rate")]
+    pub success_rate: f64,
+}
+
+/// Reads the rows of a PPO training log (NaN cells stay NaN).
+pub fn read_learning_curve(path: &std::path::Path) -> anyhow::Result<Vec<CurveRow>> {
+    use anyhow::Context as _;
+    let mut r =
+        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    r.deserialize()
+        .map(|row| {
+            row.with_context(|| format!("{}: a row that is not a training log row", path.display()))
+        })
+        .collect()
+}
+
+/// Two panels against environment steps: the training episodes' mean return, and the success
+/// rate of training episodes (line) and of held-out validation (points).
+pub fn policy_curves_svg(
+    rows: &[CurveRow],
+    validation: &[crate::ppo::session::Validation],
+) -> Result<String, String> {
+    let mut svg = String::new();
+    draw_policy_curves(rows, validation, &mut svg)
+        .map_err(|e| format!("drawing the policy learning curves: {e}"))?;
+    Ok(svg)
+}
+
+fn draw_policy_curves(
+    rows: &[CurveRow],
+    validation: &[crate::ppo::session::Validation],
+    svg: &mut String,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let root = SVGBackend::with_string(svg, (900, 720)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let (top, bottom) = root.split_vertically(360);
+    let x_max = rows.iter().map(|r| r.global_step).max().unwrap_or(1).max(2);
+    let rets: Vec<(usize, f64)> = rows
+        .iter()
+        .filter(|r| r.episodic_return.is_finite())
+        .map(|r| (r.global_step, r.episodic_return))
+        .collect();
+    let (lo, hi) = rets
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), (_, v)| {
+            (a.min(*v), b.max(*v))
+        });
+    let (lo, hi) = if lo < hi {
+        (lo, hi)
+    } else {
+        (lo - 1.0, lo + 1.0)
+    };
+    let (lo, hi) = if lo.is_finite() { (lo, hi) } else { (0.0, 1.0) };
+    let pad = 0.05 * (hi - lo);
+    let mut c = ChartBuilder::on(&top)
+        .caption(
+            "PPO: mean return of the training episodes",
+            ("sans-serif", 18),
+        )
+        .margin(15)
+        .x_label_area_size(35)
+        .y_label_area_size(65)
+        .build_cartesian_2d(0usize..x_max, (lo - pad)..(hi + pad))?;
+    c.configure_mesh()
+        .x_desc("environment steps")
+        .y_desc("charts/episodic_return")
+        .draw()?;
+    c.draw_series(LineSeries::new(rets, PALETTE[0].stroke_width(2)))?;
+    let mut c = ChartBuilder::on(&bottom)
+        .caption(
+            "success rate (line: training episodes, points: held-out validation)",
+            ("sans-serif", 18),
+        )
+        .margin(15)
+        .x_label_area_size(35)
+        .y_label_area_size(65)
+        .build_cartesian_2d(0usize..x_max, 0.0f64..1.05)?;
+    c.configure_mesh()
+        .x_desc("environment steps")
+        .y_desc("success rate")
+        .draw()?;
+    c.draw_series(LineSeries::new(
+        rows.iter()
+            .filter(|r| r.success_rate.is_finite())
+            .map(|r| (r.global_step, r.success_rate)),
+        PALETTE[1].stroke_width(2),
+    ))?;
+    c.draw_series(
+        validation
+            .iter()
+            .map(|v| Circle::new((v.global_step, v.success_rate), 4, PALETTE[2].filled())),
+    )?;
+    root.present()?;
+    Ok(())
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

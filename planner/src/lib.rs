@@ -12,12 +12,14 @@
 //! - [`shadowing`]: correlated log-normal shadowing over link end points.
 //! - [`truth`]: the site-specific ground-truth channel every planner is scored by.
 //! - [`kinematics`]: DCM, speed/acceleration limits, the flight-box geofence (eqs. 10–16).
+//! - [`layouts`]: random GU layouts on the site (training) and held-out ones (evaluation).
 //! - [`channel`]: the planning channel as a trait (A2G model, ground truth, later the CKM).
 //! - [`env`]: the mission MDP (observation, action, association, reward, termination).
 //! - [`evaluate`]: replaying any trajectory under the ground truth, with constraint margins.
 //! - [`export`]: mission outputs (CSV, GeoJSON, QGC WPL, QGC .plan, summary.json).
 //! - [`features`]: the CKM's input features, shared by training and onboard inference.
 //! - [`model_card`]: the CKM model card, the contract between the exporter and the loader.
+//! - [`policy_card`]: the same contract for the exported PPO policy.
 //! - [`vec_env`]: many environments stepped together with rayon.
 //! - [`planners`]: the planner trait, the mission loop and the hover-and-fly heuristic.
 //! - [`scenario`]: mission scenarios in TOML, validated, built into a [`scenario::World`].
@@ -35,8 +37,10 @@ pub mod export;
 pub mod features;
 pub mod geodesy;
 pub mod kinematics;
+pub mod layouts;
 pub mod model_card;
 pub mod planners;
+pub mod policy_card;
 pub mod scenario;
 pub mod seed;
 pub mod service;

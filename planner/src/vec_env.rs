@@ -17,6 +17,10 @@ pub struct VecStep {
     pub rewards: Vec<f64>,
     pub terminated: Vec<bool>,
     pub truncated: Vec<bool>,
+    /// `len() × obs_dim()`: for an environment whose episode ended this step, the observation of
+    /// the state it reached, before the reset (a time-out bootstraps its value); zeros for the
+    /// others.
+    pub final_obs: Vec<f32>,
 }
 
 /// `N` environments; a finished one is reset at once with a fresh layout, so the observation
@@ -94,6 +98,7 @@ impl<C: ChannelModel> VecEnv<C> {
         out.truncated.resize(n, false);
         let sampler = &self.sampler;
         let dim = self.obs_dim();
+        out.final_obs.resize(n * dim, 0.0);
         self.envs
             .par_iter_mut()
             .zip(self.rngs.par_iter_mut())
@@ -105,13 +110,17 @@ impl<C: ChannelModel> VecEnv<C> {
                     .par_iter_mut()
                     .zip(out.truncated.par_iter_mut()),
             )
-            .try_for_each(|(((((env, rng), a), o), r), (term, trunc))| {
+            .zip(out.final_obs.par_chunks_mut(dim))
+            .try_for_each(|((((((env, rng), a), o), r), (term, trunc)), fin)| {
                 let tr = env.step(a)?;
                 *r = tr.reward;
                 *term = tr.terminated;
                 *trunc = tr.truncated;
                 if tr.terminated || tr.truncated {
+                    env.observe(fin);
                     env.reset(sampler(rng))?;
+                } else {
+                    fin.fill(0.0);
                 }
                 env.observe(o);
                 Ok(())
@@ -153,14 +162,18 @@ mod tests {
             let tr = single.step(&a[..ACTION_DIM]).expect("single");
             assert_eq!(out.rewards[0], tr.reward);
             assert_eq!(out.truncated[0], tr.truncated);
+            let mut o = vec![0.0f32; dim];
+            single.observe(&mut o);
             if t == 4 {
-                // T_max = 5 s: every env was truncated and reset to t = 0.
+                // T_max = 5 s: every env was truncated and reset to t = 0; the state each one
+                // reached is in final_obs.
                 assert!(out.truncated.iter().all(|x| *x));
                 assert!(v.envs().iter().all(|e| e.time_s() == 0.0));
+                assert_eq!(&out.final_obs[..dim], &o[..]);
+                assert_ne!(&obs[..dim], &o[..]);
             } else {
-                let mut o = vec![0.0f32; dim];
-                single.observe(&mut o);
                 assert_eq!(&obs[..dim], &o[..]);
+                assert!(out.final_obs.iter().all(|x| *x == 0.0));
             }
         }
     }

@@ -1,0 +1,186 @@
+//! The CKM onboard: an exported ONNX model run by tract behind the planner's
+//! [`ChannelModel`], one batched call for all GUs.
+//!
+//! Loading checks everything that could make predictions silently wrong, each with an error that
+//! names the file: the card (JSON beside the model and the copy inside its metadata must agree;
+//! format, versions, feature layout), the scene geometry the model was trained for, and the
+//! graph's input names and shapes. Shapes are fixed at load (`[batch, 26]`, `[batch, 1]`) and
+//! the plan is optimised once; calls with more GUs than `batch` run in chunks, fewer are padded.
+
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex};
+
+use nalgebra::Vector3;
+use tract_onnx::prelude::*;
+
+use planner::channel::ChannelModel;
+use planner::features::{CKM_FEATURES, FeatureSpec, ckm_features};
+use planner::model_card::{CardError, CkmCard, INPUT_A2G_GAIN, INPUT_FEATURES, OUTPUT_GAIN};
+use planner::site::Site;
+
+pub use crate::model_file::card_path;
+use crate::model_file::{self, ModelFileError};
+
+/// Why a CKM could not be loaded or run.
+#[derive(Debug, thiserror::Error)]
+pub enum CkmError {
+    #[error(transparent)]
+    File(#[from] ModelFileError),
+    #[error("{path}: model card: {source}")]
+    Card { path: PathBuf, source: CardError },
+    #[error("CKM inference failed: {0}")]
+    Run(String),
+}
+
+/// A loaded CKM.
+#[derive(Debug)]
+pub struct CkmModel {
+    card: CkmCard,
+    site: Arc<Site>,
+    batch: usize,
+    name: String,
+    state: Mutex<Runner>,
+}
+
+#[derive(Debug)]
+struct Runner {
+    state: TypedSimpleState,
+    features: Vec<f32>,
+    prior: Vec<f32>,
+}
+
+impl CkmModel {
+    /// Loads `onnx` (and its card beside it, if present) for a scene described by `spec`,
+    /// fixing the batch to `batch` rows (the mission's GU count is the natural choice).
+    pub fn load(
+        onnx: &Path,
+        site: Arc<Site>,
+        spec: &FeatureSpec,
+        batch: usize,
+    ) -> Result<Self, CkmError> {
+        let (model, card): (_, CkmCard) = model_file::read(onnx)?;
+        let card_err = |source| CkmError::Card {
+            path: onnx.to_path_buf(),
+            source,
+        };
+        card.validate().map_err(card_err)?;
+        card.check_geometry(spec).map_err(card_err)?;
+        let inputs = [(INPUT_FEATURES, CKM_FEATURES), (INPUT_A2G_GAIN, 1)];
+        model_file::check_inputs(&model, onnx, &inputs)?;
+        let batch = batch.max(1);
+        let model = model_file::optimise(model, onnx, &inputs, batch, (OUTPUT_GAIN, 1))?;
+        let plan = model
+            .into_runnable()
+            .map_err(|e| model_file::onnx_err(onnx, e))?;
+        let state = plan.spawn().map_err(|e| model_file::onnx_err(onnx, e))?;
+        Ok(CkmModel {
+            // Widths go into the name only when they are not the paper's, so reports tell the
+            // compact onboard network from the paper-width one.
+            name: match card.widths.as_slice() {
+                [] | [512, 256, 128, 64] => format!("ckm-{}", card.variant),
+                w => format!(
+                    "ckm-{}-{}",
+                    card.variant,
+                    w.iter()
+                        .map(|x| x.to_string())
+                        .collect::<Vec<_>>()
+                        .join("/")
+                ),
+            },
+            card,
+            site,
+            batch,
+            state: Mutex::new(Runner {
+                state,
+                features: vec![0.0; batch * CKM_FEATURES],
+                prior: vec![0.0; batch],
+            }),
+        })
+    }
+
+    pub fn card(&self) -> &CkmCard {
+        &self.card
+    }
+
+    pub fn batch(&self) -> usize {
+        self.batch
+    }
+
+    /// Predicted gains (dB, `−loss`) from `uav_enu_m` to each of `gus_enu_m`.
+    pub fn gain_db_batch(
+        &self,
+        uav_enu_m: &Vector3<f64>,
+        gus_enu_m: &[Vector3<f64>],
+        gain_db: &mut [f64],
+    ) -> Result<(), CkmError> {
+        let mut guard = self
+            .state
+            .lock()
+            .map_err(|_| CkmError::Run("the inference state was poisoned by a panic".into()))?;
+        let r = &mut *guard;
+        for (gus, out) in gus_enu_m
+            .chunks(self.batch)
+            .zip(gain_db.chunks_mut(self.batch))
+        {
+            for (k, gu) in gus.iter().enumerate() {
+                let row = &mut r.features[k * CKM_FEATURES..(k + 1) * CKM_FEATURES];
+                ckm_features(&self.site, &self.card.feature_spec, gu, uav_enu_m, row);
+                r.prior[k] = -self
+                    .card
+                    .a2g
+                    .mean_loss_db(self.card.carrier_hz, uav_enu_m, gu)
+                    as f32;
+            }
+            // Padding rows: any finite input (rows are independent once BatchNorm is folded).
+            r.features[gus.len() * CKM_FEATURES..].fill(0.0);
+            r.prior[gus.len()..].fill(0.0);
+            let inputs: TVec<TValue> = tvec![
+                Tensor::from_shape(&[self.batch, CKM_FEATURES], &r.features)
+                    .map_err(|e| CkmError::Run(e.to_string()))?
+                    .into(),
+                Tensor::from_shape(&[self.batch, 1], &r.prior)
+                    .map_err(|e| CkmError::Run(e.to_string()))?
+                    .into(),
+            ];
+            let res = r
+                .state
+                .run(inputs)
+                .map_err(|e| CkmError::Run(format!("{e:#}")))?;
+            let view = res
+                .first()
+                .ok_or_else(|| CkmError::Run("no output".into()))?
+                .try_as_plain_ram()
+                .map_err(|e| CkmError::Run(e.to_string()))?;
+            let vals = view
+                .as_slice::<f32>()
+                .map_err(|e| CkmError::Run(e.to_string()))?;
+            for (o, v) in out.iter_mut().zip(vals) {
+                *o = f64::from(*v);
+            }
+        }
+        Ok(())
+    }
+}
+
+impl ChannelModel for CkmModel {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// On an inference error every loss is NaN (and the error is logged): the planner's trait is
+    /// infallible, and NaN is what the safety supervisor rejects.
+    fn loss_db_batch(
+        &self,
+        uav_enu_m: &Vector3<f64>,
+        gus_enu_m: &[Vector3<f64>],
+        loss_db: &mut [f64],
+    ) {
+        match self.gain_db_batch(uav_enu_m, gus_enu_m, loss_db) {
+            Ok(()) => loss_db.iter_mut().for_each(|l| *l = -*l),
+            Err(e) => {
+                tracing::error!("{e}");
+                loss_db.fill(f64::NAN);
+            }
+        }
+    }
+}

@@ -1,0 +1,120 @@
+//! The exported PPO policy run by tract behind the planner's [`Planner`] trait.
+//!
+//! Loading checks the card (beside and embedded copies agree; format, card and observation-spec
+//! versions, action bounds), that the mission's constants are the ones the policy learned under
+//! (a speed action is a fraction of the V_max it was trained with), and the graph's interface
+//! (`obs [1, D]` → `action [1, 4]`, fixed at load, optimised once).
+
+use std::path::{Path, PathBuf};
+
+use tract_onnx::prelude::*;
+
+use planner::env::{ACTION_DIM, ObsSpec};
+use planner::planners::{Planner, PlannerInput};
+use planner::policy_card::{INPUT_OBS, OUTPUT_ACTION, PolicyCard, PolicyCardError, TrainedFor};
+
+use crate::model_file::{self, ModelFileError};
+
+/// Why a policy could not be loaded or run.
+#[derive(Debug, thiserror::Error)]
+pub enum PolicyError {
+    #[error(transparent)]
+    File(#[from] ModelFileError),
+    #[error("{path}: policy card: {source}")]
+    Card {
+        path: PathBuf,
+        source: PolicyCardError,
+    },
+    #[error("policy inference failed: {0}")]
+    Run(String),
+}
+
+/// A loaded policy.
+#[derive(Debug)]
+pub struct PolicyModel {
+    card: PolicyCard,
+    name: String,
+    state: TypedSimpleState,
+    dim: usize,
+}
+
+impl PolicyModel {
+    /// Loads `onnx` for a mission whose observation layout is `spec` and whose constants are
+    /// `mission` ([`TrainedFor::of`] the mission parameters).
+    pub fn load(onnx: &Path, spec: ObsSpec, mission: &TrainedFor) -> Result<Self, PolicyError> {
+        let (model, card): (_, PolicyCard) = model_file::read(onnx)?;
+        let card_err = |source| PolicyError::Card {
+            path: onnx.to_path_buf(),
+            source,
+        };
+        card.validate().map_err(card_err)?;
+        card.check_mission(spec, mission).map_err(card_err)?;
+        let dim = spec.dim();
+        let inputs = [(INPUT_OBS, dim)];
+        model_file::check_inputs(&model, onnx, &inputs)?;
+        let model = model_file::optimise(model, onnx, &inputs, 1, (OUTPUT_ACTION, ACTION_DIM))?;
+        let plan = model
+            .into_runnable()
+            .map_err(|e| model_file::onnx_err(onnx, e))?;
+        let state = plan.spawn().map_err(|e| model_file::onnx_err(onnx, e))?;
+        Ok(PolicyModel {
+            name: format!("ppo-{}", card.channel),
+            card,
+            state,
+            dim,
+        })
+    }
+
+    pub fn card(&self) -> &PolicyCard {
+        &self.card
+    }
+
+    /// The deterministic action for one raw observation.
+    pub fn action(&mut self, obs: &[f32]) -> Result<[f64; ACTION_DIM], PolicyError> {
+        if obs.len() != self.dim {
+            return Err(PolicyError::Run(format!(
+                "observation of {} values, the policy takes {}",
+                obs.len(),
+                self.dim
+            )));
+        }
+        let input =
+            Tensor::from_shape(&[1, self.dim], obs).map_err(|e| PolicyError::Run(e.to_string()))?;
+        let out = self
+            .state
+            .run(tvec![input.into()])
+            .map_err(|e| PolicyError::Run(format!("{e:#}")))?;
+        let view = out
+            .first()
+            .ok_or_else(|| PolicyError::Run("no output".into()))?
+            .try_as_plain_ram()
+            .map_err(|e| PolicyError::Run(e.to_string()))?;
+        let vals = view
+            .as_slice::<f32>()
+            .map_err(|e| PolicyError::Run(e.to_string()))?;
+        let mut a = [0.0; ACTION_DIM];
+        for (a, v) in a.iter_mut().zip(vals) {
+            *a = f64::from(*v);
+        }
+        Ok(a)
+    }
+}
+
+impl Planner for PolicyModel {
+    fn name(&self) -> &str {
+        &self.name
+    }
+
+    /// On an inference error the action is NaN (and the error is logged): the trait is
+    /// infallible, and NaN is what the safety supervisor turns into a hold (and, repeated, an
+    /// abort).
+    fn act(&mut self, input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
+        match self.action(input.obs) {
+            Ok(a) => a,
+            Err(e) => {
+                tracing::error!("{e}");
+                [f64::NAN; ACTION_DIM]
+            }
+        }
+    }
+}

@@ -1,0 +1,73 @@
+//! The trained policy as a [`Planner`] (burn forward pass, for evaluation during training), and
+//! a summary of one mission flown by any planner.
+
+use burn::prelude::*;
+
+use planner::channel::ChannelModel;
+use planner::env::{ACTION_DIM, EnvError, MissionEnv};
+use planner::planners::{Planner, PlannerInput, run_mission};
+
+use super::net::ActorCritic;
+use super::normalize::RunningMeanStd;
+
+/// The deterministic policy μ(normalise(obs)).
+#[derive(Debug)]
+pub struct BurnPolicy<'a> {
+    pub net: &'a ActorCritic,
+    pub obs_rms: &'a RunningMeanStd,
+    pub obs_clip: f64,
+}
+
+impl Planner for BurnPolicy<'_> {
+    fn name(&self) -> &str {
+        "ppo"
+    }
+
+    fn act(&mut self, input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
+        let mut o = input.obs.to_vec();
+        self.obs_rms.normalize(&mut o, self.obs_clip);
+        let d = o.len();
+        let x = Tensor::<2>::from_data(TensorData::new(o, [1, d]), &Device::flex());
+        let m = self.net.mean(x).into_data();
+        let mut a = [0.0; ACTION_DIM];
+        for (a, v) in a.iter_mut().zip(m.as_slice::<f32>().unwrap_or(&[])) {
+            *a = f64::from(*v);
+        }
+        a
+    }
+}
+
+/// One mission's outcome.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Episode {
+    /// Undiscounted return (the environment's reward).
+    pub ret: f64,
+    /// Every payload delivered and back at the start.
+    pub success: bool,
+    pub time_s: f64,
+    /// Share of all GUs' payload delivered.
+    pub delivered_fraction: f64,
+}
+
+/// Resets `env` to `gus` and flies one mission with `planner`.
+pub fn run_episode<C: ChannelModel>(
+    env: &mut MissionEnv<C>,
+    gus: Vec<nalgebra::Vector3<f64>>,
+    planner: &mut dyn Planner,
+) -> Result<Episode, EnvError> {
+    env.reset(gus)?;
+    let log = run_mission(env, planner)?;
+    let p = env.params().payload_bits;
+    let n = env.gus().len().max(1) as f64;
+    Ok(Episode {
+        ret: log.total_reward,
+        success: log.terminated,
+        time_s: env.time_s(),
+        delivered_fraction: env
+            .delivered_bits()
+            .iter()
+            .map(|b| (b / p).min(1.0))
+            .sum::<f64>()
+            / n,
+    })
+}

@@ -1,0 +1,224 @@
+//! The deterministic policy as ONNX plus its card ([`planner::policy_card`]).
+//!
+//! Graph: `obs [batch, D]` → `(x − μ)·(σ² + ε)^−½` → Clip(±clip) → (Gemm → Tanh)ⁿ → Gemm → Tanh
+//! → `action [batch, 4]`: the observation normalisation and the squashing are inside, so the
+//! onboard loader feeds the raw observation of [`planner::env::build_observation`] and gets the
+//! action in [−1, 1]^4 that [`planner::env::map_action`] interprets.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{Context, Result, ensure};
+use burn::prelude::*;
+
+use planner::env::{ACTION_DIM, EnvConfig, MissionParams, ObsSpec};
+use planner::policy_card::{
+    ACTION_NAMES, INPUT_OBS, OUTPUT_ACTION, ObsNorm, POLICY_CARD_FORMAT, POLICY_CARD_VERSION,
+    PolicyCard, PolicyProvenance, TrainedFor,
+};
+use planner::scenario::World;
+
+use super::net::ActorCritic;
+use super::normalize::{NORM_EPS, RunningMeanStd};
+use super::train::PpoConfig;
+use crate::onnx::{Dim, GraphBuilder, encode, value_info};
+
+fn values<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
+    Ok(t.into_data()
+        .as_slice::<f32>()
+        .map_err(|e| anyhow::anyhow!("reading a weight tensor: {e:?}"))?
+        .to_vec())
+}
+
+/// What the card records about a finished run besides the network.
+#[derive(Debug, Clone)]
+pub struct RunInfo<'a> {
+    pub world: &'a World,
+    pub env: EnvConfig,
+    pub ppo: &'a PpoConfig,
+    /// `a2g` or `ckm:<file name>`.
+    pub channel: String,
+    pub global_steps: usize,
+    pub updates: usize,
+    pub train_time_s: f64,
+    pub evaluation: Option<serde_json::Value>,
+}
+
+/// The card of `net` trained as `run` describes, with observation statistics `rms`.
+pub fn card(net: &ActorCritic, rms: &RunningMeanStd, run: &RunInfo<'_>) -> PolicyCard {
+    let spec = ObsSpec::new(run.env.max_gus);
+    let params = MissionParams::from_world(run.world);
+    PolicyCard {
+        format: POLICY_CARD_FORMAT.into(),
+        card_version: POLICY_CARD_VERSION,
+        obs_spec: spec,
+        obs_names: spec.layout().into_iter().map(|f| f.name).collect(),
+        action_names: ACTION_NAMES.iter().map(|s| s.to_string()).collect(),
+        action_low: vec![-1.0; ACTION_DIM],
+        action_high: vec![1.0; ACTION_DIM],
+        channel: run.channel.clone(),
+        trained_for: TrainedFor::of(&params, run.env.power_range_db),
+        obs_norm: ObsNorm {
+            mean: rms.mean.clone(),
+            var: rms.var.clone(),
+            eps: NORM_EPS,
+            clip: run.ppo.obs_clip,
+        },
+        hidden: run.ppo.hidden.clone(),
+        params: net.params(),
+        provenance: PolicyProvenance {
+            producer: format!("ckmpilot-train {}", env!("CARGO_PKG_VERSION")),
+            seed: run.ppo.seed,
+            scenario_sha256: planner::export::summary::scenario_hash(&run.world.scenario),
+            global_steps: run.global_steps,
+            updates: run.updates,
+            train_time_s: run.train_time_s,
+            ppo_config: serde_json::to_value(run.ppo).unwrap_or_default(),
+        },
+        evaluation: run.evaluation.clone(),
+    }
+}
+
+/// ONNX bytes of the deterministic policy, with `card` embedded as metadata.
+pub fn to_onnx(net: &ActorCritic, card: &PolicyCard) -> Result<Vec<u8>> {
+    card.validate().context("the policy card")?;
+    let dim = card.obs_spec.dim();
+    let mut g = GraphBuilder::default();
+    let offset: Vec<f32> = card.obs_norm.mean.iter().map(|m| *m as f32).collect();
+    let scale: Vec<f32> = card
+        .obs_norm
+        .var
+        .iter()
+        .map(|v| (1.0 / (v + card.obs_norm.eps).sqrt()) as f32)
+        .collect();
+    let x = g.affine_columns(INPUT_OBS, &offset, &scale);
+    let clip = card.obs_norm.clip as f32;
+    let mut h = g.clip(&x, -clip, clip);
+    let layers = &net.actor.layers;
+    for (k, l) in layers.iter().enumerate() {
+        let [d_in, d_out] = l.weight.val().dims();
+        let w = values(l.weight.val())?;
+        let b = match &l.bias {
+            Some(b) => values(b.val())?,
+            None => vec![0.0; d_out],
+        };
+        let z = g.dense(&h, &w, &b, d_in, d_out);
+        if k + 1 < layers.len() {
+            h = g.tanh(&z);
+        } else {
+            ensure!(
+                d_out == ACTION_DIM,
+                "the policy head has {d_out} outputs, expected {ACTION_DIM}"
+            );
+            g.node_into("Tanh", &[&z], vec![], OUTPUT_ACTION);
+        }
+    }
+    let card_json = serde_json::to_string(card)?;
+    let model = g.finish(
+        "ckmpilot_policy",
+        vec![value_info(
+            INPUT_OBS,
+            &[Dim::Batch, Dim::Fixed(dim as i64)],
+            "raw observation, planner::env::ObsSpec layout (see the card's obs_names)",
+        )],
+        vec![value_info(
+            OUTPUT_ACTION,
+            &[Dim::Batch, Dim::Fixed(ACTION_DIM as i64)],
+            "speed, heading, pitch, tx_power in [−1, 1] (planner::env::map_action)",
+        )],
+        "ckmpilot PPO policy: deterministic action from the mission observation",
+        &[
+            (planner::model_card::CARD_METADATA_KEY, card_json),
+            (
+                "ckmpilot.obs_spec_version",
+                card.obs_spec.version.to_string(),
+            ),
+        ],
+    );
+    Ok(encode(&model))
+}
+
+/// Writes `<stem>.onnx` and `<stem>.json` into `dir`.
+pub fn write(
+    dir: &Path,
+    stem: &str,
+    net: &ActorCritic,
+    card: &PolicyCard,
+) -> Result<(PathBuf, PathBuf)> {
+    let bytes = to_onnx(net, card)?;
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let onnx = dir.join(format!("{stem}.onnx"));
+    let json = dir.join(format!("{stem}.json"));
+    std::fs::write(&onnx, &bytes).with_context(|| format!("writing {}", onnx.display()))?;
+    std::fs::write(&json, serde_json::to_string_pretty(card)?)
+        .with_context(|| format!("writing {}", json.display()))?;
+    Ok((onnx, json))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::onnx::TractRunner;
+    use planner::scenario::Scenario;
+    use rand::{Rng, SeedableRng, rngs::StdRng};
+
+    #[test]
+    fn exported_policy_matches_the_burn_forward_pass() {
+        let world = Scenario::paper().build().expect("world");
+        let env = EnvConfig::default();
+        let dim = ObsSpec::new(env.max_gus).dim();
+        let device = Device::flex();
+        let net = ActorCritic::new(dim, &[32, 32], 0.0, &device);
+        // Non-trivial statistics and larger head weights, so the check is not near zero.
+        let mut rng = StdRng::seed_from_u64(3);
+        let mut rms = RunningMeanStd::new(dim);
+        let rows: Vec<f32> = (0..64 * dim).map(|_| rng.random_range(-2.0..3.0)).collect();
+        rms.update(&rows);
+        let mut net = net;
+        let last = net.actor.layers.len() - 1;
+        net.actor.layers[last].weight = net.actor.layers[last]
+            .weight
+            .clone()
+            .map(|w| w.mul_scalar(100.0));
+        let ppo = PpoConfig::default();
+        let run = RunInfo {
+            world: &world,
+            env,
+            ppo: &ppo,
+            channel: "a2g".into(),
+            global_steps: 0,
+            updates: 0,
+            train_time_s: 0.0,
+            evaluation: None,
+        };
+        let card = card(&net, &rms, &run);
+        let bytes = to_onnx(&net, &card).expect("export");
+        let n = 20;
+        let obs: Vec<f32> = (0..n * dim).map(|_| rng.random_range(-3.0..4.0)).collect();
+        let runner = TractRunner::new(&bytes, &[dim], n).expect("tract");
+        let onnx = runner.run(&[&obs]).expect("run");
+        let mut norm = obs.clone();
+        for row in norm.chunks_mut(dim) {
+            rms.normalize(row, ppo.obs_clip);
+        }
+        let x = Tensor::<2>::from_data(TensorData::new(norm, [n, dim]), &device);
+        let burn = net
+            .mean(x)
+            .into_data()
+            .as_slice::<f32>()
+            .expect("f32")
+            .to_vec();
+        assert_eq!(onnx.len(), burn.len());
+        let worst = onnx
+            .iter()
+            .zip(&burn)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst <= 1e-5, "worst |onnx − burn| = {worst}");
+        // The test has teeth: the actions are spread out, not all ≈ 0 or saturated.
+        let spread = burn
+            .iter()
+            .filter(|a| a.abs() > 0.05 && a.abs() < 0.95)
+            .count();
+        assert!(spread > burn.len() / 4, "{burn:?}");
+    }
+}

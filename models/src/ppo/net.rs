@@ -1,0 +1,206 @@
+//! The Gaussian actor-critic of the paper's Algorithm 3, with CleanRL's continuous-PPO layout:
+//! separate policy and value MLPs (two tanh hidden layers each), a state-independent log σ, and
+//! orthogonal initialisation (gain √2 for hidden layers, 0.01 for the policy head, 1 for the value
+//! head; biases 0).
+//!
+//! One change from CleanRL: the mean passes through tanh, `μ = tanh(W·h + b)`, so the
+//! deterministic action is already in the environment's [−1, 1] box and the exported graph's
+//! output is the same function the policy was trained with (CleanRL leaves μ unbounded and lets the
+//! environment clip). Sampled actions `a ~ N(μ, σ²)` are clipped by the environment
+//! ([`planner::env::map_action`]); the log-probability is that of the unclipped sample, as in
+//! CleanRL.
+
+use burn::module::Param;
+use burn::nn::{Initializer, Linear, LinearConfig};
+use burn::prelude::*;
+use burn::tensor::activation::tanh;
+
+use planner::env::ACTION_DIM;
+
+/// ln √(2π), for the Gaussian log-density.
+const HALF_LN_2PI: f32 = 0.918_938_5;
+
+fn layer(d_in: usize, d_out: usize, gain: f64, device: &Device) -> Linear {
+    let mut l = LinearConfig::new(d_in, d_out)
+        .with_initializer(Initializer::Orthogonal { gain })
+        .with_bias(false)
+        .init(device);
+    l.bias = Some(Initializer::Zeros.init([d_out], device));
+    l
+}
+
+/// An MLP with tanh hidden layers and a linear output.
+#[derive(Module, Debug)]
+pub struct Mlp {
+    pub(crate) layers: Vec<Linear>,
+}
+
+impl Mlp {
+    fn new(d_in: usize, hidden: &[usize], d_out: usize, head_gain: f64, device: &Device) -> Self {
+        let mut dims = vec![d_in];
+        dims.extend_from_slice(hidden);
+        let mut layers: Vec<Linear> = dims
+            .windows(2)
+            .map(|w| layer(w[0], w[1], std::f64::consts::SQRT_2, device))
+            .collect();
+        layers.push(layer(
+            *dims.last().unwrap_or(&d_in),
+            d_out,
+            head_gain,
+            device,
+        ));
+        Mlp { layers }
+    }
+
+    fn forward(&self, x: Tensor<2>) -> Tensor<2> {
+        let n = self.layers.len();
+        let mut h = x;
+        for (k, l) in self.layers.iter().enumerate() {
+            h = l.forward(h);
+            if k + 1 < n {
+                h = tanh(h);
+            }
+        }
+        h
+    }
+}
+
+/// Policy and value networks.
+#[derive(Module, Debug)]
+pub struct ActorCritic {
+    pub(crate) actor: Mlp,
+    pub(crate) critic: Mlp,
+    /// log σ per action dimension (state independent).
+    pub(crate) log_std: Param<Tensor<1>>,
+}
+
+/// What the update needs from one forward pass over a minibatch.
+#[derive(Debug, Clone)]
+pub struct Evaluated {
+    /// log π(a|s), `[n]`.
+    pub log_prob: Tensor<1>,
+    /// Entropy of π(·|s), `[n]`.
+    pub entropy: Tensor<1>,
+    /// V(s), `[n]`.
+    pub value: Tensor<1>,
+}
+
+impl ActorCritic {
+    /// `hidden`: widths of the hidden layers (CleanRL: 64, 64); `log_std0`: initial log σ
+    /// (CleanRL: 0).
+    pub fn new(obs_dim: usize, hidden: &[usize], log_std0: f32, device: &Device) -> Self {
+        ActorCritic {
+            actor: Mlp::new(obs_dim, hidden, ACTION_DIM, 0.01, device),
+            critic: Mlp::new(obs_dim, hidden, 1, 1.0, device),
+            log_std: Param::from_tensor(Tensor::full([ACTION_DIM], log_std0, device)),
+        }
+    }
+
+    /// The deterministic action μ(s) ∈ (−1, 1), `[n, ACTION_DIM]`, for normalised observations.
+    pub fn mean(&self, obs: Tensor<2>) -> Tensor<2> {
+        tanh(self.actor.forward(obs))
+    }
+
+    /// V(s), `[n]`.
+    pub fn value(&self, obs: Tensor<2>) -> Tensor<1> {
+        let v = self.critic.forward(obs);
+        let [n, _] = v.dims();
+        v.reshape([n])
+    }
+
+    /// σ per action dimension.
+    pub fn std(&self) -> Tensor<1> {
+        self.log_std.val().exp()
+    }
+
+    /// log-probability and entropy of `actions` under π(·|obs), and V(obs).
+    pub fn evaluate(&self, obs: Tensor<2>, actions: Tensor<2>) -> Evaluated {
+        let [n, a] = actions.dims();
+        let mean = self.mean(obs.clone());
+        let log_std: Tensor<2> = self.log_std.val().unsqueeze_dim::<2>(0).expand([n, a]);
+        let z = (actions - mean) / log_std.clone().exp();
+        // log N(a; μ, σ) = −z²/2 − log σ − ln√(2π), summed over independent dimensions.
+        let log_prob = (z.square().mul_scalar(-0.5) - log_std.clone())
+            .sub_scalar(HALF_LN_2PI)
+            .sum_dim(1)
+            .reshape([n]);
+        let entropy = log_std
+            .add_scalar(0.5 + HALF_LN_2PI)
+            .sum_dim(1)
+            .reshape([n]);
+        let value = self.critic.forward(obs).reshape([n]);
+        Evaluated {
+            log_prob,
+            entropy,
+            value,
+        }
+    }
+
+    /// Parameters in all.
+    pub fn params(&self) -> usize {
+        self.num_params()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn rows(t: Tensor<1>) -> Vec<f32> {
+        t.into_data().as_slice::<f32>().expect("f32").to_vec()
+    }
+
+    #[test]
+    fn log_prob_and_entropy_match_the_closed_form() {
+        let device = Device::flex();
+        let net = ActorCritic::new(3, &[8, 8], -0.5, &device);
+        let obs = Tensor::<2>::from_data(
+            TensorData::new(vec![0.1f32, -0.2, 0.3, 1.0, 0.0, -1.0], [2, 3]),
+            &device,
+        );
+        let mu: Vec<f32> = net
+            .mean(obs.clone())
+            .into_data()
+            .as_slice::<f32>()
+            .expect("f32")
+            .to_vec();
+        let acts: Vec<f32> = mu
+            .iter()
+            .enumerate()
+            .map(|(k, m)| m + 0.1 * k as f32)
+            .collect();
+        let e = net.evaluate(
+            obs,
+            Tensor::from_data(TensorData::new(acts.clone(), [2, ACTION_DIM]), &device),
+        );
+        let sigma = (-0.5f64).exp();
+        for (r, lp) in rows(e.log_prob).iter().enumerate() {
+            let want: f64 = (0..ACTION_DIM)
+                .map(|k| {
+                    let z = f64::from(acts[r * ACTION_DIM + k] - mu[r * ACTION_DIM + k]) / sigma;
+                    -0.5 * z * z - sigma.ln() - 0.5 * (2.0 * std::f64::consts::PI).ln()
+                })
+                .sum();
+            assert!((f64::from(*lp) - want).abs() < 1e-4, "{lp} vs {want}");
+        }
+        let h = ACTION_DIM as f64 * (0.5 + 0.5 * (2.0 * std::f64::consts::PI).ln() - 0.5);
+        for v in rows(e.entropy) {
+            assert!((f64::from(v) - h).abs() < 1e-4, "{v} vs {h}");
+        }
+    }
+
+    #[test]
+    fn the_initial_policy_is_near_zero_and_bounded() {
+        let device = Device::flex();
+        let net = ActorCritic::new(5, &[16, 16], 0.0, &device);
+        let obs = Tensor::<2>::from_data(TensorData::new(vec![3.0f32; 10], [2, 5]), &device);
+        let m = net
+            .mean(obs)
+            .into_data()
+            .as_slice::<f32>()
+            .expect("f32")
+            .to_vec();
+        // Head gain 0.01: the first actions are close to the middle of the box.
+        assert!(m.iter().all(|v| v.abs() < 0.2), "{m:?}");
+    }
+}

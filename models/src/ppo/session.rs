@@ -1,0 +1,261 @@
+//! A whole `train-policy` run: the planning channel, the trainer, the CSV log with CleanRL's
+//! metric names, periodic validation on held-out layouts, checkpoints, the learning-curve plot,
+//! and the exported policy with its card and the resolved settings.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+use std::time::Instant;
+
+use anyhow::{Context, Result, bail};
+use serde::Serialize;
+
+use planner::channel::{A2gChannel, ChannelModel};
+use planner::env::{EnvConfig, MissionEnv};
+use planner::features::FeatureSpec;
+use planner::scenario::World;
+use planner::seed::derive_seed;
+
+use super::eval::{BurnPolicy, run_episode};
+use super::export::{RunInfo, write};
+use super::train::{PpoConfig, Trainer, UpdateLog};
+
+/// The default CKM a `ckm` channel means: the shipped compact KD-CKM.
+pub const DEFAULT_CKM: &str = "models/pretrained/ckm_kd_compact.onnx";
+
+/// The planning channel of training.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum TrainChannel {
+    A2g,
+    /// An exported CKM run by tract (one model per environment).
+    Ckm(PathBuf),
+}
+
+impl std::str::FromStr for TrainChannel {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "a2g" => Ok(TrainChannel::A2g),
+            "ckm" => Ok(TrainChannel::Ckm(PathBuf::from(DEFAULT_CKM))),
+            _ => match s.strip_prefix("ckm:") {
+                Some(p) if !p.is_empty() => Ok(TrainChannel::Ckm(PathBuf::from(p))),
+                _ => Err(format!(
+                    "{s:?} is not a channel: use a2g, ckm (the shipped {DEFAULT_CKM}) or ckm:FILE.onnx"
+                )),
+            },
+        }
+    }
+}
+
+impl TrainChannel {
+    /// `a2g` or `ckm:<file name>`, as the policy card records it.
+    pub fn label(&self) -> String {
+        match self {
+            TrainChannel::A2g => "a2g".into(),
+            TrainChannel::Ckm(p) => format!(
+                "ckm:{}",
+                p.file_name()
+                    .map(|f| f.to_string_lossy().into_owned())
+                    .unwrap_or_default()
+            ),
+        }
+    }
+
+    /// One instance of the channel for `world`, fixed to `batch` GUs per call.
+    pub fn build(&self, world: &World, batch: usize) -> Result<Arc<dyn ChannelModel>> {
+        Ok(match self {
+            TrainChannel::A2g => Arc::new(A2gChannel {
+                params: world.a2g,
+                carrier_hz: world.scenario.radio.carrier_hz,
+            }),
+            TrainChannel::Ckm(path) => {
+                let a = &world.scenario.area;
+                let spec = FeatureSpec::new(a.size_m, a.h_min_m, a.h_max_m);
+                Arc::new(
+                    inference::ckm::CkmModel::load(path, world.site.clone(), &spec, batch)
+                        .with_context(|| format!("loading the CKM {}", path.display()))?,
+                )
+            }
+        })
+    }
+}
+
+/// Settings of a run beyond PPO's.
+#[derive(Debug, Clone, Serialize)]
+pub struct SessionConfig {
+    pub channel: String,
+    /// Validate every this many updates (0: only at the end).
+    pub eval_every: usize,
+    pub eval_layouts: usize,
+    /// Checkpoint every this many updates (0: only at the end).
+    pub checkpoint_every: usize,
+}
+
+/// Validation of the current policy: deterministic, held-out layouts, scored by the
+/// environment with the ground truth deciding delivery.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct Validation {
+    pub update: usize,
+    pub global_step: usize,
+    pub mean_return: f64,
+    pub success_rate: f64,
+    pub mean_mission_time_s: Option<f64>,
+    pub mean_delivered_fraction: f64,
+}
+
+/// Validates `t`'s policy on `layouts` with `planning` as the observation channel.
+pub fn validate<C: ChannelModel>(
+    world: &World,
+    env_cfg: EnvConfig,
+    t: &Trainer<C>,
+    planning: Arc<dyn ChannelModel>,
+    layouts: &[Vec<nalgebra::Vector3<f64>>],
+) -> Result<Validation> {
+    let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
+    let mut env = MissionEnv::new(world, planning, env_cfg)?.with_delivery_channel(truth);
+    let net = t.policy();
+    let mut p = BurnPolicy {
+        net: &net,
+        obs_rms: t.obs_rms(),
+        obs_clip: t.config().obs_clip,
+    };
+    let eps = layouts
+        .iter()
+        .map(|g| run_episode(&mut env, g.clone(), &mut p))
+        .collect::<Result<Vec<_>, _>>()?;
+    let n = eps.len().max(1) as f64;
+    let times: Vec<f64> = eps.iter().filter(|e| e.success).map(|e| e.time_s).collect();
+    Ok(Validation {
+        update: t.updates_done(),
+        global_step: t.global_step(),
+        mean_return: eps.iter().map(|e| e.ret).sum::<f64>() / n,
+        success_rate: times.len() as f64 / n,
+        mean_mission_time_s: (!times.is_empty())
+            .then(|| times.iter().sum::<f64>() / times.len() as f64),
+        mean_delivered_fraction: eps.iter().map(|e| e.delivered_fraction).sum::<f64>() / n,
+    })
+}
+
+/// What a finished run wrote.
+#[derive(Debug, Clone)]
+pub struct SessionOutcome {
+    pub policy: PathBuf,
+    pub card: PathBuf,
+    pub last: Option<UpdateLog>,
+    pub validation: Option<Validation>,
+    pub train_time_s: f64,
+}
+
+/// Trains (or resumes from `resume`) and writes everything into `out`. `progress(log)` runs after
+/// each update.
+pub fn train_policy(
+    world: &World,
+    channel: &TrainChannel,
+    ppo: PpoConfig,
+    session: &SessionConfig,
+    resume: Option<&Path>,
+    out: &Path,
+    mut progress: impl FnMut(&UpdateLog, Option<&Validation>),
+) -> Result<SessionOutcome> {
+    let env_cfg = world.scenario.env;
+    let batch = env_cfg.max_gus;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    let channels = (0..ppo.n_envs)
+        .map(|_| channel.build(world, batch))
+        .collect::<Result<Vec<_>>>()?;
+    let mut t = Trainer::new(world, env_cfg, ppo.clone(), |k| channels[k].clone())?;
+    if let Some(dir) = resume {
+        t.load_checkpoint(dir)
+            .with_context(|| format!("resuming from {}", dir.display()))?;
+        if t.config().hidden != ppo.hidden {
+            bail!("the checkpoint's network differs from --hidden");
+        }
+    }
+    let settings = serde_json::json!({
+        "producer": format!("ckmpilot-train {}", env!("CARGO_PKG_VERSION")),
+        "scenario_sha256": planner::export::summary::scenario_hash(&world.scenario),
+        "ppo": ppo,
+        "session": session,
+        "env": env_cfg,
+        "resumed_from": resume.map(|p| p.display().to_string()),
+    });
+    std::fs::write(
+        out.join("settings.json"),
+        serde_json::to_string_pretty(&settings)?,
+    )
+    .with_context(|| format!("writing {}", out.join("settings.json").display()))?;
+    std::fs::write(out.join("scenario.toml"), world.scenario.to_toml())
+        .with_context(|| format!("writing {}", out.join("scenario.toml").display()))?;
+
+    let val_layouts = planner::layouts::held_out(
+        world,
+        session.eval_layouts.max(1),
+        derive_seed(ppo.seed, "validation"),
+    )
+    .context("drawing validation layouts")?;
+    let val_channel = channel.build(world, batch)?;
+    let log_path = out.join("train_log.csv");
+    let append = resume.is_some() && log_path.exists();
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(append)
+        .write(true)
+        .truncate(!append)
+        .open(&log_path)
+        .with_context(|| format!("opening {}", log_path.display()))?;
+    let mut csv = csv::WriterBuilder::new()
+        .has_headers(!append)
+        .from_writer(file);
+    let mut vals: Vec<Validation> = vec![];
+    let t0 = Instant::now();
+    let mut last = None;
+    while !t.is_finished() {
+        let log = t.step()?;
+        csv.serialize(log)
+            .with_context(|| format!("writing {}", log_path.display()))?;
+        csv.flush()?;
+        let u = t.updates_done();
+        let val = if (session.eval_every > 0 && u % session.eval_every == 0) || t.is_finished() {
+            let v = validate(world, env_cfg, &t, val_channel.clone(), &val_layouts)?;
+            vals.push(v);
+            Some(v)
+        } else {
+            None
+        };
+        if (session.checkpoint_every > 0 && u % session.checkpoint_every == 0) || t.is_finished() {
+            t.save_checkpoint(&out.join("checkpoint"))?;
+        }
+        progress(&log, val.as_ref());
+        last = Some(log);
+    }
+    let train_time_s = t0.elapsed().as_secs_f64();
+    let vpath = out.join("validation.json");
+    std::fs::write(&vpath, serde_json::to_string_pretty(&vals)?)
+        .with_context(|| format!("writing {}", vpath.display()))?;
+
+    let net = t.policy();
+    let run = RunInfo {
+        world,
+        env: env_cfg,
+        ppo: t.config(),
+        channel: channel.label(),
+        global_steps: t.global_step(),
+        updates: t.updates_done(),
+        train_time_s,
+        evaluation: vals
+            .last()
+            .map(|v| serde_json::json!({ "validation": v, "layouts": session.eval_layouts })),
+    };
+    let card = super::export::card(&net, t.obs_rms(), &run);
+    let (policy, card_path) = write(out, "policy", &net, &card)?;
+    let rows = crate::plots::read_learning_curve(&log_path)?;
+    let svg = crate::plots::policy_curves_svg(&rows, &vals).map_err(anyhow::Error::msg)?;
+    std::fs::write(out.join("learning_curve.svg"), svg)
+        .with_context(|| format!("writing {}", out.join("learning_curve.svg").display()))?;
+    Ok(SessionOutcome {
+        policy,
+        card: card_path,
+        last,
+        validation: vals.last().copied(),
+        train_time_s,
+    })
+}

@@ -1,0 +1,804 @@
+//! The PPO loop (Algorithm 3; CleanRL's `ppo_continuous_action.py`): rollouts on the planner's
+//! vectorised environment over random GU layouts, GAE, and clipped-surrogate updates with a
+//! clipped value loss, an entropy bonus, Adam and global gradient-norm clipping.
+//!
+//! Like CleanRL's wrappers, observations are normalised with running statistics (updated on every
+//! rollout step, saved with the policy) and rewards are scaled by the running standard deviation
+//! of the discounted return; both are clipped to ±10. Unlike CleanRL, a time-out bootstraps the
+//! value of the state it reached ([`super::gae`]).
+//!
+//! Randomness: one `seed` gives the network initialisation, every environment's layout stream and
+//! a per-update action-noise stream, so the same binary and seed train the same policy. Resuming
+//! from a checkpoint restores weights, Adam state and statistics and starts fresh episodes.
+
+use std::path::Path;
+use std::time::Instant;
+
+use anyhow::{Context, Result};
+use burn::module::{Module, ModuleVisitor, Param};
+use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::prelude::*;
+use rand::seq::SliceRandom;
+use rand::{Rng, SeedableRng, rngs::StdRng};
+use rand_distr::StandardNormal;
+use serde::{Deserialize, Serialize};
+
+use planner::channel::ChannelModel;
+use planner::env::{ACTION_DIM, EnvConfig, MissionEnv};
+use planner::layouts::{LayoutConfig, random_layout};
+use planner::scenario::World;
+use planner::seed::derive_seed;
+use planner::vec_env::{LayoutSampler, VecEnv, VecStep};
+
+use super::gae::{StepRecord, gae};
+use super::net::ActorCritic;
+use super::normalize::{NORM_EPS, RunningMeanStd};
+
+/// PPO settings; defaults are CleanRL's continuous-action ones where they exist.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    pub total_steps: usize,
+    pub n_envs: usize,
+    /// Steps per environment per rollout (n_envs × n_steps = 2048 by default).
+    pub n_steps: usize,
+    pub minibatches: usize,
+    pub epochs: usize,
+    pub lr: f64,
+    /// Linear decay of the learning rate to 0 over the run.
+    pub anneal_lr: bool,
+    pub gamma: f32,
+    pub gae_lambda: f32,
+    pub clip: f32,
+    pub clip_value_loss: bool,
+    pub ent_coef: f32,
+    pub vf_coef: f32,
+    pub max_grad_norm: f32,
+    /// Stop an update's epochs early once the approximate KL passes this (CleanRL: off).
+    pub target_kl: Option<f32>,
+    pub norm_adv: bool,
+    /// Clip of normalised observations and scaled rewards.
+    pub obs_clip: f64,
+    pub reward_clip: f64,
+    pub normalize_reward: bool,
+    pub hidden: Vec<usize>,
+    pub log_std_init: f32,
+    pub seed: u64,
+    pub layouts: LayoutConfig,
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        PpoConfig {
+            total_steps: 1_000_000,
+            n_envs: 16,
+            n_steps: 128,
+            minibatches: 32,
+            epochs: 10,
+            lr: 3e-4,
+            anneal_lr: true,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip: 0.2,
+            clip_value_loss: true,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            target_kl: None,
+            norm_adv: true,
+            obs_clip: 10.0,
+            reward_clip: 10.0,
+            normalize_reward: true,
+            hidden: vec![64, 64],
+            log_std_init: 0.0,
+            seed: 1,
+            layouts: LayoutConfig {
+                min_gus: 15,
+                max_gus: 15,
+            },
+        }
+    }
+}
+
+impl PpoConfig {
+    pub fn batch(&self) -> usize {
+        self.n_envs * self.n_steps
+    }
+
+    pub fn updates(&self) -> usize {
+        self.total_steps.div_ceil(self.batch().max(1))
+    }
+}
+
+/// One update's figures, under CleanRL's metric names (CSV columns in this order).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
+pub struct UpdateLog {
+    pub update: usize,
+    pub global_step: usize,
+    #[serde(rename = "charts/learning_rate")]
+    pub learning_rate: f64,
+    /// Mean undiscounted return of the episodes that ended in this rollout (NaN if none).
+    #[serde(rename = "charts/episodic_return")]
+    pub episodic_return: f64,
+    #[serde(rename = "charts/episodic_length")]
+    pub episodic_length: f64,
+    #[serde(rename = "charts/episodes")]
+    pub episodes: usize,
+    /// Share of those episodes that ended in success (every payload delivered, back home).
+    #[serde(rename = "charts/success_rate")]
+    pub success_rate: f64,
+    /// Mean mission time of the successful ones, s (NaN if none).
+    #[serde(rename = "charts/mission_time_s")]
+    pub mission_time_s: f64,
+    #[serde(rename = "losses/value_loss")]
+    pub value_loss: f64,
+    #[serde(rename = "losses/policy_loss")]
+    pub policy_loss: f64,
+    #[serde(rename = "losses/entropy")]
+    pub entropy: f64,
+    #[serde(rename = "losses/old_approx_kl")]
+    pub old_approx_kl: f64,
+    #[serde(rename = "losses/approx_kl")]
+    pub approx_kl: f64,
+    #[serde(rename = "losses/clipfrac")]
+    pub clipfrac: f64,
+    #[serde(rename = "losses/explained_variance")]
+    pub explained_variance: f64,
+    #[serde(rename = "charts/SPS")]
+    pub sps: f64,
+    /// Wall-clock seconds of the rollout and of the update.
+    pub rollout_s: f64,
+    pub update_s: f64,
+}
+
+/// Sums the squares of every gradient (for global-norm clipping, as PyTorch's
+/// `clip_grad_norm_`; burn's own norm clipping works per tensor).
+struct GradNorm<'a> {
+    grads: &'a GradientsParams,
+    sum_sq: f64,
+}
+
+impl ModuleVisitor for GradNorm<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if let Some(g) = self.grads.get::<D>(param.id) {
+            self.sum_sq += f64::from(g.square().sum().into_scalar::<f32>());
+        }
+    }
+}
+
+/// Scales every gradient by `k`.
+struct GradScale<'a> {
+    grads: &'a mut GradientsParams,
+    k: f32,
+}
+
+impl ModuleVisitor for GradScale<'_> {
+    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+        if let Some(g) = self.grads.remove::<D>(param.id) {
+            self.grads.register::<D>(param.id, g.mul_scalar(self.k));
+        }
+    }
+}
+
+/// Clips the global gradient norm to `max_norm`; returns the norm before clipping.
+fn clip_global_norm(net: &ActorCritic, grads: &mut GradientsParams, max_norm: f32) -> f64 {
+    let mut n = GradNorm { grads, sum_sq: 0.0 };
+    net.visit(&mut n);
+    let norm = n.sum_sq.sqrt();
+    if norm > f64::from(max_norm) {
+        let k = (f64::from(max_norm) / (norm + 1e-6)) as f32;
+        net.visit(&mut GradScale { grads, k });
+    }
+    norm
+}
+
+fn tensor2(data: Vec<f32>, rows: usize, cols: usize, device: &Device) -> Tensor<2> {
+    Tensor::from_data(TensorData::new(data, [rows, cols]), device)
+}
+
+fn tensor1(data: Vec<f32>, device: &Device) -> Tensor<1> {
+    let n = data.len();
+    Tensor::from_data(TensorData::new(data, [n]), device)
+}
+
+fn host(t: Tensor<1>) -> Vec<f32> {
+    t.into_data()
+        .as_slice::<f32>()
+        .map(|s| s.to_vec())
+        .unwrap_or_default()
+}
+
+fn host2(t: Tensor<2>) -> Vec<f32> {
+    t.into_data()
+        .as_slice::<f32>()
+        .map(|s| s.to_vec())
+        .unwrap_or_default()
+}
+
+/// What is saved beside the weights in a checkpoint.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+struct CheckpointState {
+    config: PpoConfig,
+    update: usize,
+    global_step: usize,
+    obs_rms: RunningMeanStd,
+    ret_rms: RunningMeanStd,
+}
+
+/// A PPO run in progress over the planning channel `C`.
+pub struct Trainer<C> {
+    cfg: PpoConfig,
+    device: Device,
+    net: ActorCritic,
+    optim: ModuleOptimizer,
+    obs_rms: RunningMeanStd,
+    ret_rms: RunningMeanStd,
+    venv: VecEnv<C>,
+    /// Raw observations of the current states.
+    obs: Vec<f32>,
+    /// Discounted return accumulators of the reward scaling, per environment.
+    disc_return: Vec<f64>,
+    ep_return: Vec<f64>,
+    ep_len: Vec<usize>,
+    update: usize,
+    global_step: usize,
+}
+
+impl<C> std::fmt::Debug for Trainer<C> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Trainer")
+            .field("update", &self.update)
+            .field("global_step", &self.global_step)
+            .field("cfg", &self.cfg)
+            .finish_non_exhaustive()
+    }
+}
+
+impl<C: ChannelModel> Trainer<C> {
+    /// A new run: `channel(k)` is environment `k`'s planning channel.
+    pub fn new(
+        world: &World,
+        env_cfg: EnvConfig,
+        cfg: PpoConfig,
+        channel: impl Fn(usize) -> C,
+    ) -> Result<Self> {
+        anyhow::ensure!(
+            cfg.n_envs > 0 && cfg.n_steps > 0,
+            "n_envs and n_steps must be > 0"
+        );
+        anyhow::ensure!(
+            cfg.minibatches > 0 && cfg.batch() >= cfg.minibatches,
+            "{} minibatches do not fit a batch of {}",
+            cfg.minibatches,
+            cfg.batch()
+        );
+        anyhow::ensure!(
+            cfg.layouts.max_gus <= env_cfg.max_gus,
+            "layouts of up to {} GUs do not fit the observation's {} slots",
+            cfg.layouts.max_gus,
+            env_cfg.max_gus
+        );
+        let device = Device::flex().autodiff();
+        device.seed(cfg.seed);
+        let envs = (0..cfg.n_envs)
+            .map(|k| MissionEnv::new(world, channel(k), env_cfg))
+            .collect::<Result<Vec<_>, _>>()
+            .context("building the training environments")?;
+        let obs_dim = envs[0].spec().dim();
+        let w = world.clone();
+        let layouts = cfg.layouts;
+        let sampler: Box<LayoutSampler> = Box::new(move |rng: &mut StdRng| {
+            // The scenario's own layout if the site has no room (never on the paper site).
+            random_layout(&w, &layouts, rng).unwrap_or_else(|| w.gus_enu_m.clone())
+        });
+        let venv = VecEnv::new(envs, sampler, derive_seed(cfg.seed, "ppo-layouts"))?;
+        let mut obs = vec![0.0; cfg.n_envs * obs_dim];
+        venv.observe(&mut obs);
+        let net = ActorCritic::new(obs_dim, &cfg.hidden, cfg.log_std_init, &device);
+        Ok(Trainer {
+            optim: AdamConfig::new().with_epsilon(1e-5).init(),
+            net,
+            obs_rms: RunningMeanStd::new(obs_dim),
+            ret_rms: RunningMeanStd::new(1),
+            disc_return: vec![0.0; cfg.n_envs],
+            ep_return: vec![0.0; cfg.n_envs],
+            ep_len: vec![0; cfg.n_envs],
+            venv,
+            obs,
+            device,
+            cfg,
+            update: 0,
+            global_step: 0,
+        })
+    }
+
+    pub fn config(&self) -> &PpoConfig {
+        &self.cfg
+    }
+
+    pub fn obs_dim(&self) -> usize {
+        self.obs_rms.dim()
+    }
+
+    /// Updates done so far.
+    pub fn updates_done(&self) -> usize {
+        self.update
+    }
+
+    pub fn global_step(&self) -> usize {
+        self.global_step
+    }
+
+    pub fn is_finished(&self) -> bool {
+        self.update >= self.cfg.updates()
+    }
+
+    /// The policy and value networks in inference mode, on the plain flex device.
+    pub fn policy(&self) -> ActorCritic {
+        self.net.valid().to_device(&Device::flex())
+    }
+
+    /// The observation statistics the policy's inputs are normalised with.
+    pub fn obs_rms(&self) -> &RunningMeanStd {
+        &self.obs_rms
+    }
+
+    fn normalized(&self, raw: &[f32]) -> Vec<f32> {
+        let d = self.obs_dim();
+        let mut o = raw.to_vec();
+        for row in o.chunks_mut(d) {
+            self.obs_rms.normalize(row, self.cfg.obs_clip);
+        }
+        o
+    }
+
+    /// One rollout and one PPO update.
+    pub fn step(&mut self) -> Result<UpdateLog> {
+        let cfg = self.cfg.clone();
+        let (n, t_len, d) = (cfg.n_envs, cfg.n_steps, self.obs_dim());
+        let lr = if cfg.anneal_lr {
+            cfg.lr * (1.0 - self.update as f64 / cfg.updates().max(1) as f64)
+        } else {
+            cfg.lr
+        };
+        let mut rng = StdRng::seed_from_u64(derive_seed(
+            cfg.seed ^ (self.update as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            "ppo-actions",
+        ));
+        let t0 = Instant::now();
+
+        // ---- rollout ----
+        let plain = Device::flex();
+        let policy = self.policy();
+        let mut b_obs = Vec::with_capacity(t_len * n * d);
+        let mut b_act = Vec::with_capacity(t_len * n * ACTION_DIM);
+        let mut b_logp = Vec::with_capacity(t_len * n);
+        let mut records: Vec<StepRecord> = Vec::with_capacity(t_len * n);
+        let mut final_values: Vec<Option<f32>> = Vec::with_capacity(t_len * n);
+        let (mut ep_returns, mut ep_lens, mut successes, mut times) = (vec![], vec![], 0, vec![]);
+        let mut out = VecStep::default();
+        let mut next_obs = vec![0.0f32; n * d];
+        let std: Vec<f32> = host(policy.std());
+        let log_std: Vec<f32> = std.iter().map(|s| s.ln()).collect();
+        for _ in 0..t_len {
+            self.obs_rms.update(&self.obs);
+            let o = self.normalized(&self.obs);
+            let x = tensor2(o.clone(), n, d, &plain);
+            let mean = host2(policy.mean(x.clone()));
+            let value = host(policy.value(x));
+            let mut act = vec![0.0f32; n * ACTION_DIM];
+            let mut logp = vec![0.0f32; n];
+            for e in 0..n {
+                for k in 0..ACTION_DIM {
+                    let z: f32 = rng.sample(StandardNormal);
+                    act[e * ACTION_DIM + k] = mean[e * ACTION_DIM + k] + std[k] * z;
+                    logp[e] += -0.5 * z * z - log_std[k] - 0.918_938_5;
+                }
+            }
+            let act64: Vec<f64> = act.iter().map(|a| f64::from(*a)).collect();
+            self.venv.step(&act64, &mut next_obs, &mut out)?;
+            self.global_step += n;
+            // Values of the states time-outs reached (before their reset).
+            let trunc_rows: Vec<usize> = (0..n).filter(|&e| out.truncated[e]).collect();
+            let mut trunc_v = vec![None; n];
+            if !trunc_rows.is_empty() {
+                let mut fo = Vec::with_capacity(trunc_rows.len() * d);
+                for &e in &trunc_rows {
+                    fo.extend_from_slice(&out.final_obs[e * d..(e + 1) * d]);
+                }
+                let fo = self.normalized(&fo);
+                let v = host(policy.value(tensor2(fo, trunc_rows.len(), d, &plain)));
+                for (&e, v) in trunc_rows.iter().zip(v) {
+                    trunc_v[e] = Some(v);
+                }
+            }
+            for e in 0..n {
+                let r = out.rewards[e];
+                self.ep_return[e] += r;
+                self.ep_len[e] += 1;
+                if cfg.normalize_reward {
+                    self.disc_return[e] = self.disc_return[e] * f64::from(cfg.gamma) + r;
+                }
+                // Scaled below, once the return statistics include this step.
+                records.push(StepRecord {
+                    reward: r as f32,
+                    value: value[e],
+                    next_value: 0.0,
+                    terminated: out.terminated[e],
+                    truncated: out.truncated[e],
+                });
+                final_values.push(trunc_v[e]);
+                if out.terminated[e] || out.truncated[e] {
+                    ep_returns.push(self.ep_return[e]);
+                    ep_lens.push(self.ep_len[e]);
+                    if out.terminated[e] {
+                        successes += 1;
+                        times.push(self.ep_len[e] as f64 * self.venv.envs()[e].params().dt_s);
+                    }
+                    self.ep_return[e] = 0.0;
+                    self.ep_len[e] = 0;
+                }
+            }
+            if cfg.normalize_reward {
+                let rets: Vec<f32> = self.disc_return.iter().map(|r| *r as f32).collect();
+                self.ret_rms.update(&rets);
+                let k = 1.0 / (self.ret_rms.var[0] + NORM_EPS).sqrt();
+                let base = records.len() - n;
+                for (e, rec) in records[base..].iter_mut().enumerate() {
+                    rec.reward =
+                        (f64::from(rec.reward) * k).clamp(-cfg.reward_clip, cfg.reward_clip) as f32;
+                    if out.terminated[e] || out.truncated[e] {
+                        self.disc_return[e] = 0.0;
+                    }
+                }
+            }
+            b_obs.extend_from_slice(&o);
+            b_act.extend_from_slice(&act);
+            b_logp.extend_from_slice(&logp);
+            std::mem::swap(&mut self.obs, &mut next_obs);
+        }
+        // V(s_{t+1}): the next row's value, a time-out's own final value, or the bootstrap of
+        // the state after the rollout.
+        let last = self.normalized(&self.obs);
+        let last_v = host(policy.value(tensor2(last, n, d, &plain)));
+        for i in 0..t_len * n {
+            records[i].next_value = match final_values[i] {
+                Some(v) => v,
+                None if i + n < t_len * n => records[i + n].value,
+                None => last_v[i % n],
+            };
+        }
+        let (adv, ret) = gae(&records, n, cfg.gamma, cfg.gae_lambda);
+        let rollout_s = t0.elapsed().as_secs_f64();
+
+        // ---- update ----
+        let t1 = Instant::now();
+        let batch = t_len * n;
+        let mb = batch / cfg.minibatches;
+        let mut idx: Vec<usize> = (0..batch).collect();
+        let values: Vec<f32> = records.iter().map(|r| r.value).collect();
+        let (mut pg_sum, mut v_sum, mut ent_sum, mut kl_sum, mut okl_sum, mut cf_sum) =
+            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
+        let mut count = 0usize;
+        let dev = self.device.clone();
+        'epochs: for _ in 0..cfg.epochs {
+            idx.shuffle(&mut rng);
+            let mut epoch_kl = 0.0;
+            let mut epoch_n = 0usize;
+            for chunk in idx.chunks(mb).filter(|c| c.len() == mb) {
+                let mut o = Vec::with_capacity(mb * d);
+                let mut a = Vec::with_capacity(mb * ACTION_DIM);
+                let (mut lp, mut ad, mut rt, mut v0) = (
+                    Vec::with_capacity(mb),
+                    Vec::with_capacity(mb),
+                    Vec::with_capacity(mb),
+                    Vec::with_capacity(mb),
+                );
+                for &i in chunk {
+                    o.extend_from_slice(&b_obs[i * d..(i + 1) * d]);
+                    a.extend_from_slice(&b_act[i * ACTION_DIM..(i + 1) * ACTION_DIM]);
+                    lp.push(b_logp[i]);
+                    ad.push(adv[i]);
+                    rt.push(ret[i]);
+                    v0.push(values[i]);
+                }
+                if cfg.norm_adv {
+                    let m = ad.iter().sum::<f32>() / mb as f32;
+                    // Unbiased std, as torch's .std().
+                    let s = (ad.iter().map(|x| (x - m).powi(2)).sum::<f32>()
+                        / (mb.max(2) - 1) as f32)
+                        .sqrt();
+                    for x in &mut ad {
+                        *x = (*x - m) / (s + 1e-8);
+                    }
+                }
+                let ev = self
+                    .net
+                    .evaluate(tensor2(o, mb, d, &dev), tensor2(a, mb, ACTION_DIM, &dev));
+                let old_lp = tensor1(lp, &dev);
+                let adv_t = tensor1(ad, &dev);
+                let ret_t = tensor1(rt, &dev);
+                let v0_t = tensor1(v0, &dev);
+                let log_ratio = ev.log_prob - old_lp;
+                let ratio = log_ratio.clone().exp();
+                let pg1 = adv_t.clone().neg() * ratio.clone();
+                let pg2 = adv_t.neg() * ratio.clone().clamp(1.0 - cfg.clip, 1.0 + cfg.clip);
+                let pg_loss = pg1.max_pair(pg2).mean();
+                let v_loss = if cfg.clip_value_loss {
+                    let unclipped = (ev.value.clone() - ret_t.clone()).square();
+                    let clipped_v = v0_t.clone() + (ev.value - v0_t).clamp(-cfg.clip, cfg.clip);
+                    let clipped = (clipped_v - ret_t).square();
+                    unclipped.max_pair(clipped).mean().mul_scalar(0.5)
+                } else {
+                    (ev.value - ret_t).square().mean().mul_scalar(0.5)
+                };
+                let ent = ev.entropy.mean();
+                let loss = pg_loss.clone() - ent.clone().mul_scalar(cfg.ent_coef)
+                    + v_loss.clone().mul_scalar(cfg.vf_coef);
+                // Diagnostics (no gradient).
+                let lr_host = host(log_ratio.detach());
+                let ratio_host: Vec<f32> = lr_host.iter().map(|x| x.exp()).collect();
+                let okl = -lr_host.iter().sum::<f32>() / mb as f32;
+                let kl = ratio_host
+                    .iter()
+                    .zip(&lr_host)
+                    .map(|(r, l)| (r - 1.0) - l)
+                    .sum::<f32>()
+                    / mb as f32;
+                let cf = ratio_host
+                    .iter()
+                    .filter(|r| (*r - 1.0).abs() > cfg.clip)
+                    .count() as f32
+                    / mb as f32;
+                pg_sum += f64::from(pg_loss.clone().detach().into_scalar::<f32>());
+                v_sum += f64::from(v_loss.clone().detach().into_scalar::<f32>());
+                ent_sum += f64::from(ent.detach().into_scalar::<f32>());
+                kl_sum += f64::from(kl);
+                okl_sum += f64::from(okl);
+                cf_sum += f64::from(cf);
+                count += 1;
+                epoch_kl += f64::from(kl);
+                epoch_n += 1;
+
+                let mut grads = GradientsParams::from_grads(loss.backward(), &self.net);
+                clip_global_norm(&self.net, &mut grads, cfg.max_grad_norm);
+                // Cloning a module clones parameter handles, not their data.
+                self.net = self.optim.step(lr, self.net.clone(), grads);
+            }
+            if let Some(target) = cfg.target_kl
+                && epoch_n > 0
+                && epoch_kl / epoch_n as f64 > f64::from(target)
+            {
+                break 'epochs;
+            }
+        }
+        let update_s = t1.elapsed().as_secs_f64();
+        self.update += 1;
+
+        let var = |x: &[f32]| {
+            let m = x.iter().map(|v| f64::from(*v)).sum::<f64>() / x.len().max(1) as f64;
+            x.iter().map(|v| (f64::from(*v) - m).powi(2)).sum::<f64>() / x.len().max(1) as f64
+        };
+        let resid: Vec<f32> = ret.iter().zip(&values).map(|(r, v)| r - v).collect();
+        let var_y = var(&ret);
+        let c = count.max(1) as f64;
+        let mean = |v: &[f64]| {
+            if v.is_empty() {
+                f64::NAN
+            } else {
+                v.iter().sum::<f64>() / v.len() as f64
+            }
+        };
+        let lens: Vec<f64> = ep_lens.iter().map(|l| *l as f64).collect();
+        Ok(UpdateLog {
+            update: self.update,
+            global_step: self.global_step,
+            learning_rate: lr,
+            episodic_return: mean(&ep_returns),
+            episodic_length: mean(&lens),
+            episodes: ep_returns.len(),
+            success_rate: if ep_returns.is_empty() {
+                f64::NAN
+            } else {
+                successes as f64 / ep_returns.len() as f64
+            },
+            mission_time_s: mean(&times),
+            value_loss: v_sum / c,
+            policy_loss: pg_sum / c,
+            entropy: ent_sum / c,
+            old_approx_kl: okl_sum / c,
+            approx_kl: kl_sum / c,
+            clipfrac: cf_sum / c,
+            explained_variance: if var_y == 0.0 {
+                f64::NAN
+            } else {
+                1.0 - var(&resid) / var_y
+            },
+            sps: batch as f64 / (rollout_s + update_s),
+            rollout_s,
+            update_s,
+        })
+    }
+
+    /// Writes `net.bpk`, `optim.bpk` and `state.json` into `dir`.
+    pub fn save_checkpoint(&self, dir: &Path) -> Result<()> {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        self.net
+            .clone()
+            .into_record()
+            .save(dir.join("net.bpk"))
+            .map_err(|e| anyhow::anyhow!("writing {}: {e}", dir.join("net.bpk").display()))?;
+        self.optim
+            .save(dir.join("optim.bpk"))
+            .map_err(|e| anyhow::anyhow!("writing {}: {e}", dir.join("optim.bpk").display()))?;
+        let state = CheckpointState {
+            config: self.cfg.clone(),
+            update: self.update,
+            global_step: self.global_step,
+            obs_rms: self.obs_rms.clone(),
+            ret_rms: self.ret_rms.clone(),
+        };
+        let path = dir.join("state.json");
+        std::fs::write(&path, serde_json::to_string_pretty(&state)?)
+            .with_context(|| format!("writing {}", path.display()))
+    }
+
+    /// Restores weights, Adam state, statistics and counters from `dir` (written by
+    /// [`Trainer::save_checkpoint`] of a run with the same network shape). Episodes restart.
+    pub fn load_checkpoint(&mut self, dir: &Path) -> Result<()> {
+        let path = dir.join("state.json");
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        let state: CheckpointState = serde_json::from_str(&text)
+            .with_context(|| format!("{}: not a PPO checkpoint state", path.display()))?;
+        anyhow::ensure!(
+            state.config.hidden == self.cfg.hidden && state.obs_rms.dim() == self.obs_dim(),
+            "{}: the checkpoint's network (hidden {:?}, {} inputs) does not match this run's \
+             (hidden {:?}, {} inputs)",
+            path.display(),
+            state.config.hidden,
+            state.obs_rms.dim(),
+            self.cfg.hidden,
+            self.obs_dim()
+        );
+        let rec = burn::store::ModuleRecord::load(dir.join("net.bpk"))
+            .map_err(|e| anyhow::anyhow!("reading {}: {e}", dir.join("net.bpk").display()))?;
+        self.net = self.net.clone().load_record(rec);
+        self.optim = self
+            .optim
+            .clone()
+            .load(dir.join("optim.bpk"))
+            .map_err(|e| anyhow::anyhow!("reading {}: {e}", dir.join("optim.bpk").display()))?;
+        self.update = state.update;
+        self.global_step = state.global_step;
+        self.obs_rms = state.obs_rms;
+        self.ret_rms = state.ret_rms;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ppo::eval::{BurnPolicy, run_episode};
+    use planner::channel::A2gChannel;
+    use planner::scenario::Scenario;
+
+    fn tiny() -> World {
+        let mut s = Scenario::paper();
+        s.gus.count = Some(3);
+        s.mission.t_max_s = 60.0;
+        s.build().expect("tiny world")
+    }
+
+    fn mean_return(
+        world: &World,
+        t: &Trainer<A2gChannel>,
+        layouts: &[Vec<nalgebra::Vector3<f64>>],
+    ) -> f64 {
+        let ch = A2gChannel {
+            params: world.a2g,
+            carrier_hz: world.scenario.radio.carrier_hz,
+        };
+        let mut env = MissionEnv::new(world, ch, EnvConfig::default()).expect("env");
+        let net = t.policy();
+        let mut p = BurnPolicy {
+            net: &net,
+            obs_rms: t.obs_rms(),
+            obs_clip: t.config().obs_clip,
+        };
+        layouts
+            .iter()
+            .map(|g| {
+                run_episode(&mut env, g.clone(), &mut p)
+                    .expect("episode")
+                    .ret
+            })
+            .sum::<f64>()
+            / layouts.len() as f64
+    }
+
+    #[test]
+    fn a_short_run_raises_the_mean_return_on_a_tiny_scenario() {
+        let world = tiny();
+        let ch = A2gChannel {
+            params: world.a2g,
+            carrier_hz: world.scenario.radio.carrier_hz,
+        };
+        let cfg = PpoConfig {
+            total_steps: 6144,
+            n_envs: 8,
+            n_steps: 128,
+            minibatches: 8,
+            epochs: 4,
+            layouts: LayoutConfig {
+                min_gus: 3,
+                max_gus: 3,
+            },
+            ..PpoConfig::default()
+        };
+        let mut t = Trainer::new(&world, EnvConfig::default(), cfg, |_| ch).expect("trainer");
+        let held_out = planner::layouts::held_out(&world, 6, 99).expect("layouts");
+        // One rollout first, so the observation statistics are not the identity.
+        let first = t.step().expect("update");
+        let before = mean_return(&world, &t, &held_out);
+        let mut logs = vec![first];
+        while !t.is_finished() {
+            logs.push(t.step().expect("update"));
+        }
+        let after = mean_return(&world, &t, &held_out);
+        eprintln!(
+            "held-out mean return {before:.3} → {after:.3}; training episodes' return per update: {:?}",
+            logs.iter().map(|l| l.episodic_return).collect::<Vec<_>>()
+        );
+        assert_eq!(logs.len(), 6);
+        assert_eq!(t.global_step(), 6144);
+        for l in &logs {
+            assert!(l.value_loss.is_finite() && l.approx_kl.is_finite(), "{l:?}");
+            assert!((0.0..=1.0).contains(&l.clipfrac), "{l:?}");
+        }
+        assert!(
+            after > before + 0.1,
+            "held-out mean return {before:.3} → {after:.3}; logs {logs:#?}"
+        );
+    }
+
+    #[test]
+    fn a_checkpoint_restores_the_policy() {
+        let world = tiny();
+        let ch = A2gChannel {
+            params: world.a2g,
+            carrier_hz: world.scenario.radio.carrier_hz,
+        };
+        let cfg = PpoConfig {
+            total_steps: 2048,
+            n_envs: 4,
+            n_steps: 64,
+            minibatches: 4,
+            epochs: 2,
+            layouts: LayoutConfig {
+                min_gus: 3,
+                max_gus: 3,
+            },
+            ..PpoConfig::default()
+        };
+        let mut a = Trainer::new(&world, EnvConfig::default(), cfg.clone(), |_| ch).expect("a");
+        a.step().expect("update");
+        let dir = tempfile::tempdir().expect("tempdir");
+        a.save_checkpoint(dir.path()).expect("save");
+        let mut b = Trainer::new(&world, EnvConfig::default(), cfg, |_| ch).expect("b");
+        b.load_checkpoint(dir.path()).expect("load");
+        assert_eq!(b.updates_done(), 1);
+        assert_eq!(b.global_step(), 256);
+        assert_eq!(b.obs_rms(), a.obs_rms());
+        let x = Tensor::<2>::from_data(
+            TensorData::new(vec![0.3f32; 2 * a.obs_dim()], [2, a.obs_dim()]),
+            &Device::flex(),
+        );
+        let (ma, mb) = (host2(a.policy().mean(x.clone())), host2(b.policy().mean(x)));
+        assert_eq!(ma, mb);
+        // Both continue from the same Adam state.
+        a.step().expect("a continues");
+        b.step().expect("b continues");
+    }
+}

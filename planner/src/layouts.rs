@@ -1,0 +1,100 @@
+//! Random GU layouts on a scenario's site: training draws a fresh layout for every episode, and
+//! evaluation uses held-out layouts drawn from a separate seed stream.
+//!
+//! GUs stand on streets ([`crate::site::Site::random_street_point`]) at the scenario's antenna
+//! height. Positions are continuous, so a training episode repeats an evaluation layout with
+//! probability zero; the streams are also seeded apart ([`held_out`] derives its seed with the
+//! tag `"held-out-layouts"`, training environments from the trainer's seed and their index).
+
+use nalgebra::Vector3;
+use rand::{Rng, SeedableRng, rngs::StdRng};
+use serde::{Deserialize, Serialize};
+
+use crate::scenario::World;
+use crate::seed::derive_seed;
+
+/// How many GUs a random layout has.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LayoutConfig {
+    pub min_gus: usize,
+    pub max_gus: usize,
+}
+
+impl LayoutConfig {
+    /// Exactly the scenario's GU count.
+    pub fn like(world: &World) -> Self {
+        let n = world.gus_enu_m.len();
+        LayoutConfig {
+            min_gus: n,
+            max_gus: n,
+        }
+    }
+}
+
+/// A random layout of `min_gus..=max_gus` GUs on the world's streets; `None` if the site has no
+/// room (no street point found in 10,000 tries).
+pub fn random_layout(
+    world: &World,
+    cfg: &LayoutConfig,
+    rng: &mut impl Rng,
+) -> Option<Vec<Vector3<f64>>> {
+    let (lo, hi) = (cfg.min_gus.max(1), cfg.max_gus.max(cfg.min_gus.max(1)));
+    let n = rng.random_range(lo..=hi);
+    let z = world.scenario.gus.height_m;
+    let side = world.scenario.area.size_m;
+    (0..n)
+        .map(|_| {
+            world
+                .site
+                .random_street_point(rng, side, 10_000)
+                .map(|p| Vector3::new(p[0], p[1], z))
+        })
+        .collect()
+}
+
+/// `n` held-out evaluation layouts with the scenario's GU count, the same for the same `seed`.
+pub fn held_out(world: &World, n: usize, seed: u64) -> Option<Vec<Vec<Vector3<f64>>>> {
+    let mut rng = StdRng::seed_from_u64(derive_seed(seed, "held-out-layouts"));
+    let cfg = LayoutConfig::like(world);
+    (0..n)
+        .map(|_| random_layout(world, &cfg, &mut rng))
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::Scenario;
+
+    #[test]
+    fn layouts_are_on_streets_in_the_area_and_reproducible() {
+        let world = Scenario::paper().build().expect("world");
+        let a = held_out(&world, 5, 7).expect("layouts");
+        let b = held_out(&world, 5, 7).expect("layouts");
+        assert_eq!(a, b);
+        assert_ne!(a, held_out(&world, 5, 8).expect("layouts"));
+        for layout in &a {
+            assert_eq!(layout.len(), world.gus_enu_m.len());
+            for g in layout {
+                assert!(!world.site.is_inside_building([g.x, g.y]), "{g:?}");
+                assert!((0.0..=1000.0).contains(&g.x) && (0.0..=1000.0).contains(&g.y));
+                assert_eq!(g.z, world.scenario.gus.height_m);
+            }
+        }
+    }
+
+    #[test]
+    fn the_gu_count_stays_in_range() {
+        let world = Scenario::paper().build().expect("world");
+        let cfg = LayoutConfig {
+            min_gus: 3,
+            max_gus: 6,
+        };
+        let mut rng = StdRng::seed_from_u64(1);
+        let counts: Vec<usize> = (0..200)
+            .map(|_| random_layout(&world, &cfg, &mut rng).expect("layout").len())
+            .collect();
+        assert!(counts.iter().all(|c| (3..=6).contains(c)));
+        assert!(counts.contains(&3) && counts.contains(&6));
+    }
+}

@@ -1,0 +1,313 @@
+//! The policy model card: the contract between the PPO exporter (`models`) and the onboard loader
+//! (`agent`). Like the CKM card it travels as JSON beside the ONNX file and inside its metadata
+//! (`ckmpilot.card`).
+//!
+//! The graph maps the raw observation ([`crate::env::ObsSpec`]) to the deterministic action in
+//! [−1, 1]^4 ([`crate::env::map_action`] gives the physical meaning); normalisation and squashing
+//! are inside it. The card says which observation layout it expects (version and GU slots) and
+//! which mission constants the actions were learned under, so a loader can refuse a policy that
+//! would be silently wrong (a speed action means a fraction of the V_max it was trained with).
+
+use serde::{Deserialize, Serialize};
+
+use crate::env::{ACTION_DIM, MissionParams, OBS_SPEC_VERSION, ObsSpec};
+
+/// `format` of every policy card.
+pub const POLICY_CARD_FORMAT: &str = "ckmpilot-policy";
+/// Version of the card layout; bump on any incompatible change.
+pub const POLICY_CARD_VERSION: u32 = 1;
+/// Input 0: raw observations, `[batch, ObsSpec::dim()]`.
+pub const INPUT_OBS: &str = "obs";
+/// Output 0: actions in [−1, 1], `[batch, ACTION_DIM]`.
+pub const OUTPUT_ACTION: &str = "action";
+/// Names of the action dimensions, in order.
+pub const ACTION_NAMES: [&str; ACTION_DIM] = ["speed", "heading", "pitch", "tx_power"];
+
+/// The mission constants an action's meaning depends on (and the observation's scaling).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainedFor {
+    pub size_m: f64,
+    pub h_min_m: f64,
+    pub h_max_m: f64,
+    pub v_max_mps: f64,
+    pub a_max_mps2: f64,
+    pub dt_s: f64,
+    pub t_max_s: f64,
+    pub p_max_dbm: f64,
+    pub p_min_dbm: f64,
+    pub payload_bits: f64,
+    /// Lowest transmit power an action can ask for, dB below P_max.
+    pub power_range_db: f64,
+}
+
+impl TrainedFor {
+    pub fn of(p: &MissionParams, power_range_db: f64) -> Self {
+        TrainedFor {
+            size_m: p.side_m(),
+            h_min_m: p.fence.min_enu_m[2],
+            h_max_m: p.fence.max_enu_m[2],
+            v_max_mps: p.limits.v_max_mps,
+            a_max_mps2: p.limits.a_max_mps2,
+            dt_s: p.dt_s,
+            t_max_s: p.t_max_s,
+            p_max_dbm: p.p_max_dbm,
+            p_min_dbm: p.p_min_dbm,
+            payload_bits: p.payload_bits,
+            power_range_db,
+        }
+    }
+
+    fn fields(&self) -> [(&'static str, f64); 11] {
+        [
+            ("size_m", self.size_m),
+            ("h_min_m", self.h_min_m),
+            ("h_max_m", self.h_max_m),
+            ("v_max_mps", self.v_max_mps),
+            ("a_max_mps2", self.a_max_mps2),
+            ("dt_s", self.dt_s),
+            ("t_max_s", self.t_max_s),
+            ("p_max_dbm", self.p_max_dbm),
+            ("p_min_dbm", self.p_min_dbm),
+            ("payload_bits", self.payload_bits),
+            ("power_range_db", self.power_range_db),
+        ]
+    }
+}
+
+/// The observation normalisation baked into the graph, repeated for the record.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ObsNorm {
+    pub mean: Vec<f64>,
+    pub var: Vec<f64>,
+    pub eps: f64,
+    pub clip: f64,
+}
+
+/// Where the policy came from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyProvenance {
+    /// `ckmpilot-train <version>`.
+    pub producer: String,
+    pub seed: u64,
+    /// SHA-256 of the resolved scenario it was trained on.
+    pub scenario_sha256: String,
+    pub global_steps: usize,
+    pub updates: usize,
+    pub train_time_s: f64,
+    /// The PPO settings, as the trainer recorded them.
+    pub ppo_config: serde_json::Value,
+}
+
+/// The card.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PolicyCard {
+    pub format: String,
+    pub card_version: u32,
+    pub obs_spec: ObsSpec,
+    /// One name per observation column ([`ObsSpec::layout`]).
+    pub obs_names: Vec<String>,
+    /// [`ACTION_NAMES`]; every action is in [−1, 1].
+    pub action_names: Vec<String>,
+    pub action_low: Vec<f64>,
+    pub action_high: Vec<f64>,
+    /// The planning channel it was trained with: `a2g`, or `ckm:<file>` with the CKM's file name.
+    pub channel: String,
+    pub trained_for: TrainedFor,
+    pub obs_norm: ObsNorm,
+    /// Hidden widths of the policy MLP (tanh).
+    pub hidden: Vec<usize>,
+    pub params: usize,
+    pub provenance: PolicyProvenance,
+    /// Held-out evaluation under the ground truth, when the exporter ran one.
+    #[serde(default)]
+    pub evaluation: Option<serde_json::Value>,
+}
+
+/// Why a policy card is unusable.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum PolicyCardError {
+    #[error("not a ckmpilot policy card: format is {0:?}, expected {POLICY_CARD_FORMAT:?}")]
+    Format(String),
+    #[error("card_version {found} is not supported (this build reads {POLICY_CARD_VERSION})")]
+    Version { found: u32 },
+    #[error(
+        "observation spec version {found} does not match this build's observation builder ({OBS_SPEC_VERSION}); retrain the policy"
+    )]
+    ObsVersion { found: u32 },
+    #[error("field {field}: {msg}")]
+    Field { field: &'static str, msg: String },
+    #[error(
+        "the policy was trained for {field} = {card} but the scenario has {scenario}; retrain or use the matching scenario"
+    )]
+    Mission {
+        field: &'static str,
+        card: f64,
+        scenario: f64,
+    },
+}
+
+impl PolicyCard {
+    /// Checks the card on its own: format, versions, layout sizes.
+    pub fn validate(&self) -> Result<(), PolicyCardError> {
+        if self.format != POLICY_CARD_FORMAT {
+            return Err(PolicyCardError::Format(self.format.clone()));
+        }
+        if self.card_version != POLICY_CARD_VERSION {
+            return Err(PolicyCardError::Version {
+                found: self.card_version,
+            });
+        }
+        if self.obs_spec.version != OBS_SPEC_VERSION {
+            return Err(PolicyCardError::ObsVersion {
+                found: self.obs_spec.version,
+            });
+        }
+        let dim = self.obs_spec.dim();
+        for (field, len) in [
+            ("obs_names", self.obs_names.len()),
+            ("obs_norm.mean", self.obs_norm.mean.len()),
+            ("obs_norm.var", self.obs_norm.var.len()),
+        ] {
+            if len != dim {
+                return Err(PolicyCardError::Field {
+                    field,
+                    msg: format!("{len} entries, the observation has {dim}"),
+                });
+            }
+        }
+        if self.action_names != ACTION_NAMES {
+            return Err(PolicyCardError::Field {
+                field: "action_names",
+                msg: format!("{:?}, expected {ACTION_NAMES:?}", self.action_names),
+            });
+        }
+        let unit = vec![1.0; ACTION_DIM];
+        if self.action_high != unit || self.action_low.iter().any(|v| *v != -1.0) {
+            return Err(PolicyCardError::Field {
+                field: "action_low/action_high",
+                msg: format!(
+                    "{:?}/{:?}, expected [−1, 1] per dimension",
+                    self.action_low, self.action_high
+                ),
+            });
+        }
+        Ok(())
+    }
+
+    /// Checks that the mission constants match the ones the policy learned under.
+    pub fn check_mission(
+        &self,
+        spec: ObsSpec,
+        scenario: &TrainedFor,
+    ) -> Result<(), PolicyCardError> {
+        if spec.max_gus != self.obs_spec.max_gus {
+            return Err(PolicyCardError::Mission {
+                field: "max_gus",
+                card: self.obs_spec.max_gus as f64,
+                scenario: spec.max_gus as f64,
+            });
+        }
+        for ((field, card), (_, scenario)) in
+            self.trained_for.fields().into_iter().zip(scenario.fields())
+        {
+            if (card - scenario).abs() > 1e-9 * card.abs().max(1.0) {
+                return Err(PolicyCardError::Mission {
+                    field,
+                    card,
+                    scenario,
+                });
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::scenario::Scenario;
+
+    pub(crate) fn card() -> (PolicyCard, TrainedFor) {
+        let world = Scenario::paper().build().expect("world");
+        let p = MissionParams::from_world(&world);
+        let spec = ObsSpec::new(16);
+        let dim = spec.dim();
+        let tf = TrainedFor::of(&p, 30.0);
+        (
+            PolicyCard {
+                format: POLICY_CARD_FORMAT.into(),
+                card_version: POLICY_CARD_VERSION,
+                obs_spec: spec,
+                obs_names: spec.layout().into_iter().map(|f| f.name).collect(),
+                action_names: ACTION_NAMES.iter().map(|s| s.to_string()).collect(),
+                action_low: vec![-1.0; ACTION_DIM],
+                action_high: vec![1.0; ACTION_DIM],
+                channel: "a2g".into(),
+                trained_for: tf,
+                obs_norm: ObsNorm {
+                    mean: vec![0.0; dim],
+                    var: vec![1.0; dim],
+                    eps: 1e-8,
+                    clip: 10.0,
+                },
+                hidden: vec![64, 64],
+                params: 1,
+                provenance: PolicyProvenance {
+                    producer: "test".into(),
+                    seed: 1,
+                    scenario_sha256: String::new(),
+                    global_steps: 0,
+                    updates: 0,
+                    train_time_s: 0.0,
+                    ppo_config: serde_json::Value::Null,
+                },
+                evaluation: None,
+            },
+            tf,
+        )
+    }
+
+    #[test]
+    fn a_good_card_passes_and_round_trips() {
+        let (c, tf) = card();
+        c.validate().expect("valid");
+        c.check_mission(c.obs_spec, &tf).expect("same mission");
+        let back: PolicyCard =
+            serde_json::from_str(&serde_json::to_string(&c).expect("json")).expect("parse");
+        assert_eq!(back, c);
+    }
+
+    #[test]
+    fn bad_cards_name_the_problem() {
+        let (c, tf) = card();
+        let mut v = c.clone();
+        v.obs_spec.version = OBS_SPEC_VERSION + 1;
+        assert!(matches!(
+            v.validate(),
+            Err(PolicyCardError::ObsVersion { .. })
+        ));
+        let mut v = c.clone();
+        v.obs_names.pop();
+        let e = v.validate().expect_err("short names").to_string();
+        assert!(e.contains("obs_names"), "{e}");
+        let mut v = c.clone();
+        v.format = "ckmpilot-ckm".into();
+        assert!(matches!(v.validate(), Err(PolicyCardError::Format(_))));
+        let mut slow = tf;
+        slow.v_max_mps = 15.0;
+        let e = c
+            .check_mission(c.obs_spec, &slow)
+            .expect_err("other V_max")
+            .to_string();
+        assert!(e.contains("v_max_mps = 50") && e.contains("15"), "{e}");
+        let e = c
+            .check_mission(ObsSpec::new(8), &tf)
+            .expect_err("other slots")
+            .to_string();
+        assert!(e.contains("max_gus"), "{e}");
+    }
+}

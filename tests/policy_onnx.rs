@@ -1,0 +1,167 @@
+//! The exported PPO policy across crates: trainer (models, burn) → ONNX file with its card → the
+//! onboard loader (inference, tract) → the agent's control loop.
+
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+
+use agent::plan::{Firmware, PlannerChoice, fly_in_process};
+use agent::policy::PolicyModel;
+use models::ppo::eval::BurnPolicy;
+use models::ppo::export::{RunInfo, card, write};
+use models::ppo::train::{PpoConfig, Trainer};
+use planner::channel::{A2gChannel, ChannelModel};
+use planner::env::{EnvConfig, MissionEnv, MissionParams, ObsSpec};
+use planner::layouts::LayoutConfig;
+use planner::planners::{Planner, PlannerInput};
+use planner::policy_card::TrainedFor;
+use planner::scenario::{Scenario, World};
+
+struct Exported {
+    world: World,
+    dir: tempfile::TempDir,
+    trainer: Trainer<A2gChannel>,
+}
+
+fn a2g(world: &World) -> A2gChannel {
+    A2gChannel {
+        params: world.a2g,
+        carrier_hz: world.scenario.radio.carrier_hz,
+    }
+}
+
+/// Two short updates on the paper scenario, exported.
+fn exported() -> Result<Exported> {
+    let world = Scenario::paper().build()?;
+    let cfg = PpoConfig {
+        total_steps: 1024,
+        n_envs: 4,
+        n_steps: 128,
+        minibatches: 4,
+        epochs: 2,
+        layouts: LayoutConfig::like(&world),
+        ..PpoConfig::default()
+    };
+    let ch = a2g(&world);
+    let mut trainer = Trainer::new(&world, world.scenario.env, cfg, |_| ch)?;
+    while !trainer.is_finished() {
+        trainer.step()?;
+    }
+    let net = trainer.policy();
+    let run = RunInfo {
+        world: &world,
+        env: world.scenario.env,
+        ppo: trainer.config(),
+        channel: "a2g".into(),
+        global_steps: trainer.global_step(),
+        updates: trainer.updates_done(),
+        train_time_s: 0.0,
+        evaluation: None,
+    };
+    let c = card(&net, trainer.obs_rms(), &run);
+    let dir = tempfile::tempdir()?;
+    write(dir.path(), "policy", &net, &c)?;
+    Ok(Exported {
+        world,
+        dir,
+        trainer,
+    })
+}
+
+fn mission_of(world: &World) -> (ObsSpec, TrainedFor) {
+    let env = world.scenario.env;
+    (
+        ObsSpec::new(env.max_gus),
+        TrainedFor::of(&MissionParams::from_world(world), env.power_range_db),
+    )
+}
+
+#[test]
+fn the_onboard_policy_matches_the_trainer_and_flies_the_control_loop() -> Result<()> {
+    let e = exported()?;
+    let path = e.dir.path().join("policy.onnx");
+    let (spec, mission) = mission_of(&e.world);
+    let mut onboard = PolicyModel::load(&path, spec, &mission).context("loading the policy")?;
+    assert_eq!(onboard.name(), "ppo-a2g");
+
+    // The same action from the same observations along a flight of the onboard policy.
+    let net = e.trainer.policy();
+    let mut burn = BurnPolicy {
+        net: &net,
+        obs_rms: e.trainer.obs_rms(),
+        obs_clip: e.trainer.config().obs_clip,
+    };
+    let mut env = MissionEnv::new(&e.world, a2g(&e.world), EnvConfig::default())?;
+    let mut obs = vec![0.0f32; env.spec().dim()];
+    let mut worst = 0.0f64;
+    for _ in 0..60 {
+        env.observe(&mut obs);
+        let input = PlannerInput {
+            obs: &obs,
+            state: env.state(),
+            t_s: env.time_s(),
+            gus_enu_m: env.gus(),
+            delivered_bits: env.delivered_bits(),
+            params: env.params(),
+        };
+        let (a, b) = (onboard.act(&input), burn.act(&input));
+        for (x, y) in a.iter().zip(&b) {
+            worst = worst.max((x - y).abs());
+        }
+        if env.step(&a)?.terminated || env.is_done() {
+            break;
+        }
+    }
+    assert!(worst <= 1e-5, "worst |tract − burn| action = {worst}");
+
+    // The agent's control loop flies it (in process, virtual clock): every step used it, and the
+    // supervisor kept every setpoint within V_max.
+    let planning: Arc<dyn ChannelModel> = Arc::new(a2g(&e.world));
+    let (_, report) = fly_in_process(
+        &e.world,
+        &PlannerChoice::Policy(path.clone()),
+        planning,
+        Firmware::Ardupilot,
+    )?;
+    assert_eq!(report.planner, "ppo-a2g");
+    assert!(report.steps.len() > 5, "{} steps", report.steps.len());
+    let v_max = e.world.limits.v_max_mps;
+    for s in &report.steps {
+        assert!(s.setpoint.vel_enu_mps.norm() <= v_max + 1e-6, "{s:?}");
+    }
+    Ok(())
+}
+
+#[test]
+fn a_policy_for_another_mission_or_a_ckm_is_refused_with_the_reason() -> Result<()> {
+    let e = exported()?;
+    let path = e.dir.path().join("policy.onnx");
+    let (spec, mut mission) = mission_of(&e.world);
+    mission.v_max_mps = 15.0;
+    let err = PolicyModel::load(&path, spec, &mission)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(
+        err.contains("v_max_mps = 50") && err.contains("15") && err.contains("policy.onnx"),
+        "{err}"
+    );
+    let (_, mission) = mission_of(&e.world);
+    let err = PolicyModel::load(&path, ObsSpec::new(8), &mission)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(err.contains("max_gus"), "{err}");
+    // A CKM is not a policy: its card does not parse as a policy card.
+    let ckm = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../models/pretrained/ckm_kd_compact.onnx");
+    let err = PolicyModel::load(&ckm, spec, &mission)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(
+        err.contains("ckm_kd_compact") && err.contains("model card"),
+        "{err}"
+    );
+    Ok(())
+}
