@@ -165,3 +165,51 @@ fn a_policy_for_another_mission_or_a_ckm_is_refused_with_the_reason() -> Result<
     );
     Ok(())
 }
+
+#[test]
+fn onnxruntime_accepts_the_policy_graph_and_agrees_with_tract() -> Result<()> {
+    let python = ckmpilot_e2e::interop_python().map_err(anyhow::Error::msg)?;
+    let script = ckmpilot_e2e::scripts_dir().join("onnx_interop.py");
+    let e = exported()?;
+    let onnx = e.dir.path().join("policy.onnx");
+    let dim = ObsSpec::new(e.world.scenario.env.max_gus).dim();
+    // Observations along a flight, so every feature is in its real range.
+    let mut env = MissionEnv::new(&e.world, a2g(&e.world), EnvConfig::default())?;
+    let mut x = vec![];
+    let mut o = vec![0.0f32; dim];
+    for k in 0..16 {
+        env.observe(&mut o);
+        x.extend_from_slice(&o);
+        env.step(&[0.5, (k as f64 * 0.1).sin(), -0.2, 0.3])?;
+    }
+    let n = x.len() / dim;
+    let out = models::onnx::TractRunner::new(&std::fs::read(&onnx)?, &[dim], n)
+        .map_err(|e| anyhow::anyhow!("{e:#}"))?
+        .run(&[&x])
+        .map_err(|e| anyhow::anyhow!("{e:#}"))?;
+    let case = serde_json::json!({
+        "inputs": { planner::policy_card::INPUT_OBS: { "shape": [n, dim], "data": x } },
+        "outputs": { planner::policy_card::OUTPUT_ACTION: { "shape": [n, 4], "data": out } },
+        "rtol": 1e-5,
+        "atol": 1e-6,
+    });
+    let case_path = e.dir.path().join("case_policy.json");
+    std::fs::write(&case_path, serde_json::to_string(&case)?)?;
+    let run = std::process::Command::new(&python)
+        .arg(&script)
+        .arg("--model")
+        .arg(&onnx)
+        .arg("--case")
+        .arg(&case_path)
+        .output()
+        .with_context(|| format!("running {} {}", python.display(), script.display()))?;
+    anyhow::ensure!(
+        run.status.success(),
+        "interop check failed:\n{}{}",
+        String::from_utf8_lossy(&run.stdout),
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&run.stdout)?;
+    assert_eq!(report["check_model"], "ok");
+    Ok(())
+}
