@@ -100,8 +100,6 @@ fn the_agent_loader_reproduces_the_burn_network_for_any_gu_count() -> Result<()>
 
 #[test]
 fn onnxruntime_accepts_the_graph_and_agrees_with_tract() -> Result<()> {
-    let python = ckmpilot_e2e::interop_python().map_err(anyhow::Error::msg)?;
-    let script = ckmpilot_e2e::scripts_dir().join("onnx_interop.py");
     let dir = tempfile::tempdir()?;
     for v in Variant::ALL {
         let t = trained(v)?;
@@ -124,23 +122,9 @@ fn onnxruntime_accepts_the_graph_and_agrees_with_tract() -> Result<()> {
             "rtol": 1e-5,
             "atol": 1e-5,
         });
-        let case_path = dir.path().join(format!("case_{}.json", v.name()));
-        std::fs::write(&case_path, serde_json::to_string(&case)?)?;
-        let run = std::process::Command::new(&python)
-            .arg(&script)
-            .arg("--model")
-            .arg(&onnx)
-            .arg("--case")
-            .arg(&case_path)
-            .output()
-            .with_context(|| format!("running {} {}", python.display(), script.display()))?;
-        ensure!(
-            run.status.success(),
-            "{v:?}: interop check failed:\n{}{}",
-            String::from_utf8_lossy(&run.stdout),
-            String::from_utf8_lossy(&run.stderr)
-        );
-        let report: serde_json::Value = serde_json::from_slice(&run.stdout)?;
+        let report = ckmpilot_e2e::onnx_interop(&onnx, &case, &format!("case_{}", v.name()))
+            .map_err(anyhow::Error::msg)
+            .with_context(|| format!("{v:?}"))?;
         assert_eq!(report["check_model"], "ok");
         assert!(
             report["metadata_keys"]

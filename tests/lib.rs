@@ -4,6 +4,10 @@
 //! - `scenarios.rs`: every shipped scenario loads, builds and is servable; surveys are deterministic.
 //! - `ckm_onnx.rs`: exported CKMs — the agent's tract loader against burn, onnxruntime against
 //!   tract (Python, `.venv` from `scripts/check.sh`), and clear errors for bad model files.
+//! - `policy_onnx.rs`: the exported PPO policy — tract against burn, onnxruntime against tract,
+//!   the agent's control loop flying it, and refusals of mismatched files.
+//! - `flight.rs`: the agent against the simulated autopilot over UDP loopback (both flavours,
+//!   faults, signing).
 
 use std::path::PathBuf;
 
@@ -49,4 +53,37 @@ pub fn scripts_dir() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
         .join("..")
         .join("scripts")
+}
+
+/// Runs `scripts/onnx_interop.py` (onnx full check, then onnxruntime against the outputs in
+/// `case`) on `model`, writing the case beside it as `<case_name>.json`; returns the script's
+/// JSON report, or the reason it failed.
+pub fn onnx_interop(
+    model: &std::path::Path,
+    case: &serde_json::Value,
+    case_name: &str,
+) -> Result<serde_json::Value, String> {
+    let python = interop_python()?;
+    let script = scripts_dir().join("onnx_interop.py");
+    let dir = model.parent().unwrap_or(std::path::Path::new("."));
+    let case_path = dir.join(format!("{case_name}.json"));
+    std::fs::write(&case_path, case.to_string())
+        .map_err(|e| format!("writing {}: {e}", case_path.display()))?;
+    let run = std::process::Command::new(&python)
+        .arg(&script)
+        .arg("--model")
+        .arg(model)
+        .arg("--case")
+        .arg(&case_path)
+        .output()
+        .map_err(|e| format!("running {} {}: {e}", python.display(), script.display()))?;
+    if !run.status.success() {
+        return Err(format!(
+            "interop check of {} failed:\n{}{}",
+            model.display(),
+            String::from_utf8_lossy(&run.stdout),
+            String::from_utf8_lossy(&run.stderr)
+        ));
+    }
+    serde_json::from_slice(&run.stdout).map_err(|e| format!("the interop report: {e}"))
 }

@@ -168,8 +168,6 @@ fn a_policy_for_another_mission_or_a_ckm_is_refused_with_the_reason() -> Result<
 
 #[test]
 fn onnxruntime_accepts_the_policy_graph_and_agrees_with_tract() -> Result<()> {
-    let python = ckmpilot_e2e::interop_python().map_err(anyhow::Error::msg)?;
-    let script = ckmpilot_e2e::scripts_dir().join("onnx_interop.py");
     let e = exported()?;
     let onnx = e.dir.path().join("policy.onnx");
     let dim = ObsSpec::new(e.world.scenario.env.max_gus).dim();
@@ -193,23 +191,8 @@ fn onnxruntime_accepts_the_policy_graph_and_agrees_with_tract() -> Result<()> {
         "rtol": 1e-5,
         "atol": 1e-6,
     });
-    let case_path = e.dir.path().join("case_policy.json");
-    std::fs::write(&case_path, serde_json::to_string(&case)?)?;
-    let run = std::process::Command::new(&python)
-        .arg(&script)
-        .arg("--model")
-        .arg(&onnx)
-        .arg("--case")
-        .arg(&case_path)
-        .output()
-        .with_context(|| format!("running {} {}", python.display(), script.display()))?;
-    anyhow::ensure!(
-        run.status.success(),
-        "interop check failed:\n{}{}",
-        String::from_utf8_lossy(&run.stdout),
-        String::from_utf8_lossy(&run.stderr)
-    );
-    let report: serde_json::Value = serde_json::from_slice(&run.stdout)?;
+    let report =
+        ckmpilot_e2e::onnx_interop(&onnx, &case, "case_policy").map_err(anyhow::Error::msg)?;
     assert_eq!(report["check_model"], "ok");
     Ok(())
 }

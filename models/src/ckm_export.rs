@@ -8,7 +8,7 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{Context, Result, ensure};
+use anyhow::{Context, Result};
 use burn::nn::{BatchNorm, Linear};
 use burn::prelude::*;
 
@@ -206,14 +206,7 @@ pub fn stem(card: &CkmCard) -> String {
 
 /// Writes `<stem>.onnx` and its card `<stem>.json` into `dir` (see [`stem`]).
 pub fn write(dir: &Path, net: &CkmNet, card: &CkmCard) -> Result<(PathBuf, PathBuf)> {
-    let bytes = to_onnx(net, card)?;
-    ensure!(!bytes.is_empty(), "empty ONNX encoding");
-    let onnx = dir.join(format!("{}.onnx", stem(card)));
-    let json = dir.join(format!("{}.json", stem(card)));
-    std::fs::write(&onnx, &bytes).with_context(|| format!("writing {}", onnx.display()))?;
-    std::fs::write(&json, serde_json::to_string_pretty(card)?)
-        .with_context(|| format!("writing {}", json.display()))?;
-    Ok((onnx, json))
+    crate::onnx::write_with_card(dir, &stem(card), &to_onnx(net, card)?, card)
 }
 
 #[cfg(test)]

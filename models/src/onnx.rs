@@ -236,6 +236,24 @@ impl GraphBuilder {
     }
 }
 
+/// Writes `<stem>.onnx` (`bytes`) and its card `<stem>.json` into `dir` (created if missing).
+pub fn write_with_card(
+    dir: &std::path::Path,
+    stem: &str,
+    bytes: &[u8],
+    card: &impl serde::Serialize,
+) -> anyhow::Result<(std::path::PathBuf, std::path::PathBuf)> {
+    use anyhow::Context as _;
+    anyhow::ensure!(!bytes.is_empty(), "empty ONNX encoding of {stem}");
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let onnx = dir.join(format!("{stem}.onnx"));
+    let json = dir.join(format!("{stem}.json"));
+    std::fs::write(&onnx, bytes).with_context(|| format!("writing {}", onnx.display()))?;
+    std::fs::write(&json, serde_json::to_string_pretty(card)?)
+        .with_context(|| format!("writing {}", json.display()))?;
+    Ok((onnx, json))
+}
+
 /// Serialised bytes of a model.
 pub fn encode(model: &pb::ModelProto) -> Vec<u8> {
     model.encode_to_vec()

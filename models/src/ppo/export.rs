@@ -144,14 +144,7 @@ pub fn write(
     net: &ActorCritic,
     card: &PolicyCard,
 ) -> Result<(PathBuf, PathBuf)> {
-    let bytes = to_onnx(net, card)?;
-    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-    let onnx = dir.join(format!("{stem}.onnx"));
-    let json = dir.join(format!("{stem}.json"));
-    std::fs::write(&onnx, &bytes).with_context(|| format!("writing {}", onnx.display()))?;
-    std::fs::write(&json, serde_json::to_string_pretty(card)?)
-        .with_context(|| format!("writing {}", json.display()))?;
-    Ok((onnx, json))
+    crate::onnx::write_with_card(dir, stem, &to_onnx(net, card)?, card)
 }
 
 #[cfg(test)]

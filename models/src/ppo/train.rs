@@ -691,6 +691,27 @@ mod tests {
         s.build().expect("tiny world")
     }
 
+    /// A trainer on the tiny world with `[total_steps, n_envs, n_steps, minibatches, epochs]`.
+    fn tiny_trainer(world: &World, sizes: [usize; 5]) -> Trainer<A2gChannel> {
+        let ch = A2gChannel {
+            params: world.a2g,
+            carrier_hz: world.scenario.radio.carrier_hz,
+        };
+        let cfg = PpoConfig {
+            total_steps: sizes[0],
+            n_envs: sizes[1],
+            n_steps: sizes[2],
+            minibatches: sizes[3],
+            epochs: sizes[4],
+            layouts: LayoutConfig {
+                min_gus: 3,
+                max_gus: 3,
+            },
+            ..PpoConfig::default()
+        };
+        Trainer::new(world, EnvConfig::default(), cfg, |_| ch).expect("trainer")
+    }
+
     fn mean_return(
         world: &World,
         t: &Trainer<A2gChannel>,
@@ -721,23 +742,7 @@ mod tests {
     #[test]
     fn a_short_run_raises_the_mean_return_on_a_tiny_scenario() {
         let world = tiny();
-        let ch = A2gChannel {
-            params: world.a2g,
-            carrier_hz: world.scenario.radio.carrier_hz,
-        };
-        let cfg = PpoConfig {
-            total_steps: 6144,
-            n_envs: 8,
-            n_steps: 128,
-            minibatches: 8,
-            epochs: 4,
-            layouts: LayoutConfig {
-                min_gus: 3,
-                max_gus: 3,
-            },
-            ..PpoConfig::default()
-        };
-        let mut t = Trainer::new(&world, EnvConfig::default(), cfg, |_| ch).expect("trainer");
+        let mut t = tiny_trainer(&world, [6144, 8, 128, 8, 4]);
         let held_out = planner::layouts::held_out(&world, 6, 99).expect("layouts");
         // One rollout first, so the observation statistics are not the identity.
         let first = t.step().expect("update");
@@ -766,27 +771,12 @@ mod tests {
     #[test]
     fn a_checkpoint_restores_the_policy() {
         let world = tiny();
-        let ch = A2gChannel {
-            params: world.a2g,
-            carrier_hz: world.scenario.radio.carrier_hz,
-        };
-        let cfg = PpoConfig {
-            total_steps: 2048,
-            n_envs: 4,
-            n_steps: 64,
-            minibatches: 4,
-            epochs: 2,
-            layouts: LayoutConfig {
-                min_gus: 3,
-                max_gus: 3,
-            },
-            ..PpoConfig::default()
-        };
-        let mut a = Trainer::new(&world, EnvConfig::default(), cfg.clone(), |_| ch).expect("a");
+        let sizes = [2048, 4, 64, 4, 2];
+        let mut a = tiny_trainer(&world, sizes);
         a.step().expect("update");
         let dir = tempfile::tempdir().expect("tempdir");
         a.save_checkpoint(dir.path()).expect("save");
-        let mut b = Trainer::new(&world, EnvConfig::default(), cfg, |_| ch).expect("b");
+        let mut b = tiny_trainer(&world, sizes);
         b.load_checkpoint(dir.path()).expect("load");
         assert_eq!(b.updates_done(), 1);
         assert_eq!(b.global_step(), 256);
