@@ -77,7 +77,7 @@ pub fn control_step(
     choice: &PlannerChoice,
     planning: Arc<dyn ChannelModel>,
     steps: usize,
-) -> Result<(Percentiles, Percentiles)> {
+) -> Result<(Percentiles, Percentiles, String)> {
     // Realistic views: the heuristic's flight through the ideal environment.
     let a2g = A2gChannel {
         params: world.a2g,
@@ -99,6 +99,7 @@ pub fn control_step(
         .collect();
     anyhow::ensure!(!views.is_empty(), "the reference flight has no steps");
     let planner = choice.build(world, planning.as_ref())?;
+    let planner_name = planner.name().to_owned();
     let mut ctl = MissionController::new(
         planner,
         planning.clone(),
@@ -139,7 +140,11 @@ pub fn control_step(
             channel_us.push(dc);
         }
     }
-    Ok((Percentiles::of(step_us), Percentiles::of(channel_us)))
+    Ok((
+        Percentiles::of(step_us),
+        Percentiles::of(channel_us),
+        planner_name,
+    ))
 }
 
 /// Streams for `seconds` of real time against the simulated PX4 over UDP loopback; returns the
@@ -181,8 +186,7 @@ pub async fn run(
     steps: usize,
     stream_seconds: f64,
 ) -> Result<BenchReport> {
-    let planner = choice.build(world, planning.as_ref())?.name().to_owned();
-    let (step_us, channel_us) = control_step(world, choice, planning.clone(), steps)?;
+    let (step_us, channel_us, planner) = control_step(world, choice, planning.clone(), steps)?;
     let (intervals, nominal) =
         stream_jitter(world, choice, planning.clone(), stream_seconds).await?;
     let jitter = intervals.iter().map(|i| (i - nominal).abs()).collect();

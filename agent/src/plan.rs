@@ -38,8 +38,7 @@ pub enum PlannerKind {
     Policy,
 }
 
-/// The default policy: the shipped PPO policy trained with the default CKM as its channel.
-pub const DEFAULT_POLICY: &str = "models/pretrained/policy_ckm.onnx";
+pub use inference::policy::DEFAULT_POLICY;
 
 /// A planner to build for a mission.
 #[derive(Debug, Clone, PartialEq, Eq)]
@@ -94,10 +93,7 @@ pub enum PlanningChannel {
     Ckm,
 }
 
-/// The default CKM: the shipped compact knowledge-driven model (128/64/32/16 wide; as accurate
-/// on the test split as the paper-width KD-CKM at about 1/4 of its inference time, which keeps
-/// the control step for 15 GUs within 0.5 ms).
-pub const DEFAULT_CKM: &str = "models/pretrained/ckm_kd_compact.onnx";
+pub use inference::ckm::DEFAULT_CKM;
 
 /// The planning channel for `channel`; `ckm` is the ONNX file used when it is `Ckm`.
 pub fn planning_channel(

@@ -21,6 +21,11 @@ use planner::site::Site;
 pub use crate::model_file::card_path;
 use crate::model_file::{self, ModelFileError};
 
+/// The shipped default CKM (relative to the repository root): the compact knowledge-driven
+/// model (128/64/32/16 wide; as accurate on the test split as the paper-width KD-CKM at about
+/// 1/4 of its inference time, which keeps the control step for 15 GUs within 0.5 ms).
+pub const DEFAULT_CKM: &str = "models/pretrained/ckm_kd_compact.onnx";
+
 /// Why a CKM could not be loaded or run.
 #[derive(Debug, thiserror::Error)]
 pub enum CkmError {

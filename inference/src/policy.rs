@@ -15,6 +15,12 @@ use planner::policy_card::{INPUT_OBS, OUTPUT_ACTION, PolicyCard, PolicyCardError
 
 use crate::model_file::{self, ModelFileError};
 
+/// The shipped default policy (relative to the repository root): PPO trained with the default
+/// CKM as its channel.
+pub const DEFAULT_POLICY: &str = "models/pretrained/policy_ckm.onnx";
+/// The shipped PPO policy trained with the A2G model as its channel.
+pub const DEFAULT_A2G_POLICY: &str = "models/pretrained/policy_a2g.onnx";
+
 /// Why a policy could not be loaded or run.
 #[derive(Debug, thiserror::Error)]
 pub enum PolicyError {

@@ -123,10 +123,10 @@ enum Command {
         #[arg(long)]
         scenario: Option<PathBuf>,
         /// The policy trained with the CKM channel.
-        #[arg(long, default_value = "models/pretrained/policy_ckm.onnx")]
+        #[arg(long, default_value = inference::policy::DEFAULT_POLICY)]
         ckm_policy: PathBuf,
         /// The policy trained with the A2G channel.
-        #[arg(long, default_value = "models/pretrained/policy_a2g.onnx")]
+        #[arg(long, default_value = inference::policy::DEFAULT_A2G_POLICY)]
         a2g_policy: PathBuf,
         /// The CKM the ckm-PPO policy and the CKM heuristic observe.
         #[arg(long, default_value = models::ppo::session::DEFAULT_CKM)]

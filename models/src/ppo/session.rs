@@ -20,7 +20,7 @@ use super::export::{RunInfo, write};
 use super::train::{PpoConfig, Trainer, UpdateLog};
 
 /// The default CKM a `ckm` channel means: the shipped compact KD-CKM.
-pub const DEFAULT_CKM: &str = "models/pretrained/ckm_kd_compact.onnx";
+pub use inference::ckm::DEFAULT_CKM;
 
 /// The planning channel of training.
 #[derive(Debug, Clone, PartialEq, Eq)]
