@@ -86,11 +86,7 @@ fn the_onboard_policy_matches_the_trainer_and_flies_the_control_loop() -> Result
 
     // The same action from the same observations along a flight of the onboard policy.
     let net = e.trainer.policy();
-    let mut burn = BurnPolicy {
-        net: &net,
-        obs_rms: e.trainer.obs_rms(),
-        obs_clip: e.trainer.config().obs_clip,
-    };
+    let mut burn = BurnPolicy::new(&net, e.trainer.obs_rms(), e.trainer.config());
     let mut env = MissionEnv::new(&e.world, a2g(&e.world), EnvConfig::default())?;
     let mut obs = vec![0.0f32; env.spec().dim()];
     let mut worst = 0.0f64;

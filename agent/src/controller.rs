@@ -59,7 +59,8 @@ pub struct StepOutput {
     pub setpoint: Setpoint,
 }
 
-/// Below this speed the heading and pitch of the velocity are noise; keep the last ones.
+/// Below this speed the heading and pitch of the velocity are noise: keep the last pitch and
+/// the last commanded heading.
 const MIN_SPEED_FOR_ATTITUDE_MPS: f64 = 0.5;
 
 pub struct MissionController {
@@ -70,6 +71,10 @@ pub struct MissionController {
     spec: ObsSpec,
     gus: Vec<Vector3<f64>>,
     delivered: Vec<f64>,
+    /// Mission time each GU last acknowledged data (the observation's `target_idle`), s.
+    last_progress_s: Vec<f64>,
+    /// GUs that acknowledged data since the last step.
+    progressed: Vec<bool>,
     associated: Vec<bool>,
     loss_db: Vec<f64>,
     obs: Vec<f32>,
@@ -111,6 +116,8 @@ impl MissionController {
             spec,
             gus: gus_enu_m,
             delivered: vec![0.0; n],
+            last_progress_s: vec![0.0; n],
+            progressed: vec![false; n],
             associated: vec![false; n],
             loss_db: vec![0.0; n],
             heading_rad: 0.0,
@@ -168,9 +175,15 @@ impl MissionController {
 
     /// Adds what the radio delivered (acknowledged bits) in the interval that just ended.
     pub fn record_delivery(&mut self, report: &DeliveryReport) {
-        for (d, b) in self.delivered.iter_mut().zip(&report.delivered_bits) {
+        for ((d, b), p) in self
+            .delivered
+            .iter_mut()
+            .zip(&report.delivered_bits)
+            .zip(&mut self.progressed)
+        {
             if b.is_finite() && *b > 0.0 {
                 *d = (*d + b).min(self.params.payload_bits);
+                *p = true;
             }
         }
         if report.associated.len() == self.associated.len() {
@@ -203,6 +216,12 @@ impl MissionController {
     pub fn step(&mut self, view: &VehicleView) -> StepOutput {
         self.steps += 1;
         let state = self.uav_state(view);
+        // Deliveries of the interval that just ended count at its end, as in the environment.
+        for (last, p) in self.last_progress_s.iter_mut().zip(&mut self.progressed) {
+            if std::mem::take(p) {
+                *last = view.t_s;
+            }
+        }
         self.channel
             .loss_db_batch(&view.pos_enu_m, &self.gus, &mut self.loss_db);
         let all_done = self.gus_done() == self.gus.len();
@@ -223,6 +242,7 @@ impl MissionController {
                         t_s: view.t_s,
                         gus_enu_m: &self.gus,
                         delivered_bits: &self.delivered,
+                        last_progress_s: &self.last_progress_s,
                         loss_db: &self.loss_db,
                         associated: &self.associated,
                         last_tx_dbm: self.last_tx_dbm,
@@ -269,6 +289,11 @@ impl MissionController {
         };
         if setpoint.tx_power_dbm.is_finite() {
             self.last_tx_dbm = setpoint.tx_power_dbm;
+        }
+        // Too slow for the velocity to show a direction, the heading is the last one commanded,
+        // as in the planner's kinematics (a relative-heading policy turns from it).
+        if setpoint.heading_enu_rad.is_finite() {
+            self.heading_rad = setpoint.heading_enu_rad;
         }
         StepOutput {
             phase: self.phase,

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use tract_onnx::prelude::*;
 
 use planner::env::{ACTION_DIM, ObsSpec};
-use planner::planners::{Planner, PlannerInput};
+use planner::planners::{Planner, PlannerInput, policy_action};
 use planner::policy_card::{INPUT_OBS, OUTPUT_ACTION, PolicyCard, PolicyCardError, TrainedFor};
 
 use crate::model_file::{self, ModelFileError};
@@ -116,7 +116,7 @@ impl Planner for PolicyModel {
     /// abort).
     fn act(&mut self, input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
         match self.action(input.obs) {
-            Ok(a) => a,
+            Ok(a) => policy_action(&self.card.actions, &a, input),
             Err(e) => {
                 tracing::error!("{e}");
                 [f64::NAN; ACTION_DIM]

@@ -3,7 +3,7 @@
 
 use std::path::PathBuf;
 
-use anyhow::{Context, Result};
+use anyhow::{Context, Result, bail};
 use clap::{Parser, Subcommand};
 
 use planner::scenario::Scenario;
@@ -196,6 +196,20 @@ struct PpoArgs {
     min_gus: Option<usize>,
     #[arg(long)]
     max_gus: Option<usize>,
+    /// The heading action turns by at most this many degrees per step from the current heading
+    /// (0: the action is the absolute heading, as the planner trait reads it).
+    #[arg(long, default_value_t = 45.0)]
+    max_turn_deg: f64,
+    /// Make the policy fly the return leg itself (default: once every payload is in, the return
+    /// is flown straight to the start at V_max, as onboard, and training episodes end there).
+    #[arg(long)]
+    policy_flies_home: bool,
+    /// σ of the planning channel's error in training, dB: delivery is decided by the planning
+    /// loss plus a correlated random field of this deviation (40 m over the GU, 120 m over the
+    /// UAV), drawn anew each episode, so the policy learns to act on the association it observes
+    /// rather than trust the model blindly (0: off).
+    #[arg(long, default_value_t = 6.0)]
+    model_error_db: f64,
     /// Validate on held-out layouts every this many updates.
     #[arg(long, default_value_t = 10)]
     eval_every: usize,
@@ -224,6 +238,12 @@ impl PpoArgs {
                 min_gus: self.min_gus.unwrap_or(n),
                 max_gus: self.max_gus.unwrap_or(n),
             },
+            actions: planner::env::PolicyActions {
+                max_turn_rad: (self.max_turn_deg > 0.0).then(|| self.max_turn_deg.to_radians()),
+                auto_return: !self.policy_flies_home,
+                fence_braking: true,
+            },
+            model_error_db: self.model_error_db,
             ..Default::default()
         }
     }
@@ -403,6 +423,18 @@ fn main() -> Result<()> {
             let world = load(scenario)?
                 .build()
                 .context("building the scenario's world")?;
+            if !(ppo.model_error_db >= 0.0 && ppo.model_error_db.is_finite()) {
+                bail!(
+                    "--model-error-db {} is out of range: use 0 (off) or more dB",
+                    ppo.model_error_db
+                );
+            }
+            if !(0.0..=180.0).contains(&ppo.max_turn_deg) {
+                bail!(
+                    "--max-turn-deg {} is out of range: use 0 (absolute heading) to 180",
+                    ppo.max_turn_deg
+                );
+            }
             let cfg = ppo.config(&world);
             let session = models::ppo::session::SessionConfig {
                 channel: channel.label(),

@@ -18,6 +18,13 @@
 //! # Termination
 //! Success: every GU has its payload and the UAV is within `return_radius_m` of the start.
 //! Time-out (truncation): `t ≥ T_max`.
+//!
+//! # Learned policies ([`PolicyActions`])
+//! A policy's action is read the planner way (absolute heading; the policy flies home itself)
+//! unless the environment is built [`MissionEnv::with_policy_actions`]: then a1 turns the heading
+//! relative to the current one, and with `auto_return` the episode ends once every payload is in,
+//! charged the shortest return time, because a fixed rule flies the return leg
+//! ([`crate::planners::policy_action`] in evaluation, the onboard controller in flight).
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -25,13 +32,18 @@ use std::f64::consts::{FRAC_PI_2, PI};
 
 use crate::a2g::{elevation_deg, received_power_dbm};
 use crate::channel::ChannelModel;
-use crate::kinematics::{FlightBox, KinematicCommand, KinematicLimits, UavState, step};
+use crate::kinematics::{
+    FlightBox, KinematicCommand, KinematicLimits, UavState, min_travel_time_s, step, wrap_pi,
+};
+use crate::planners::max_approach_speed_mps;
 use crate::scenario::World;
+use crate::seed::splitmix64;
 use crate::service::equal_share_rate_bps;
+use crate::shadowing::ShadowingField;
 
 /// Version of the observation layout; bump it whenever [`ObsSpec::layout`] changes, since exported
 /// policies bake the layout in.
-pub const OBS_SPEC_VERSION: u32 = 1;
+pub const OBS_SPEC_VERSION: u32 = 2;
 
 /// Action dimensions: target speed, heading, pitch, transmit power, each in [−1, 1].
 pub const ACTION_DIM: usize = 4;
@@ -52,7 +64,9 @@ pub struct FeatureDoc {
 }
 
 impl ObsSpec {
-    pub const UAV_FEATURES: usize = 10;
+    pub const UAV_FEATURES: usize = 18;
+    /// Scale of the `target_idle` feature, s.
+    pub const IDLE_SCALE_S: f64 = 10.0;
     pub const GU_FEATURES: usize = 8;
 
     pub fn new(max_gus: usize) -> Self {
@@ -83,6 +97,21 @@ impl ObsSpec {
             f("time_used", "t / T_max"),
             f("dist_to_start", "|q − q0| / X"),
             f("fraction_done", "GUs complete / GUs present"),
+            // The shaping target (nearest unfinished GU, else the start) in the heading frame:
+            // what a relative-heading policy steers by, without learning atan2 and its ±π seam.
+            f("target_fwd", "along the heading / X"),
+            f("target_left", "left of the heading / X"),
+            f("target_dz", "(z_target − z) / H_max"),
+            f("target_rx_margin", "as gu_rx_margin, 0 for the start"),
+            f("target_remaining", "remaining / payload, 0 for the start"),
+            // Without it a deterministic policy has no way to notice that it has been waiting
+            // where the model promised a link the real channel does not give.
+            f(
+                "target_idle",
+                "min(1, s since the target last received data / 10 s), 0 for the start",
+            ),
+            f("start_fwd", "along the heading / X"),
+            f("start_left", "left of the heading / X"),
         ];
         for i in 0..self.max_gus {
             v.extend([
@@ -122,9 +151,14 @@ pub struct RewardWeights {
     /// `elevation_threshold_deg` (the paper's elevation penalty: low angles mean NLoS).
     pub low_elevation_per_s: f64,
     pub elevation_threshold_deg: f64,
-    /// Potential-based shaping `γΦ(s') − Φ(s)` with `Φ = −distance / X`: to the nearest
-    /// unfinished GU while serving, to the start once every GU is complete (the return leg).
+    /// Potential-based shaping `γΦ(s') − Φ(s)` with
+    /// `Φ = −(per_gu · unfinished GUs + distance / X)`: distance to the nearest unfinished GU
+    /// while serving, to the start once every GU is complete (the return leg); Φ = 0 at success.
     pub shaping: f64,
+    /// Φ's term per unfinished GU. It must exceed the largest jump in distance when the target
+    /// switches (√2: the box's diagonal over X), or finishing a GU would *lower* Φ and a policy
+    /// learns to leave the last bits of each payload undelivered.
+    pub shaping_per_gu: f64,
     /// Discount used by the shaping term (match the learner's γ to keep it policy-invariant).
     pub gamma: f64,
 }
@@ -140,6 +174,7 @@ impl Default for RewardWeights {
             low_elevation_per_s: 0.005,
             elevation_threshold_deg: 30.0,
             shaping: 1.0,
+            shaping_per_gu: 1.5,
             gamma: 0.99,
         }
     }
@@ -167,6 +202,159 @@ impl Default for EnvConfig {
             reward: RewardWeights::default(),
         }
     }
+}
+
+/// How a learned policy's action is read and what is left to a fixed rule; recorded in the
+/// policy card, applied by the training environment ([`MissionEnv::with_policy_actions`]) and
+/// by [`crate::planners::policy_action`] wherever the policy flies.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicyActions {
+    /// `Some(Δ)`: a1 turns the heading by `a1·Δ` from the current one per step (a bounded turn
+    /// rate, and no ±π seam in what the network must output); `None`: a1 is the absolute heading.
+    pub max_turn_rad: Option<f64>,
+    /// Once every payload is in, the return is flown by [`crate::planners::fly_towards`], not by
+    /// the policy; training episodes end there, charged the shortest return time.
+    pub auto_return: bool,
+    /// Cap the commanded velocity per axis so the UAV can still brake within a_max before each
+    /// wall of the flight box, and slide along a wall it is at (a stop at the wall would change
+    /// the flown speed faster than a_max, which the evaluation counts as a violation).
+    #[serde(default)]
+    pub fence_braking: bool,
+}
+
+impl Default for PolicyActions {
+    fn default() -> Self {
+        PolicyActions {
+            max_turn_rad: Some(std::f64::consts::FRAC_PI_4),
+            auto_return: true,
+            fence_braking: true,
+        }
+    }
+}
+
+impl PolicyActions {
+    /// The planner trait's own reading: absolute heading, the policy flies home.
+    pub const PLANNER: PolicyActions = PolicyActions {
+        max_turn_rad: None,
+        auto_return: false,
+        fence_braking: false,
+    };
+
+    /// The policy action `a` as a planner action (absolute heading) from `state`.
+    pub fn to_planner_action(
+        &self,
+        a: &[f64; ACTION_DIM],
+        state: &UavState,
+        p: &MissionParams,
+    ) -> [f64; ACTION_DIM] {
+        let mut out = *a;
+        if let Some(turn) = self.max_turn_rad {
+            let a1 = if a[1].is_finite() {
+                a[1].clamp(-1.0, 1.0)
+            } else {
+                0.0
+            };
+            out[1] = wrap_pi(state.yaw_rad + a1 * turn) / PI;
+        }
+        if self.fence_braking {
+            out = brake_for_fence(&out, state, p);
+        }
+        out
+    }
+}
+
+/// `a` with its velocity `V·(cos ψ cos θ, sin ψ cos θ, −sin θ)` capped per axis at the speed
+/// from which the UAV can still stop before that axis's wall ([`max_approach_speed_mps`]).
+/// The speed cannot drop by more than `a_max·dt` in one step, so when the capped velocity is
+/// slower than that, the missing speed goes to the axes still free (the UAV turns along the
+/// wall rather than into it).
+fn brake_for_fence(
+    a: &[f64; ACTION_DIM],
+    state: &UavState,
+    p: &MissionParams,
+) -> [f64; ACTION_DIM] {
+    let (v_max, a_max) = (p.limits.v_max_mps, p.limits.a_max_mps2);
+    let act = map_action(a, v_max, p.p_max_dbm, 0.0);
+    let (ps, pc) = act.pitch_rad.sin_cos();
+    let (hs, hc) = act.heading_rad.sin_cos();
+    // The speed the kinematics will reach this step, not the one asked for.
+    let dv = a_max * p.dt_s;
+    let slowest = (state.speed_mps - dv).max(0.0);
+    let speed = act
+        .speed_mps
+        .clamp(slowest, (state.speed_mps + dv).min(v_max));
+    let v = speed * Vector3::new(hc * pc, hs * pc, -ps);
+    let q = state.pos_enu_m;
+    let f = &p.fence;
+    let cap = |k: usize, toward_max: bool| {
+        let room = if toward_max {
+            f.max_enu_m[k] - q[k]
+        } else {
+            q[k] - f.min_enu_m[k]
+        };
+        max_approach_speed_mps(room, a_max, p.dt_s, v_max)
+    };
+    let clamp = |x: f64, k: usize| x.clamp(-cap(k, false), cap(k, true));
+    let mut w = Vector3::from_fn(|k, _| clamp(v[k], k));
+    if w == v {
+        return *a;
+    }
+    // Free axes: not at their cap. Lengthen them until |w| reaches what the UAV can slow to.
+    let current = state.vel_enu_mps();
+    for _ in 0..3 {
+        let short = slowest * slowest - w.norm_squared();
+        if short <= 1e-9 {
+            break;
+        }
+        let at_cap = |k: usize| (w[k] - clamp(f64::INFINITY * w[k].signum(), k)).abs() < 1e-9;
+        let mut free = Vector3::from_fn(|k, _| if at_cap(k) { 0.0 } else { w[k] });
+        if free.norm_squared() < 1e-12 {
+            free = Vector3::from_fn(|k, _| if at_cap(k) { 0.0 } else { current[k] });
+        }
+        let fixed = w - free;
+        let need = slowest * slowest - fixed.norm_squared();
+        if free.norm_squared() < 1e-12 || need <= 0.0 {
+            break;
+        }
+        let scaled = free * (need.sqrt() / free.norm());
+        w = fixed + Vector3::from_fn(|k, _| clamp(scaled[k], k));
+    }
+    let speed = w.norm();
+    let horiz = w.xy().norm();
+    let heading = if horiz > 1e-9 {
+        w.y.atan2(w.x)
+    } else {
+        act.heading_rad
+    };
+    let pitch = if speed > 1e-9 { -w.z.atan2(horiz) } else { 0.0 };
+    [
+        speed / v_max * 2.0 - 1.0,
+        heading / PI,
+        pitch / FRAC_PI_2,
+        a[3],
+    ]
+}
+
+/// The planning channel's own error, as training sees it: delivery is decided by the planning
+/// loss plus `sigma_db` times a spatially correlated unit field ([`ShadowingField`]) drawn anew
+/// each episode. A policy trained where the channel it believes is exactly the one that delivers
+/// learns to hover where the model promises a link; under the ground truth it then waits forever
+/// where the model is wrong. With the error it learns to act on the association it observes.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ModelError {
+    /// Standard deviation of the error, dB (the channel's RMSE against measurements).
+    pub sigma_db: f64,
+    /// Decorrelation distances of the field over the GU and the UAV position, m.
+    pub decorrelation_gu_m: f64,
+    pub decorrelation_uav_m: f64,
+    pub seed: u64,
+}
+
+impl ModelError {
+    /// Random Fourier features per field.
+    const FEATURES: usize = 32;
 }
 
 /// An action in physical units.
@@ -301,10 +489,17 @@ pub struct MissionEnv<C> {
     /// Decides association and delivery when set; else `channel` does.
     delivery: Option<std::sync::Arc<dyn ChannelModel>>,
     delivery_loss_db: Vec<f64>,
+    /// Set in training: the planning channel's error ([`ModelError`]), its field for this
+    /// episode, and the episodes drawn so far.
+    model_error: Option<(ModelError, ShadowingField, u64)>,
+    /// Set in training: how the policy's actions are read ([`PolicyActions`]).
+    policy_actions: Option<PolicyActions>,
     gus: Vec<Vector3<f64>>,
     state: UavState,
     t_s: f64,
     delivered: Vec<f64>,
+    /// When each GU last received data, s (0 until it has).
+    last_progress_s: Vec<f64>,
     loss_db: Vec<f64>,
     associated: Vec<bool>,
     last_tx_dbm: f64,
@@ -322,10 +517,13 @@ impl<C: ChannelModel> MissionEnv<C> {
             channel,
             delivery: None,
             delivery_loss_db: vec![],
+            policy_actions: None,
+            model_error: None,
             gus: vec![],
             state: UavState::at_rest(world.start_enu_m),
             t_s: 0.0,
             delivered: vec![],
+            last_progress_s: vec![],
             loss_db: vec![],
             associated: vec![],
             last_tx_dbm: world.scenario.radio.p_max_dbm,
@@ -339,6 +537,26 @@ impl<C: ChannelModel> MissionEnv<C> {
     /// observation keeps coming from the planning channel.
     pub fn with_delivery_channel(mut self, delivery: std::sync::Arc<dyn ChannelModel>) -> Self {
         self.delivery = Some(delivery);
+        self
+    }
+
+    /// Reads every action as a policy action under `pa` (training): relative heading, and with
+    /// `pa.auto_return` success as soon as every payload is in.
+    pub fn with_policy_actions(mut self, pa: PolicyActions) -> Self {
+        self.policy_actions = Some(pa);
+        self
+    }
+
+    /// Lets the planning channel plus `err` decide delivery (training; ignored when a delivery
+    /// channel is set). Takes effect from the next reset.
+    pub fn with_model_error(mut self, err: ModelError) -> Self {
+        let field = ShadowingField::new(
+            err.seed,
+            ModelError::FEATURES,
+            err.decorrelation_gu_m,
+            err.decorrelation_uav_m,
+        );
+        self.model_error = Some((err, field, 0));
         self
     }
 
@@ -402,12 +620,22 @@ impl<C: ChannelModel> MissionEnv<C> {
         self.state = UavState::at_rest(self.params.start_enu_m);
         self.t_s = 0.0;
         self.delivered = vec![0.0; gus.len()];
+        self.last_progress_s = vec![0.0; gus.len()];
         self.loss_db = vec![0.0; gus.len()];
         self.delivery_loss_db = vec![0.0; gus.len()];
         self.associated = vec![false; gus.len()];
         self.gus = gus;
         self.last_tx_dbm = self.params.p_max_dbm;
         self.done = false;
+        if let Some((err, field, episodes)) = &mut self.model_error {
+            *episodes += 1;
+            *field = ShadowingField::new(
+                splitmix64(err.seed ^ splitmix64(*episodes)),
+                ModelError::FEATURES,
+                err.decorrelation_gu_m,
+                err.decorrelation_uav_m,
+            );
+        }
         self.channel
             .loss_db_batch(&self.state.pos_enu_m, &self.gus, &mut self.loss_db);
         Ok(())
@@ -430,14 +658,17 @@ impl<C: ChannelModel> MissionEnv<C> {
             .min_by(|a, b| a.1.total_cmp(&b.1))
     }
 
-    /// Φ(s) = −distance / X to the shaping target: the nearest unfinished GU (horizontally), or
-    /// the start once every GU is complete.
+    /// Φ(s) = −(per_gu · unfinished + distance / X) to the shaping target: the nearest
+    /// unfinished GU (horizontally), or the start once every GU is complete.
     fn potential(&self, nearest: Option<(usize, f64)>) -> f64 {
         let d = match nearest {
             Some((_, d)) => d,
             None => (self.state.pos_enu_m - self.params.start_enu_m).norm(),
         };
-        -d / self.params.side_m()
+        let unfinished = (0..self.gus.len())
+            .filter(|&i| self.remaining(i) > 0.0)
+            .count();
+        -(self.cfg.reward.shaping_per_gu * unfinished as f64 + d / self.params.side_m())
     }
 
     /// Applies one action (in [−1, 1]^4). Stepping a finished episode is an error.
@@ -447,8 +678,16 @@ impl<C: ChannelModel> MissionEnv<C> {
         }
         let p = &self.params;
         let w = self.cfg.reward;
+        let mut a = [0.0; ACTION_DIM];
+        for (a, v) in a.iter_mut().zip(action) {
+            *a = *v;
+        }
+        let action = match &self.policy_actions {
+            Some(pa) => pa.to_planner_action(&a, &self.state, &self.params),
+            None => a,
+        };
         let act = map_action(
-            action,
+            &action,
             p.limits.v_max_mps,
             p.p_max_dbm,
             self.cfg.power_range_db,
@@ -472,19 +711,38 @@ impl<C: ChannelModel> MissionEnv<C> {
         self.last_tx_dbm = act.tx_power_dbm;
         self.channel
             .loss_db_batch(&self.state.pos_enu_m, &self.gus, &mut self.loss_db);
-        let delivery_loss = match &self.delivery {
-            Some(d) => {
+        let delivery_loss = match (&self.delivery, &self.model_error) {
+            (Some(d), _) => {
                 d.loss_db_batch(&self.state.pos_enu_m, &self.gus, &mut self.delivery_loss_db);
                 &self.delivery_loss_db
             }
-            None => &self.loss_db,
+            (None, Some((err, field, _))) => {
+                for ((d, l), g) in self
+                    .delivery_loss_db
+                    .iter_mut()
+                    .zip(&self.loss_db)
+                    .zip(&self.gus)
+                {
+                    *d = l + err.sigma_db * field.value(g, &self.state.pos_enu_m);
+                }
+                &self.delivery_loss_db
+            }
+            (None, None) => &self.loss_db,
         };
 
         let (associated, delivered_now) =
             deliver_step(p, act.tx_power_dbm, delivery_loss, &self.delivered);
         let n = self.gus.len();
-        for (d, b) in self.delivered.iter_mut().zip(&delivered_now) {
+        for ((d, b), last) in self
+            .delivered
+            .iter_mut()
+            .zip(&delivered_now)
+            .zip(&mut self.last_progress_s)
+        {
             *d += b;
+            if *b > 0.0 {
+                *last = self.t_s;
+            }
         }
         self.associated = associated.clone();
 
@@ -500,14 +758,33 @@ impl<C: ChannelModel> MissionEnv<C> {
         {
             reward -= w.low_elevation_per_s * p.dt_s;
         }
-        reward += w.shaping * (w.gamma * self.potential(nearest) - phi_before);
-
         let all = self.all_delivered();
-        let home = (pos - p.start_enu_m).norm() <= self.cfg.return_radius_m;
-        let terminated = all && home;
+        let dist_home_m = (pos - p.start_enu_m).norm();
+        let home = dist_home_m <= self.cfg.return_radius_m;
+        let auto_return = self.policy_actions.is_some_and(|pa| pa.auto_return);
+        let terminated = all && (home || auto_return);
         let truncated = !terminated && self.t_s >= p.t_max_s - 1e-9;
+        // Φ = 0 in the success state, so the bonus below is the whole reward for finishing.
+        let phi_after = if terminated {
+            0.0
+        } else {
+            self.potential(nearest)
+        };
+        reward += w.shaping * (w.gamma * phi_after - phi_before);
         if terminated {
-            reward += w.completion_bonus * (1.0 - self.t_s / p.t_max_s).max(0.0);
+            // With the return left to `fly_towards`, charge its shortest time now: finishing
+            // the service far from the start must not look cheaper than it is.
+            let return_s = if home {
+                0.0
+            } else {
+                min_travel_time_s(
+                    dist_home_m - self.cfg.return_radius_m,
+                    p.limits.v_max_mps,
+                    p.limits.a_max_mps2,
+                )
+            };
+            reward -= w.time_per_s * return_s;
+            reward += w.completion_bonus * (1.0 - (self.t_s + return_s) / p.t_max_s).max(0.0);
         }
         if truncated {
             let missing: f64 =
@@ -539,6 +816,7 @@ impl<C: ChannelModel> MissionEnv<C> {
                 t_s: self.t_s,
                 gus_enu_m: &self.gus,
                 delivered_bits: &self.delivered,
+                last_progress_s: &self.last_progress_s,
                 loss_db: &self.loss_db,
                 associated: &self.associated,
                 last_tx_dbm: self.last_tx_dbm,
@@ -558,6 +836,8 @@ pub struct ObsInput<'a> {
     pub gus_enu_m: &'a [Vector3<f64>],
     /// Bits each GU has acknowledged so far.
     pub delivered_bits: &'a [f64],
+    /// Mission time at which each GU last acknowledged data, s (0 until it has).
+    pub last_progress_s: &'a [f64],
     /// Planning-channel loss to each GU at the UAV's position, dB.
     pub loss_db: &'a [f64],
     /// Which GUs were associated in the last step.
@@ -590,8 +870,48 @@ pub fn build_observation(o: &ObsInput<'_>, out: &mut [f32]) {
         (q - p.start_enu_m).norm() / x_m,
         done as f64 / n.max(1) as f64,
     ];
+    // The shaping target of the environment: nearest unfinished GU horizontally, else the start.
+    let target = (0..n).filter(|&i| remaining(i) > 0.0).min_by(|&a, &b| {
+        let d = |i: usize| (o.gus_enu_m[i] - q).xy().norm();
+        d(a).total_cmp(&d(b))
+    });
+    let (cy, sy) = (s.yaw_rad.cos(), s.yaw_rad.sin());
+    let body = |d: Vector3<f64>| ((d.x * cy + d.y * sy) / x_m, (-d.x * sy + d.y * cy) / x_m);
+    let (start_fwd, start_left) = body(p.start_enu_m - q);
+    let (tgt_fwd, tgt_left, tgt_dz, tgt_margin, tgt_remaining, tgt_idle) = match target {
+        Some(i) => {
+            let (f, l) = body(o.gus_enu_m[i] - q);
+            let rx = received_power_dbm(o.last_tx_dbm, o.loss_db[i]);
+            (
+                f,
+                l,
+                (o.gus_enu_m[i].z - q.z) / p.fence.max_enu_m[2],
+                ((rx - p.p_min_dbm) / 40.0).clamp(-5.0, 5.0),
+                remaining(i) / p.payload_bits,
+                ((o.t_s - o.last_progress_s[i]) / ObsSpec::IDLE_SCALE_S).clamp(0.0, 1.0),
+            )
+        }
+        None => (
+            start_fwd,
+            start_left,
+            (p.start_enu_m.z - q.z) / p.fence.max_enu_m[2],
+            0.0,
+            0.0,
+            0.0,
+        ),
+    };
+    let uav_extra = [
+        tgt_fwd,
+        tgt_left,
+        tgt_dz,
+        tgt_margin,
+        tgt_remaining,
+        tgt_idle,
+        start_fwd,
+        start_left,
+    ];
     out.fill(0.0);
-    for (v, u) in out.iter_mut().zip(uav) {
+    for (v, u) in out.iter_mut().zip(uav.into_iter().chain(uav_extra)) {
         *v = u as f32;
     }
     for i in 0..n.min(o.spec.max_gus) {
@@ -784,6 +1104,229 @@ mod tests {
         assert!(obs[ObsSpec::UAV_FEATURES + 3] > 0.0);
     }
 
+    /// The paper scenario with GUs at `gus` and a channel in which only GUs within 100 m
+    /// (horizontally) of the UAV hear it, at 80 dB (others 200 dB).
+    fn near_only_env(gus: Vec<[f64; 2]>, cfg: EnvConfig) -> MissionEnv<NearOnly> {
+        let mut s = Scenario::paper();
+        s.gus.count = None;
+        s.gus.positions_enu_m = Some(gus);
+        let world = s.build().expect("world");
+        MissionEnv::new(&world, NearOnly, cfg).expect("env")
+    }
+
+    #[derive(Debug, Clone, Copy)]
+    struct NearOnly;
+    impl ChannelModel for NearOnly {
+        fn name(&self) -> &str {
+            "near-only"
+        }
+        fn loss_db_batch(&self, u: &Vector3<f64>, g: &[Vector3<f64>], l: &mut [f64]) {
+            for (l, g) in l.iter_mut().zip(g) {
+                *l = if (g - u).xy().norm() < 100.0 {
+                    80.0
+                } else {
+                    200.0
+                };
+            }
+        }
+    }
+
+    /// Hovers at the start (full power) until GU 0 completes; returns that step's reward.
+    fn reward_when_the_near_gu_completes(per_gu: f64) -> f64 {
+        let mut cfg = EnvConfig::default();
+        cfg.reward.shaping_per_gu = per_gu;
+        let mut env = near_only_env(vec![[20.0, 0.0], [1000.0, 1000.0]], cfg);
+        for _ in 0..20 {
+            let tr = env.step(&[-1.0, 0.0, 0.0, 1.0]).expect("step");
+            if env.delivered_bits()[0] >= env.params().payload_bits {
+                return tr.reward;
+            }
+        }
+        panic!("GU 0 never completed");
+    }
+
+    #[test]
+    fn finishing_a_gu_is_rewarded_even_when_the_next_one_is_far() {
+        // The shaping target jumps from GU 0 (20 m) to GU 1 (1.41 km): without the per-GU term
+        // of Φ that jump makes the completing step a loss, the trap of leaving payloads at 99 %.
+        assert!(reward_when_the_near_gu_completes(0.0) < -1.0);
+        let r = reward_when_the_near_gu_completes(EnvConfig::default().reward.shaping_per_gu);
+        assert!(r > 0.0, "{r}");
+    }
+
+    #[test]
+    fn auto_return_ends_training_episodes_at_service_completion_and_charges_the_way_home() {
+        let run = |pa: Option<PolicyActions>, w: RewardWeights| {
+            let cfg = EnvConfig {
+                reward: w,
+                ..EnvConfig::default()
+            };
+            let mut env = near_only_env(vec![[300.0, 0.0]], cfg);
+            if let Some(pa) = pa {
+                env = env.with_policy_actions(pa);
+            }
+            // East at full speed for 7 steps (20, 40, 50, ... m/s → 310 m), then hover.
+            let mut last = None;
+            for k in 0..40 {
+                let a = if k < 7 {
+                    [1.0, 0.0, 0.0, 1.0]
+                } else {
+                    [-1.0, 0.0, 0.0, 1.0]
+                };
+                let tr = env.step(&a).expect("step");
+                let done = tr.terminated || tr.truncated;
+                last = Some(tr);
+                if done {
+                    break;
+                }
+            }
+            let tr = last.expect("stepped");
+            (
+                env.time_s(),
+                env.state().pos_enu_m - env.params().start_enu_m,
+                tr,
+            )
+        };
+        let w = RewardWeights::default();
+        let pa = Some(PolicyActions::default());
+        let (t, pos, tr) = run(pa, w);
+        assert!(tr.terminated, "served: success without flying back");
+        // The charged return: from `pos` to the 25 m sphere around the start, at best.
+        let return_s = min_travel_time_s(pos.norm() - 25.0, 50.0, 20.0);
+        assert!(return_s > 7.0, "{pos} {return_s}");
+        // The last reward's bonus and time terms, isolated by changing one weight at a time.
+        let (_, _, no_bonus) = run(
+            pa,
+            RewardWeights {
+                completion_bonus: 0.0,
+                ..w
+            },
+        );
+        let bonus = tr.reward - no_bonus.reward;
+        assert!(
+            (bonus - 5.0 * (1.0 - (t + return_s) / 300.0)).abs() < 1e-9,
+            "{bonus}"
+        );
+        let (_, _, dearer) = run(
+            pa,
+            RewardWeights {
+                time_per_s: 2.0 * w.time_per_s,
+                ..w
+            },
+        );
+        let time_cost = tr.reward - dearer.reward;
+        assert!(
+            (time_cost - w.time_per_s * (1.0 + return_s)).abs() < 1e-9,
+            "{time_cost}"
+        );
+        // Read the planner way, the same flight has not succeeded: the UAV is 300 m out.
+        let (_, _, tr) = run(None, w);
+        assert!(!tr.terminated);
+    }
+
+    #[test]
+    fn a_model_error_makes_some_promised_links_fail_reproducibly() {
+        // GU 20 m away: planning loss 80 dB, margin 23 dB over P_min at full power.
+        let links = |sigma_db: f64, seed: u64| {
+            let err = ModelError {
+                sigma_db,
+                decorrelation_gu_m: 40.0,
+                decorrelation_uav_m: 120.0,
+                seed,
+            };
+            let mut env =
+                near_only_env(vec![[20.0, 0.0]], EnvConfig::default()).with_model_error(err);
+            (0..200)
+                .map(|_| {
+                    env.reset(vec![Vector3::new(20.0, 0.0, 1.5)])
+                        .expect("reset");
+                    let tr = env.step(&[-1.0, 0.0, 0.0, 1.0]).expect("step");
+                    tr.info.associated[0]
+                })
+                .collect::<Vec<_>>()
+        };
+        assert!(links(0.0, 1).iter().all(|a| *a));
+        // σ = 20 dB: the link fails where the error exceeds 23 dB, P(N > 1.15) ≈ 12 %.
+        let a = links(20.0, 1);
+        let failed = a.iter().filter(|x| !**x).count();
+        assert!((8..=45).contains(&failed), "{failed} of 200 failed");
+        assert_eq!(a, links(20.0, 1));
+        assert_ne!(a, links(20.0, 2));
+    }
+
+    #[test]
+    fn relative_heading_turns_from_the_current_heading_across_the_seam() {
+        let pa = PolicyActions {
+            max_turn_rad: Some(FRAC_PI_2),
+            auto_return: false,
+            fence_braking: true,
+        };
+        let p = MissionParams::from_world(&Scenario::paper().build().expect("world"));
+        let at = |yaw_rad: f64| UavState {
+            yaw_rad,
+            ..UavState::at_rest(Vector3::new(500.0, 500.0, 500.0))
+        };
+        // Heading 170°, turn left by 45° → 215° = −145°.
+        let a = pa.to_planner_action(&[0.3, 0.5, -0.2, 1.0], &at(170f64.to_radians()), &p);
+        assert!(
+            (a[1] * PI - (-145f64).to_radians()).abs() < 1e-12,
+            "{}",
+            a[1]
+        );
+        assert_eq!([a[0], a[2], a[3]], [0.3, -0.2, 1.0], "far from the walls");
+        // Out-of-range and NaN turns are clamped / ignored; absolute mode passes a1 through.
+        let a = pa.to_planner_action(&[0.0, 7.0, 0.0, 0.0], &at(0.0), &p);
+        assert!((a[1] - 0.5).abs() < 1e-12);
+        let a = pa.to_planner_action(&[0.0, f64::NAN, 0.0, 0.0], &at(1.0), &p);
+        assert!((a[1] * PI - 1.0).abs() < 1e-12);
+        assert_eq!(
+            PolicyActions::PLANNER.to_planner_action(&[0.1, 0.9, 0.0, 0.0], &at(1.0), &p)[1],
+            0.9
+        );
+    }
+
+    #[test]
+    fn fence_braking_slides_along_the_floor_instead_of_stopping_at_it() {
+        let p = MissionParams::from_world(&Scenario::paper().build().expect("world"));
+        let pa = PolicyActions::default();
+        // At the start (on the floor, H_min): full speed east, 30° nose down.
+        let s = UavState::at_rest(p.start_enu_m);
+        let a = pa.to_planner_action(&[1.0, 0.0, 1.0 / 3.0, 1.0], &s, &p);
+        let act = map_action(&a, 50.0, 33.0, 30.0);
+        assert!(act.pitch_rad.abs() < 1e-12, "level: {}", act.pitch_rad);
+        // From rest the UAV reaches a_max·dt = 20 m/s this step; the floor keeps its level part.
+        assert!((act.speed_mps - 20.0 * (PI / 6.0).cos()).abs() < 1e-9);
+        assert!(act.heading_rad.abs() < 1e-12);
+    }
+
+    #[test]
+    fn the_target_features_point_at_the_nearest_unfinished_gu_in_the_heading_frame() {
+        let mut env = near_only_env(vec![[600.0, 0.0], [0.0, 50.0]], EnvConfig::default());
+        let mut obs = vec![0.0f32; env.spec().dim()];
+        env.observe(&mut obs);
+        let t = 10; // first target feature
+        // Heading east: GU 1 (50 m north) is nearest, 0 ahead and 0.05 X to the left.
+        assert!(
+            obs[t].abs() < 1e-6 && (obs[t + 1] - 0.05).abs() < 1e-6,
+            "{obs:?}"
+        );
+        assert_eq!(obs[t + 4], 1.0);
+        // Turn to face north: it is now ahead.
+        env.step(&[-1.0, 0.5, 0.0, -1.0]).expect("step");
+        env.observe(&mut obs);
+        assert!(
+            (obs[t] - 0.05).abs() < 1e-6 && obs[t + 1].abs() < 1e-6,
+            "{obs:?}"
+        );
+        // At minimum power (3 dBm − 80 dB < P_min) it got nothing for 1 s: idle 1/10.
+        assert!((obs[t + 5] - 0.1).abs() < 1e-6, "{obs:?}");
+        assert!(obs[t + 6].abs() < 1e-6, "at the start: start_fwd 0");
+        // Served at full power, it is no longer idle.
+        env.step(&[-1.0, 0.0, 0.0, 1.0]).expect("step");
+        env.observe(&mut obs);
+        assert_eq!(obs[t + 5], 0.0);
+    }
+
     #[test]
     fn too_many_gus_is_an_error() {
         let mut env = fspl_env([300.0, 0.0], 40e6);
@@ -791,6 +1334,22 @@ mod tests {
             .reset(vec![Vector3::new(1.0, 1.0, 1.5); 17])
             .expect_err("17 > 16");
         assert_eq!(e, EnvError::GuCount { got: 17, max: 16 });
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(64))]
+        #[test]
+        fn policy_actions_never_hit_the_fence(
+            actions in prop::collection::vec(prop::array::uniform4(-1.0f64..1.0), 1..120),
+        ) {
+            let mut env = fspl_env([500.0, 500.0], 1e12)
+                .with_policy_actions(PolicyActions::default());
+            for a in actions {
+                let Ok(tr) = env.step(&a) else { break };
+                prop_assert!(!tr.info.fence_contact, "at {:?}", env.state().pos_enu_m);
+                if tr.terminated || tr.truncated { break; }
+            }
+        }
     }
 
     proptest! {

@@ -43,6 +43,27 @@ pub struct ConstraintMargins {
     pub time_s: f64,
 }
 
+impl ConstraintMargins {
+    /// Flown trajectories come from MAVLink telemetry in f32 (about 4e-6 m/s resolution at
+    /// 50 m/s): a tenth of a millimetre (per second) is noise, not a violation.
+    pub const TOLERANCE: f64 = 1e-4;
+
+    /// Each violated constraint with its margin, e.g. `a_max by 5.1 m/s²`.
+    pub fn violations(&self) -> Vec<String> {
+        [
+            ("V_max", self.speed_mps, "m/s"),
+            ("a_max", self.accel_mps2, "m/s²"),
+            ("geofence", self.fence_m, "m"),
+            ("P_max", self.power_db, "dB"),
+            ("T_max", self.time_s, "s"),
+        ]
+        .into_iter()
+        .filter(|(_, m, _)| *m < -Self::TOLERANCE)
+        .map(|(name, m, unit)| format!("{name} by {:.2} {unit}", -m))
+        .collect()
+    }
+}
+
 /// The score of a trajectory.
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct Evaluation {
@@ -126,15 +147,7 @@ pub fn evaluate(
         Some(t) => params.t_max_s - t,
         None => -span_s,
     };
-    // Flown trajectories come from MAVLink telemetry in f32 (about 4e-6 m/s resolution at
-    // 50 m/s): a tenth of a millimetre (per second) is noise, not a violation.
-    let tol = 1e-4;
-    let success = mission_time_s.is_some()
-        && m.speed_mps >= -tol
-        && m.accel_mps2 >= -tol
-        && m.fence_m >= -tol
-        && m.power_db >= -tol
-        && m.time_s >= -tol;
+    let success = mission_time_s.is_some() && m.violations().is_empty();
     Evaluation {
         planner: traj.planner.clone(),
         channel: channel.name().to_owned(),
@@ -148,6 +161,36 @@ pub fn evaluate(
         },
         delivered_bits: delivered,
         margins: m,
+    }
+}
+
+impl Evaluation {
+    /// Why the mission failed, in words (`None` on success): which constraints it broke, or
+    /// how far it got before the trajectory ended.
+    pub fn failure(&self, payload_bits: f64) -> Option<String> {
+        if self.success {
+            return None;
+        }
+        let mut why = self.margins.violations();
+        // A missing mission time also shows as a T_max violation; say what was missing instead.
+        if self.mission_time_s.is_none() {
+            why.retain(|w| !w.starts_with("T_max"));
+            let n = self.delivered_bits.len().max(1) as f64;
+            let share = self
+                .delivered_bits
+                .iter()
+                .map(|b| (b / payload_bits).min(1.0))
+                .sum::<f64>()
+                / n;
+            why.insert(
+                0,
+                match self.payload_complete_s {
+                    Some(t) => format!("payload complete at {t:.0} s but never back at the start"),
+                    None => format!("{:.1} % of the payload delivered", 100.0 * share),
+                },
+            );
+        }
+        Some(why.join("; "))
     }
 }
 
@@ -274,5 +317,16 @@ mod tests {
         assert!((ev.margins.fence_m + 10.0).abs() < 1e-9);
         assert!((ev.margins.power_db + 7.0).abs() < 1e-9);
         assert_eq!(ev.mission_time_s, None);
+        let why = ev.failure(params.payload_bits).expect("failed");
+        assert!(why.contains("% of the payload delivered"), "{why}");
+        assert!(why.contains("V_max by 150.00 m/s"), "{why}");
+        assert!(
+            why.contains("a_max by 180.00") && why.contains("geofence by 10.00 m"),
+            "{why}"
+        );
+        assert!(
+            why.contains("P_max by 7.00 dB") && !why.contains("T_max"),
+            "{why}"
+        );
     }
 }

@@ -135,7 +135,8 @@ pub fn step(
     };
     let wanted = state.pos_enu_m + next.vel_enu_mps() * dt_s;
     let pos = fence.clamp(&wanted);
-    let fence_contact = pos != wanted;
+    // Rounding (cos(π/2) ≈ 6e-17) can put a wall-parallel step a femtometre outside.
+    let fence_contact = (pos - wanted).norm() > 1e-9;
     let flown = if dt_s > 0.0 {
         (pos - state.pos_enu_m) / dt_s
     } else {

@@ -10,12 +10,12 @@
 
 use serde::{Deserialize, Serialize};
 
-use crate::env::{ACTION_DIM, MissionParams, OBS_SPEC_VERSION, ObsSpec};
+use crate::env::{ACTION_DIM, MissionParams, OBS_SPEC_VERSION, ObsSpec, PolicyActions};
 
 /// `format` of every policy card.
 pub const POLICY_CARD_FORMAT: &str = "ckmpilot-policy";
 /// Version of the card layout; bump on any incompatible change.
-pub const POLICY_CARD_VERSION: u32 = 1;
+pub const POLICY_CARD_VERSION: u32 = 2;
 /// Input 0: raw observations, `[batch, ObsSpec::dim()]`.
 pub const INPUT_OBS: &str = "obs";
 /// Output 0: actions in [−1, 1], `[batch, ACTION_DIM]`.
@@ -114,6 +114,9 @@ pub struct PolicyCard {
     pub action_names: Vec<String>,
     pub action_low: Vec<f64>,
     pub action_high: Vec<f64>,
+    /// How the actions are read and what a fixed rule flies instead
+    /// ([`crate::planners::policy_action`]).
+    pub actions: PolicyActions,
     /// The planning channel it was trained with: `a2g`, or `ckm:<file>` with the CKM's file name.
     pub channel: String,
     pub trained_for: TrainedFor,
@@ -178,6 +181,14 @@ impl PolicyCard {
                     msg: format!("{len} entries, the observation has {dim}"),
                 });
             }
+        }
+        if let Some(turn) = self.actions.max_turn_rad
+            && !(turn.is_finite() && turn > 0.0 && turn <= std::f64::consts::PI)
+        {
+            return Err(PolicyCardError::Field {
+                field: "actions.max_turn_rad",
+                msg: format!("{turn}, expected (0, π] rad per step"),
+            });
         }
         if self.action_names != ACTION_NAMES {
             return Err(PolicyCardError::Field {
@@ -246,6 +257,7 @@ mod tests {
                 action_names: ACTION_NAMES.iter().map(|s| s.to_string()).collect(),
                 action_low: vec![-1.0; ACTION_DIM],
                 action_high: vec![1.0; ACTION_DIM],
+                actions: PolicyActions::default(),
                 channel: "a2g".into(),
                 trained_for: tf,
                 obs_norm: ObsNorm {
@@ -294,6 +306,10 @@ mod tests {
         v.obs_names.pop();
         let e = v.validate().expect_err("short names").to_string();
         assert!(e.contains("obs_names"), "{e}");
+        let mut v = c.clone();
+        v.actions.max_turn_rad = Some(-0.5);
+        let e = v.validate().expect_err("negative turn").to_string();
+        assert!(e.contains("max_turn_rad") && e.contains("-0.5"), "{e}");
         let mut v = c.clone();
         v.format = "ckmpilot-ckm".into();
         assert!(matches!(v.validate(), Err(PolicyCardError::Format(_))));

@@ -48,6 +48,8 @@ pub struct LayoutResult {
     pub payload_complete_s: Option<f64>,
     pub lower_bound_s: f64,
     pub ratio_to_bound: Option<f64>,
+    /// Why it failed ([`planner::evaluate::Evaluation::failure`]).
+    pub failure: Option<String>,
 }
 
 /// One method over all layouts.
@@ -133,6 +135,7 @@ pub fn compare(
                 payload_complete_s: e.payload_complete_s,
                 lower_bound_s: bounds[k],
                 ratio_to_bound: time.map(|t| t / bounds[k]),
+                failure: e.failure(params.payload_bits),
             });
         }
         let n = mine.len().max(1) as f64;

@@ -4,18 +4,33 @@
 use burn::prelude::*;
 
 use planner::channel::ChannelModel;
-use planner::env::{ACTION_DIM, EnvError, MissionEnv};
-use planner::planners::{Planner, PlannerInput, run_mission};
+use planner::env::{ACTION_DIM, EnvError, MissionEnv, PolicyActions};
+use planner::planners::{Planner, PlannerInput, policy_action, run_mission};
 
 use super::net::ActorCritic;
 use super::normalize::RunningMeanStd;
+use super::train::PpoConfig;
 
-/// The deterministic policy μ(normalise(obs)).
+/// The deterministic policy μ(normalise(obs)), its action read under `actions`
+/// ([`policy_action`]) as the exported policy's is onboard.
 #[derive(Debug)]
 pub struct BurnPolicy<'a> {
     pub net: &'a ActorCritic,
     pub obs_rms: &'a RunningMeanStd,
     pub obs_clip: f64,
+    pub actions: PolicyActions,
+}
+
+impl<'a> BurnPolicy<'a> {
+    /// The policy `net` with the statistics and action reading of the run configured by `cfg`.
+    pub fn new(net: &'a ActorCritic, obs_rms: &'a RunningMeanStd, cfg: &PpoConfig) -> Self {
+        BurnPolicy {
+            net,
+            obs_rms,
+            obs_clip: cfg.obs_clip,
+            actions: cfg.actions,
+        }
+    }
 }
 
 impl Planner for BurnPolicy<'_> {
@@ -33,7 +48,7 @@ impl Planner for BurnPolicy<'_> {
         for (a, v) in a.iter_mut().zip(m.as_slice::<f32>().unwrap_or(&[])) {
             *a = f64::from(*v);
         }
-        a
+        policy_action(&self.actions, &a, input)
     }
 }
 

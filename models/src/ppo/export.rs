@@ -55,6 +55,7 @@ pub fn card(net: &ActorCritic, rms: &RunningMeanStd, run: &RunInfo<'_>) -> Polic
         action_names: ACTION_NAMES.iter().map(|s| s.to_string()).collect(),
         action_low: vec![-1.0; ACTION_DIM],
         action_high: vec![1.0; ACTION_DIM],
+        actions: run.ppo.actions,
         channel: run.channel.clone(),
         trained_for: TrainedFor::of(&params, run.env.power_range_db),
         obs_norm: ObsNorm {

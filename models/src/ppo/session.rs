@@ -113,11 +113,7 @@ pub fn validate<C: ChannelModel>(
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
     let mut env = MissionEnv::new(world, planning, env_cfg)?.with_delivery_channel(truth);
     let net = t.policy();
-    let mut p = BurnPolicy {
-        net: &net,
-        obs_rms: t.obs_rms(),
-        obs_clip: t.config().obs_clip,
-    };
+    let mut p = BurnPolicy::new(&net, t.obs_rms(), t.config());
     let eps = layouts
         .iter()
         .map(|g| run_episode(&mut env, g.clone(), &mut p))
@@ -258,4 +254,28 @@ pub fn train_policy(
         validation: vals.last().copied(),
         train_time_s,
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn channels_parse_and_bad_ones_say_what_is_allowed() {
+        assert_eq!("a2g".parse(), Ok(TrainChannel::A2g));
+        assert_eq!(
+            "ckm".parse(),
+            Ok(TrainChannel::Ckm(PathBuf::from(DEFAULT_CKM)))
+        );
+        let c: TrainChannel = "ckm:some/dir/my.onnx".parse().expect("ckm:FILE");
+        assert_eq!(c, TrainChannel::Ckm(PathBuf::from("some/dir/my.onnx")));
+        assert_eq!(c.label(), "ckm:my.onnx");
+        for bad in ["truth", "ckm:", "A2G", ""] {
+            let e = bad.parse::<TrainChannel>().expect_err(bad);
+            assert!(
+                e.contains(&format!("{bad:?}")) && e.contains("ckm:FILE.onnx"),
+                "{e}"
+            );
+        }
+    }
 }

@@ -24,7 +24,7 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use planner::channel::ChannelModel;
-use planner::env::{ACTION_DIM, EnvConfig, MissionEnv};
+use planner::env::{ACTION_DIM, EnvConfig, MissionEnv, ModelError, PolicyActions};
 use planner::layouts::{LayoutConfig, random_layout};
 use planner::scenario::World;
 use planner::seed::derive_seed;
@@ -65,6 +65,13 @@ pub struct PpoConfig {
     pub log_std_init: f32,
     pub seed: u64,
     pub layouts: LayoutConfig,
+    /// How the policy's actions are read (relative heading, return left to `fly_towards`).
+    pub actions: PolicyActions,
+    /// σ of the planning channel's error that decides delivery in training ([`ModelError`]),
+    /// dB; 0: the planning channel delivers exactly what it predicts.
+    pub model_error_db: f64,
+    /// The error field's decorrelation distances over the GU and the UAV position, m.
+    pub model_error_decorrelation_m: [f64; 2],
 }
 
 impl Default for PpoConfig {
@@ -96,6 +103,9 @@ impl Default for PpoConfig {
                 min_gus: 15,
                 max_gus: 15,
             },
+            actions: PolicyActions::default(),
+            model_error_db: 6.0,
+            model_error_decorrelation_m: [40.0, 120.0],
         }
     }
 }
@@ -281,7 +291,21 @@ impl<C: ChannelModel> Trainer<C> {
         let device = Device::flex().autodiff();
         device.seed(cfg.seed);
         let envs = (0..cfg.n_envs)
-            .map(|k| MissionEnv::new(world, channel(k), env_cfg))
+            .map(|k| {
+                MissionEnv::new(world, channel(k), env_cfg).map(|e| {
+                    let e = e.with_policy_actions(cfg.actions);
+                    if cfg.model_error_db > 0.0 {
+                        e.with_model_error(ModelError {
+                            sigma_db: cfg.model_error_db,
+                            decorrelation_gu_m: cfg.model_error_decorrelation_m[0],
+                            decorrelation_uav_m: cfg.model_error_decorrelation_m[1],
+                            seed: derive_seed(cfg.seed, "model-error") ^ k as u64,
+                        })
+                    } else {
+                        e
+                    }
+                })
+            })
             .collect::<Result<Vec<_>, _>>()
             .context("building the training environments")?;
         let obs_dim = envs[0].spec().dim();
@@ -723,11 +747,7 @@ mod tests {
         };
         let mut env = MissionEnv::new(world, ch, EnvConfig::default()).expect("env");
         let net = t.policy();
-        let mut p = BurnPolicy {
-            net: &net,
-            obs_rms: t.obs_rms(),
-            obs_clip: t.config().obs_clip,
-        };
+        let mut p = BurnPolicy::new(&net, t.obs_rms(), t.config());
         layouts
             .iter()
             .map(|g| {

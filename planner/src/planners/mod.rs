@@ -12,7 +12,7 @@ use serde::Serialize;
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use crate::channel::ChannelModel;
-use crate::env::{ACTION_DIM, EnvError, MissionEnv, MissionParams};
+use crate::env::{ACTION_DIM, EnvError, MissionEnv, MissionParams, PolicyActions};
 use crate::evaluate::{Trajectory, TrajectoryPoint};
 use crate::kinematics::UavState;
 
@@ -83,6 +83,22 @@ pub fn fly_towards(
         pitch / FRAC_PI_2,
         1.0,
     ]
+}
+
+/// A learned policy's raw action `raw` as the planner action to fly, under the policy's
+/// [`PolicyActions`]: relative heading made absolute, and with `auto_return` the return leg
+/// flown by [`fly_towards`] once every payload is acknowledged (as the onboard controller does).
+/// Shared by every place a policy flies (tract onboard and in evaluation, burn in validation).
+pub fn policy_action(
+    pa: &PolicyActions,
+    raw: &[f64; ACTION_DIM],
+    input: &PlannerInput<'_>,
+) -> [f64; ACTION_DIM] {
+    let payload = input.params.payload_bits;
+    if pa.auto_return && input.delivered_bits.iter().all(|b| *b >= payload) {
+        return fly_towards(input.state, &input.params.start_enu_m, input.params);
+    }
+    pa.to_planner_action(raw, input.state, input.params)
 }
 
 /// The hover action: stop, keep heading, full power.
