@@ -192,3 +192,36 @@ fn onnxruntime_accepts_the_policy_graph_and_agrees_with_tract() -> Result<()> {
     assert_eq!(report["check_model"], "ok");
     Ok(())
 }
+
+/// What `ckmpilot demo` flies by default: the shipped ckm-PPO policy with the shipped CKM as its
+/// planning channel, through the agent's control loop against the simulated autopilot, on the
+/// paper scenario, with the ground truth deciding delivery. It must complete the mission.
+#[test]
+fn the_shipped_policy_completes_the_paper_mission_through_the_control_loop() -> Result<()> {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let world = Scenario::paper().build()?;
+    let planning = agent::plan::planning_channel(
+        &world,
+        agent::plan::PlanningChannel::Ckm,
+        &root.join(agent::plan::DEFAULT_CKM),
+    )?;
+    let policy = root.join(agent::plan::DEFAULT_POLICY);
+    let (_, report) = fly_in_process(
+        &world,
+        &PlannerChoice::Policy(policy),
+        planning,
+        Firmware::Ardupilot,
+    )?;
+    assert_eq!(report.planner, "ppo-ckm:ckm_kd_compact.onnx");
+    assert_eq!(
+        report.outcome,
+        agent::fly::Outcome::Completed,
+        "{:?}",
+        report.events
+    );
+    assert_eq!(report.gus_done, world.gus_enu_m.len());
+    let t = report.mission_time_s.context("no mission time")?;
+    assert!(t < world.scenario.mission.t_max_s, "{t} s");
+    eprintln!("shipped ckm-PPO on the paper mission: {t:.0} s");
+    Ok(())
+}

@@ -57,8 +57,9 @@ struct ChannelArgs {
 #[derive(Debug, Args)]
 struct PlannerArgs {
     /// heuristic: hover-and-fly over a planned tour; policy: a trained PPO policy (`--policy`).
-    #[arg(long, value_enum, default_value = "heuristic")]
-    planner: PlannerKind,
+    /// Default: policy for `demo`, heuristic otherwise.
+    #[arg(long, value_enum)]
+    planner: Option<PlannerKind>,
     /// Policy (ONNX, card beside it) for `--planner policy`; giving one selects that planner.
     /// Default: the shipped models/pretrained/policy_ckm.onnx.
     #[arg(long)]
@@ -66,8 +67,9 @@ struct PlannerArgs {
 }
 
 impl PlannerArgs {
-    fn choice(&self) -> PlannerChoice {
-        PlannerChoice::new(self.planner, self.policy.as_deref())
+    /// The planner asked for, `default` if none was.
+    fn choice(&self, default: PlannerKind) -> PlannerChoice {
+        PlannerChoice::new(self.planner.unwrap_or(default), self.policy.as_deref())
     }
 }
 
@@ -513,7 +515,12 @@ fn run(cmd: Command) -> Result<std::process::ExitCode> {
                 Delivery::Truth => Arc::new(world.truth.clone()),
                 Delivery::Planning => plan_ch.clone(),
             };
-            let mission = agent::setup::mission(&world, &planner.choice(), plan_ch, deliver)?;
+            let mission = agent::setup::mission(
+                &world,
+                &planner.choice(PlannerKind::Heuristic),
+                plan_ch,
+                deliver,
+            )?;
             let signing = signing.signing()?;
             let rt = runtime(false)?;
             let report = rt.block_on(async {
@@ -576,7 +583,12 @@ fn run(cmd: Command) -> Result<std::process::ExitCode> {
             let world = scenario.world()?;
             let plan_ch = planning(&world, &channel)?;
             let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
-            let mission = agent::setup::mission(&world, &planner.choice(), plan_ch, truth)?;
+            let mission = agent::setup::mission(
+                &world,
+                &planner.choice(PlannerKind::Policy),
+                plan_ch,
+                truth,
+            )?;
             let mut sc = agent::setup::sim_config(&world, flavour, true);
             sc.faults = faults.faults()?;
             let cfg = FlyConfig {
@@ -633,7 +645,7 @@ fn run(cmd: Command) -> Result<std::process::ExitCode> {
             let rt = runtime(false)?;
             let r = rt.block_on(agent::bench::run(
                 &world,
-                &planner.choice(),
+                &planner.choice(PlannerKind::Heuristic),
                 plan_ch,
                 steps,
                 stream_seconds,
@@ -665,8 +677,14 @@ fn run(cmd: Command) -> Result<std::process::ExitCode> {
         } => {
             let world = scenario.world()?;
             let planning = agent::plan::planning_channel(&world, channel, &ckm)?;
-            let outcome =
-                agent::plan::run(&world, &planner.choice(), planning, firmware, engine, &out)?;
+            let outcome = agent::plan::run(
+                &world,
+                &planner.choice(PlannerKind::Heuristic),
+                planning,
+                firmware,
+                engine,
+                &out,
+            )?;
             print!("{}", agent::plan::render(&world, &outcome));
             println!(
                 "\nwrote {} files into {}",

@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use tract_onnx::prelude::*;
 
 use planner::env::{ACTION_DIM, ObsSpec};
-use planner::planners::{Planner, PlannerInput, policy_action};
+use planner::planners::{Planner, PlannerInput, PolicyDriver};
 use planner::policy_card::{INPUT_OBS, OUTPUT_ACTION, PolicyCard, PolicyCardError, TrainedFor};
 
 use crate::model_file::{self, ModelFileError};
@@ -42,6 +42,7 @@ pub struct PolicyModel {
     name: String,
     state: TypedSimpleState,
     dim: usize,
+    driver: PolicyDriver,
 }
 
 impl PolicyModel {
@@ -65,6 +66,7 @@ impl PolicyModel {
         let state = plan.spawn().map_err(|e| model_file::onnx_err(onnx, e))?;
         Ok(PolicyModel {
             name: format!("ppo-{}", card.channel),
+            driver: PolicyDriver::new(card.actions),
             card,
             state,
             dim,
@@ -114,9 +116,13 @@ impl Planner for PolicyModel {
     /// On an inference error the action is NaN (and the error is logged): the trait is
     /// infallible, and NaN is what the safety supervisor turns into a hold (and, repeated, an
     /// abort).
+    fn rescue_steps(&self) -> u64 {
+        self.driver.rescue_steps()
+    }
+
     fn act(&mut self, input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
         match self.action(input.obs) {
-            Ok(a) => policy_action(&self.card.actions, &a, input),
+            Ok(a) => self.driver.act(&a, input),
             Err(e) => {
                 tracing::error!("{e}");
                 [f64::NAN; ACTION_DIM]

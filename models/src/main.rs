@@ -210,6 +210,10 @@ struct PpoArgs {
     /// rather than trust the model blindly (0: off).
     #[arg(long, default_value_t = 6.0)]
     model_error_db: f64,
+    /// Stall guard, s: after this long slower than V_max/5 without data to the target GU, fly
+    /// over it at H_min until it receives data, in training as in flight (0: off).
+    #[arg(long, default_value_t = 5.0)]
+    stall_rescue_s: f64,
     /// Validate on held-out layouts every this many updates.
     #[arg(long, default_value_t = 10)]
     eval_every: usize,
@@ -242,6 +246,7 @@ impl PpoArgs {
                 max_turn_rad: (self.max_turn_deg > 0.0).then(|| self.max_turn_deg.to_radians()),
                 auto_return: !self.policy_flies_home,
                 fence_braking: true,
+                stall_rescue_s: (self.stall_rescue_s > 0.0).then_some(self.stall_rescue_s),
             },
             model_error_db: self.model_error_db,
             ..Default::default()
@@ -427,6 +432,12 @@ fn main() -> Result<()> {
                 bail!(
                     "--model-error-db {} is out of range: use 0 (off) or more dB",
                     ppo.model_error_db
+                );
+            }
+            if !(ppo.stall_rescue_s >= 0.0 && ppo.stall_rescue_s.is_finite()) {
+                bail!(
+                    "--stall-rescue-s {} is out of range: use 0 (off) or more seconds",
+                    ppo.stall_rescue_s
                 );
             }
             if !(0.0..=180.0).contains(&ppo.max_turn_deg) {

@@ -24,7 +24,7 @@
 //! unless the environment is built [`MissionEnv::with_policy_actions`]: then a1 turns the heading
 //! relative to the current one, and with `auto_return` the episode ends once every payload is in,
 //! charged the shortest return time, because a fixed rule flies the return leg
-//! ([`crate::planners::policy_action`] in evaluation, the onboard controller in flight).
+//! ([`crate::planners::PolicyDriver`] in evaluation, the onboard controller in flight).
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -35,7 +35,7 @@ use crate::channel::ChannelModel;
 use crate::kinematics::{
     FlightBox, KinematicCommand, KinematicLimits, UavState, min_travel_time_s, step, wrap_pi,
 };
-use crate::planners::max_approach_speed_mps;
+use crate::planners::{PlannerInput, PolicyDriver, max_approach_speed_mps};
 use crate::scenario::World;
 use crate::seed::splitmix64;
 use crate::service::equal_share_rate_bps;
@@ -206,7 +206,7 @@ impl Default for EnvConfig {
 
 /// How a learned policy's action is read and what is left to a fixed rule; recorded in the
 /// policy card, applied by the training environment ([`MissionEnv::with_policy_actions`]) and
-/// by [`crate::planners::policy_action`] wherever the policy flies.
+/// by [`crate::planners::PolicyDriver`] wherever the policy flies.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PolicyActions {
@@ -221,6 +221,12 @@ pub struct PolicyActions {
     /// the flown speed faster than a_max, which the evaluation counts as a violation).
     #[serde(default)]
     pub fence_braking: bool,
+    /// A deadlock breaker ([`crate::planners::StallGuard`]): after this long slower than
+    /// V_max/5 without data to the target GU, fly to the point above it at H_min (a vertical path
+    /// from a street is never blocked) until it receives data again. A deterministic policy can
+    /// otherwise wait for ever where its channel model promised a link the real one does not give.
+    #[serde(default)]
+    pub stall_rescue_s: Option<f64>,
 }
 
 impl Default for PolicyActions {
@@ -229,6 +235,7 @@ impl Default for PolicyActions {
             max_turn_rad: Some(std::f64::consts::FRAC_PI_4),
             auto_return: true,
             fence_braking: true,
+            stall_rescue_s: Some(5.0),
         }
     }
 }
@@ -239,6 +246,7 @@ impl PolicyActions {
         max_turn_rad: None,
         auto_return: false,
         fence_braking: false,
+        stall_rescue_s: None,
     };
 
     /// The policy action `a` as a planner action (absolute heading) from `state`.
@@ -492,8 +500,9 @@ pub struct MissionEnv<C> {
     /// Set in training: the planning channel's error ([`ModelError`]), its field for this
     /// episode, and the episodes drawn so far.
     model_error: Option<(ModelError, ShadowingField, u64)>,
-    /// Set in training: how the policy's actions are read ([`PolicyActions`]).
-    policy_actions: Option<PolicyActions>,
+    /// Set in training: how the policy's actions are read ([`PolicyActions`]), with the
+    /// stall guard's state.
+    policy_actions: Option<PolicyDriver>,
     gus: Vec<Vector3<f64>>,
     state: UavState,
     t_s: f64,
@@ -543,7 +552,7 @@ impl<C: ChannelModel> MissionEnv<C> {
     /// Reads every action as a policy action under `pa` (training): relative heading, and with
     /// `pa.auto_return` success as soon as every payload is in.
     pub fn with_policy_actions(mut self, pa: PolicyActions) -> Self {
-        self.policy_actions = Some(pa);
+        self.policy_actions = Some(PolicyDriver::new(pa));
         self
     }
 
@@ -682,8 +691,18 @@ impl<C: ChannelModel> MissionEnv<C> {
         for (a, v) in a.iter_mut().zip(action) {
             *a = *v;
         }
-        let action = match &self.policy_actions {
-            Some(pa) => pa.to_planner_action(&a, &self.state, &self.params),
+        let action = match &mut self.policy_actions {
+            Some(driver) => driver.act(
+                &a,
+                &PlannerInput {
+                    obs: &[],
+                    state: &self.state,
+                    t_s: self.t_s,
+                    gus_enu_m: &self.gus,
+                    delivered_bits: &self.delivered,
+                    params: &self.params,
+                },
+            ),
             None => a,
         };
         let act = map_action(
@@ -761,7 +780,10 @@ impl<C: ChannelModel> MissionEnv<C> {
         let all = self.all_delivered();
         let dist_home_m = (pos - p.start_enu_m).norm();
         let home = dist_home_m <= self.cfg.return_radius_m;
-        let auto_return = self.policy_actions.is_some_and(|pa| pa.auto_return);
+        let auto_return = self
+            .policy_actions
+            .as_ref()
+            .is_some_and(|d| d.actions().auto_return);
         let terminated = all && (home || auto_return);
         let truncated = !terminated && self.t_s >= p.t_max_s - 1e-9;
         // Φ = 0 in the success state, so the bonus below is the whole reward for finishing.
@@ -1255,11 +1277,41 @@ mod tests {
     }
 
     #[test]
+    fn the_stall_guard_flies_over_a_gu_the_policy_waits_for_in_vain() {
+        // A policy that only ever hovers, 150 m from a GU it cannot reach from there.
+        let run = |stall_rescue_s: Option<f64>| {
+            let pa = PolicyActions {
+                stall_rescue_s,
+                ..PolicyActions::default()
+            };
+            let mut env =
+                near_only_env(vec![[150.0, 0.0]], EnvConfig::default()).with_policy_actions(pa);
+            let mut first_move = None;
+            for k in 1..=40 {
+                let tr = env.step(&[-1.0, 0.0, 0.0, 1.0]).expect("step");
+                if first_move.is_none() && env.state().speed_mps > 0.0 {
+                    first_move = Some(k);
+                }
+                if tr.terminated || tr.truncated {
+                    return (first_move, tr.terminated, env.delivered_bits()[0]);
+                }
+            }
+            (first_move, false, env.delivered_bits()[0])
+        };
+        let (moved, served, _) = run(Some(5.0));
+        assert_eq!(moved, Some(6), "the guard takes over after 5 idle seconds");
+        assert!(served, "and flies over the GU until it is served");
+        let (moved, served, bits) = run(None);
+        assert_eq!((moved, served, bits), (None, false, 0.0));
+    }
+
+    #[test]
     fn relative_heading_turns_from_the_current_heading_across_the_seam() {
         let pa = PolicyActions {
             max_turn_rad: Some(FRAC_PI_2),
             auto_return: false,
             fence_braking: true,
+            stall_rescue_s: None,
         };
         let p = MissionParams::from_world(&Scenario::paper().build().expect("world"));
         let at = |yaw_rad: f64| UavState {

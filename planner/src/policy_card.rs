@@ -115,7 +115,7 @@ pub struct PolicyCard {
     pub action_low: Vec<f64>,
     pub action_high: Vec<f64>,
     /// How the actions are read and what a fixed rule flies instead
-    /// ([`crate::planners::policy_action`]).
+    /// ([`crate::planners::PolicyDriver`]).
     pub actions: PolicyActions,
     /// The planning channel it was trained with: `a2g`, or `ckm:<file>` with the CKM's file name.
     pub channel: String,
@@ -188,6 +188,14 @@ impl PolicyCard {
             return Err(PolicyCardError::Field {
                 field: "actions.max_turn_rad",
                 msg: format!("{turn}, expected (0, π] rad per step"),
+            });
+        }
+        if let Some(s) = self.actions.stall_rescue_s
+            && !(s.is_finite() && s > 0.0)
+        {
+            return Err(PolicyCardError::Field {
+                field: "actions.stall_rescue_s",
+                msg: format!("{s}, expected a positive number of seconds"),
             });
         }
         if self.action_names != ACTION_NAMES {

@@ -50,6 +50,9 @@ pub struct LayoutResult {
     pub ratio_to_bound: Option<f64>,
     /// Why it failed ([`planner::evaluate::Evaluation::failure`]).
     pub failure: Option<String>,
+    /// Steps flown by the policy's stall guard rather than by the policy, and all steps.
+    pub rescue_steps: u64,
+    pub steps: usize,
 }
 
 /// One method over all layouts.
@@ -65,6 +68,9 @@ pub struct MethodSummary {
     pub mean_time_failures_at_t_max_s: f64,
     /// Mean ratio of mission time to the layout's lower bound, successful missions.
     pub mean_ratio_to_bound: Option<f64>,
+    /// Missions in which the stall guard flew at all, and its share of all steps flown.
+    pub rescued_missions: usize,
+    pub rescue_step_share: f64,
 }
 
 /// The whole comparison.
@@ -136,6 +142,8 @@ pub fn compare(
                 lower_bound_s: bounds[k],
                 ratio_to_bound: time.map(|t| t / bounds[k]),
                 failure: e.failure(params.payload_bits),
+                rescue_steps: planner.rescue_steps(),
+                steps: log.trajectory.points.len(),
             });
         }
         let n = mine.len().max(1) as f64;
@@ -151,6 +159,9 @@ pub fn compare(
                 .sum::<f64>()
                 / n,
             mean_ratio_to_bound: mean(mine.iter().filter_map(|r| r.ratio_to_bound)),
+            rescued_missions: mine.iter().filter(|r| r.rescue_steps > 0).count(),
+            rescue_step_share: mine.iter().map(|r| r.rescue_steps).sum::<u64>() as f64
+                / mine.iter().map(|r| r.steps).sum::<usize>().max(1) as f64,
         });
         rows.extend(mine);
     }
@@ -170,19 +181,21 @@ pub fn render(c: &Comparison) -> String {
     let mut s = format!(
         "# Held-out comparison: {} layouts (seed {}), scored under the ground truth\n\n\
          Mean lower bound {:.1} s; failures count as T_max = {:.0} s in the second time column.\n\n\
-         | method | planning channel | success | mean mission time (s) | mean time, failures at T_max (s) | mean ratio to bound |\n\
-         |---|---|---|---|---|---|\n",
+         | method | planning channel | success | mean mission time (s) | mean time, failures at T_max (s) | mean ratio to bound | stall guard: missions, share of steps |\n\
+         |---|---|---|---|---|---|---|\n",
         c.layouts, c.layout_seed, c.mean_lower_bound_s, c.t_max_s
     );
     for m in &c.methods {
         s.push_str(&format!(
-            "| {} | {} | {:.0} % | {} | {:.1} | {} |\n",
+            "| {} | {} | {:.0} % | {} | {:.1} | {} | {}, {:.1} % |\n",
             m.method,
             m.planning_channel,
             100.0 * m.success_rate,
             f(m.mean_mission_time_s, 1),
             m.mean_time_failures_at_t_max_s,
             f(m.mean_ratio_to_bound, 2),
+            m.rescued_missions,
+            100.0 * m.rescue_step_share,
         ));
     }
     s

@@ -4,21 +4,21 @@
 use burn::prelude::*;
 
 use planner::channel::ChannelModel;
-use planner::env::{ACTION_DIM, EnvError, MissionEnv, PolicyActions};
-use planner::planners::{Planner, PlannerInput, policy_action, run_mission};
+use planner::env::{ACTION_DIM, EnvError, MissionEnv};
+use planner::planners::{Planner, PlannerInput, PolicyDriver, run_mission};
 
 use super::net::ActorCritic;
 use super::normalize::RunningMeanStd;
 use super::train::PpoConfig;
 
 /// The deterministic policy μ(normalise(obs)), its action read under `actions`
-/// ([`policy_action`]) as the exported policy's is onboard.
+/// ([`PolicyDriver`]) as the exported policy's is onboard.
 #[derive(Debug)]
 pub struct BurnPolicy<'a> {
     pub net: &'a ActorCritic,
     pub obs_rms: &'a RunningMeanStd,
     pub obs_clip: f64,
-    pub actions: PolicyActions,
+    pub driver: PolicyDriver,
 }
 
 impl<'a> BurnPolicy<'a> {
@@ -28,7 +28,7 @@ impl<'a> BurnPolicy<'a> {
             net,
             obs_rms,
             obs_clip: cfg.obs_clip,
-            actions: cfg.actions,
+            driver: PolicyDriver::new(cfg.actions),
         }
     }
 }
@@ -36,6 +36,10 @@ impl<'a> BurnPolicy<'a> {
 impl Planner for BurnPolicy<'_> {
     fn name(&self) -> &str {
         "ppo"
+    }
+
+    fn rescue_steps(&self) -> u64 {
+        self.driver.rescue_steps()
     }
 
     fn act(&mut self, input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
@@ -48,7 +52,7 @@ impl Planner for BurnPolicy<'_> {
         for (a, v) in a.iter_mut().zip(m.as_slice::<f32>().unwrap_or(&[])) {
             *a = f64::from(*v);
         }
-        policy_action(&self.actions, &a, input)
+        self.driver.act(&a, input)
     }
 }
 

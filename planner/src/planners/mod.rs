@@ -32,6 +32,12 @@ pub struct PlannerInput<'a> {
 pub trait Planner: Send {
     fn name(&self) -> &str;
     fn act(&mut self, input: &PlannerInput<'_>) -> [f64; ACTION_DIM];
+
+    /// Steps of this mission that a fixed rule flew instead of the planner's own decision (a
+    /// learned policy's stall guard); 0 for planners without one.
+    fn rescue_steps(&self) -> u64 {
+        0
+    }
 }
 
 /// The fastest speed at distance `d_m` from a target from which the UAV can still stop exactly
@@ -85,20 +91,106 @@ pub fn fly_towards(
     ]
 }
 
-/// A learned policy's raw action `raw` as the planner action to fly, under the policy's
-/// [`PolicyActions`]: relative heading made absolute, and with `auto_return` the return leg
-/// flown by [`fly_towards`] once every payload is acknowledged (as the onboard controller does).
-/// Shared by every place a policy flies (tract onboard and in evaluation, burn in validation).
-pub fn policy_action(
-    pa: &PolicyActions,
-    raw: &[f64; ACTION_DIM],
-    input: &PlannerInput<'_>,
-) -> [f64; ACTION_DIM] {
-    let payload = input.params.payload_bits;
-    if pa.auto_return && input.delivered_bits.iter().all(|b| *b >= payload) {
-        return fly_towards(input.state, &input.params.start_enu_m, input.params);
+/// Runs a learned policy's raw actions under its [`PolicyActions`]: relative heading made
+/// absolute, fence braking, the stall guard, and with `auto_return` the return leg flown by
+/// [`fly_towards`] once every payload is acknowledged (as the onboard controller does). The one
+/// place this happens, for the training environment, tract onboard and in evaluation, and burn in
+/// validation; one driver per mission (it resets itself when the mission clock goes back).
+#[derive(Debug, Clone)]
+pub struct PolicyDriver {
+    actions: PolicyActions,
+    guard: StallGuard,
+}
+
+impl PolicyDriver {
+    pub fn new(actions: PolicyActions) -> Self {
+        PolicyDriver {
+            actions,
+            guard: StallGuard::default(),
+        }
     }
-    pa.to_planner_action(raw, input.state, input.params)
+
+    pub fn actions(&self) -> &PolicyActions {
+        &self.actions
+    }
+
+    /// How many steps the stall guard has flown in this mission.
+    pub fn rescue_steps(&self) -> u64 {
+        self.guard.rescue_steps
+    }
+
+    /// The planner action for the policy's raw action `raw` at `input`.
+    pub fn act(&mut self, raw: &[f64; ACTION_DIM], input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
+        let payload = input.params.payload_bits;
+        if self.actions.auto_return && input.delivered_bits.iter().all(|b| *b >= payload) {
+            return fly_towards(input.state, &input.params.start_enu_m, input.params);
+        }
+        if let Some(stall_s) = self.actions.stall_rescue_s
+            && let Some(a) = self.guard.step(stall_s, input)
+        {
+            return a;
+        }
+        self.actions
+            .to_planner_action(raw, input.state, input.params)
+    }
+}
+
+/// The stall guard of [`PolicyActions::stall_rescue_s`]. Its target is the GU the observation
+/// points at (the nearest unfinished one, horizontally).
+#[derive(Debug, Clone, Default)]
+pub struct StallGuard {
+    target: Option<usize>,
+    /// The target's acknowledged bits at the last step.
+    last_bits: f64,
+    slow_idle_s: f64,
+    engaged: bool,
+    last_t_s: f64,
+    rescue_steps: u64,
+}
+
+impl StallGuard {
+    /// The rescue action, if the guard flies this step.
+    fn step(&mut self, stall_s: f64, input: &PlannerInput<'_>) -> Option<[f64; ACTION_DIM]> {
+        if input.t_s < self.last_t_s {
+            *self = StallGuard::default();
+        }
+        let dt = input.params.dt_s;
+        self.last_t_s = input.t_s;
+        let p = input.params;
+        let q = input.state.pos_enu_m;
+        let target = (0..input.gus_enu_m.len())
+            .filter(|&i| input.delivered_bits[i] < p.payload_bits)
+            .min_by(|&a, &b| {
+                let d = |i: usize| (input.gus_enu_m[i] - q).xy().norm();
+                d(a).total_cmp(&d(b))
+            });
+        let Some(i) = target else {
+            self.target = None;
+            return None;
+        };
+        let bits = input.delivered_bits[i];
+        if self.target != Some(i) || bits > self.last_bits {
+            // A new target, or data flowing: the policy has it in hand.
+            self.target = Some(i);
+            self.slow_idle_s = 0.0;
+            self.engaged = false;
+        } else if input.state.speed_mps < p.limits.v_max_mps / 5.0 {
+            self.slow_idle_s += dt;
+        } else if !self.engaged {
+            self.slow_idle_s = 0.0;
+        }
+        self.last_bits = bits;
+        if self.slow_idle_s >= stall_s - 1e-9 {
+            self.engaged = true;
+        }
+        if !self.engaged {
+            return None;
+        }
+        self.rescue_steps += 1;
+        let g = input.gus_enu_m[i];
+        let above = Vector3::new(g.x, g.y, p.fence.min_enu_m[2]);
+        Some(fly_towards(input.state, &above, p))
+    }
 }
 
 /// The hover action: stop, keep heading, full power.
