@@ -166,7 +166,7 @@ pub struct RewardWeights {
 impl Default for RewardWeights {
     fn default() -> Self {
         RewardWeights {
-            time_per_s: 0.01,
+            time_per_s: 0.03,
             fence_contact: 0.05,
             data_per_payload: 1.0,
             completion_bonus: 5.0,
