@@ -308,25 +308,70 @@ fn brake_for_fence(
     if w == v {
         return *a;
     }
-    // Free axes: not at their cap. Lengthen them until |w| reaches what the UAV can slow to.
+    // Too slow for what the UAV can brake to this step: lengthen w one axis at a time, where
+    // its box [−cap(min wall), cap(max wall)] still has room, preferring the way the UAV already
+    // moves along that axis, so it turns along the wall rather than into it.
     let current = state.vel_enu_mps();
     for _ in 0..3 {
         let short = slowest * slowest - w.norm_squared();
         if short <= 1e-9 {
             break;
         }
-        let at_cap = |k: usize| (w[k] - clamp(f64::INFINITY * w[k].signum(), k)).abs() < 1e-9;
-        let mut free = Vector3::from_fn(|k, _| if at_cap(k) { 0.0 } else { w[k] });
-        if free.norm_squared() < 1e-12 {
-            free = Vector3::from_fn(|k, _| if at_cap(k) { 0.0 } else { current[k] });
-        }
-        let fixed = w - free;
-        let need = slowest * slowest - fixed.norm_squared();
-        if free.norm_squared() < 1e-12 || need <= 0.0 {
+        let (lo, hi) = (
+            Vector3::from_fn(|k, _| -cap(k, false)),
+            Vector3::from_fn(|k, _| cap(k, true)),
+        );
+        // Per axis: the sign to grow in and the room left that way. An axis at (about) zero
+        // may grow either way: the way the UAV moves along it if that has room, else the
+        // roomier one.
+        let grow = |k: usize| {
+            let up = (1.0, (hi[k] - w[k]).max(0.0));
+            let down = (-1.0, (w[k] - lo[k]).max(0.0));
+            if w[k].abs() > 1e-9 {
+                return if w[k] > 0.0 { up } else { down };
+            }
+            let along = if current[k] >= 0.0 { up } else { down };
+            if along.1 > 1e-9 {
+                along
+            } else if up.1 >= down.1 {
+                up
+            } else {
+                down
+            }
+        };
+        let Some(k) = (0..3)
+            .filter(|&k| grow(k).1 > 1e-9)
+            .max_by(|&a, &b| grow(a).1.total_cmp(&grow(b).1))
+        else {
+            break;
+        };
+        let (sign, room) = grow(k);
+        let delta = ((w[k] * w[k] + short).sqrt() - w[k].abs()).min(room);
+        w[k] += sign * delta;
+    }
+    // Still too slow: every axis is against its wall in the direction it moves (heading into a
+    // corner). The direction may change at once (the DCM model), so turn away from the wall
+    // along the axis with the most room behind it.
+    for _ in 0..3 {
+        let short = slowest * slowest - w.norm_squared();
+        if short <= 1e-9 {
             break;
         }
-        let scaled = free * (need.sqrt() / free.norm());
-        w = fixed + Vector3::from_fn(|k, _| clamp(scaled[k], k));
+        let away = |k: usize| {
+            if w[k] <= 0.0 {
+                cap(k, true)
+            } else {
+                cap(k, false)
+            }
+        };
+        let Some(k) = (0..3).max_by(|&a, &b| away(a).total_cmp(&away(b))) else {
+            break;
+        };
+        let mag = (w[k] * w[k] + short).sqrt().min(away(k));
+        if mag <= 1e-9 {
+            break;
+        }
+        w[k] = if w[k] <= 0.0 { mag } else { -mag };
     }
     let speed = w.norm();
     let horiz = w.xy().norm();
@@ -1389,7 +1434,7 @@ mod tests {
     }
 
     proptest! {
-        #![proptest_config(ProptestConfig::with_cases(64))]
+        #![proptest_config(ProptestConfig::with_cases(256))]
         #[test]
         fn policy_actions_never_hit_the_fence(
             actions in prop::collection::vec(prop::array::uniform4(-1.0f64..1.0), 1..120),
