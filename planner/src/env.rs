@@ -705,11 +705,12 @@ impl<C: ChannelModel> MissionEnv<C> {
 
     /// The unfinished GU horizontally nearest the UAV, with that distance in metres.
     fn nearest_unfinished(&self) -> Option<(usize, f64)> {
-        let p = self.state.pos_enu_m;
-        (0..self.gus.len())
-            .filter(|&i| self.remaining(i) > 0.0)
-            .map(|i| (i, (self.gus[i] - p).xy().norm()))
-            .min_by(|a, b| a.1.total_cmp(&b.1))
+        nearest_unfinished_gu(
+            &self.state.pos_enu_m,
+            &self.gus,
+            &self.delivered,
+            self.params.payload_bits,
+        )
     }
 
     /// Φ(s) = −(per_gu · unfinished + distance / X) to the shaping target: the nearest
@@ -893,6 +894,24 @@ impl<C: ChannelModel> MissionEnv<C> {
     }
 }
 
+/// The unfinished GU (acknowledged bits below the payload) horizontally nearest `pos_enu_m`,
+/// with that distance in metres; the first of equals. The one definition of "the target" that
+/// the shaping, the observation's target features and the stall guard must agree on.
+pub fn nearest_unfinished_gu(
+    pos_enu_m: &Vector3<f64>,
+    gus_enu_m: &[Vector3<f64>],
+    delivered_bits: &[f64],
+    payload_bits: f64,
+) -> Option<(usize, f64)> {
+    gus_enu_m
+        .iter()
+        .zip(delivered_bits)
+        .enumerate()
+        .filter(|(_, (_, d))| **d < payload_bits)
+        .map(|(i, (g, _))| (i, (g - pos_enu_m).xy().norm()))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+}
+
 /// Everything the observation is built from: what the UAV knows onboard at one instant.
 #[derive(Debug, Clone, Copy)]
 pub struct ObsInput<'a> {
@@ -938,10 +957,8 @@ pub fn build_observation(o: &ObsInput<'_>, out: &mut [f32]) {
         done as f64 / n.max(1) as f64,
     ];
     // The shaping target of the environment: nearest unfinished GU horizontally, else the start.
-    let target = (0..n).filter(|&i| remaining(i) > 0.0).min_by(|&a, &b| {
-        let d = |i: usize| (o.gus_enu_m[i] - q).xy().norm();
-        d(a).total_cmp(&d(b))
-    });
+    let target =
+        nearest_unfinished_gu(&q, o.gus_enu_m, o.delivered_bits, p.payload_bits).map(|(i, _)| i);
     let (cy, sy) = (s.yaw_rad.cos(), s.yaw_rad.sin());
     let body = |d: Vector3<f64>| ((d.x * cy + d.y * sy) / x_m, (-d.x * sy + d.y * cy) / x_m);
     let (start_fwd, start_left) = body(p.start_enu_m - q);

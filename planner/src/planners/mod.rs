@@ -12,7 +12,9 @@ use serde::Serialize;
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use crate::channel::ChannelModel;
-use crate::env::{ACTION_DIM, EnvError, MissionEnv, MissionParams, PolicyActions};
+use crate::env::{
+    ACTION_DIM, EnvError, MissionEnv, MissionParams, PolicyActions, nearest_unfinished_gu,
+};
 use crate::evaluate::{Trajectory, TrajectoryPoint};
 use crate::kinematics::UavState;
 
@@ -157,14 +159,13 @@ impl StallGuard {
         let dt = input.params.dt_s;
         self.last_t_s = input.t_s;
         let p = input.params;
-        let q = input.state.pos_enu_m;
-        let target = (0..input.gus_enu_m.len())
-            .filter(|&i| input.delivered_bits[i] < p.payload_bits)
-            .min_by(|&a, &b| {
-                let d = |i: usize| (input.gus_enu_m[i] - q).xy().norm();
-                d(a).total_cmp(&d(b))
-            });
-        let Some(i) = target else {
+        let target = nearest_unfinished_gu(
+            &input.state.pos_enu_m,
+            input.gus_enu_m,
+            input.delivered_bits,
+            p.payload_bits,
+        );
+        let Some((i, _)) = target else {
             self.target = None;
             return None;
         };
