@@ -319,6 +319,13 @@ mod tests {
         let e = v.validate().expect_err("negative turn").to_string();
         assert!(e.contains("max_turn_rad") && e.contains("-0.5"), "{e}");
         let mut v = c.clone();
+        v.actions.stall_rescue_s = Some(0.0);
+        let e = v.validate().expect_err("zero stall time").to_string();
+        assert!(
+            e.contains("stall_rescue_s") && e.contains("positive"),
+            "{e}"
+        );
+        let mut v = c.clone();
         v.format = "ckmpilot-ckm".into();
         assert!(matches!(v.validate(), Err(PolicyCardError::Format(_))));
         let mut slow = tf;
