@@ -21,7 +21,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::a2g::{noise_power_dbm, received_power_dbm};
 use crate::channel::ChannelModel;
-use crate::env::MissionParams;
+use crate::mission::MissionParams;
 use crate::service::equal_share_rate_bps;
 
 /// Grid and slack of the bound.

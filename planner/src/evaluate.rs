@@ -1,32 +1,13 @@
 //! Evaluation that cannot flatter a planner: any trajectory, whatever produced it, is replayed
-//! under a scoring channel (the site-specific ground truth) with the environment's own
-//! association and delivery rule ([`crate::env::deliver_step`]), and every constraint is measured.
+//! under a scoring channel (the site-specific ground truth) with the mission's own
+//! association and delivery rule ([`crate::mission::deliver_step`]), and every constraint is measured.
 
 use nalgebra::Vector3;
-use serde::{Deserialize, Serialize};
+use serde::Serialize;
 
 use crate::channel::ChannelModel;
-use crate::env::{MissionParams, deliver_step};
-
-/// The UAV at the end of one step, and the transmit power it used during the step.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-pub struct TrajectoryPoint {
-    pub t_s: f64,
-    pub pos_enu_m: Vector3<f64>,
-    pub vel_enu_mps: Vector3<f64>,
-    pub heading_rad: f64,
-    pub pitch_rad: f64,
-    pub tx_power_dbm: f64,
-}
-
-/// A flown or planned trajectory: one point per step of `dt_s`, the first at `t = dt_s`
-/// (the start point itself, at t = 0, is the scenario's).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct Trajectory {
-    pub planner: String,
-    pub dt_s: f64,
-    pub points: Vec<TrajectoryPoint>,
-}
+use crate::mission::{MissionParams, all_gus_finished, deliver_step, is_home};
+use crate::trajectory::Trajectory;
 
 /// Smallest margin to each constraint over the trajectory (negative: violated).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -129,13 +110,13 @@ pub fn evaluate(
         for (d, b) in delivered.iter_mut().zip(&bits) {
             *d += b;
         }
-        if payload_complete_s.is_none()
-            && delivered.iter().all(|d| *d >= params.payload_bits - 1e-6)
-        {
+        if payload_complete_s.is_none() && all_gus_finished(&delivered, params.payload_bits) {
             payload_complete_s = Some(pt.t_s);
         }
+        // Every GU finished and back at the start: `mission::mission_complete`, with the payload
+        // remembered from the step it completed.
         if payload_complete_s.is_some()
-            && (pt.pos_enu_m - params.start_enu_m).norm() <= return_radius_m
+            && is_home(&pt.pos_enu_m, &params.start_enu_m, return_radius_m)
         {
             mission_time_s = Some(pt.t_s);
         }
@@ -200,6 +181,7 @@ mod tests {
     use crate::channel::A2gChannel;
     use crate::env::{EnvConfig, MissionEnv};
     use crate::scenario::Scenario;
+    use crate::trajectory::TrajectoryPoint;
 
     /// Flies out to `target`, hovers until the environment says done (or T_max), records the path.
     fn fly<C: ChannelModel>(env: &mut MissionEnv<C>, name: &str) -> Trajectory {

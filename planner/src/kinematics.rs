@@ -37,6 +37,58 @@ pub fn min_travel_time_s(distance_m: f64, v_max_mps: f64, a_max_mps2: f64) -> f6
     }
 }
 
+/// Heading and pitch of a velocity in the DCM convention above: `v = V·(cos ψ cos θ, sin ψ cos θ,
+/// −sin θ)` gives `ψ = atan2(v_y, v_x)` and `θ = −atan2(v_z, |v_xy|)` (a climb is a negative
+/// pitch). The one inverse of the velocity every caller uses; below some speed the angles are
+/// noise, and each caller decides that threshold for its own data (exact kinematics or telemetry).
+pub fn heading_pitch_of(v_enu_mps: &Vector3<f64>) -> (f64, f64) {
+    (
+        v_enu_mps.y.atan2(v_enu_mps.x),
+        -v_enu_mps.z.atan2(v_enu_mps.xy().norm()),
+    )
+}
+
+// Braking: the two stopping rules, both here. The planner's actions are discrete steps of dt at
+// a_max (`max_approach_speed_mps`, used to approach a target and to brake before the fence in
+// the environment); the onboard supervisor rules over a continuous autopilot with a look-ahead
+// (`max_speed_towards_wall`).
+
+/// The fastest speed at distance `d_m` from a target from which the UAV can still stop exactly
+/// on it in discrete steps of `dt_s`: flying `v·dt` now and then braking by `a·dt` per step
+/// (`v − a·dt`, `v − 2a·dt`, ...) must not pass the target,
+/// `v·dt + dt·Σ_{k=1..m} (v − k·a·dt) ≤ d` with `m = ⌊v/(a·dt)⌋`, solved per `m` in closed form.
+/// If the UAV flew at this speed on the previous step, `v − a·dt` still satisfies it, so a
+/// braking approach never needs more than `a_max`.
+pub fn max_approach_speed_mps(d_m: f64, a_max_mps2: f64, dt_s: f64, v_max_mps: f64) -> f64 {
+    let d = d_m.max(0.0);
+    let step = a_max_mps2 * dt_s;
+    let mut m = 0usize;
+    loop {
+        let mf = m as f64;
+        // v·dt·(1 + m) − a·dt²·m(m+1)/2 ≤ d  ⇒  v ≤ (d/dt + step·m(m+1)/2) / (1 + m).
+        let v = (d / dt_s + step * mf * (mf + 1.0) / 2.0) / (1.0 + mf);
+        if v < (mf + 1.0) * step {
+            return v.min(v_max_mps).max(0.0);
+        }
+        // The answer is at least (m + 1)·a·dt; past V_max it no longer matters.
+        if (mf + 1.0) * step >= v_max_mps {
+            return v_max_mps;
+        }
+        m += 1;
+    }
+}
+
+/// The largest speed towards a wall `d_m` away from which a UAV that keeps that speed for
+/// `horizon_s` and then brakes continuously at `a_max_mps2` still stops before it:
+/// `v·T + v²/(2a) ≤ d`, i.e. `v = a·(√(T² + 2d/a) − T)`; 0 at or beyond the wall.
+pub fn max_speed_towards_wall(d_m: f64, horizon_s: f64, a_max_mps2: f64) -> f64 {
+    if d_m <= 0.0 {
+        return 0.0;
+    }
+    let (t, a) = (horizon_s.max(0.0), a_max_mps2);
+    a * ((t * t + 2.0 * d_m / a).sqrt() - t)
+}
+
 /// Speed and acceleration limits (13f, 13g).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct KinematicLimits {
@@ -166,6 +218,54 @@ mod tests {
         min_enu_m: [0.0, 0.0, 250.0],
         max_enu_m: [1000.0, 1000.0, 750.0],
     };
+
+    #[test]
+    fn approach_speed_stops_exactly_and_never_needs_more_than_a_max() {
+        for d0 in [0.0, 0.4, 7.0, 13.6, 49.0, 127.8, 209.0, 333.3, 1051.0] {
+            let (mut d, mut v_prev): (f64, f64) = (d0, 0.0);
+            for _ in 0..200 {
+                let v = max_approach_speed_mps(d, 20.0, 1.0, 50.0).min(v_prev + 20.0);
+                assert!(v_prev - v <= 20.0 + 1e-9, "d0 {d0}: braked {v_prev} → {v}");
+                assert!(v <= d + 1e-9, "d0 {d0}: overshoot at d = {d}, v = {v}");
+                d -= v;
+                v_prev = v;
+            }
+            assert!(
+                d.abs() < 1e-9 && v_prev < 1e-9,
+                "d0 {d0}: left {d} m at {v_prev} m/s"
+            );
+        }
+        // Closed form at m = 0: d/dt; at large d: V_max.
+        assert_eq!(max_approach_speed_mps(10.0, 20.0, 1.0, 50.0), 10.0);
+        assert_eq!(max_approach_speed_mps(1e4, 20.0, 1.0, 50.0), 50.0);
+    }
+
+    #[test]
+    fn wall_speed_solves_the_braking_quadratic() {
+        let v = max_speed_towards_wall(100.0, 1.0, 20.0);
+        assert!((v * 1.0 + v * v / 40.0 - 100.0).abs() < 1e-9, "{v}");
+        assert_eq!(max_speed_towards_wall(-3.0, 1.0, 20.0), 0.0);
+    }
+
+    #[test]
+    fn heading_and_pitch_invert_the_dcm_velocity() {
+        for (yaw, pitch) in [(0.3, -0.4), (-2.9, 0.2), (1.5, 1.2), (3.0, -1.5)] {
+            let s = UavState {
+                pos_enu_m: Vector3::zeros(),
+                speed_mps: 12.0,
+                roll_rad: 0.0,
+                pitch_rad: pitch,
+                yaw_rad: yaw,
+            };
+            let (h, p) = heading_pitch_of(&s.vel_enu_mps());
+            assert!(
+                (wrap_pi(h - yaw)).abs() < 1e-12 && (p - pitch).abs() < 1e-12,
+                "{h} {p}"
+            );
+        }
+        // Climbing is a negative pitch.
+        assert!(heading_pitch_of(&Vector3::new(1.0, 0.0, 1.0)).1 < 0.0);
+    }
 
     #[test]
     fn heading_pitch_and_speed_give_the_expected_velocity() {

@@ -2,15 +2,17 @@
 //! (`agent`). Like the CKM card it travels as JSON beside the ONNX file and inside its metadata
 //! (`ckmpilot.card`).
 //!
-//! The graph maps the raw observation ([`crate::env::ObsSpec`]) to the deterministic action in
-//! [−1, 1]^4 ([`crate::env::map_action`] gives the physical meaning); normalisation and squashing
+//! The graph maps the raw observation ([`crate::obs::ObsSpec`]) to the deterministic action in
+//! [−1, 1]^4 ([`crate::mission::map_action`] gives the physical meaning); normalisation and squashing
 //! are inside it. The card says which observation layout it expects (version and GU slots) and
 //! which mission constants the actions were learned under, so a loader can refuse a policy that
 //! would be silently wrong (a speed action means a fraction of the V_max it was trained with).
 
 use serde::{Deserialize, Serialize};
 
-use crate::env::{ACTION_DIM, MissionParams, OBS_SPEC_VERSION, ObsSpec, PolicyActions};
+use crate::mission::{ACTION_DIM, MissionParams};
+use crate::obs::{OBS_SPEC_VERSION, ObsSpec};
+use crate::policy_actions::PolicyActions;
 
 /// `format` of every policy card.
 pub const POLICY_CARD_FORMAT: &str = "ckmpilot-policy";
@@ -115,7 +117,7 @@ pub struct PolicyCard {
     pub action_low: Vec<f64>,
     pub action_high: Vec<f64>,
     /// How the actions are read and what a fixed rule flies instead
-    /// ([`crate::planners::PolicyDriver`]).
+    /// ([`crate::policy_actions::PolicyDriver`]).
     pub actions: PolicyActions,
     /// The planning channel it was trained with: `a2g`, or `ckm:<file>` with the CKM's file name.
     pub channel: String,

@@ -5,7 +5,8 @@ use rand::{SeedableRng, rngs::StdRng};
 use rayon::prelude::*;
 
 use crate::channel::ChannelModel;
-use crate::env::{ACTION_DIM, EnvError, MissionEnv};
+use crate::env::{EnvError, MissionEnv};
+use crate::mission::ACTION_DIM;
 use crate::seed::splitmix64;
 
 /// Draws the GU layout of a new episode.

@@ -4,8 +4,8 @@
 use nalgebra::Vector3;
 
 use super::ExportError;
-use crate::evaluate::TrajectoryPoint;
-use crate::planners::MissionLog;
+use crate::rollout::MissionLog;
+use crate::trajectory::TrajectoryPoint;
 
 /// One CSV row, as read back.
 #[derive(Debug, Clone, PartialEq)]

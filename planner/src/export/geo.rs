@@ -7,7 +7,7 @@ use nalgebra::Vector3;
 use serde_json::json;
 
 use crate::geodesy::LocalFrame;
-use crate::planners::MissionLog;
+use crate::rollout::MissionLog;
 use crate::site::Site;
 
 fn props(v: serde_json::Value) -> Option<JsonObject> {

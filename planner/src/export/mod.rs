@@ -44,13 +44,15 @@ mod tests {
     use super::*;
     use crate::bounds::{BoundConfig, mission_lower_bound};
     use crate::channel::{A2gChannel, ChannelModel};
-    use crate::env::{EnvConfig, MissionEnv, MissionParams};
-    use crate::evaluate::{Trajectory, TrajectoryPoint, evaluate};
+    use crate::env::{EnvConfig, MissionEnv};
+    use crate::evaluate::evaluate;
     use crate::geodesy::LocalFrame;
+    use crate::mission::MissionParams;
     use crate::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
-    use crate::planners::{MissionLog, run_mission};
+    use crate::rollout::{MissionLog, run_mission};
     use crate::scenario::{Scenario, World};
     use crate::site::geojson::{GeoJsonOptions, parse_geojson};
+    use crate::trajectory::{Trajectory, TrajectoryPoint};
 
     fn paper_mission() -> (World, MissionParams, MissionLog) {
         let world = Scenario::paper().build().expect("world");

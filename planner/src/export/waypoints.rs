@@ -14,9 +14,9 @@ use nalgebra::Vector3;
 use serde_json::{Value, json};
 
 use super::ExportError;
-use crate::evaluate::Trajectory;
 use crate::geodesy::LocalFrame;
 use crate::kinematics::FlightBox;
+use crate::trajectory::Trajectory;
 
 /// MAVLink command ids used here.
 pub const MAV_CMD_NAV_WAYPOINT: u16 = 16;

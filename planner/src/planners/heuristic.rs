@@ -7,7 +7,7 @@
 //!    covers the most uncovered GUs, ties broken by the shortest shared service time for them.
 //! 2. **Order**: nearest neighbour from the start by rest-to-rest flight time, then 2-opt on the
 //!    closed tour.
-//! 3. **Flight**: fly each leg at V_max within a_max ([`super::fly_towards`]), hover at full
+//! 3. **Flight**: fly each leg at V_max within a_max ([`crate::manoeuvre::fly_towards`]), hover at full
 //!    power until the stop's GUs have their payload (as acknowledged), then go on. If a stop makes
 //!    no progress for `stall_s` (the planning channel was wrong there), its unfinished GUs are
 //!    left for a fallback pass that visits each unfinished GU from straight above at H_min — a
@@ -16,11 +16,11 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use super::{Planner, PlannerInput, fly_towards, hover};
 use crate::a2g::received_power_dbm;
 use crate::channel::ChannelModel;
-use crate::env::{ACTION_DIM, MissionParams};
 use crate::kinematics::min_travel_time_s;
+use crate::manoeuvre::{fly_towards, hover};
+use crate::mission::{ACTION_DIM, MissionParams, Planner, PlannerInput, gu_finished};
 use crate::service::shared_service_time_s;
 
 /// Settings of the heuristic planner.
@@ -113,7 +113,7 @@ impl HeuristicPlanner {
     }
 
     fn unfinished(&self, i: &PlannerInput<'_>, gu: usize) -> bool {
-        i.delivered_bits[gu] < i.params.payload_bits - 1e-6
+        !gu_finished(i.delivered_bits[gu], i.params.payload_bits)
     }
 
     /// Moves on to the fallback pass: a stop above every GU still unfinished, nearest first.
@@ -356,7 +356,7 @@ mod tests {
     use crate::channel::A2gChannel;
     use crate::env::{EnvConfig, MissionEnv};
     use crate::evaluate::evaluate;
-    use crate::planners::run_mission;
+    use crate::rollout::run_mission;
     use crate::scenario::Scenario;
     use std::sync::Arc;
 

@@ -6,7 +6,7 @@
 
 use std::ops::ControlFlow;
 
-use super::{Aabb2, Building};
+use super::building::{Aabb2, Building};
 
 /// Cells in compressed-row form: the ids of cell `c` are `ids[start[c]..start[c + 1]]`.
 #[derive(Debug, Clone)]

@@ -1,0 +1,448 @@
+//! Tests of the mission environment.
+use super::*;
+use crate::a2g::{A2gParams, fspl_db};
+use crate::channel::A2gChannel;
+use crate::scenario::Scenario;
+use proptest::prelude::*;
+use std::f64::consts::{FRAC_PI_2, PI};
+
+/// The paper scenario with one GU at `gu` (1.5 m high) and an A2G channel that is exactly FSPL.
+fn fspl_env(gu: [f64; 2], payload_bits: f64) -> MissionEnv<A2gChannel> {
+    let mut s = Scenario::paper();
+    s.mission.payload_bits = payload_bits;
+    s.gus.count = None;
+    s.gus.positions_enu_m = Some(vec![gu]);
+    let world = s.build().expect("world");
+    let fspl_only = A2gChannel {
+        params: A2gParams {
+            a: 9.61,
+            b: 0.16,
+            eta_los_db: 0.0,
+            eta_nlos_db: 0.0,
+        },
+        carrier_hz: 2.0e9,
+    };
+    MissionEnv::new(&world, fspl_only, EnvConfig::default()).expect("env")
+}
+
+#[test]
+fn scripted_flight_matches_hand_computation() {
+    // A payload too large to complete, so no step is capped by what remains.
+    let mut env = fspl_env([300.0, 0.0], 1e9);
+    // Full speed east, level, full power: speed 20, 40, 50 m/s (a_max 20 m/s², dt 1 s).
+    let east = [1.0, 0.0, 0.0, 1.0];
+    let mut xs = vec![];
+    let mut bits = vec![];
+    for _ in 0..3 {
+        let tr = env.step(&east).expect("step");
+        xs.push(env.state().pos_enu_m.x);
+        bits.push(tr.info.delivered_bits[0]);
+        assert!(tr.info.associated[0]);
+        assert!(!tr.terminated && !tr.truncated);
+    }
+    assert_eq!(xs, vec![20.0, 60.0, 110.0]);
+    assert_eq!(env.state().pos_enu_m.z, 250.0);
+    // Step 3 ends at (110, 0, 250): d = √(190² + 248.5²) = 312.81 m, FSPL 88.37 dB,
+    // P_r = 33 − 88.37 = −55.37 dBm; alone on 1 MHz, noise −107 dBm, SNR 51.63 dB,
+    // rate = 1e6·log2(1 + 10^5.163) = 17.15 Mbit/s, over 1 s.
+    let d = (190.0f64.powi(2) + 248.5f64.powi(2)).sqrt();
+    assert!((d - 312.81).abs() < 0.01);
+    let rx = 33.0 - fspl_db(2.0e9, d);
+    assert!((rx + 55.37).abs() < 0.01, "{rx}");
+    let expected = 1e6 * (1.0 + 10f64.powf((rx + 107.0) / 10.0)).log2();
+    assert!(
+        (bits[2] - expected).abs() < 1e-6,
+        "{} vs {expected}",
+        bits[2]
+    );
+    assert!((expected - 17.15e6).abs() < 0.01e6);
+    let total: f64 = bits.iter().sum();
+    assert!((env.delivered_bits()[0] - total).abs() < 1e-6);
+}
+
+#[test]
+fn low_power_does_not_associate_and_completion_terminates_at_home() {
+    let mut env = fspl_env([20.0, 0.0], 40e6);
+    // Minimum power P_max − 30 = 3 dBm at ~250 m: FSPL 86.4 dB → −83 dBm < −70: silent.
+    let tr = env.step(&[-1.0, 0.0, 0.0, -1.0]).expect("step");
+    assert!(!tr.info.associated[0]);
+    assert_eq!(tr.info.delivered_bits[0], 0.0);
+    // Hover at the start with full power until the payload is in: then the episode ends there.
+    let mut steps = 1;
+    loop {
+        let tr = env.step(&[-1.0, 0.0, 0.0, 1.0]).expect("step");
+        steps += 1;
+        if tr.terminated {
+            assert!(tr.reward > 0.0);
+            break;
+        }
+        assert!(
+            !tr.truncated && steps < 10,
+            "should finish in a few seconds"
+        );
+    }
+    assert!((env.delivered_bits()[0] - 40e6).abs() < 1e-3);
+    assert_eq!(env.step(&[0.0; 4]), Err(EnvError::Finished));
+}
+
+#[test]
+fn time_out_truncates_with_a_penalty() {
+    let mut s = Scenario::paper();
+    s.mission.t_max_s = 3.0;
+    s.gus.count = None;
+    s.gus.positions_enu_m = Some(vec![[900.0, 900.0]]);
+    let world = s.build().expect("world");
+    let ch = A2gChannel {
+        params: world.a2g,
+        carrier_hz: 2.0e9,
+    };
+    let mut env = MissionEnv::new(&world, ch, EnvConfig::default()).expect("env");
+    let mut last = None;
+    for _ in 0..3 {
+        last = Some(env.step(&[-1.0, 0.0, 0.0, -1.0]).expect("step"));
+    }
+    let last = last.expect("stepped");
+    assert!(last.truncated && !last.terminated && env.is_done());
+    assert!(last.reward < -4.0, "{}", last.reward);
+}
+
+#[test]
+fn observation_layout_matches_its_documentation() {
+    let env = fspl_env([300.0, 0.0], 40e6);
+    let spec = env.spec();
+    assert_eq!(spec.layout().len(), spec.dim());
+    let mut obs = vec![f32::NAN; spec.dim()];
+    env.observe(&mut obs);
+    assert!(obs.iter().all(|v| v.is_finite()));
+    let gu0 = ObsSpec::UAV_FEATURES;
+    assert!((obs[gu0] - 0.3).abs() < 1e-6); // dx / X
+    assert_eq!(obs[gu0 + 7], 1.0); // mask
+    assert_eq!(obs[gu0 + ObsSpec::GU_FEATURES + 7], 0.0); // absent GU
+    assert_eq!(obs[gu0 + 5], 1.0); // full payload remaining
+}
+
+#[test]
+fn a_delivery_channel_decides_what_arrives_while_the_planning_channel_fills_the_observation() {
+    // The planning channel is FSPL only (optimistic); delivery is a channel 60 dB worse.
+    #[derive(Debug)]
+    struct Worse(A2gChannel);
+    impl ChannelModel for Worse {
+        fn name(&self) -> &str {
+            "worse"
+        }
+        fn loss_db_batch(&self, u: &Vector3<f64>, g: &[Vector3<f64>], l: &mut [f64]) {
+            self.0.loss_db_batch(u, g, l);
+            l.iter_mut().for_each(|x| *x += 60.0);
+        }
+    }
+    let optimistic = fspl_env([20.0, 0.0], 40e6);
+    let worse = Worse(*optimistic.channel());
+    let mut env = optimistic.with_delivery_channel(std::sync::Arc::new(worse));
+    assert_eq!(env.delivery_channel_name(), "worse");
+    let tr = env.step(&[-1.0, 0.0, 0.0, 1.0]).expect("step");
+    assert!(!tr.info.associated[0]);
+    assert_eq!(env.delivered_bits()[0], 0.0);
+    // The observation still shows the optimistic received power: margin > 0.
+    let mut obs = vec![0.0f32; env.spec().dim()];
+    env.observe(&mut obs);
+    assert!(obs[ObsSpec::UAV_FEATURES + 3] > 0.0);
+}
+
+/// The paper scenario with GUs at `gus` and a channel in which only GUs within 100 m
+/// (horizontally) of the UAV hear it, at 80 dB (others 200 dB).
+fn near_only_env(gus: Vec<[f64; 2]>, cfg: EnvConfig) -> MissionEnv<NearOnly> {
+    let mut s = Scenario::paper();
+    s.gus.count = None;
+    s.gus.positions_enu_m = Some(gus);
+    let world = s.build().expect("world");
+    MissionEnv::new(&world, NearOnly, cfg).expect("env")
+}
+
+#[derive(Debug, Clone, Copy)]
+struct NearOnly;
+impl ChannelModel for NearOnly {
+    fn name(&self) -> &str {
+        "near-only"
+    }
+    fn loss_db_batch(&self, u: &Vector3<f64>, g: &[Vector3<f64>], l: &mut [f64]) {
+        for (l, g) in l.iter_mut().zip(g) {
+            *l = if (g - u).xy().norm() < 100.0 {
+                80.0
+            } else {
+                200.0
+            };
+        }
+    }
+}
+
+/// Hovers at the start (full power) until GU 0 completes; returns that step's reward.
+fn reward_when_the_near_gu_completes(per_gu: f64) -> f64 {
+    let mut cfg = EnvConfig::default();
+    cfg.reward.shaping_per_gu = per_gu;
+    let mut env = near_only_env(vec![[20.0, 0.0], [1000.0, 1000.0]], cfg);
+    for _ in 0..20 {
+        let tr = env.step(&[-1.0, 0.0, 0.0, 1.0]).expect("step");
+        if env.delivered_bits()[0] >= env.params().payload_bits {
+            return tr.reward;
+        }
+    }
+    panic!("GU 0 never completed");
+}
+
+#[test]
+fn finishing_a_gu_is_rewarded_even_when_the_next_one_is_far() {
+    // The shaping target jumps from GU 0 (20 m) to GU 1 (1.41 km): without the per-GU term
+    // of Φ that jump makes the completing step a loss, the trap of leaving payloads at 99 %.
+    assert!(reward_when_the_near_gu_completes(0.0) < -1.0);
+    let r = reward_when_the_near_gu_completes(EnvConfig::default().reward.shaping_per_gu);
+    assert!(r > 0.0, "{r}");
+}
+
+#[test]
+fn auto_return_ends_training_episodes_at_service_completion_and_charges_the_way_home() {
+    let run = |pa: Option<PolicyActions>, w: RewardWeights| {
+        let cfg = EnvConfig {
+            reward: w,
+            ..EnvConfig::default()
+        };
+        let mut env = near_only_env(vec![[300.0, 0.0]], cfg);
+        if let Some(pa) = pa {
+            env = env.with_policy_actions(pa);
+        }
+        // East at full speed for 7 steps (20, 40, 50, ... m/s → 310 m), then hover.
+        let mut last = None;
+        for k in 0..40 {
+            let a = if k < 7 {
+                [1.0, 0.0, 0.0, 1.0]
+            } else {
+                [-1.0, 0.0, 0.0, 1.0]
+            };
+            let tr = env.step(&a).expect("step");
+            let done = tr.terminated || tr.truncated;
+            last = Some(tr);
+            if done {
+                break;
+            }
+        }
+        let tr = last.expect("stepped");
+        (
+            env.time_s(),
+            env.state().pos_enu_m - env.params().start_enu_m,
+            tr,
+        )
+    };
+    let w = RewardWeights::default();
+    let pa = Some(PolicyActions::default());
+    let (t, pos, tr) = run(pa, w);
+    assert!(tr.terminated, "served: success without flying back");
+    // The charged return: from `pos` to the 25 m sphere around the start, at best.
+    let return_s = min_travel_time_s(pos.norm() - 25.0, 50.0, 20.0);
+    assert!(return_s > 7.0, "{pos} {return_s}");
+    // The last reward's bonus and time terms, isolated by changing one weight at a time.
+    let (_, _, no_bonus) = run(
+        pa,
+        RewardWeights {
+            completion_bonus: 0.0,
+            ..w
+        },
+    );
+    let bonus = tr.reward - no_bonus.reward;
+    assert!(
+        (bonus - 5.0 * (1.0 - (t + return_s) / 300.0)).abs() < 1e-9,
+        "{bonus}"
+    );
+    let (_, _, dearer) = run(
+        pa,
+        RewardWeights {
+            time_per_s: 2.0 * w.time_per_s,
+            ..w
+        },
+    );
+    let time_cost = tr.reward - dearer.reward;
+    assert!(
+        (time_cost - w.time_per_s * (1.0 + return_s)).abs() < 1e-9,
+        "{time_cost}"
+    );
+    // Read the planner way, the same flight has not succeeded: the UAV is 300 m out.
+    let (_, _, tr) = run(None, w);
+    assert!(!tr.terminated);
+}
+
+#[test]
+fn a_model_error_makes_some_promised_links_fail_reproducibly() {
+    // GU 20 m away: planning loss 80 dB, margin 23 dB over P_min at full power.
+    let links = |sigma_db: f64, seed: u64| {
+        let err = ModelError {
+            sigma_db,
+            decorrelation_gu_m: 40.0,
+            decorrelation_uav_m: 120.0,
+            seed,
+        };
+        let mut env = near_only_env(vec![[20.0, 0.0]], EnvConfig::default()).with_model_error(err);
+        (0..200)
+            .map(|_| {
+                env.reset(vec![Vector3::new(20.0, 0.0, 1.5)])
+                    .expect("reset");
+                let tr = env.step(&[-1.0, 0.0, 0.0, 1.0]).expect("step");
+                tr.info.associated[0]
+            })
+            .collect::<Vec<_>>()
+    };
+    assert!(links(0.0, 1).iter().all(|a| *a));
+    // σ = 20 dB: the link fails where the error exceeds 23 dB, P(N > 1.15) ≈ 12 %.
+    let a = links(20.0, 1);
+    let failed = a.iter().filter(|x| !**x).count();
+    assert!((8..=45).contains(&failed), "{failed} of 200 failed");
+    assert_eq!(a, links(20.0, 1));
+    assert_ne!(a, links(20.0, 2));
+}
+
+#[test]
+fn the_stall_guard_flies_over_a_gu_the_policy_waits_for_in_vain() {
+    // A policy that only ever hovers, 150 m from a GU it cannot reach from there.
+    let run = |stall_rescue_s: Option<f64>| {
+        let pa = PolicyActions {
+            stall_rescue_s,
+            ..PolicyActions::default()
+        };
+        let mut env =
+            near_only_env(vec![[150.0, 0.0]], EnvConfig::default()).with_policy_actions(pa);
+        let mut first_move = None;
+        for k in 1..=40 {
+            let tr = env.step(&[-1.0, 0.0, 0.0, 1.0]).expect("step");
+            if first_move.is_none() && env.state().speed_mps > 0.0 {
+                first_move = Some(k);
+            }
+            if tr.terminated || tr.truncated {
+                return (first_move, tr.terminated, env.delivered_bits()[0]);
+            }
+        }
+        (first_move, false, env.delivered_bits()[0])
+    };
+    let (moved, served, _) = run(Some(5.0));
+    assert_eq!(moved, Some(6), "the guard takes over after 5 idle seconds");
+    assert!(served, "and flies over the GU until it is served");
+    let (moved, served, bits) = run(None);
+    assert_eq!((moved, served, bits), (None, false, 0.0));
+}
+
+#[test]
+fn relative_heading_turns_from_the_current_heading_across_the_seam() {
+    let pa = PolicyActions {
+        max_turn_rad: Some(FRAC_PI_2),
+        auto_return: false,
+        fence_braking: true,
+        stall_rescue_s: None,
+    };
+    let p = MissionParams::from_world(&Scenario::paper().build().expect("world"));
+    let at = |yaw_rad: f64| UavState {
+        yaw_rad,
+        ..UavState::at_rest(Vector3::new(500.0, 500.0, 500.0))
+    };
+    // Heading 170°, turn left by 45° → 215° = −145°.
+    let a = pa.to_planner_action(&[0.3, 0.5, -0.2, 1.0], &at(170f64.to_radians()), &p);
+    assert!(
+        (a[1] * PI - (-145f64).to_radians()).abs() < 1e-12,
+        "{}",
+        a[1]
+    );
+    assert_eq!([a[0], a[2], a[3]], [0.3, -0.2, 1.0], "far from the walls");
+    // Out-of-range and NaN turns are clamped / ignored; absolute mode passes a1 through.
+    let a = pa.to_planner_action(&[0.0, 7.0, 0.0, 0.0], &at(0.0), &p);
+    assert!((a[1] - 0.5).abs() < 1e-12);
+    let a = pa.to_planner_action(&[0.0, f64::NAN, 0.0, 0.0], &at(1.0), &p);
+    assert!((a[1] * PI - 1.0).abs() < 1e-12);
+    assert_eq!(
+        PolicyActions::PLANNER.to_planner_action(&[0.1, 0.9, 0.0, 0.0], &at(1.0), &p)[1],
+        0.9
+    );
+}
+
+#[test]
+fn fence_braking_slides_along_the_floor_instead_of_stopping_at_it() {
+    let p = MissionParams::from_world(&Scenario::paper().build().expect("world"));
+    let pa = PolicyActions::default();
+    // At the start (on the floor, H_min): full speed east, 30° nose down.
+    let s = UavState::at_rest(p.start_enu_m);
+    let a = pa.to_planner_action(&[1.0, 0.0, 1.0 / 3.0, 1.0], &s, &p);
+    let act = map_action(&a, 50.0, 33.0, 30.0);
+    assert!(act.pitch_rad.abs() < 1e-12, "level: {}", act.pitch_rad);
+    // From rest the UAV reaches a_max·dt = 20 m/s this step; the floor keeps its level part.
+    assert!((act.speed_mps - 20.0 * (PI / 6.0).cos()).abs() < 1e-9);
+    assert!(act.heading_rad.abs() < 1e-12);
+}
+
+#[test]
+fn the_target_features_point_at_the_nearest_unfinished_gu_in_the_heading_frame() {
+    let mut env = near_only_env(vec![[600.0, 0.0], [0.0, 50.0]], EnvConfig::default());
+    let mut obs = vec![0.0f32; env.spec().dim()];
+    env.observe(&mut obs);
+    let t = 10; // first target feature
+    // Heading east: GU 1 (50 m north) is nearest, 0 ahead and 0.05 X to the left.
+    assert!(
+        obs[t].abs() < 1e-6 && (obs[t + 1] - 0.05).abs() < 1e-6,
+        "{obs:?}"
+    );
+    assert_eq!(obs[t + 4], 1.0);
+    // Turn to face north: it is now ahead.
+    env.step(&[-1.0, 0.5, 0.0, -1.0]).expect("step");
+    env.observe(&mut obs);
+    assert!(
+        (obs[t] - 0.05).abs() < 1e-6 && obs[t + 1].abs() < 1e-6,
+        "{obs:?}"
+    );
+    // At minimum power (3 dBm − 80 dB < P_min) it got nothing for 1 s: idle 1/10.
+    assert!((obs[t + 5] - 0.1).abs() < 1e-6, "{obs:?}");
+    assert!(obs[t + 6].abs() < 1e-6, "at the start: start_fwd 0");
+    // Served at full power, it is no longer idle.
+    env.step(&[-1.0, 0.0, 0.0, 1.0]).expect("step");
+    env.observe(&mut obs);
+    assert_eq!(obs[t + 5], 0.0);
+}
+
+#[test]
+fn too_many_gus_is_an_error() {
+    let mut env = fspl_env([300.0, 0.0], 40e6);
+    let e = env
+        .reset(vec![Vector3::new(1.0, 1.0, 1.5); 17])
+        .expect_err("17 > 16");
+    assert_eq!(e, EnvError::GuCount { got: 17, max: 16 });
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+    #[test]
+    fn policy_actions_never_hit_the_fence(
+        actions in prop::collection::vec(prop::array::uniform4(-1.0f64..1.0), 1..120),
+    ) {
+        let mut env = fspl_env([500.0, 500.0], 1e12)
+            .with_policy_actions(PolicyActions::default());
+        for a in actions {
+            let Ok(tr) = env.step(&a) else { break };
+            prop_assert!(!tr.info.fence_contact, "at {:?}", env.state().pos_enu_m);
+            if tr.terminated || tr.truncated { break; }
+        }
+    }
+}
+
+proptest! {
+    #[test]
+    fn random_actions_keep_the_geofence_and_limits(
+        actions in prop::collection::vec(prop::array::uniform4(-3.0f64..3.0), 1..80),
+    ) {
+        let mut env = fspl_env([500.0, 500.0], 40e6);
+        let fence = env.params().fence;
+        let limits = env.params().limits;
+        for a in actions {
+            let before = env.state().speed_mps;
+            let Ok(tr) = env.step(&a) else { break };
+            let s = env.state();
+            prop_assert!(fence.contains(&s.pos_enu_m));
+            prop_assert!((0.0..=limits.v_max_mps).contains(&s.speed_mps));
+            prop_assert!((s.speed_mps - before).abs() <= limits.a_max_mps2 * env.params().dt_s + 1e-9);
+            prop_assert!(tr.info.action.tx_power_dbm <= 33.0 && tr.info.action.tx_power_dbm >= 3.0);
+            prop_assert!(env.delivered_bits()[0] <= 40e6 + 1e-6);
+            if tr.terminated || tr.truncated { break; }
+        }
+    }
+}

@@ -1,0 +1,34 @@
+//! Fixed manoeuvres in the action space, shared by every planner, the policy driver and the
+//! onboard controller: fly to a point as fast as the limits allow and stop there
+//! ([`fly_towards`]), and hover ([`hover`]).
+
+use nalgebra::Vector3;
+use std::f64::consts::PI;
+
+use crate::kinematics::{UavState, heading_pitch_of, max_approach_speed_mps};
+use crate::mission::{ACTION_DIM, MissionParams, action_from_physical};
+
+/// The action that flies from `state` towards `target_enu_m` as fast as the limits allow while
+/// still being able to stop exactly there ([`max_approach_speed_mps`]). Full power.
+pub fn fly_towards(
+    state: &UavState,
+    target_enu_m: &Vector3<f64>,
+    p: &MissionParams,
+) -> [f64; ACTION_DIM] {
+    let d = target_enu_m - state.pos_enu_m;
+    let dist = d.norm();
+    let (a, dt, v_max) = (p.limits.a_max_mps2, p.dt_s, p.limits.v_max_mps);
+    let speed = max_approach_speed_mps(dist, a, dt, v_max);
+    let (heading, pitch) = if dist > 1e-9 {
+        heading_pitch_of(&d)
+    } else {
+        (state.yaw_rad, 0.0)
+    };
+    action_from_physical(speed, heading, pitch, 1.0, v_max)
+}
+
+/// The hover action: stop, keep heading, full power (the inverse mapping of speed 0 and pitch 0:
+/// `action_from_physical(0, ψ, 0, 1, V_max)`, without needing V_max).
+pub fn hover(state: &UavState) -> [f64; ACTION_DIM] {
+    [-1.0, state.yaw_rad / PI, 0.0, 1.0]
+}

@@ -1,0 +1,276 @@
+//! The mission's contract, below everything that plans, simulates or scores a mission: its
+//! constants ([`MissionParams`]), the action space and its one mapping to physical bounds
+//! ([`map_action`], eqs. 13c and 13h, and its inverse [`action_from_physical`]), the association
+//! and delivery rule of one step ([`deliver_step`], 13i–13k), what a planner sees and returns
+//! ([`PlannerInput`], [`Planner`]), and the mission's rules, each written once:
+//! - "a GU is finished": [`gu_finished`] (acknowledged bits within [`PAYLOAD_TOLERANCE_BITS`] of
+//!   the payload), with [`remaining_bits`] and [`all_gus_finished`];
+//! - "back at the start": [`is_home`] (within the return radius);
+//! - "the mission is complete": [`mission_complete`] (every GU finished and back at the start);
+//! - "the target": [`nearest_unfinished_gu`].
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::{FRAC_PI_2, PI};
+
+use crate::a2g::received_power_dbm;
+use crate::kinematics::{FlightBox, KinematicLimits, UavState};
+use crate::service::equal_share_rate_bps;
+
+/// Action dimensions: target speed, heading, pitch, transmit power, each in [−1, 1].
+pub const ACTION_DIM: usize = 4;
+
+/// Constants of one mission, taken from the scenario.
+#[derive(Debug, Clone, PartialEq)]
+pub struct MissionParams {
+    pub fence: FlightBox,
+    pub limits: KinematicLimits,
+    pub start_enu_m: Vector3<f64>,
+    pub dt_s: f64,
+    pub t_max_s: f64,
+    pub payload_bits: f64,
+    pub p_max_dbm: f64,
+    pub p_min_dbm: f64,
+    pub bandwidth_hz: f64,
+    pub noise_figure_db: f64,
+}
+
+impl MissionParams {
+    /// Side X of the square flight area, m.
+    pub fn side_m(&self) -> f64 {
+        self.fence.max_enu_m[0] - self.fence.min_enu_m[0]
+    }
+}
+
+/// Acknowledged bits this close to the payload count as the whole payload. Deliveries are sums
+/// of `rate·dt` in f64, and the last one, `payload − delivered`, can leave a rounding remainder
+/// (about 1e-8 bits for a 40 Mbit payload): a GU must not stay "unfinished" over it.
+pub const PAYLOAD_TOLERANCE_BITS: f64 = 1e-6;
+
+/// Whether a GU that has acknowledged `delivered_bits` has its whole payload: the one rule the
+/// environment, the planners, the evaluation and the onboard controller use.
+pub fn gu_finished(delivered_bits: f64, payload_bits: f64) -> bool {
+    delivered_bits >= payload_bits - PAYLOAD_TOLERANCE_BITS
+}
+
+/// Bits a GU still needs: 0 once [`gu_finished`], else `payload − delivered`.
+pub fn remaining_bits(delivered_bits: f64, payload_bits: f64) -> f64 {
+    if gu_finished(delivered_bits, payload_bits) {
+        0.0
+    } else {
+        payload_bits - delivered_bits
+    }
+}
+
+/// Whether every GU is [`gu_finished`].
+pub fn all_gus_finished(delivered_bits: &[f64], payload_bits: f64) -> bool {
+    delivered_bits.iter().all(|d| gu_finished(*d, payload_bits))
+}
+
+/// Whether the UAV at `pos_enu_m` is back at the start: within `return_radius_m` of it.
+pub fn is_home(pos_enu_m: &Vector3<f64>, start_enu_m: &Vector3<f64>, return_radius_m: f64) -> bool {
+    (pos_enu_m - start_enu_m).norm() <= return_radius_m
+}
+
+/// The mission's success state: every GU finished and the UAV back at the start. The rule the
+/// environment terminates on, the evaluation scores by and the agent reports.
+pub fn mission_complete(
+    delivered_bits: &[f64],
+    payload_bits: f64,
+    pos_enu_m: &Vector3<f64>,
+    start_enu_m: &Vector3<f64>,
+    return_radius_m: f64,
+) -> bool {
+    all_gus_finished(delivered_bits, payload_bits)
+        && is_home(pos_enu_m, start_enu_m, return_radius_m)
+}
+
+/// The unfinished GU ([`gu_finished`] false) horizontally nearest `pos_enu_m`,
+/// with that distance in metres; the first of equals. The one definition of "the target" that
+/// the shaping, the observation's target features and the stall guard must agree on.
+pub fn nearest_unfinished_gu(
+    pos_enu_m: &Vector3<f64>,
+    gus_enu_m: &[Vector3<f64>],
+    delivered_bits: &[f64],
+    payload_bits: f64,
+) -> Option<(usize, f64)> {
+    gus_enu_m
+        .iter()
+        .zip(delivered_bits)
+        .enumerate()
+        .filter(|(_, (_, d))| !gu_finished(**d, payload_bits))
+        .map(|(i, (g, _))| (i, (g - pos_enu_m).xy().norm()))
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+}
+
+/// An action in physical units.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct PhysicalAction {
+    pub speed_mps: f64,
+    /// ENU heading, from east counter-clockwise, rad.
+    pub heading_rad: f64,
+    /// Body pitch θ (positive = nose down, climb angle = −θ), rad.
+    pub pitch_rad: f64,
+    pub tx_power_dbm: f64,
+}
+
+/// The one place where actions in [−1, 1] meet physical bounds (clamped first; NaN → 0):
+/// a0 → target speed `(a0 + 1)/2 · V_max`; a1 → heading `a1·π`; a2 → pitch `a2·π/2` (13c);
+/// a3 → power `P_max − (1 − a3)/2 · power_range_db` (13h; `0 ≤ P_T` in watts is met by any dBm).
+/// Roll is not an action: with `v_B = (V, 0, 0)` it does not change the velocity.
+pub fn map_action(
+    a: &[f64],
+    v_max_mps: f64,
+    p_max_dbm: f64,
+    power_range_db: f64,
+) -> PhysicalAction {
+    let c = |k: usize| {
+        let x = a.get(k).copied().unwrap_or(0.0);
+        if x.is_finite() {
+            x.clamp(-1.0, 1.0)
+        } else {
+            0.0
+        }
+    };
+    PhysicalAction {
+        speed_mps: (c(0) + 1.0) / 2.0 * v_max_mps,
+        heading_rad: c(1) * PI,
+        pitch_rad: c(2) * FRAC_PI_2,
+        tx_power_dbm: p_max_dbm - (1.0 - c(3)) / 2.0 * power_range_db,
+    }
+}
+
+/// The inverse of [`map_action`] for speed, heading and pitch: the action that asks for
+/// `speed_mps` along `heading_rad` at `pitch_rad`, with `a3` as the power action. Used by every
+/// rule that flies a physical command through the action space (approach, fence braking).
+pub fn action_from_physical(
+    speed_mps: f64,
+    heading_rad: f64,
+    pitch_rad: f64,
+    a3: f64,
+    v_max_mps: f64,
+) -> [f64; ACTION_DIM] {
+    [
+        speed_mps / v_max_mps * 2.0 - 1.0,
+        heading_rad / PI,
+        pitch_rad / FRAC_PI_2,
+        a3,
+    ]
+}
+
+/// The association and delivery rule of one step, shared by the environment and by
+/// [`crate::evaluate`]: GU `i` associates iff it still needs data and `P_T − L_i ≥ P_min`
+/// (13i–13j); the associated GUs split the bandwidth equally; each receives
+/// `min(rate·dt, remaining)` bits (13k). Returns `(α, bits delivered this step)`.
+pub fn deliver_step(
+    p: &MissionParams,
+    tx_power_dbm: f64,
+    loss_db: &[f64],
+    delivered_bits: &[f64],
+) -> (Vec<bool>, Vec<f64>) {
+    let n = loss_db.len();
+    let remaining = |i: usize| remaining_bits(delivered_bits[i], p.payload_bits);
+    let associated: Vec<bool> = (0..n)
+        .map(|i| remaining(i) > 0.0 && received_power_dbm(tx_power_dbm, loss_db[i]) >= p.p_min_dbm)
+        .collect();
+    let k = associated.iter().filter(|a| **a).count();
+    let mut bits = vec![0.0; n];
+    for i in (0..n).filter(|&i| associated[i]) {
+        let rx = received_power_dbm(tx_power_dbm, loss_db[i]);
+        let rate = equal_share_rate_bps(rx, k, p.bandwidth_hz, p.noise_figure_db);
+        bits[i] = (rate * p.dt_s).min(remaining(i));
+    }
+    (associated, bits)
+}
+
+/// What a planner sees at one step: what the UAV knows onboard.
+#[derive(Debug, Clone, Copy)]
+pub struct PlannerInput<'a> {
+    /// The normalised observation ([`crate::obs::ObsSpec`]).
+    pub obs: &'a [f32],
+    pub state: &'a UavState,
+    pub t_s: f64,
+    pub gus_enu_m: &'a [Vector3<f64>],
+    pub delivered_bits: &'a [f64],
+    pub params: &'a MissionParams,
+}
+
+/// A planner: one action in [−1, 1]^4 per step ([`map_action`]).
+pub trait Planner: Send {
+    fn name(&self) -> &str;
+    fn act(&mut self, input: &PlannerInput<'_>) -> [f64; ACTION_DIM];
+
+    /// Steps of this mission that a fixed rule flew instead of the planner's own decision (a
+    /// learned policy's stall guard); 0 for planners without one.
+    fn rescue_steps(&self) -> u64 {
+        0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn a_gu_is_finished_within_the_payload_tolerance_and_not_before() {
+        let p = 40e6;
+        assert!(gu_finished(p, p) && gu_finished(p + 1.0, p));
+        // A rounding remainder of the last delivery counts as finished ...
+        assert!(gu_finished(p - 1e-8, p) && gu_finished(p - PAYLOAD_TOLERANCE_BITS, p));
+        assert_eq!(remaining_bits(p - 1e-8, p), 0.0);
+        // ... a bit more is still missing.
+        assert!(!gu_finished(p - 1e-5, p) && !gu_finished(p - 1.0, p));
+        assert_eq!(remaining_bits(p - 1.0, p), 1.0);
+        assert!(!gu_finished(f64::NAN, p));
+        assert!(all_gus_finished(&[p, p - 1e-9], p) && !all_gus_finished(&[p, 0.0], p));
+    }
+
+    #[test]
+    fn home_is_within_the_return_radius_inclusive_and_complete_needs_both() {
+        let start = Vector3::new(0.0, 0.0, 250.0);
+        assert!(is_home(&Vector3::new(25.0, 0.0, 250.0), &start, 25.0));
+        assert!(!is_home(&Vector3::new(25.0, 0.1, 250.0), &start, 25.0));
+        let p = 1e6;
+        let home = Vector3::new(3.0, 4.0, 250.0);
+        let away = Vector3::new(300.0, 4.0, 250.0);
+        assert!(mission_complete(&[p, p], p, &home, &start, 25.0));
+        assert!(!mission_complete(&[p, p], p, &away, &start, 25.0));
+        assert!(!mission_complete(&[p, 0.5 * p], p, &home, &start, 25.0));
+    }
+
+    #[test]
+    fn the_target_is_the_nearest_unfinished_gu_horizontally() {
+        let gus = [
+            Vector3::new(10.0, 0.0, 0.0),
+            Vector3::new(20.0, 0.0, 0.0),
+            Vector3::new(0.0, 30.0, 0.0),
+        ];
+        let q = Vector3::new(0.0, 0.0, 500.0);
+        let p = 1e6;
+        assert_eq!(
+            nearest_unfinished_gu(&q, &gus, &[0.0; 3], p),
+            Some((0, 10.0))
+        );
+        assert_eq!(
+            nearest_unfinished_gu(&q, &gus, &[p, 0.0, 0.0], p),
+            Some((1, 20.0))
+        );
+        assert_eq!(nearest_unfinished_gu(&q, &gus, &[p; 3], p), None);
+    }
+
+    proptest! {
+        #[test]
+        fn the_inverse_action_maps_back_to_the_same_physical_command(
+            speed in 0.0..50.0f64, heading in -3.0..3.0f64, pitch in -1.5..1.5f64,
+            a3 in -1.0..1.0f64,
+        ) {
+            let a = action_from_physical(speed, heading, pitch, a3, 50.0);
+            let m = map_action(&a, 50.0, 30.0, 30.0);
+            prop_assert!((m.speed_mps - speed).abs() < 1e-9);
+            prop_assert!((m.heading_rad - heading).abs() < 1e-12);
+            prop_assert!((m.pitch_rad - pitch).abs() < 1e-12);
+            prop_assert!((m.tx_power_dbm - (30.0 - (1.0 - a3) / 2.0 * 30.0)).abs() < 1e-12);
+        }
+    }
+}

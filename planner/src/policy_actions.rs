@@ -1,0 +1,295 @@
+//! How a learned policy's actions become planner actions, in one place for training, evaluation
+//! and flight: [`PolicyActions`] (what the policy card records), [`PolicyDriver`] (relative
+//! heading, fence braking, the stall guard, the automatic return) and the fence braking rule.
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+use std::f64::consts::PI;
+
+use crate::kinematics::{UavState, heading_pitch_of, max_approach_speed_mps, wrap_pi};
+use crate::manoeuvre::fly_towards;
+use crate::mission::{
+    ACTION_DIM, MissionParams, PlannerInput, action_from_physical, all_gus_finished, map_action,
+    nearest_unfinished_gu,
+};
+
+/// How a learned policy's action is read and what is left to a fixed rule; recorded in the
+/// policy card, applied by the training environment ([`crate::env::MissionEnv::with_policy_actions`]) and
+/// by [`PolicyDriver`] wherever the policy flies.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PolicyActions {
+    /// `Some(Δ)`: a1 turns the heading by `a1·Δ` from the current one per step (a bounded turn
+    /// rate, and no ±π seam in what the network must output); `None`: a1 is the absolute heading.
+    pub max_turn_rad: Option<f64>,
+    /// Once every payload is in, the return is flown by [`crate::manoeuvre::fly_towards`], not by
+    /// the policy; training episodes end there, charged the shortest return time.
+    pub auto_return: bool,
+    /// Cap the commanded velocity per axis so the UAV can still brake within a_max before each
+    /// wall of the flight box, and slide along a wall it is at (a stop at the wall would change
+    /// the flown speed faster than a_max, which the evaluation counts as a violation).
+    #[serde(default)]
+    pub fence_braking: bool,
+    /// A deadlock breaker ([`StallGuard`]): after this long slower than
+    /// V_max/5 without data to the target GU, fly to the point above it at H_min (a vertical path
+    /// from a street is never blocked) until it receives data again. A deterministic policy can
+    /// otherwise wait for ever where its channel model promised a link the real one does not give.
+    #[serde(default)]
+    pub stall_rescue_s: Option<f64>,
+}
+
+impl Default for PolicyActions {
+    fn default() -> Self {
+        PolicyActions {
+            max_turn_rad: Some(std::f64::consts::FRAC_PI_4),
+            auto_return: true,
+            fence_braking: true,
+            stall_rescue_s: Some(5.0),
+        }
+    }
+}
+
+impl PolicyActions {
+    /// The planner trait's own reading: absolute heading, the policy flies home.
+    pub const PLANNER: PolicyActions = PolicyActions {
+        max_turn_rad: None,
+        auto_return: false,
+        fence_braking: false,
+        stall_rescue_s: None,
+    };
+
+    /// The policy action `a` as a planner action (absolute heading) from `state`.
+    pub fn to_planner_action(
+        &self,
+        a: &[f64; ACTION_DIM],
+        state: &UavState,
+        p: &MissionParams,
+    ) -> [f64; ACTION_DIM] {
+        let mut out = *a;
+        if let Some(turn) = self.max_turn_rad {
+            let a1 = if a[1].is_finite() {
+                a[1].clamp(-1.0, 1.0)
+            } else {
+                0.0
+            };
+            out[1] = wrap_pi(state.yaw_rad + a1 * turn) / PI;
+        }
+        if self.fence_braking {
+            out = brake_for_fence(&out, state, p);
+        }
+        out
+    }
+}
+
+/// `a` with its velocity `V·(cos ψ cos θ, sin ψ cos θ, −sin θ)` capped per axis at the speed
+/// from which the UAV can still stop before that axis's wall ([`max_approach_speed_mps`]).
+/// The speed cannot drop by more than `a_max·dt` in one step, so when the capped velocity is
+/// slower than that, the missing speed goes to the axes still free (the UAV turns along the
+/// wall rather than into it).
+fn brake_for_fence(
+    a: &[f64; ACTION_DIM],
+    state: &UavState,
+    p: &MissionParams,
+) -> [f64; ACTION_DIM] {
+    let (v_max, a_max) = (p.limits.v_max_mps, p.limits.a_max_mps2);
+    let act = map_action(a, v_max, p.p_max_dbm, 0.0);
+    let (ps, pc) = act.pitch_rad.sin_cos();
+    let (hs, hc) = act.heading_rad.sin_cos();
+    // The speed the kinematics will reach this step, not the one asked for.
+    let dv = a_max * p.dt_s;
+    let slowest = (state.speed_mps - dv).max(0.0);
+    let speed = act
+        .speed_mps
+        .clamp(slowest, (state.speed_mps + dv).min(v_max));
+    let v = speed * Vector3::new(hc * pc, hs * pc, -ps);
+    let q = state.pos_enu_m;
+    let f = &p.fence;
+    let cap = |k: usize, toward_max: bool| {
+        let room = if toward_max {
+            f.max_enu_m[k] - q[k]
+        } else {
+            q[k] - f.min_enu_m[k]
+        };
+        max_approach_speed_mps(room, a_max, p.dt_s, v_max)
+    };
+    let clamp = |x: f64, k: usize| x.clamp(-cap(k, false), cap(k, true));
+    let mut w = Vector3::from_fn(|k, _| clamp(v[k], k));
+    if w == v {
+        return *a;
+    }
+    // Too slow for what the UAV can brake to this step: lengthen w one axis at a time, where
+    // its box [−cap(min wall), cap(max wall)] still has room, preferring the way the UAV already
+    // moves along that axis, so it turns along the wall rather than into it.
+    let current = state.vel_enu_mps();
+    for _ in 0..3 {
+        let short = slowest * slowest - w.norm_squared();
+        if short <= 1e-9 {
+            break;
+        }
+        let (lo, hi) = (
+            Vector3::from_fn(|k, _| -cap(k, false)),
+            Vector3::from_fn(|k, _| cap(k, true)),
+        );
+        // Per axis: the sign to grow in and the room left that way. An axis at (about) zero
+        // may grow either way: the way the UAV moves along it if that has room, else the
+        // roomier one.
+        let grow = |k: usize| {
+            let up = (1.0, (hi[k] - w[k]).max(0.0));
+            let down = (-1.0, (w[k] - lo[k]).max(0.0));
+            if w[k].abs() > 1e-9 {
+                return if w[k] > 0.0 { up } else { down };
+            }
+            let along = if current[k] >= 0.0 { up } else { down };
+            if along.1 > 1e-9 {
+                along
+            } else if up.1 >= down.1 {
+                up
+            } else {
+                down
+            }
+        };
+        let Some(k) = (0..3)
+            .filter(|&k| grow(k).1 > 1e-9)
+            .max_by(|&a, &b| grow(a).1.total_cmp(&grow(b).1))
+        else {
+            break;
+        };
+        let (sign, room) = grow(k);
+        let delta = ((w[k] * w[k] + short).sqrt() - w[k].abs()).min(room);
+        w[k] += sign * delta;
+    }
+    // Still too slow: every axis is against its wall in the direction it moves (heading into a
+    // corner). The direction may change at once (the DCM model), so turn away from the wall
+    // along the axis with the most room behind it.
+    for _ in 0..3 {
+        let short = slowest * slowest - w.norm_squared();
+        if short <= 1e-9 {
+            break;
+        }
+        let away = |k: usize| {
+            if w[k] <= 0.0 {
+                cap(k, true)
+            } else {
+                cap(k, false)
+            }
+        };
+        let Some(k) = (0..3).max_by(|&a, &b| away(a).total_cmp(&away(b))) else {
+            break;
+        };
+        let mag = (w[k] * w[k] + short).sqrt().min(away(k));
+        if mag <= 1e-9 {
+            break;
+        }
+        w[k] = if w[k] <= 0.0 { mag } else { -mag };
+    }
+    let speed = w.norm();
+    let (w_heading, w_pitch) = heading_pitch_of(&w);
+    let heading = if w.xy().norm() > 1e-9 {
+        w_heading
+    } else {
+        act.heading_rad
+    };
+    let pitch = if speed > 1e-9 { w_pitch } else { 0.0 };
+    action_from_physical(speed, heading, pitch, a[3], v_max)
+}
+
+/// Runs a learned policy's raw actions under its [`PolicyActions`]: relative heading made
+/// absolute, fence braking, the stall guard, and with `auto_return` the return leg flown by
+/// [`crate::manoeuvre::fly_towards`] once every payload is acknowledged (as the onboard controller does). The one
+/// place this happens, for the training environment, tract onboard and in evaluation, and burn in
+/// validation; one driver per mission (it resets itself when the mission clock goes back).
+#[derive(Debug, Clone)]
+pub struct PolicyDriver {
+    actions: PolicyActions,
+    guard: StallGuard,
+}
+
+impl PolicyDriver {
+    pub fn new(actions: PolicyActions) -> Self {
+        PolicyDriver {
+            actions,
+            guard: StallGuard::default(),
+        }
+    }
+
+    pub fn actions(&self) -> &PolicyActions {
+        &self.actions
+    }
+
+    /// How many steps the stall guard has flown in this mission.
+    pub fn rescue_steps(&self) -> u64 {
+        self.guard.rescue_steps
+    }
+
+    /// The planner action for the policy's raw action `raw` at `input`.
+    pub fn act(&mut self, raw: &[f64; ACTION_DIM], input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
+        let payload = input.params.payload_bits;
+        if self.actions.auto_return && all_gus_finished(input.delivered_bits, payload) {
+            return fly_towards(input.state, &input.params.start_enu_m, input.params);
+        }
+        if let Some(stall_s) = self.actions.stall_rescue_s
+            && let Some(a) = self.guard.step(stall_s, input)
+        {
+            return a;
+        }
+        self.actions
+            .to_planner_action(raw, input.state, input.params)
+    }
+}
+
+/// The stall guard of [`PolicyActions::stall_rescue_s`]. Its target is the GU the observation
+/// points at (the nearest unfinished one, horizontally).
+#[derive(Debug, Clone, Default)]
+pub struct StallGuard {
+    target: Option<usize>,
+    /// The target's acknowledged bits at the last step.
+    last_bits: f64,
+    slow_idle_s: f64,
+    engaged: bool,
+    last_t_s: f64,
+    rescue_steps: u64,
+}
+
+impl StallGuard {
+    /// The rescue action, if the guard flies this step.
+    fn step(&mut self, stall_s: f64, input: &PlannerInput<'_>) -> Option<[f64; ACTION_DIM]> {
+        if input.t_s < self.last_t_s {
+            *self = StallGuard::default();
+        }
+        let dt = input.params.dt_s;
+        self.last_t_s = input.t_s;
+        let p = input.params;
+        let target = nearest_unfinished_gu(
+            &input.state.pos_enu_m,
+            input.gus_enu_m,
+            input.delivered_bits,
+            p.payload_bits,
+        );
+        let Some((i, _)) = target else {
+            self.target = None;
+            return None;
+        };
+        let bits = input.delivered_bits[i];
+        if self.target != Some(i) || bits > self.last_bits {
+            // A new target, or data flowing: the policy has it in hand.
+            self.target = Some(i);
+            self.slow_idle_s = 0.0;
+            self.engaged = false;
+        } else if input.state.speed_mps < p.limits.v_max_mps / 5.0 {
+            self.slow_idle_s += dt;
+        } else if !self.engaged {
+            self.slow_idle_s = 0.0;
+        }
+        self.last_bits = bits;
+        if self.slow_idle_s >= stall_s - 1e-9 {
+            self.engaged = true;
+        }
+        if !self.engaged {
+            return None;
+        }
+        self.rescue_steps += 1;
+        let g = input.gus_enu_m[i];
+        let above = Vector3::new(g.x, g.y, p.fence.min_enu_m[2]);
+        Some(fly_towards(input.state, &above, p))
+    }
+}
