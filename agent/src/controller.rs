@@ -3,10 +3,11 @@
 //!
 //! Each step it rebuilds the UAV state from telemetry, asks the planning channel (the CKM, in one
 //! batched call for every GU) for the loss at the current position, builds the same observation
-//! the training environment builds ([`planner::env::build_observation`]), asks the planner for an
+//! the training environment builds ([`planner::obs::build_observation`]), asks the planner for an
 //! action in [−1, 1]^4 and turns speed + heading + pitch into a velocity through the DCM
 //! (`v = C_BN·(V, 0, 0)`). Once every GU has its payload it flies back to the start
-//! ([`planner::planners::fly_towards`]) and reports `Arrived` within the return radius.
+//! ([`planner::manoeuvre::fly_towards`]) and reports `Arrived` once back at the start
+//! ([`planner::mission::is_home`]) and slower than [`ARRIVED_MAX_SPEED_MPS`].
 
 use std::sync::Arc;
 
@@ -14,11 +15,13 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use planner::channel::ChannelModel;
-use planner::env::{
-    ACTION_DIM, EnvConfig, MissionParams, ObsInput, ObsSpec, build_observation, map_action,
+use planner::env::EnvConfig;
+use planner::kinematics::{UavState, heading_pitch_of};
+use planner::manoeuvre::{fly_towards, hover};
+use planner::mission::{
+    ACTION_DIM, MissionParams, Planner, PlannerInput, gu_finished, is_home, map_action,
 };
-use planner::kinematics::UavState;
-use planner::planners::{Planner, PlannerInput, fly_towards};
+use planner::obs::{ObsInput, ObsSpec, build_observation};
 
 use crate::supervisor::Setpoint;
 
@@ -62,6 +65,10 @@ pub struct StepOutput {
 /// Below this speed the heading and pitch of the velocity are noise: keep the last pitch and
 /// the last commanded heading.
 const MIN_SPEED_FOR_ATTITUDE_MPS: f64 = 0.5;
+
+/// Back at the start ([`planner::mission::is_home`]) and slower than this counts as arrived:
+/// the vehicle can be handed to the finish (land or RTL) without overshooting the start.
+pub const ARRIVED_MAX_SPEED_MPS: f64 = 1.0;
 
 pub struct MissionController {
     planner: Box<dyn Planner>,
@@ -169,7 +176,7 @@ impl MissionController {
     pub fn gus_done(&self) -> usize {
         self.delivered
             .iter()
-            .filter(|d| **d >= self.params.payload_bits)
+            .filter(|d| gu_finished(**d, self.params.payload_bits))
             .count()
     }
 
@@ -197,11 +204,11 @@ impl MissionController {
         let v = view.vel_enu_mps;
         let speed = v.norm();
         if speed >= MIN_SPEED_FOR_ATTITUDE_MPS {
-            let horiz = v.xy().norm();
-            if horiz >= MIN_SPEED_FOR_ATTITUDE_MPS {
-                self.heading_rad = v.y.atan2(v.x);
+            let (heading, pitch) = heading_pitch_of(&v);
+            if v.xy().norm() >= MIN_SPEED_FOR_ATTITUDE_MPS {
+                self.heading_rad = heading;
             }
-            self.pitch_rad = -v.z.atan2(horiz);
+            self.pitch_rad = pitch;
         }
         UavState {
             pos_enu_m: view.pos_enu_m,
@@ -225,11 +232,15 @@ impl MissionController {
         self.channel
             .loss_db_batch(&view.pos_enu_m, &self.gus, &mut self.loss_db);
         let all_done = self.gus_done() == self.gus.len();
-        let home = (view.pos_enu_m - self.params.start_enu_m).norm() <= self.env.return_radius_m;
+        let home = is_home(
+            &view.pos_enu_m,
+            &self.params.start_enu_m,
+            self.env.return_radius_m,
+        );
         if self.phase == Phase::Serving && (all_done || view.t_s >= self.params.t_max_s) {
             self.phase = Phase::Returning;
         }
-        if self.phase == Phase::Returning && home && view.vel_enu_mps.norm() < 1.0 {
+        if self.phase == Phase::Returning && home && view.vel_enu_mps.norm() < ARRIVED_MAX_SPEED_MPS {
             self.phase = Phase::Arrived;
         }
         let action = match self.phase {
@@ -259,7 +270,7 @@ impl MissionController {
                 })
             }
             Phase::Returning => fly_towards(&state, &self.params.start_enu_m, &self.params),
-            Phase::Arrived => [-1.0, state.yaw_rad / std::f64::consts::PI, 0.0, 1.0],
+            Phase::Arrived => hover(&state),
         };
         let act = map_action(
             &action,

@@ -11,12 +11,15 @@ use anyhow::{Context, Result};
 use planner::bounds::{BoundConfig, LowerBound, mission_lower_bound};
 use planner::channel::{A2gChannel, ChannelModel};
 use planner::env::MissionEnv;
-use planner::evaluate::{Evaluation, Trajectory, TrajectoryPoint, evaluate};
+use planner::evaluate::{Evaluation, evaluate};
 use planner::export::summary::PlanSummary;
 use planner::export::{csv, geo, waypoints};
 use planner::geodesy::LocalFrame;
 use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
-use planner::planners::{MissionLog, Planner, run_mission};
+use planner::kinematics::heading_pitch_of;
+use planner::mission::{Planner, gu_finished};
+use planner::rollout::{MissionLog, run_mission};
+use planner::trajectory::{Trajectory, TrajectoryPoint};
 use planner::scenario::World;
 
 /// How the dry run flies the plan.
@@ -61,7 +64,7 @@ impl PlannerChoice {
 
     /// The planner for `world`'s mission; the heuristic plans its tour with `planning`.
     pub fn build(&self, world: &World, planning: &dyn ChannelModel) -> Result<Box<dyn Planner>> {
-        let params = planner::env::MissionParams::from_world(world);
+        let params = planner::mission::MissionParams::from_world(world);
         Ok(match self {
             PlannerChoice::Heuristic => Box::new(HeuristicPlanner::plan(
                 &params,
@@ -206,7 +209,7 @@ pub fn fly_in_process(
             pos_enu_m: b.pos_enu_m,
             vel_enu_mps: v,
             heading_rad: a.setpoint.heading_enu_rad,
-            pitch_rad: -v.z.atan2(v.xy().norm()),
+            pitch_rad: heading_pitch_of(&v).1,
             tx_power_dbm: a.setpoint.tx_power_dbm,
         });
         log.associated.push(b.associated.clone());
@@ -226,7 +229,7 @@ pub fn run(
 ) -> Result<PlanOutcome> {
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
     let cfg = world.scenario.env;
-    let params = planner::env::MissionParams::from_world(world);
+    let params = planner::mission::MissionParams::from_world(world);
     let log = match engine {
         Engine::Mdp => {
             let mut env = MissionEnv::new(world, planning.clone(), cfg)
@@ -351,7 +354,7 @@ pub fn render(world: &World, o: &PlanOutcome) -> String {
             g.x,
             g.y,
             d / 1e6,
-            if d >= s.payload_bits - 1e-6 {
+            if gu_finished(d, s.payload_bits) {
                 "yes"
             } else {
                 "no"

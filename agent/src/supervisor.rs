@@ -8,14 +8,16 @@
 //!   look-ahead `T = horizon_s + lag_s` (the planner step plus the autopilot's response lag) and
 //!   then braking at `a_max` stops inside the box less `margin_m`, after the distance the vehicle
 //!   still covers while its measured velocity `u` towards the wall settles (`u·lag_s`):
-//!   `v·T + v²/(2a) ≤ d − u·lag`, i.e. `v ≤ a·(√(T² + 2d'/a) − T)`. The box's floor is H_min, so
-//!   the mission never descends below it; outside the box only motion back inwards is allowed.
+//!   `v·T + v²/(2a) ≤ d − u·lag`, i.e. `v ≤ a·(√(T² + 2d'/a) − T)`
+//!   ([`planner::kinematics::max_speed_towards_wall`], beside the planner's discrete rule). The
+//!   box's floor is H_min, so the mission never descends below it; outside the box only motion
+//!   back inwards is allowed.
 //! - Transmit power is clamped to the radio's range.
 
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use planner::kinematics::{FlightBox, KinematicLimits, wrap_pi};
+use planner::kinematics::{FlightBox, KinematicLimits, max_speed_towards_wall, wrap_pi};
 
 /// What the controller wants flown until the next planner step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -97,16 +99,6 @@ pub struct Supervisor {
     last_vel_enu_mps: Vector3<f64>,
     bad_in_a_row: u32,
     stats: SupervisorStats,
-}
-
-/// The largest speed towards a wall `d_m` away from which the UAV still stops before it:
-/// `v·T + v²/(2a) ≤ d`.
-pub fn max_speed_towards_wall(d_m: f64, horizon_s: f64, a_max_mps2: f64) -> f64 {
-    if d_m <= 0.0 {
-        return 0.0;
-    }
-    let (t, a) = (horizon_s.max(0.0), a_max_mps2);
-    a * ((t * t + 2.0 * d_m / a).sqrt() - t)
 }
 
 impl Supervisor {
@@ -289,13 +281,6 @@ mod tests {
             heading_enu_rad: 0.0,
             tx_power_dbm: 33.0,
         }
-    }
-
-    #[test]
-    fn wall_speed_solves_the_braking_quadratic() {
-        let v = max_speed_towards_wall(100.0, 1.0, 20.0);
-        assert!((v * 1.0 + v * v / 40.0 - 100.0).abs() < 1e-9, "{v}");
-        assert_eq!(max_speed_towards_wall(-3.0, 1.0, 20.0), 0.0);
     }
 
     #[test]
