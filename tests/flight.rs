@@ -16,7 +16,7 @@ use agent::plan::PlannerChoice;
 use agent::setup::{Topology, loopback, mission, sim_config};
 use agent::sim::{Faults, SimRecord};
 use planner::channel::{A2gChannel, ChannelModel};
-use planner::planners::{Planner, PlannerInput};
+use planner::mission::{Planner, PlannerInput};
 use planner::scenario::{Scenario, World};
 
 const AGENT: Identity = Identity {
@@ -515,7 +515,7 @@ impl Planner for BreaksAfter {
             return [f64::NAN; 4];
         }
         self.0 -= 1;
-        planner::planners::fly_towards(i.state, &Vector3::new(500.0, 500.0, 400.0), i.params)
+        planner::manoeuvre::fly_towards(i.state, &Vector3::new(500.0, 500.0, 400.0), i.params)
     }
 }
 

@@ -11,9 +11,11 @@ use models::ppo::eval::BurnPolicy;
 use models::ppo::export::{RunInfo, card, write};
 use models::ppo::train::{PpoConfig, Trainer};
 use planner::channel::{A2gChannel, ChannelModel};
-use planner::env::{EnvConfig, MissionEnv, MissionParams, ObsSpec};
+use planner::env::{EnvConfig, MissionEnv};
 use planner::layouts::LayoutConfig;
-use planner::planners::{Planner, PlannerInput};
+use planner::mission::MissionParams;
+use planner::mission::{Planner, PlannerInput};
+use planner::obs::ObsSpec;
 use planner::policy_card::TrainedFor;
 use planner::scenario::{Scenario, World};
 

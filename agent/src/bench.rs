@@ -15,9 +15,10 @@ use anyhow::{Context, Result};
 use serde::Serialize;
 
 use planner::channel::{A2gChannel, ChannelModel};
-use planner::env::{MissionEnv, MissionParams};
+use planner::env::MissionEnv;
+use planner::mission::MissionParams;
 use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
-use planner::planners::run_mission;
+use planner::rollout::run_mission;
 use planner::scenario::World;
 
 use crate::controller::{MissionController, VehicleView};

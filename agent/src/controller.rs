@@ -240,7 +240,8 @@ impl MissionController {
         if self.phase == Phase::Serving && (all_done || view.t_s >= self.params.t_max_s) {
             self.phase = Phase::Returning;
         }
-        if self.phase == Phase::Returning && home && view.vel_enu_mps.norm() < ARRIVED_MAX_SPEED_MPS {
+        if self.phase == Phase::Returning && home && view.vel_enu_mps.norm() < ARRIVED_MAX_SPEED_MPS
+        {
             self.phase = Phase::Arrived;
         }
         let action = match self.phase {

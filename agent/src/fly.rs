@@ -29,9 +29,11 @@ use serde::Serialize;
 use tokio::time::{Duration, Instant, MissedTickBehavior};
 
 use planner::channel::ChannelModel;
-use planner::env::{EnvConfig, MissionParams};
+use planner::env::EnvConfig;
 use planner::geodesy::{GeoPoint, LocalFrame};
-use planner::planners::{Planner, max_approach_speed_mps};
+use planner::kinematics::max_approach_speed_mps;
+use planner::mission::MissionParams;
+use planner::mission::Planner;
 
 use crate::controller::{DeliveryReport, MissionController, Phase, VehicleView};
 use crate::flavour::{BASE_MODE_ARMED, Flavour, Mode};
@@ -1278,8 +1280,11 @@ impl Planner for NoPlanner {
     fn name(&self) -> &str {
         "none"
     }
-    fn act(&mut self, i: &planner::planners::PlannerInput<'_>) -> [f64; planner::env::ACTION_DIM] {
-        planner::planners::hover(i.state)
+    fn act(
+        &mut self,
+        i: &planner::mission::PlannerInput<'_>,
+    ) -> [f64; planner::mission::ACTION_DIM] {
+        planner::manoeuvre::hover(i.state)
     }
 }
 

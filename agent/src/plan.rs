@@ -15,12 +15,12 @@ use planner::evaluate::{Evaluation, evaluate};
 use planner::export::summary::PlanSummary;
 use planner::export::{csv, geo, waypoints};
 use planner::geodesy::LocalFrame;
-use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::kinematics::heading_pitch_of;
 use planner::mission::{Planner, gu_finished};
+use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::rollout::{MissionLog, run_mission};
-use planner::trajectory::{Trajectory, TrajectoryPoint};
 use planner::scenario::World;
+use planner::trajectory::{Trajectory, TrajectoryPoint};
 
 /// How the dry run flies the plan.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -74,7 +74,7 @@ impl PlannerChoice {
             )),
             PlannerChoice::Policy(path) => {
                 let env = world.scenario.env;
-                let spec = planner::env::ObsSpec::new(env.max_gus);
+                let spec = planner::obs::ObsSpec::new(env.max_gus);
                 let mission = planner::policy_card::TrainedFor::of(&params, env.power_range_db);
                 Box::new(
                     crate::policy::PolicyModel::load(path, spec, &mission)

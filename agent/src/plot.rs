@@ -3,7 +3,7 @@
 
 use plotters::prelude::*;
 
-use planner::planners::MissionLog;
+use planner::rollout::MissionLog;
 use planner::scenario::World;
 
 /// Blue (H_min) → red (H_max).
@@ -141,7 +141,7 @@ mod tests {
     use planner::channel::A2gChannel;
     use planner::env::{EnvConfig, MissionEnv};
     use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
-    use planner::planners::run_mission;
+    use planner::rollout::run_mission;
     use planner::scenario::Scenario;
 
     #[test]

@@ -3,7 +3,7 @@
 //!
 //! [`ChannelRadio`] is the simulated radio: it decides association and delivery with a channel
 //! model at the UAV's measured position, by the same rule as the training environment
-//! ([`planner::env::deliver_step`]). In the simulator and the demo that channel is the scenario's
+//! ([`planner::mission::deliver_step`]). In the simulator and the demo that channel is the scenario's
 //! site-specific ground truth; on a real flight without a radio integration it is an estimate
 //! (the planning channel), and the flight report says which it was.
 
@@ -12,7 +12,7 @@ use std::sync::Arc;
 use nalgebra::Vector3;
 
 use planner::channel::ChannelModel;
-use planner::env::{MissionParams, deliver_step};
+use planner::mission::{MissionParams, deliver_step};
 
 use crate::controller::DeliveryReport;
 

@@ -5,7 +5,7 @@ use std::net::UdpSocket;
 use std::sync::Arc;
 
 use planner::channel::ChannelModel;
-use planner::env::MissionParams;
+use planner::mission::MissionParams;
 use planner::scenario::World;
 
 use crate::flavour::Flavour;

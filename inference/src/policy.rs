@@ -9,8 +9,10 @@ use std::path::{Path, PathBuf};
 
 use tract_onnx::prelude::*;
 
-use planner::env::{ACTION_DIM, ObsSpec};
-use planner::planners::{Planner, PlannerInput, PolicyDriver};
+use planner::mission::ACTION_DIM;
+use planner::mission::{Planner, PlannerInput};
+use planner::obs::ObsSpec;
+use planner::policy_actions::PolicyDriver;
 use planner::policy_card::{INPUT_OBS, OUTPUT_ACTION, PolicyCard, PolicyCardError, TrainedFor};
 
 use crate::model_file::{self, ModelFileError};

@@ -80,7 +80,8 @@ pub fn ground_truth(world: &World, links: usize, seed: u64) {
 /// stepped together, with uniformly random actions drawn up front.
 pub fn environment(world: &World, n_envs: usize, steps: usize, seed: u64) -> anyhow::Result<()> {
     use planner::channel::A2gChannel;
-    use planner::env::{ACTION_DIM, EnvConfig, MissionEnv};
+    use planner::env::{EnvConfig, MissionEnv};
+    use planner::mission::ACTION_DIM;
     use planner::vec_env::{LayoutSampler, VecEnv, VecStep};
 
     let ch = A2gChannel {

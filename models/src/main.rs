@@ -242,7 +242,7 @@ impl PpoArgs {
                 min_gus: self.min_gus.unwrap_or(n),
                 max_gus: self.max_gus.unwrap_or(n),
             },
-            actions: planner::env::PolicyActions {
+            actions: planner::policy_actions::PolicyActions {
                 max_turn_rad: (self.max_turn_deg > 0.0).then(|| self.max_turn_deg.to_radians()),
                 auto_return: !self.policy_flies_home,
                 fence_braking: true,
@@ -574,9 +574,9 @@ fn eval_policies(
     let batch = world.scenario.env.max_gus;
     let a2g = TrainChannel::A2g.build(world, batch)?;
     let ckm_ch = TrainChannel::Ckm(ckm.to_path_buf()).build(world, batch)?;
-    let params = planner::env::MissionParams::from_world(world);
+    let params = planner::mission::MissionParams::from_world(world);
     let env = world.scenario.env;
-    let spec = planner::env::ObsSpec::new(env.max_gus);
+    let spec = planner::obs::ObsSpec::new(env.max_gus);
     let mission = planner::policy_card::TrainedFor::of(&params, env.power_range_db);
     let policy = |path: &std::path::Path| -> Result<Box<models::ppo::compare::MakePlanner>> {
         // Loaded once up front so a bad file fails before any flying.
@@ -586,7 +586,7 @@ fn eval_policies(
         Ok(Box::new(move |_gus: &[nalgebra::Vector3<f64>]| {
             Ok(
                 Box::new(inference::policy::PolicyModel::load(&path, spec, &mission)?)
-                    as Box<dyn planner::planners::Planner>,
+                    as Box<dyn planner::mission::Planner>,
             )
         }))
     };
@@ -594,7 +594,7 @@ fn eval_policies(
         let params = params.clone();
         Box::new(move |gus: &[nalgebra::Vector3<f64>]| {
             Ok(Box::new(HeuristicPlanner::plan(&params, gus, ch.as_ref(), HeuristicConfig::default()))
-                as Box<dyn planner::planners::Planner>)
+                as Box<dyn planner::mission::Planner>)
         })
     };
     let methods = vec![

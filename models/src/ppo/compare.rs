@@ -12,9 +12,11 @@ use serde::Serialize;
 
 use planner::bounds::{BoundConfig, mission_lower_bound};
 use planner::channel::ChannelModel;
-use planner::env::{MissionEnv, MissionParams};
+use planner::env::MissionEnv;
 use planner::evaluate::evaluate;
-use planner::planners::{Planner, run_mission};
+use planner::mission::MissionParams;
+use planner::mission::Planner;
+use planner::rollout::run_mission;
 use planner::scenario::World;
 
 /// Builds a method's planner for one layout.

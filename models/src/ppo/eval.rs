@@ -4,8 +4,11 @@
 use burn::prelude::*;
 
 use planner::channel::ChannelModel;
-use planner::env::{ACTION_DIM, EnvError, MissionEnv};
-use planner::planners::{Planner, PlannerInput, PolicyDriver, run_mission};
+use planner::env::{EnvError, MissionEnv};
+use planner::mission::ACTION_DIM;
+use planner::mission::{Planner, PlannerInput};
+use planner::policy_actions::PolicyDriver;
+use planner::rollout::run_mission;
 
 use super::net::ActorCritic;
 use super::normalize::RunningMeanStd;

@@ -2,15 +2,17 @@
 //!
 //! Graph: `obs [batch, D]` → `(x − μ)·(σ² + ε)^−½` → Clip(±clip) → (Gemm → Tanh)ⁿ → Gemm → Tanh
 //! → `action [batch, 4]`: the observation normalisation and the squashing are inside, so the
-//! onboard loader feeds the raw observation of [`planner::env::build_observation`] and gets the
-//! action in [−1, 1]^4 that [`planner::env::map_action`] interprets.
+//! onboard loader feeds the raw observation of [`planner::obs::build_observation`] and gets the
+//! action in [−1, 1]^4 that [`planner::mission::map_action`] interprets.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, ensure};
 use burn::prelude::*;
 
-use planner::env::{ACTION_DIM, EnvConfig, MissionParams, ObsSpec};
+use planner::env::EnvConfig;
+use planner::mission::{ACTION_DIM, MissionParams};
+use planner::obs::ObsSpec;
 use planner::policy_card::{
     ACTION_NAMES, INPUT_OBS, OUTPUT_ACTION, ObsNorm, POLICY_CARD_FORMAT, POLICY_CARD_VERSION,
     PolicyCard, PolicyProvenance, TrainedFor,
@@ -119,12 +121,12 @@ pub fn to_onnx(net: &ActorCritic, card: &PolicyCard) -> Result<Vec<u8>> {
         vec![value_info(
             INPUT_OBS,
             &[Dim::Batch, Dim::Fixed(dim as i64)],
-            "raw observation, planner::env::ObsSpec layout (see the card's obs_names)",
+            "raw observation, planner::obs::ObsSpec layout (see the card's obs_names)",
         )],
         vec![value_info(
             OUTPUT_ACTION,
             &[Dim::Batch, Dim::Fixed(ACTION_DIM as i64)],
-            "speed, heading, pitch, tx_power in [−1, 1] (planner::env::map_action)",
+            "speed, heading, pitch, tx_power in [−1, 1] (planner::mission::map_action)",
         )],
         "ckmpilot PPO policy: deterministic action from the mission observation",
         &[

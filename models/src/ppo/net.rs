@@ -7,7 +7,7 @@
 //! deterministic action is already in the environment's [−1, 1] box and the exported graph's
 //! output is the same function the policy was trained with (CleanRL leaves μ unbounded and lets the
 //! environment clip). Sampled actions `a ~ N(μ, σ²)` are clipped by the environment
-//! ([`planner::env::map_action`]); the log-probability is that of the unclipped sample, as in
+//! ([`planner::mission::map_action`]); the log-probability is that of the unclipped sample, as in
 //! CleanRL.
 
 use burn::module::Param;
@@ -15,7 +15,7 @@ use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::prelude::*;
 use burn::tensor::activation::tanh;
 
-use planner::env::ACTION_DIM;
+use planner::mission::ACTION_DIM;
 
 /// ln √(2π), for the Gaussian log-density.
 const HALF_LN_2PI: f32 = 0.918_938_5;

@@ -24,8 +24,10 @@ use rand_distr::StandardNormal;
 use serde::{Deserialize, Serialize};
 
 use planner::channel::ChannelModel;
-use planner::env::{ACTION_DIM, EnvConfig, MissionEnv, ModelError, PolicyActions};
+use planner::env::{EnvConfig, MissionEnv, ModelError};
 use planner::layouts::{LayoutConfig, random_layout};
+use planner::mission::ACTION_DIM;
+use planner::policy_actions::PolicyActions;
 use planner::scenario::World;
 use planner::seed::derive_seed;
 use planner::vec_env::{LayoutSampler, VecEnv, VecStep};
