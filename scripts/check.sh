@@ -26,6 +26,9 @@ export CKMPILOT_PYTHON="$PWD/.venv/bin/python"
 phase "cargo fmt --check"
 cargo fmt --all --check
 
+phase "module layering: no import cycle, no non-test source file over 600 lines (scripts/module-deps.py)"
+python3 scripts/module-deps.py
+
 # Lint while building: clippy-driver is rustc plus clippy's lint passes, so making it the
 # compiler of the workspace crates lints every target (what `cargo clippy --all-targets` checks)
 # in the same build the tests use, and the dependencies are compiled once instead of once in

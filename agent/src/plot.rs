@@ -3,6 +3,7 @@
 
 use plotters::prelude::*;
 
+use planner::mission::gu_finished;
 use planner::rollout::MissionLog;
 use planner::scenario::World;
 
@@ -76,7 +77,7 @@ fn draw(
     }))?;
     let last = log.delivered_bits.last();
     top.draw_series(world.gus_enu_m.iter().enumerate().map(|(i, g)| {
-        let done = last.map(|d| d[i] >= payload - 1e-6).unwrap_or(false);
+        let done = last.map(|d| gu_finished(d[i], payload)).unwrap_or(false);
         let c = if done { GREEN.mix(0.9) } else { RED.mix(0.9) };
         Circle::new((g.x, g.y), 6, c.filled())
     }))?;

@@ -190,10 +190,7 @@ mod tests {
         loop {
             let s = *env.state();
             let to_target = nalgebra::Vector2::new(x - s.pos_enu_m.x, y - s.pos_enu_m.y);
-            let all_done = env
-                .delivered_bits()
-                .iter()
-                .all(|d| *d >= env.params().payload_bits - 1e-6);
+            let all_done = all_gus_finished(env.delivered_bits(), env.params().payload_bits);
             let goal = if all_done {
                 -s.pos_enu_m.xy()
             } else {
@@ -235,11 +232,7 @@ mod tests {
         let ev = evaluate(&traj, &params, &world.gus_enu_m, &truth, 25.0);
         assert_eq!(ev.channel, "truth");
         assert_eq!(ev.delivered_bits, env.delivered_bits());
-        if env
-            .delivered_bits()
-            .iter()
-            .all(|d| *d >= params.payload_bits - 1e-6)
-        {
+        if all_gus_finished(env.delivered_bits(), params.payload_bits) {
             assert!(ev.payload_complete_s.is_some());
         }
         assert!(ev.margins.fence_m >= 0.0 && ev.margins.power_db >= 0.0);

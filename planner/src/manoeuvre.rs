@@ -32,3 +32,26 @@ pub fn fly_towards(
 pub fn hover(state: &UavState) -> [f64; ACTION_DIM] {
     [-1.0, state.yaw_rad / PI, 0.0, 1.0]
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::mission::map_action;
+
+    #[test]
+    fn hover_asks_for_a_stop_on_the_current_heading_at_full_power() {
+        let state = UavState {
+            yaw_rad: -2.5,
+            speed_mps: 30.0,
+            ..UavState::at_rest(Vector3::new(10.0, 20.0, 300.0))
+        };
+        let m = map_action(&hover(&state), 50.0, 30.0, 30.0);
+        assert_eq!(m.speed_mps, 0.0);
+        assert!((m.heading_rad - state.yaw_rad).abs() < 1e-12);
+        assert_eq!((m.pitch_rad, m.tx_power_dbm), (0.0, 30.0));
+        assert_eq!(
+            hover(&state),
+            action_from_physical(0.0, state.yaw_rad, 0.0, 1.0, 50.0)
+        );
+    }
+}

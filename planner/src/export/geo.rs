@@ -7,6 +7,7 @@ use nalgebra::Vector3;
 use serde_json::json;
 
 use crate::geodesy::LocalFrame;
+use crate::mission::gu_finished;
 use crate::rollout::MissionLog;
 use crate::site::Site;
 
@@ -60,7 +61,7 @@ pub fn write_mission_geojson(
                 "gu": i,
                 "delivered_bits": delivered,
                 "payload_bits": payload_bits,
-                "complete": delivered >= payload_bits - 1e-6,
+                "complete": gu_finished(delivered, payload_bits),
             })),
             foreign_members: None,
         });
