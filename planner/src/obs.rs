@@ -34,6 +34,13 @@ impl ObsSpec {
     /// Scale of the `target_idle` feature, s.
     pub const IDLE_SCALE_S: f64 = 10.0;
     pub const GU_FEATURES: usize = 8;
+    /// Scale of the received-power margin features (`target_rx_margin`, `gu*_rx_margin`), dB.
+    pub const RX_MARGIN_SCALE_DB: f64 = 40.0;
+    /// Offset and scale of the `gu*_loss` features, dB.
+    pub const LOSS_OFFSET_DB: f64 = 100.0;
+    pub const LOSS_SCALE_DB: f64 = 20.0;
+    /// The dB features are clamped to ± this (in scaled units).
+    pub const DB_FEATURE_CLAMP: f64 = 5.0;
 
     pub fn new(max_gus: usize) -> Self {
         ObsSpec {
@@ -118,6 +125,12 @@ pub struct ObsInput<'a> {
     pub last_tx_dbm: f64,
 }
 
+/// `(P_r − P_min) / 40 dB`, clamped: how far above (or below) association a link is.
+fn rx_margin_feature(rx_dbm: f64, p_min_dbm: f64) -> f64 {
+    ((rx_dbm - p_min_dbm) / ObsSpec::RX_MARGIN_SCALE_DB)
+        .clamp(-ObsSpec::DB_FEATURE_CLAMP, ObsSpec::DB_FEATURE_CLAMP)
+}
+
 /// The observation ([`ObsSpec::layout`]) of `o` written into `out` (`out.len() == spec.dim()`).
 /// Shared by the training environment and the onboard controller, so a policy sees the same
 /// features in both.
@@ -158,7 +171,7 @@ pub fn build_observation(o: &ObsInput<'_>, out: &mut [f32]) {
                 f,
                 l,
                 (o.gus_enu_m[i].z - q.z) / p.fence.max_enu_m[2],
-                ((rx - p.p_min_dbm) / 40.0).clamp(-5.0, 5.0),
+                rx_margin_feature(rx, p.p_min_dbm),
                 remaining(i) / p.payload_bits,
                 ((o.t_s - o.last_progress_s[i]) / ObsSpec::IDLE_SCALE_S).clamp(0.0, 1.0),
             )
@@ -194,8 +207,9 @@ pub fn build_observation(o: &ObsInput<'_>, out: &mut [f32]) {
             (g.x - q.x) / x_m,
             (g.y - q.y) / x_m,
             (g.z - q.z) / p.fence.max_enu_m[2],
-            ((rx - p.p_min_dbm) / 40.0).clamp(-5.0, 5.0),
-            ((o.loss_db[i] - 100.0) / 20.0).clamp(-5.0, 5.0),
+            rx_margin_feature(rx, p.p_min_dbm),
+            ((o.loss_db[i] - ObsSpec::LOSS_OFFSET_DB) / ObsSpec::LOSS_SCALE_DB)
+                .clamp(-ObsSpec::DB_FEATURE_CLAMP, ObsSpec::DB_FEATURE_CLAMP),
             remaining(i) / p.payload_bits,
             f64::from(u8::from(o.associated[i])),
             1.0,
