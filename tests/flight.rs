@@ -9,11 +9,10 @@ use anyhow::{Context, Result};
 use nalgebra::Vector3;
 
 use agent::flavour::{Flavour, Mode};
-use agent::fly::{FlightReport, FlyConfig, Outcome, fly};
+use agent::fly::{FlightEvent, FlightReport, FlyConfig, Outcome, fly};
 use agent::link::{Identity, Signing, SigningKey, VehicleLink};
 use agent::mavmsg;
-use agent::plan::PlannerChoice;
-use agent::setup::{Topology, loopback, mission, sim_config};
+use agent::setup::{PlannerChoice, Topology, loopback, mission, sim_config};
 use agent::sim::{Faults, SimRecord};
 use planner::channel::{A2gChannel, ChannelModel};
 use planner::planners::{Planner, PlannerInput};
@@ -92,7 +91,7 @@ async fn run(flavour: Flavour, o: Opts) -> Result<Run> {
     });
     let mut cfg = o.cfg.unwrap_or_default();
     cfg.flavour = Some(flavour);
-    let report = match fly(Arc::new(agent_link), m, cfg, None).await {
+    let report = match fly(Arc::new(agent_link), m, cfg, std::future::pending::<()>()).await {
         Ok(r) => r,
         Err(e) => {
             sim.abort();
@@ -204,7 +203,7 @@ async fn ardupilot_flies_the_mission_and_lands() -> Result<()> {
         r.report
             .events
             .iter()
-            .any(|e| e.1.contains("no EKF origin"))
+            .any(|e| e.1 == FlightEvent::NoEkfOrigin)
     );
     assert_eq!(r.sim.events.guided_timeouts, 0, "the stream never lapsed");
     Ok(())
@@ -229,7 +228,7 @@ async fn px4_flies_the_mission_and_lands() -> Result<()> {
         r.report
             .events
             .iter()
-            .any(|e| e.1.contains("mode Guided entered"))
+            .any(|e| e.1 == FlightEvent::ModeEntered(Mode::Guided))
     );
     Ok(())
 }

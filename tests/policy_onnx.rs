@@ -5,8 +5,10 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 
-use agent::plan::{Firmware, PlannerChoice, fly_in_process};
+use agent::flavour::Flavour;
+use agent::plan::fly_in_process;
 use agent::policy::PolicyModel;
+use agent::setup::PlannerChoice;
 use models::ppo::eval::BurnPolicy;
 use models::ppo::export::{RunInfo, card, write};
 use models::ppo::train::{PpoConfig, Trainer};
@@ -117,7 +119,7 @@ fn the_onboard_policy_matches_the_trainer_and_flies_the_control_loop() -> Result
         &e.world,
         &PlannerChoice::Policy(path.clone()),
         planning,
-        Firmware::Ardupilot,
+        Flavour::Ardupilot,
     )?;
     assert_eq!(report.planner, "ppo-a2g");
     assert!(report.steps.len() > 5, "{} steps", report.steps.len());
@@ -200,17 +202,17 @@ fn onnxruntime_accepts_the_policy_graph_and_agrees_with_tract() -> Result<()> {
 fn the_shipped_policy_completes_the_paper_mission_through_the_control_loop() -> Result<()> {
     let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
     let world = Scenario::paper().build()?;
-    let planning = agent::plan::planning_channel(
+    let planning = agent::setup::planning_channel(
         &world,
-        agent::plan::PlanningChannel::Ckm,
-        &root.join(agent::plan::DEFAULT_CKM),
+        agent::setup::PlanningChannel::Ckm,
+        &root.join(agent::setup::DEFAULT_CKM),
     )?;
-    let policy = root.join(agent::plan::DEFAULT_POLICY);
+    let policy = root.join(agent::setup::DEFAULT_POLICY);
     let (_, report) = fly_in_process(
         &world,
         &PlannerChoice::Policy(policy),
         planning,
-        Firmware::Ardupilot,
+        Flavour::Ardupilot,
     )?;
     assert_eq!(report.planner, "ppo-ckm:ckm_kd_compact.onnx");
     assert_eq!(

@@ -11,11 +11,10 @@
 use std::sync::Arc;
 use std::time::Instant;
 
-use anyhow::{Context, Result};
 use serde::Serialize;
 
 use planner::channel::{A2gChannel, ChannelModel};
-use planner::env::{MissionEnv, MissionParams};
+use planner::env::{EnvError, MissionEnv, MissionParams};
 use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::planners::run_mission;
 use planner::scenario::World;
@@ -23,35 +22,26 @@ use planner::scenario::World;
 use crate::controller::{MissionController, VehicleView};
 use crate::flavour::Flavour;
 use crate::fly::FlyConfig;
-use crate::plan::PlannerChoice;
+use crate::link::LinkError;
+use crate::setup::{PlannerChoice, SetupError};
+use crate::stats::Percentiles;
 use crate::supervisor::{Supervisor, SupervisorConfig};
 
-/// Percentiles of a sample, in the sample's unit.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Percentiles {
-    pub n: usize,
-    pub p50: f64,
-    pub p99: f64,
-    pub max: f64,
-}
-
-impl Percentiles {
-    pub fn of(mut v: Vec<f64>) -> Percentiles {
-        v.sort_by(f64::total_cmp);
-        let at = |q: f64| {
-            if v.is_empty() {
-                f64::NAN
-            } else {
-                v[((v.len() as f64 * q) as usize).min(v.len() - 1)]
-            }
-        };
-        Percentiles {
-            n: v.len(),
-            p50: at(0.5),
-            p99: at(0.99),
-            max: v.last().copied().unwrap_or(f64::NAN),
-        }
-    }
+/// Why the benchmark could not run.
+#[derive(Debug, thiserror::Error)]
+pub enum BenchError {
+    #[error("environment")]
+    Env(#[source] EnvError),
+    #[error("reference flight")]
+    Reference(#[source] EnvError),
+    #[error("the reference flight has no steps")]
+    NoSteps,
+    #[error(transparent)]
+    Setup(#[from] SetupError),
+    #[error(transparent)]
+    Link(#[from] LinkError),
+    #[error("simulator record poisoned")]
+    Poisoned,
 }
 
 /// The benchmark's figures.
@@ -77,16 +67,16 @@ pub fn control_step(
     choice: &PlannerChoice,
     planning: Arc<dyn ChannelModel>,
     steps: usize,
-) -> Result<(Percentiles, Percentiles, String)> {
+) -> Result<(Percentiles, Percentiles, String), BenchError> {
     // Realistic views: the heuristic's flight through the ideal environment.
     let a2g = A2gChannel {
         params: world.a2g,
         carrier_hz: world.scenario.radio.carrier_hz,
     };
-    let mut env = MissionEnv::new(world, a2g, world.scenario.env).context("environment")?;
+    let mut env = MissionEnv::new(world, a2g, world.scenario.env).map_err(BenchError::Env)?;
     let params = MissionParams::from_world(world);
     let mut h = HeuristicPlanner::plan(&params, &world.gus_enu_m, &a2g, HeuristicConfig::default());
-    let log = run_mission(&mut env, &mut h).context("reference flight")?;
+    let log = run_mission(&mut env, &mut h).map_err(BenchError::Reference)?;
     let views: Vec<VehicleView> = log
         .trajectory
         .points
@@ -97,7 +87,9 @@ pub fn control_step(
             vel_enu_mps: p.vel_enu_mps,
         })
         .collect();
-    anyhow::ensure!(!views.is_empty(), "the reference flight has no steps");
+    if views.is_empty() {
+        return Err(BenchError::NoSteps);
+    }
     let planner = choice.build(world, planning.as_ref())?;
     let planner_name = planner.name().to_owned();
     let mut ctl = MissionController::new(
@@ -107,15 +99,10 @@ pub fn control_step(
         world.scenario.env,
         world.gus_enu_m.clone(),
     );
+    // The flight's supervisor, except that bad outputs never abort the timing run.
     let mut sup = Supervisor::new(SupervisorConfig {
-        limits: params.limits,
-        fence: params.fence,
-        margin_m: 2.0,
-        horizon_s: params.dt_s,
-        lag_s: 0.5,
-        tx_power_min_dbm: params.p_max_dbm - world.scenario.env.power_range_db,
-        tx_power_max_dbm: params.p_max_dbm,
         max_bad_outputs: u32::MAX,
+        ..FlyConfig::default().supervisor(&params, &world.scenario.env)
     });
     let mut loss = vec![0.0; world.gus_enu_m.len()];
     let (mut step_us, mut channel_us) = (vec![], vec![]);
@@ -154,7 +141,7 @@ pub async fn stream_jitter(
     choice: &PlannerChoice,
     planning: Arc<dyn ChannelModel>,
     seconds: f64,
-) -> Result<(Vec<f64>, f64)> {
+) -> Result<(Vec<f64>, f64), BenchError> {
     let cfg = FlyConfig {
         flavour: Some(Flavour::Px4),
         ..FlyConfig::default()
@@ -163,14 +150,12 @@ pub async fn stream_jitter(
     let lb = crate::setup::start_loopback_sim(cfg.identity, sc).await?;
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
     let mission = crate::setup::mission(world, choice, planning, truth)?;
-    let flight = tokio::spawn(crate::fly::fly(Arc::new(lb.agent), mission, cfg, None));
-    tokio::time::sleep(std::time::Duration::from_secs_f64(seconds)).await;
-    flight.abort();
+    // The flight is shut down after `seconds` (whatever it returns then is not the figure).
+    let shutdown = tokio::time::sleep(std::time::Duration::from_secs_f64(seconds));
+    let flight = tokio::spawn(crate::fly::fly(Arc::new(lb.agent), mission, cfg, shutdown));
+    let _ = flight.await;
     lb.task.abort();
-    let r = lb
-        .record
-        .lock()
-        .map_err(|_| anyhow::anyhow!("simulator record poisoned"))?;
+    let r = lb.record.lock().map_err(|_| BenchError::Poisoned)?;
     // Arrival times at clock resolution: the vehicle's own `t_s` moves in 20 ms ticks, which
     // would show phase drift between the stream and the tick as ±20 ms "jitter".
     let t: Vec<f64> = r.setpoints.iter().map(|s| s.received_s).collect();
@@ -185,7 +170,7 @@ pub async fn run(
     planning: Arc<dyn ChannelModel>,
     steps: usize,
     stream_seconds: f64,
-) -> Result<BenchReport> {
+) -> Result<BenchReport, BenchError> {
     let (step_us, channel_us, planner) = control_step(world, choice, planning.clone(), steps)?;
     let (intervals, nominal) =
         stream_jitter(world, choice, planning.clone(), stream_seconds).await?;

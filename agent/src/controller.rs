@@ -127,14 +127,6 @@ impl MissionController {
         }
     }
 
-    pub fn phase(&self) -> Phase {
-        self.phase
-    }
-
-    pub fn params(&self) -> &MissionParams {
-        &self.params
-    }
-
     pub fn gus(&self) -> &[Vector3<f64>] {
         &self.gus
     }
@@ -150,19 +142,6 @@ impl MissionController {
     /// The planning channel's loss to each GU at the last step, dB.
     pub fn loss_db(&self) -> &[f64] {
         &self.loss_db
-    }
-
-    pub fn planner_name(&self) -> &str {
-        self.planner.name()
-    }
-
-    pub fn channel_name(&self) -> &str {
-        self.channel.name()
-    }
-
-    /// Transmit power of the current step, dBm.
-    pub fn tx_power_dbm(&self) -> f64 {
-        self.last_tx_dbm
     }
 
     /// GUs whose payload is complete.
@@ -335,21 +314,37 @@ mod tests {
         )
     }
 
+    /// A planner that always asks for the same action.
+    struct Fixed([f64; ACTION_DIM]);
+
+    impl Planner for Fixed {
+        fn name(&self) -> &str {
+            "fixed"
+        }
+        fn act(&mut self, _: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
+            self.0
+        }
+    }
+
     #[test]
     fn the_setpoint_is_the_dcm_velocity_of_the_action() {
-        let (mut c, p) = controller();
+        let (c, p) = controller();
+        let mut c = MissionController {
+            // Half speed, heading north (ENU π/2), pitch −30° (nose up: a climb).
+            planner: Box::new(Fixed([0.0, 0.5, -1.0 / 3.0, 1.0])),
+            ..c
+        };
         let out = c.step(&VehicleView {
             t_s: 0.0,
             pos_enu_m: p.start_enu_m,
             vel_enu_mps: Vector3::zeros(),
         });
         assert_eq!(out.phase, Phase::Serving);
-        let act = map_action(&out.action, p.limits.v_max_mps, p.p_max_dbm, 30.0);
+        let v_half = p.limits.v_max_mps / 2.0;
+        let want = Vector3::new(0.0, v_half * 30f64.to_radians().cos(), v_half * 0.5);
         let v = out.setpoint.vel_enu_mps;
-        assert!((v.norm() - act.speed_mps).abs() < 1e-9);
-        if act.speed_mps > 0.0 {
-            assert!((v.y.atan2(v.x) - act.heading_rad).abs() < 1e-9);
-        }
+        assert!((v - want).norm() < 1e-9, "{v:?} vs {want:?}");
+        assert!((out.setpoint.heading_enu_rad - std::f64::consts::FRAC_PI_2).abs() < 1e-12);
         assert!(c.loss_db().iter().all(|l| l.is_finite() && *l > 0.0));
     }
 

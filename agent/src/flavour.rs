@@ -4,6 +4,8 @@
 
 use std::fmt;
 
+use crate::named::Named;
+
 /// MAV_AUTOPILOT_ARDUPILOTMEGA.
 pub const MAV_AUTOPILOT_ARDUPILOT: u8 = 3;
 /// MAV_AUTOPILOT_PX4.
@@ -14,7 +16,7 @@ pub const BASE_MODE_ARMED: u8 = 128;
 pub const BASE_MODE_CUSTOM: u8 = 1;
 
 /// Which autopilot is on the other end.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, clap::ValueEnum, serde::Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Flavour {
     /// ArduPilot Copter: GUIDED mode, velocity held for GUID_TIMEOUT (3 s).
@@ -144,6 +146,27 @@ impl Flavour {
         match self {
             Flavour::Ardupilot => "GUIDED",
             Flavour::Px4 => "OFFBOARD",
+        }
+    }
+}
+
+impl Named for Flavour {
+    const WHAT: &'static str = "autopilot";
+    const ALL: &'static [Flavour] = &[Flavour::Ardupilot, Flavour::Px4];
+    fn name(self) -> &'static str {
+        match self {
+            Flavour::Ardupilot => "ardupilot",
+            Flavour::Px4 => "px4",
+        }
+    }
+    fn help(self) -> &'static str {
+        match self {
+            Flavour::Ardupilot => {
+                "ArduPilot Copter: GUIDED mode, velocity held for GUID_TIMEOUT (3 s)"
+            }
+            Flavour::Px4 => {
+                "PX4 multicopter: OFFBOARD mode, needs a setpoint stream above 2 Hz (COM_OF_LOSS_T 1 s)"
+            }
         }
     }
 }

@@ -1,23 +1,49 @@
 //! `agent`: the onboard side of ckmpilot. Must not depend on the training framework.
 //!
 //! # Layout
-//! - [`fly`]: the flight (connect, take control, take off, mission loop, return, land) over any
-//!   [`link::VehicleLink`].
-//! - [`controller`]: the mission controller, a plain `step(view) -> setpoint` (no I/O).
-//! - [`supervisor`]: the safety supervisor every setpoint passes through.
-//! - [`link`]: the vehicle link: MAVLink 2 over UDP/TCP (with signing) and the in-process pair.
-//! - [`mavmsg`]: MAVLink ids and message constructors shared by the agent and the simulator.
-//! - [`flavour`]: ArduPilot and PX4 mode numbers and mode-change commands.
-//! - [`frame`]: the one place where ENU meets NED.
+//! Bottom up: small shared types, then the pure logic, then the I/O edges, then orchestration.
+//! Module dependencies point one way (`scripts/module-deps.py agent` checks it).
+//!
+//! Shared types and rules (no I/O):
+//! - [`named`]: enumerations chosen by name ([`named::Named`]: parse, list, describe); the
+//!   binary builds its command-line choices from it.
+//! - [`frame`]: the one place where ENU meets NED (positions, velocities, yaw).
+//! - [`flavour`]: ArduPilot and PX4 — MAV_AUTOPILOT numbers, mode numbers, DO_SET_MODE params
+//!   (also the QGC `firmwareType` of `ckmpilot plan`).
+//! - [`stats`]: the percentile rule (flight summary, `ckmpilot bench`).
+//! - [`controller`]: the mission controller, a plain `step(view) -> setpoint` (observation,
+//!   planner, DCM velocity, Serving → Returning → Arrived).
+//! - [`supervisor`]: the safety supervisor every setpoint passes through (speed, acceleration,
+//!   geofence braking, power; holds and aborts on bad outputs).
+//! - [`fly::authority`]: who commands the vehicle, a state machine stepped with the heartbeat's
+//!   age and mode (lost → suspend, back → resume, someone else's mode → yield).
 //! - [`radio`]: the payload radio (transmit power in, acknowledged bits out).
-//! - [`setup`]: wiring shared by the CLI and tests (mission from a world, loopback pairs).
-//! - [`sim`]: the simulated autopilot ([`sim::vehicle`]: the aircraft and its rules).
-//! - [`bench`]: control-step latency and stream jitter (`ckmpilot bench`).
+//!
+//! I/O edges:
+//! - [`link`]: the vehicle link — MAVLink 2 over UDP/TCP (signing checked, rejected frames
+//!   counted) and the in-process pair; [`mavmsg`]: every MAVLink frame the agent and the
+//!   simulator build.
+//! - [`fly`]: the flight over any [`link::VehicleLink`]: its tasks (reader, heartbeat, setpoint
+//!   streamer) in one `JoinSet`, commands with their COMMAND_ACK, the sequence connect → origin
+//!   → takeoff → mission → land, the mission loop, typed [`fly::FlightEvent`]s and the report;
+//!   `fly(link, mission, cfg, shutdown)`, every timeout a [`fly::FlyConfig`] field.
+//! - [`sim`]: the simulated autopilot ([`sim::vehicle`]: the aircraft and its rules; fault
+//!   injection and its text forms in [`sim::Faults`] and friends).
 //! - [`ckm`], [`policy`]: the exported CKM and PPO policy (ONNX, run by tract), from the
 //!   `inference` crate.
-//! - [`survey`]: the scenario survey (coverage and a single-hover plan).
+//!
+//! Orchestration:
+//! - [`setup`]: wiring shared by the CLI and tests — the planner and planning channel by name,
+//!   a [`fly::Mission`] from a world, the simulator's settings, loopback pairs, the
+//!   virtual-clock runtime.
 //! - [`plan`]: the dry run behind `ckmpilot plan` (plan, fly against the truth, score, write).
+//! - [`bench`]: control-step latency and stream jitter (`ckmpilot bench`).
+//! - [`survey`]: the scenario survey (coverage and a single-hover plan).
 //! - [`plot`]: the mission picture (SVG).
+//!
+//! The `ckmpilot` binary (`src/bin/ckmpilot/`, one file per subcommand) is the only place the
+//! command line (`clap`) and `anyhow` appear (besides tests); its defaults come from the library's `Default`
+//! impls.
 
 pub mod bench;
 pub use inference::{ckm, policy};
@@ -27,10 +53,12 @@ pub mod fly;
 pub mod frame;
 pub mod link;
 pub mod mavmsg;
+pub mod named;
 pub mod plan;
 pub mod plot;
 pub mod radio;
 pub mod setup;
 pub mod sim;
+pub mod stats;
 pub mod supervisor;
 pub mod survey;

@@ -426,23 +426,36 @@ impl VehicleLink for ChannelLink {
 /// is dropped.
 pub fn spawn_receiver<L: VehicleLink>(link: Arc<L>) -> mpsc::Receiver<(MavHeader, Msg)> {
     let (tx, rx) = mpsc::channel(CHANNEL_DEPTH);
-    tokio::spawn(async move {
-        loop {
-            match link.recv().await {
-                Ok(m) => {
-                    if tx.send(m).await.is_err() {
-                        break;
-                    }
-                }
-                Err(LinkError::Closed) => break,
-                Err(e) => {
-                    tracing::warn!("link receive: {e}");
+    tokio::spawn(forward(link, tx));
+    rx
+}
+
+/// [`spawn_receiver`] with the reading task in `tasks`, so it ends when they are aborted.
+pub fn spawn_receiver_in<L: VehicleLink>(
+    tasks: &mut tokio::task::JoinSet<()>,
+    link: Arc<L>,
+) -> mpsc::Receiver<(MavHeader, Msg)> {
+    let (tx, rx) = mpsc::channel(CHANNEL_DEPTH);
+    tasks.spawn(forward(link, tx));
+    rx
+}
+
+/// Forwards every message `link` receives to `tx`, until either fails.
+async fn forward<L: VehicleLink>(link: Arc<L>, tx: mpsc::Sender<(MavHeader, Msg)>) {
+    loop {
+        match link.recv().await {
+            Ok(m) => {
+                if tx.send(m).await.is_err() {
                     break;
                 }
             }
+            Err(LinkError::Closed) => break,
+            Err(e) => {
+                tracing::warn!("link receive: {e}");
+                break;
+            }
         }
-    });
-    rx
+    }
 }
 
 #[cfg(test)]

@@ -6,21 +6,24 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use anyhow::{Context, Result};
-
 use planner::bounds::{BoundConfig, LowerBound, mission_lower_bound};
-use planner::channel::{A2gChannel, ChannelModel};
-use planner::env::MissionEnv;
+use planner::channel::ChannelModel;
+use planner::env::{EnvError, MissionEnv};
 use planner::evaluate::{Evaluation, Trajectory, TrajectoryPoint, evaluate};
 use planner::export::summary::PlanSummary;
-use planner::export::{csv, geo, waypoints};
+use planner::export::{ExportError, csv, geo, waypoints};
 use planner::geodesy::LocalFrame;
-use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
-use planner::planners::{MissionLog, Planner, run_mission};
+use planner::planners::{MissionLog, run_mission};
 use planner::scenario::World;
 
+use crate::flavour::Flavour;
+use crate::fly::{FlightReport, FlyConfig, FlyError, Outcome};
+use crate::named::Named;
+use crate::plot::PlotError;
+use crate::setup::{PlannerChoice, SetupError};
+
 /// How the dry run flies the plan.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Engine {
     /// The onboard control loop (`ckmpilot fly`: supervisor, 10 Hz stream, takeoff and landing)
     /// against the simulated autopilot over an in-process link, on a virtual clock.
@@ -29,115 +32,58 @@ pub enum Engine {
     Mdp,
 }
 
-/// Which planner to run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum PlannerKind {
-    /// Hover-and-fly: greedy service points, NN + 2-opt tour, hover until served.
-    Heuristic,
-    /// A trained PPO policy (ONNX, run by tract; see `--policy`).
-    Policy,
-}
-
-pub use inference::policy::DEFAULT_POLICY;
-
-/// A planner to build for a mission.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum PlannerChoice {
-    Heuristic,
-    /// The exported policy in this file (card beside it or embedded).
-    Policy(PathBuf),
-}
-
-impl PlannerChoice {
-    /// `kind` with the policy file `policy` (default [`DEFAULT_POLICY`]); giving a policy file
-    /// means the policy planner.
-    pub fn new(kind: PlannerKind, policy: Option<&Path>) -> Self {
-        match (kind, policy) {
-            (_, Some(p)) => PlannerChoice::Policy(p.to_path_buf()),
-            (PlannerKind::Policy, None) => PlannerChoice::Policy(PathBuf::from(DEFAULT_POLICY)),
-            (PlannerKind::Heuristic, None) => PlannerChoice::Heuristic,
-        }
-    }
-
-    /// The planner for `world`'s mission; the heuristic plans its tour with `planning`.
-    pub fn build(&self, world: &World, planning: &dyn ChannelModel) -> Result<Box<dyn Planner>> {
-        let params = planner::env::MissionParams::from_world(world);
-        Ok(match self {
-            PlannerChoice::Heuristic => Box::new(HeuristicPlanner::plan(
-                &params,
-                &world.gus_enu_m,
-                planning,
-                HeuristicConfig::default(),
-            )),
-            PlannerChoice::Policy(path) => {
-                let env = world.scenario.env;
-                let spec = planner::env::ObsSpec::new(env.max_gus);
-                let mission = planner::policy_card::TrainedFor::of(&params, env.power_range_db);
-                Box::new(
-                    crate::policy::PolicyModel::load(path, spec, &mission)
-                        .with_context(|| format!("loading the policy {}", path.display()))?,
-                )
-            }
-        })
-    }
-}
-
-/// The channel a planner plans with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum PlanningChannel {
-    /// The probabilistic A2G model with the scenario's preset.
-    A2g,
-    /// The site-specific ground truth itself (an oracle: what perfect channel knowledge buys).
-    Truth,
-    /// A trained CKM (ONNX, run by tract; see `--ckm`).
-    Ckm,
-}
-
-pub use inference::ckm::DEFAULT_CKM;
-
-/// The planning channel for `channel`; `ckm` is the ONNX file used when it is `Ckm`.
-pub fn planning_channel(
-    world: &World,
-    channel: PlanningChannel,
-    ckm: &Path,
-) -> Result<Arc<dyn ChannelModel>> {
-    Ok(match channel {
-        PlanningChannel::A2g => Arc::new(A2gChannel {
-            params: world.a2g,
-            carrier_hz: world.scenario.radio.carrier_hz,
-        }),
-        PlanningChannel::Truth => Arc::new(world.truth.clone()),
-        PlanningChannel::Ckm => {
-            let s = &world.scenario.area;
-            let spec = planner::features::FeatureSpec::new(s.size_m, s.h_min_m, s.h_max_m);
-            Arc::new(
-                crate::ckm::CkmModel::load(
-                    ckm,
-                    world.site.clone(),
-                    &spec,
-                    world.gus_enu_m.len().max(1),
-                )
-                .with_context(|| format!("loading the CKM {}", ckm.display()))?,
-            )
-        }
-    })
-}
-
-/// The autopilot whose mission files are written.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum Firmware {
-    Ardupilot,
-    Px4,
-}
-
-impl Firmware {
-    /// MAV_AUTOPILOT number, as QGroundControl's `firmwareType`.
-    pub fn mav_autopilot(self) -> u8 {
+impl Named for Engine {
+    const WHAT: &'static str = "engine";
+    const ALL: &'static [Engine] = &[Engine::Loop, Engine::Mdp];
+    fn name(self) -> &'static str {
         match self {
-            Firmware::Ardupilot => 3,
-            Firmware::Px4 => 12,
+            Engine::Loop => "loop",
+            Engine::Mdp => "mdp",
         }
     }
+    fn help(self) -> &'static str {
+        match self {
+            Engine::Loop => {
+                "The onboard control loop (`ckmpilot fly`: supervisor, 10 Hz stream, takeoff and landing) against the simulated autopilot over an in-process link, on a virtual clock"
+            }
+            Engine::Mdp => {
+                "The ideal mission MDP (the training environment's kinematics, no autopilot)"
+            }
+        }
+    }
+}
+
+/// Why a dry run failed.
+#[derive(Debug, thiserror::Error)]
+pub enum PlanError {
+    #[error(transparent)]
+    Setup(#[from] SetupError),
+    #[error("starting the virtual-clock runtime")]
+    Runtime(#[source] std::io::Error),
+    #[error(transparent)]
+    Fly(#[from] FlyError),
+    #[error("setting up the mission environment")]
+    Env(#[source] EnvError),
+    #[error("running the mission")]
+    Mission(#[source] EnvError),
+    #[error("creating the output folder {}", path.display())]
+    CreateDir {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error("writing {}", path.display())]
+    Write {
+        path: PathBuf,
+        #[source]
+        source: std::io::Error,
+    },
+    #[error(transparent)]
+    Json(#[from] serde_json::Error),
+    #[error(transparent)]
+    Export(#[from] ExportError),
+    #[error(transparent)]
+    Plot(#[from] PlotError),
 }
 
 /// Everything a plan produced.
@@ -157,30 +103,22 @@ pub fn fly_in_process(
     world: &World,
     choice: &PlannerChoice,
     planning: Arc<dyn ChannelModel>,
-    firmware: Firmware,
-) -> Result<(MissionLog, crate::fly::FlightReport)> {
+    flavour: Flavour,
+) -> Result<(MissionLog, FlightReport), PlanError> {
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
     let delivery_channel = truth.name().to_owned();
     let mission = crate::setup::mission(world, choice, planning, truth)?;
-    let flavour = match firmware {
-        Firmware::Ardupilot => crate::flavour::Flavour::Ardupilot,
-        Firmware::Px4 => crate::flavour::Flavour::Px4,
-    };
-    let cfg = crate::fly::FlyConfig {
+    let cfg = FlyConfig {
         flavour: Some(flavour),
-        ..crate::fly::FlyConfig::default()
+        ..FlyConfig::default()
     };
     let sc = crate::setup::sim_config(world, flavour, true);
-    let rt = tokio::runtime::Builder::new_current_thread()
-        .enable_all()
-        .start_paused(true)
-        .build()
-        .context("starting the virtual-clock runtime")?;
+    let rt = crate::setup::virtual_clock_runtime().map_err(PlanError::Runtime)?;
     let report = rt.block_on(async {
         let (a, s) = crate::link::ChannelLink::pair(cfg.identity, sc.identity);
         let rec = Arc::new(std::sync::Mutex::new(crate::sim::SimRecord::default()));
         let sim = tokio::spawn(crate::sim::run(Arc::new(s), sc, rec));
-        let r = crate::fly::fly(Arc::new(a), mission, cfg, None).await;
+        let r = crate::fly::fly(Arc::new(a), mission, cfg, std::future::pending::<()>()).await;
         sim.abort();
         r
     })?;
@@ -193,8 +131,8 @@ pub fn fly_in_process(
         },
         associated: vec![],
         delivered_bits: vec![],
-        terminated: report.outcome == crate::fly::Outcome::Completed,
-        truncated: report.outcome != crate::fly::Outcome::Completed,
+        terminated: report.outcome == Outcome::Completed,
+        truncated: report.outcome != Outcome::Completed,
         total_reward: 0.0,
         delivery_channel,
     };
@@ -220,20 +158,20 @@ pub fn run(
     world: &World,
     choice: &PlannerChoice,
     planning: Arc<dyn ChannelModel>,
-    firmware: Firmware,
+    firmware: Flavour,
     engine: Engine,
     out: &Path,
-) -> Result<PlanOutcome> {
+) -> Result<PlanOutcome, PlanError> {
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
     let cfg = world.scenario.env;
     let params = planner::env::MissionParams::from_world(world);
     let log = match engine {
         Engine::Mdp => {
             let mut env = MissionEnv::new(world, planning.clone(), cfg)
-                .context("setting up the mission environment")?
+                .map_err(PlanError::Env)?
                 .with_delivery_channel(truth.clone());
             let mut planner = choice.build(world, planning.as_ref())?;
-            run_mission(&mut env, planner.as_mut()).context("running the mission")?
+            run_mission(&mut env, planner.as_mut()).map_err(PlanError::Mission)?
         }
         Engine::Loop => fly_in_process(world, choice, planning.clone(), firmware)?.0,
     };
@@ -253,8 +191,10 @@ pub fn run(
     );
     let summary = PlanSummary::new(&world.scenario, planning.name(), &evaluation, &lower_bound);
 
-    std::fs::create_dir_all(out)
-        .with_context(|| format!("creating the output folder {}", out.display()))?;
+    std::fs::create_dir_all(out).map_err(|source| PlanError::CreateDir {
+        path: out.to_path_buf(),
+        source,
+    })?;
     let frame = LocalFrame::new(world.scenario.origin());
     let wps = waypoints::extract_waypoints(&log.trajectory, &world.start_enu_m, 0.5, 5.0);
     let items = waypoints::mission_items(&frame, &world.start_enu_m, &wps);
@@ -282,15 +222,15 @@ pub fn run(
         ),
         ("mission.waypoints", waypoints::write_wpl(&frame, &items)),
         ("mission.plan", serde_json::to_string_pretty(&plan_json)?),
-        (
-            "mission.svg",
-            crate::plot::mission_svg(world, &log).map_err(anyhow::Error::msg)?,
-        ),
+        ("mission.svg", crate::plot::mission_svg(world, &log)?),
     ];
     let mut written = vec![];
     for (name, text) in files {
         let path = out.join(name);
-        std::fs::write(&path, text).with_context(|| format!("writing {}", path.display()))?;
+        std::fs::write(&path, text).map_err(|source| PlanError::Write {
+            path: path.clone(),
+            source,
+        })?;
         written.push(path);
     }
     Ok(PlanOutcome {

@@ -16,10 +16,15 @@ fn altitude_colour(frac: f64) -> RGBColor {
     )
 }
 
+/// The drawing backend failed (its error, as text: plotters' errors are not `Send`).
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("drawing the mission picture: {0}")]
+pub struct PlotError(pub String);
+
 /// Renders the picture as SVG text.
-pub fn mission_svg(world: &World, log: &MissionLog) -> Result<String, String> {
+pub fn mission_svg(world: &World, log: &MissionLog) -> Result<String, PlotError> {
     let mut svg = String::new();
-    draw(world, log, &mut svg).map_err(|e| format!("drawing the mission picture: {e}"))?;
+    draw(world, log, &mut svg).map_err(|e| PlotError(e.to_string()))?;
     Ok(svg)
 }
 

@@ -1,20 +1,189 @@
-//! Wiring shared by `ckmpilot fly`, `sim`, `demo` and `plan` and by the end-to-end tests: a
-//! [`Mission`] from a scenario's world, the simulator's settings for it, and UDP loopback pairs.
+//! Wiring shared by `ckmpilot fly`, `sim`, `demo`, `bench` and `plan` and by the end-to-end
+//! tests: the planner and the planning channel chosen by name, a [`Mission`] from a scenario's
+//! world, the simulator's settings for it, and UDP loopback pairs.
 
 use std::net::UdpSocket;
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use planner::channel::ChannelModel;
+use planner::channel::{A2gChannel, ChannelModel};
 use planner::env::MissionParams;
+use planner::planners::Planner;
+use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::scenario::World;
+
+pub use inference::ckm::DEFAULT_CKM;
+pub use inference::policy::DEFAULT_POLICY;
 
 use crate::flavour::Flavour;
 use crate::fly::Mission;
 use crate::link::{Identity, LinkError, MavLink, Signing};
-use crate::plan::PlannerChoice;
+use crate::named::Named;
 use crate::radio::ChannelRadio;
 use crate::sim::SimConfig;
 use crate::sim::vehicle::VehicleConfig;
+
+/// Why a planner or a planning channel could not be set up.
+#[derive(Debug, thiserror::Error)]
+pub enum SetupError {
+    #[error("loading the policy {}", path.display())]
+    Policy {
+        path: PathBuf,
+        #[source]
+        source: Box<inference::policy::PolicyError>,
+    },
+    #[error("loading the CKM {}", path.display())]
+    Ckm {
+        path: PathBuf,
+        #[source]
+        source: Box<inference::ckm::CkmError>,
+    },
+}
+
+/// Which planner to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlannerKind {
+    /// Hover-and-fly: greedy service points, NN + 2-opt tour, hover until served.
+    Heuristic,
+    /// A trained PPO policy (ONNX, run by tract; see `--policy`).
+    Policy,
+}
+
+impl Named for PlannerKind {
+    const WHAT: &'static str = "planner";
+    const ALL: &'static [PlannerKind] = &[PlannerKind::Heuristic, PlannerKind::Policy];
+    fn name(self) -> &'static str {
+        match self {
+            PlannerKind::Heuristic => "heuristic",
+            PlannerKind::Policy => "policy",
+        }
+    }
+    fn help(self) -> &'static str {
+        match self {
+            PlannerKind::Heuristic => {
+                "Hover-and-fly: greedy service points, NN + 2-opt tour, hover until served"
+            }
+            PlannerKind::Policy => "A trained PPO policy (ONNX, run by tract; see `--policy`)",
+        }
+    }
+}
+
+/// A planner to build for a mission.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum PlannerChoice {
+    Heuristic,
+    /// The exported policy in this file (card beside it or embedded).
+    Policy(PathBuf),
+}
+
+impl PlannerChoice {
+    /// `kind` with the policy file `policy` (default [`DEFAULT_POLICY`]); giving a policy file
+    /// means the policy planner.
+    pub fn new(kind: PlannerKind, policy: Option<&Path>) -> Self {
+        match (kind, policy) {
+            (_, Some(p)) => PlannerChoice::Policy(p.to_path_buf()),
+            (PlannerKind::Policy, None) => PlannerChoice::Policy(PathBuf::from(DEFAULT_POLICY)),
+            (PlannerKind::Heuristic, None) => PlannerChoice::Heuristic,
+        }
+    }
+
+    /// The planner for `world`'s mission; the heuristic plans its tour with `planning`.
+    pub fn build(
+        &self,
+        world: &World,
+        planning: &dyn ChannelModel,
+    ) -> Result<Box<dyn Planner>, SetupError> {
+        let params = MissionParams::from_world(world);
+        Ok(match self {
+            PlannerChoice::Heuristic => Box::new(HeuristicPlanner::plan(
+                &params,
+                &world.gus_enu_m,
+                planning,
+                HeuristicConfig::default(),
+            )),
+            PlannerChoice::Policy(path) => {
+                let env = world.scenario.env;
+                let spec = planner::env::ObsSpec::new(env.max_gus);
+                let mission = planner::policy_card::TrainedFor::of(&params, env.power_range_db);
+                Box::new(
+                    crate::policy::PolicyModel::load(path, spec, &mission).map_err(|source| {
+                        SetupError::Policy {
+                            path: path.clone(),
+                            source: Box::new(source),
+                        }
+                    })?,
+                )
+            }
+        })
+    }
+}
+
+/// The channel a planner plans with.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlanningChannel {
+    /// The probabilistic A2G model with the scenario's preset.
+    A2g,
+    /// The site-specific ground truth itself (an oracle: what perfect channel knowledge buys).
+    Truth,
+    /// A trained CKM (ONNX, run by tract; see `--ckm`).
+    Ckm,
+}
+
+impl Named for PlanningChannel {
+    const WHAT: &'static str = "channel";
+    const ALL: &'static [PlanningChannel] = &[
+        PlanningChannel::A2g,
+        PlanningChannel::Truth,
+        PlanningChannel::Ckm,
+    ];
+    fn name(self) -> &'static str {
+        match self {
+            PlanningChannel::A2g => "a2g",
+            PlanningChannel::Truth => "truth",
+            PlanningChannel::Ckm => "ckm",
+        }
+    }
+    fn help(self) -> &'static str {
+        match self {
+            PlanningChannel::A2g => "The probabilistic A2G model with the scenario's preset",
+            PlanningChannel::Truth => {
+                "The site-specific ground truth itself (an oracle: what perfect channel knowledge buys)"
+            }
+            PlanningChannel::Ckm => "A trained CKM (ONNX, run by tract; see `--ckm`)",
+        }
+    }
+}
+
+/// The planning channel for `channel`; `ckm` is the ONNX file used when it is `Ckm`.
+pub fn planning_channel(
+    world: &World,
+    channel: PlanningChannel,
+    ckm: &Path,
+) -> Result<Arc<dyn ChannelModel>, SetupError> {
+    Ok(match channel {
+        PlanningChannel::A2g => Arc::new(A2gChannel {
+            params: world.a2g,
+            carrier_hz: world.scenario.radio.carrier_hz,
+        }),
+        PlanningChannel::Truth => Arc::new(world.truth.clone()),
+        PlanningChannel::Ckm => {
+            let s = &world.scenario.area;
+            let spec = planner::features::FeatureSpec::new(s.size_m, s.h_min_m, s.h_max_m);
+            Arc::new(
+                crate::ckm::CkmModel::load(
+                    ckm,
+                    world.site.clone(),
+                    &spec,
+                    world.gus_enu_m.len().max(1),
+                )
+                .map_err(|source| SetupError::Ckm {
+                    path: ckm.to_path_buf(),
+                    source: Box::new(source),
+                })?,
+            )
+        }
+    })
+}
 
 /// The mission for `world`: the planner plans with `planning`; the simulated radio delivers by
 /// `delivery` (the ground truth in simulation).
@@ -23,7 +192,7 @@ pub fn mission(
     choice: &PlannerChoice,
     planning: Arc<dyn ChannelModel>,
     delivery: Arc<dyn ChannelModel>,
-) -> anyhow::Result<Mission> {
+) -> Result<Mission, SetupError> {
     let params = MissionParams::from_world(world);
     let planner = choice.build(world, planning.as_ref())?;
     Ok(Mission {
@@ -50,6 +219,26 @@ pub fn sim_config(world: &World, flavour: Flavour, gps: bool) -> SimConfig {
     let s = world.start_enu_m;
     v.boot_pos_ned_m = [s.y, s.x, 0.0];
     SimConfig::new(v, geo)
+}
+
+/// A runtime on tokio's paused clock (time jumps to the next timer whenever every task waits):
+/// dry runs fly minutes in seconds, deterministically. Needs the `virtual-clock` feature (on by
+/// default).
+pub fn virtual_clock_runtime() -> std::io::Result<tokio::runtime::Runtime> {
+    #[cfg(feature = "virtual-clock")]
+    {
+        tokio::runtime::Builder::new_current_thread()
+            .enable_all()
+            .start_paused(true)
+            .build()
+    }
+    #[cfg(not(feature = "virtual-clock"))]
+    {
+        Err(std::io::Error::new(
+            std::io::ErrorKind::Unsupported,
+            "built without the `virtual-clock` feature (tokio's paused clock)",
+        ))
+    }
 }
 
 /// Which end listens on loopback.

@@ -111,7 +111,7 @@ fn plan_into_an_unwritable_folder_names_it() -> Result<()> {
 #[test]
 fn plan_with_the_shipped_ckm_completes_and_a_missing_model_is_named() -> Result<()> {
     let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let ckm = repo.join(agent::plan::DEFAULT_CKM);
+    let ckm = repo.join(agent::setup::DEFAULT_CKM);
     let ckm_s = ckm.to_str().context("utf-8 path")?;
     let dir = tempfile::tempdir()?;
     let out = dir.path().join("plan");

@@ -11,7 +11,12 @@
 //! sends, a silence window (it sends nothing: heartbeat and telemetry stop), and a mode change
 //! "by the pilot" at a given time.
 
+mod faults;
 pub mod vehicle;
+
+pub use faults::{
+    FaultParseError, Faults, LatencyMs, LossProbability, PilotModeChange, SilenceWindow,
+};
 
 use std::collections::{HashMap, VecDeque};
 use std::sync::{Arc, Mutex};
@@ -27,35 +32,6 @@ use crate::flavour::{BASE_MODE_ARMED, BASE_MODE_CUSTOM, Flavour, Mode};
 use crate::link::{Identity, LinkError, Msg, VehicleLink, spawn_receiver};
 use crate::mavmsg;
 use vehicle::{SetpointRecord, VehicleConfig, VehicleEvents, VehicleSim};
-
-/// Faults to inject.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct Faults {
-    /// Probability that any one message is lost, each way.
-    pub loss: f64,
-    /// Added one-way latency on everything the simulator sends, s.
-    pub latency_s: f64,
-    /// From `.0` to `.1` seconds after start the simulator sends nothing.
-    pub silence_s: Option<(f64, f64)>,
-    /// At this time the "pilot" switches to this mode.
-    pub pilot_mode: Option<(f64, Mode)>,
-    /// A pre-arm check fails: arming is denied with a STATUSTEXT reason.
-    pub refuse_arm: bool,
-    pub seed: u64,
-}
-
-impl Default for Faults {
-    fn default() -> Self {
-        Faults {
-            loss: 0.0,
-            latency_s: 0.0,
-            silence_s: None,
-            pilot_mode: None,
-            refuse_arm: false,
-            seed: 0,
-        }
-    }
-}
 
 /// The simulator's settings.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]

@@ -1,0 +1,196 @@
+//! Arguments and helpers shared by several subcommands: the scenario, the planning channel, the
+//! planner, MAVLink signing, the runtime, JSON output and the flight summary.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+use clap::Args;
+use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
+
+use agent::fly::{FlightReport, Outcome, Progress, ProgressFn};
+use agent::link::{Signing, SigningKey};
+use agent::named::Named;
+use agent::setup::{DEFAULT_CKM, PlannerChoice, PlannerKind, PlanningChannel};
+use planner::channel::ChannelModel;
+use planner::scenario::{Scenario, World};
+
+/// The command-line parser of a library enumeration: its names (with their help) as the
+/// possible values.
+pub fn named<T: Named + Clone + Send + Sync>() -> impl TypedValueParser<Value = T> {
+    parser(true)
+}
+
+/// [`named`] listing the names only.
+pub fn named_plain<T: Named + Clone + Send + Sync>() -> impl TypedValueParser<Value = T> {
+    parser(false)
+}
+
+fn parser<T: Named + Clone + Send + Sync>(with_help: bool) -> impl TypedValueParser<Value = T> {
+    PossibleValuesParser::new(T::ALL.iter().map(move |v| {
+        let p = PossibleValue::new(v.name());
+        if with_help && !v.help().is_empty() {
+            p.help(v.help())
+        } else {
+            p
+        }
+    }))
+    .try_map(|s| T::from_name(&s))
+}
+
+#[derive(Debug, Args)]
+pub struct ScenarioArg {
+    /// Scenario TOML; the built-in paper scenario if omitted.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+}
+
+impl ScenarioArg {
+    pub fn world(&self) -> Result<World> {
+        let scenario = match &self.scenario {
+            Some(p) => Scenario::load(p)?,
+            None => Scenario::paper(),
+        };
+        scenario.build().context("building the scenario's world")
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct ChannelArgs {
+    /// Channel the planner plans with: the A2G model, the ground truth (oracle) or a CKM.
+    #[arg(long, value_parser = named::<PlanningChannel>(), default_value = "ckm")]
+    pub channel: PlanningChannel,
+    /// CKM (ONNX, card beside it) for `--channel ckm`.
+    #[arg(long, default_value = DEFAULT_CKM)]
+    pub ckm: PathBuf,
+}
+
+impl ChannelArgs {
+    pub fn planning(&self, world: &World) -> Result<Arc<dyn ChannelModel>> {
+        Ok(agent::setup::planning_channel(
+            world,
+            self.channel,
+            &self.ckm,
+        )?)
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct PlannerArgs {
+    /// heuristic: hover-and-fly over a planned tour; policy: a trained PPO policy (`--policy`).
+    /// Default: policy for `demo`, heuristic otherwise.
+    #[arg(long, value_parser = named::<PlannerKind>())]
+    planner: Option<PlannerKind>,
+    /// Policy (ONNX, card beside it) for `--planner policy`; giving one selects that planner.
+    /// Default: the shipped models/pretrained/policy_ckm.onnx.
+    #[arg(long)]
+    policy: Option<PathBuf>,
+}
+
+impl PlannerArgs {
+    /// The planner asked for, `default` if none was.
+    pub fn choice(&self, default: PlannerKind) -> PlannerChoice {
+        PlannerChoice::new(self.planner.unwrap_or(default), self.policy.as_deref())
+    }
+}
+
+#[derive(Debug, Args)]
+pub struct SigningArgs {
+    /// MAVLink 2 signing key file (64 hex digits or 32 raw bytes). With a key, every frame we
+    /// send is signed and unsigned or wrongly signed frames are rejected and counted.
+    #[arg(long)]
+    signing_key: Option<PathBuf>,
+    /// Signing link id of our frames.
+    #[arg(long, default_value_t = 1)]
+    signing_link_id: u8,
+    /// With a key, still accept unsigned frames (migration only).
+    #[arg(long)]
+    allow_unsigned: bool,
+}
+
+impl SigningArgs {
+    pub fn signing(&self) -> Result<Option<Signing>> {
+        self.signing_key
+            .as_deref()
+            .map(|p| {
+                Ok(Signing {
+                    key: SigningKey::load(p)?,
+                    link_id: self.signing_link_id,
+                    allow_unsigned: self.allow_unsigned,
+                })
+            })
+            .transpose()
+    }
+}
+
+pub fn runtime(virtual_time: bool) -> Result<tokio::runtime::Runtime> {
+    let rt = if virtual_time {
+        agent::setup::virtual_clock_runtime()
+    } else {
+        tokio::runtime::Builder::new_multi_thread()
+            .enable_all()
+            .build()
+    };
+    rt.context("starting the tokio runtime")
+}
+
+pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    std::fs::write(path, serde_json::to_string_pretty(value)?)
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// Exit code of a flight: 0 completed, 3 yielded to the pilot, 4 aborted/stalled/land timeout.
+pub fn flight_exit(r: &FlightReport) -> std::process::ExitCode {
+    match r.outcome {
+        Outcome::Completed => std::process::ExitCode::SUCCESS,
+        Outcome::Yielded { .. } => std::process::ExitCode::from(3),
+        _ => std::process::ExitCode::from(4),
+    }
+}
+
+pub fn progress_bar(gus: usize) -> (indicatif::ProgressBar, ProgressFn) {
+    let bar = indicatif::ProgressBar::new(gus as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{spinner} {prefix:>10} [{bar:30}] {pos}/{len} GUs served  {msg}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    let b = bar.clone();
+    let f: ProgressFn = Arc::new(move |p: &Progress| {
+        b.set_prefix(p.stage.clone());
+        b.set_position(p.gus_done as u64);
+        b.set_message(format!(
+            "t {:5.1} s  at ({:6.1}, {:6.1}, {:5.1}) m  P_T {:4.1} dBm",
+            p.mission_t_s, p.pos_enu_m.x, p.pos_enu_m.y, p.pos_enu_m.z, p.tx_power_dbm
+        ));
+        b.tick();
+    });
+    (bar, f)
+}
+
+/// The flight's summary table.
+pub fn summary(r: &FlightReport) -> String {
+    let fmt = |v: Option<f64>| v.map(|x| format!("{x:.1} s")).unwrap_or_else(|| "—".into());
+    let jitter = agent::stats::jitter_ms(&r.stream_intervals_s);
+    format!(
+        "outcome            {:?}\nautopilot          {}\nplanner            {} (plans with {})\nradio              {}\nmission time       {}\npayload complete   {}\nGUs served         {} of {}\nsetpoints sent     {} (interval p50 {:.1} ms, jitter p99 {:.2} ms)\nsupervisor         {:?}\nlink               {:?}\n",
+        r.outcome,
+        r.flavour.map(|f| f.to_string()).unwrap_or_default(),
+        r.planner,
+        r.planning_channel,
+        r.radio,
+        fmt(r.mission_time_s),
+        fmt(r.payload_complete_s),
+        r.gus_done,
+        r.delivered_bits.len(),
+        r.setpoints_sent,
+        jitter.0,
+        jitter.1,
+        r.supervisor,
+        r.link,
+    )
+}

@@ -1,0 +1,91 @@
+//! `ckmpilot demo`: the simulated autopilot and the agent over UDP loopback.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+use clap::Args;
+
+use agent::flavour::Flavour;
+use agent::fly::FlyConfig;
+use agent::setup::PlannerKind;
+use planner::channel::ChannelModel;
+
+use crate::args::{
+    ChannelArgs, PlannerArgs, ScenarioArg, flight_exit, named, progress_bar, runtime, summary,
+    write_json,
+};
+use crate::sim::FaultArgs;
+
+#[derive(Debug, Args)]
+pub struct DemoCmd {
+    #[command(flatten)]
+    scenario: ScenarioArg,
+    #[arg(long, value_parser = named::<Flavour>(), default_value = "ardupilot")]
+    flavour: Flavour,
+    #[command(flatten)]
+    channel: ChannelArgs,
+    #[command(flatten)]
+    planner: PlannerArgs,
+    #[command(flatten)]
+    faults: FaultArgs,
+    /// Run on a virtual clock (as fast as the CPU allows) instead of real time.
+    #[arg(long)]
+    virtual_time: bool,
+    /// Output folder: flight.json, sim.json.
+    #[arg(long, default_value = "out/demo")]
+    out: PathBuf,
+}
+
+pub fn run(c: DemoCmd) -> Result<std::process::ExitCode> {
+    let world = c.scenario.world()?;
+    let plan_ch = c.channel.planning(&world)?;
+    let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
+    let mission = agent::setup::mission(
+        &world,
+        &c.planner.choice(PlannerKind::Policy),
+        plan_ch,
+        truth,
+    )?;
+    let flavour = c.flavour;
+    let mut sc = agent::setup::sim_config(&world, flavour, true);
+    sc.faults = c.faults.faults();
+    let cfg = FlyConfig {
+        flavour: Some(flavour),
+        ..FlyConfig::default()
+    };
+    let rt = runtime(c.virtual_time)?;
+    let (report, rec) = rt.block_on(async {
+        let lb = agent::setup::start_loopback_sim(cfg.identity, sc).await?;
+        eprintln!(
+            "simulated {flavour} on 127.0.0.1:{}; the agent connects with udpout",
+            lb.port
+        );
+        let (bar, progress) = progress_bar(world.gus_enu_m.len());
+        let r = agent::fly::fly_with_progress(
+            Arc::new(lb.agent),
+            mission,
+            cfg,
+            Some(progress),
+            std::future::pending::<()>(),
+        )
+        .await;
+        bar.finish_and_clear();
+        lb.task.abort();
+        anyhow::Ok((r?, lb.record))
+    })?;
+    let out = &c.out;
+    std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
+    write_json(&out.join("flight.json"), &report)?;
+    let r = rec
+        .lock()
+        .map_err(|_| anyhow::anyhow!("simulator record poisoned"))?;
+    write_json(&out.join("sim.json"), &*r)?;
+    print!("{}", summary(&report));
+    println!(
+        "\nwrote {} and {}",
+        out.join("flight.json").display(),
+        out.join("sim.json").display()
+    );
+    Ok(flight_exit(&report))
+}

@@ -1,0 +1,152 @@
+//! `ckmpilot fly`: fly the mission on a real or simulated autopilot over MAVLink 2.
+
+use std::path::PathBuf;
+use std::sync::Arc;
+
+use anyhow::Result;
+use clap::Args;
+
+use agent::flavour::Flavour;
+use agent::fly::{Finish, FlyConfig};
+use agent::link::{Identity, MavLink};
+use agent::setup::PlannerKind;
+use planner::channel::ChannelModel;
+
+use crate::args::{
+    ChannelArgs, PlannerArgs, ScenarioArg, SigningArgs, flight_exit, named, progress_bar, runtime,
+    summary, write_json,
+};
+
+#[derive(Debug, Args)]
+pub struct FlyCmd {
+    /// MAVLink address: udpin:HOST:PORT (listen, e.g. udpin:0.0.0.0:14550 for a SITL that
+    /// sends to 14550), udpout:HOST:PORT (send to the autopilot), tcpout:HOST:PORT.
+    #[arg(long)]
+    connect: String,
+    #[command(flatten)]
+    scenario: ScenarioArg,
+    #[command(flatten)]
+    channel: ChannelArgs,
+    #[command(flatten)]
+    planner: PlannerArgs,
+    /// What decides delivery (the radio): the scenario's ground truth (simulation), or the
+    /// planning channel's estimate (a real flight without radio feedback).
+    #[arg(long, value_enum, default_value = "truth")]
+    delivery: Delivery,
+    #[command(flatten)]
+    fly: FlyArgs,
+    #[command(flatten)]
+    signing: SigningArgs,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum Delivery {
+    Truth,
+    Planning,
+}
+
+#[derive(Debug, Args)]
+pub struct FlyArgs {
+    /// Expected autopilot (auto: from its heartbeat).
+    #[arg(long, value_enum, default_value = "auto")]
+    autopilot: AutopilotArg,
+    /// What to do back at the start.
+    #[arg(long, value_parser = named::<Finish>(), default_value_t = FlyConfig::default().finish)]
+    finish: Finish,
+    /// Setpoint stream rate, Hz (at least 10).
+    #[arg(long, default_value_t = FlyConfig::default().stream_hz)]
+    stream_hz: f64,
+    /// Stop streaming when the planner has not produced a setpoint for this long, s.
+    #[arg(long, default_value_t = FlyConfig::default().stall_timeout_s)]
+    stall_timeout_s: f64,
+    /// Stop commanding when the autopilot's heartbeat is missing for this long, s.
+    #[arg(long, default_value_t = FlyConfig::default().heartbeat_timeout_s)]
+    heartbeat_timeout_s: f64,
+    /// Our MAVLink system id.
+    #[arg(long, default_value_t = FlyConfig::default().identity.system_id)]
+    system_id: u8,
+    /// Our MAVLink component id (must differ from the autopilot's; 191 = onboard computer).
+    #[arg(long, default_value_t = FlyConfig::default().identity.component_id)]
+    component_id: u8,
+    /// Write the flight report (JSON) here.
+    #[arg(long, default_value = "out/fly/flight.json")]
+    report: PathBuf,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+enum AutopilotArg {
+    Auto,
+    Ardupilot,
+    Px4,
+}
+
+impl FlyArgs {
+    fn config(&self) -> Result<FlyConfig> {
+        anyhow::ensure!(
+            self.stream_hz.is_finite() && self.stream_hz >= 10.0 && self.stream_hz <= 100.0,
+            "--stream-hz must be 10–100 Hz (PX4 drops OFFBOARD below 2 Hz), got {}",
+            self.stream_hz
+        );
+        anyhow::ensure!(
+            self.stall_timeout_s > 0.0 && self.heartbeat_timeout_s > 0.0,
+            "--stall-timeout-s and --heartbeat-timeout-s must be positive"
+        );
+        anyhow::ensure!(
+            self.component_id != 1,
+            "--component-id 1 is the autopilot's"
+        );
+        Ok(FlyConfig {
+            identity: Identity {
+                system_id: self.system_id,
+                component_id: self.component_id,
+            },
+            flavour: match self.autopilot {
+                AutopilotArg::Auto => None,
+                AutopilotArg::Ardupilot => Some(Flavour::Ardupilot),
+                AutopilotArg::Px4 => Some(Flavour::Px4),
+            },
+            stream_hz: self.stream_hz,
+            stall_timeout_s: self.stall_timeout_s,
+            heartbeat_timeout_s: self.heartbeat_timeout_s,
+            finish: self.finish,
+            ..FlyConfig::default()
+        })
+    }
+}
+
+pub fn run(c: FlyCmd) -> Result<std::process::ExitCode> {
+    let world = c.scenario.world()?;
+    let cfg = c.fly.config()?;
+    let plan_ch = c.channel.planning(&world)?;
+    let deliver: Arc<dyn ChannelModel> = match c.delivery {
+        Delivery::Truth => Arc::new(world.truth.clone()),
+        Delivery::Planning => plan_ch.clone(),
+    };
+    let mission = agent::setup::mission(
+        &world,
+        &c.planner.choice(PlannerKind::Heuristic),
+        plan_ch,
+        deliver,
+    )?;
+    let signing = c.signing.signing()?;
+    let rt = runtime(false)?;
+    let report = rt.block_on(async {
+        let link = MavLink::connect(&c.connect, cfg.identity, signing).await?;
+        let (bar, progress) = progress_bar(world.gus_enu_m.len());
+        // No shutdown besides the flight's end: Ctrl-C ends the process, as it always has.
+        let r = agent::fly::fly_with_progress(
+            Arc::new(link),
+            mission,
+            cfg,
+            Some(progress),
+            std::future::pending::<()>(),
+        )
+        .await;
+        bar.finish_and_clear();
+        anyhow::Ok(r?)
+    })?;
+    write_json(&c.fly.report, &report)?;
+    print!("{}", summary(&report));
+    println!("\nflight report: {}", c.fly.report.display());
+    Ok(flight_exit(&report))
+}

@@ -1,0 +1,77 @@
+//! `ckmpilot`: the onboard agent — fly a mission over MAVLink, simulate an autopilot, run the
+//! loopback demo, dry-run plans, survey a scenario, benchmark the control step. One file per
+//! subcommand; the command line is the only place `clap` appears, and its defaults come from the
+//! library's `Default` impls.
+
+mod args;
+mod bench;
+mod demo;
+mod fly;
+mod plan;
+mod sim;
+mod survey;
+
+use clap::{Parser, Subcommand};
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "ckmpilot",
+    version,
+    about = "Plan and fly CKM-aware UAV trajectories. Positions are ENU metres (x east, y north, z up) \
+             from the scenario's origin; speeds m/s; powers dBm."
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Fly the mission on a real or simulated autopilot over MAVLink 2: take control (ArduPilot
+    /// GUIDED / PX4 OFFBOARD), take off to H_min, stream velocity setpoints (LOCAL_NED, ≥ 10 Hz)
+    /// from the planner through the safety supervisor, fly back to the start and land.
+    Fly(fly::FlyCmd),
+    /// A simulated autopilot (ArduPilot Copter or PX4 rules) listening for the agent; runs until
+    /// Ctrl-C, then writes what it saw.
+    Sim(sim::SimCmd),
+    /// The main job: the simulated autopilot and the agent over UDP loopback on the scenario,
+    /// with the shipped CKM, live progress and the flight scored under the ground truth.
+    Demo(demo::DemoCmd),
+    /// Print the control-step latency (CKM for every GU + observation + planner + supervisor:
+    /// p50/p99 µs) and the setpoint stream's period jitter (a real-time loopback flight: p50/p99
+    /// ms), against the targets p99 ≤ 0.5 ms and ≤ 2 ms. Build with --release.
+    Bench(bench::BenchCmd),
+    /// Survey a scenario: its site, each GU's coverage under the ground truth and under the A2G
+    /// model, and the best single hover point.
+    Survey(survey::SurveyCmd),
+    /// Dry-run a mission: plan with the planning channel, fly it against the ground truth, score
+    /// it under the truth, and write summary.json, scenario.toml, trajectory.csv (ENU m, m/s,
+    /// rad, dBm, bits), mission.geojson, mission.waypoints (QGC WPL 110), mission.plan (QGC) and
+    /// mission.svg into the output folder.
+    Plan(plan::PlanCmd),
+}
+
+fn main() -> std::process::ExitCode {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    let result = match Cli::parse().command {
+        Command::Fly(c) => fly::run(c),
+        Command::Sim(c) => sim::run(c),
+        Command::Demo(c) => demo::run(c),
+        Command::Bench(c) => bench::run(c),
+        Command::Survey(c) => survey::run(c),
+        Command::Plan(c) => plan::run(c),
+    };
+    match result {
+        Ok(code) => code,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}

@@ -1,0 +1,65 @@
+//! `ckmpilot plan`: a dry run of the mission, scored under the ground truth, with every output
+//! written into one folder.
+
+use std::path::PathBuf;
+
+use anyhow::{Result, bail};
+use clap::Args;
+
+use agent::flavour::Flavour;
+use agent::plan::Engine;
+use agent::setup::{DEFAULT_CKM, PlannerKind, PlanningChannel};
+
+use crate::args::{PlannerArgs, ScenarioArg, named, named_plain};
+
+#[derive(Debug, Args)]
+pub struct PlanCmd {
+    #[command(flatten)]
+    scenario: ScenarioArg,
+    #[command(flatten)]
+    planner: PlannerArgs,
+    /// Channel the planner plans with: the A2G model, the ground truth (oracle) or a CKM.
+    #[arg(long, value_parser = named::<PlanningChannel>(), default_value = "a2g")]
+    channel: PlanningChannel,
+    /// CKM (ONNX, card beside it) for `--channel ckm`.
+    #[arg(long, default_value = DEFAULT_CKM)]
+    ckm: PathBuf,
+    /// Autopilot the mission files are for (QGC `firmwareType`), and whose rules the
+    /// simulated autopilot follows in `--engine loop`.
+    #[arg(long, value_parser = named_plain::<Flavour>(), default_value = "ardupilot")]
+    firmware: Flavour,
+    /// loop: the onboard control loop against the simulated autopilot (in process, virtual
+    /// clock); mdp: the ideal training environment.
+    #[arg(long, value_parser = named::<Engine>(), default_value = "loop")]
+    engine: Engine,
+    /// Output folder (created if missing).
+    #[arg(long, default_value = "out/plan")]
+    out: PathBuf,
+}
+
+pub fn run(c: PlanCmd) -> Result<std::process::ExitCode> {
+    let world = c.scenario.world()?;
+    let planning = agent::setup::planning_channel(&world, c.channel, &c.ckm)?;
+    let out = &c.out;
+    let outcome = agent::plan::run(
+        &world,
+        &c.planner.choice(PlannerKind::Heuristic),
+        planning,
+        c.firmware,
+        c.engine,
+        out,
+    )?;
+    print!("{}", agent::plan::render(&world, &outcome));
+    println!(
+        "\nwrote {} files into {}",
+        outcome.files.len(),
+        out.display()
+    );
+    if !outcome.summary.success {
+        bail!(
+            "the mission did not succeed under the ground truth (see {})",
+            out.join("summary.json").display()
+        );
+    }
+    Ok(std::process::ExitCode::SUCCESS)
+}

@@ -1,0 +1,98 @@
+//! `ckmpilot sim`: a simulated autopilot listening for the agent until Ctrl-C.
+
+use std::path::PathBuf;
+use std::sync::{Arc, Mutex};
+
+use anyhow::Result;
+use clap::Args;
+
+use agent::flavour::Flavour;
+use agent::link::MavLink;
+use agent::sim::{Faults, LatencyMs, LossProbability, PilotModeChange, SilenceWindow, SimRecord};
+
+use crate::args::{ScenarioArg, SigningArgs, named, runtime, write_json};
+
+#[derive(Debug, Args)]
+pub struct SimCmd {
+    /// Address to listen on, HOST:PORT (the agent connects with udpout:HOST:PORT).
+    #[arg(long)]
+    listen: String,
+    #[arg(long, value_parser = named::<Flavour>(), default_value = "ardupilot")]
+    flavour: Flavour,
+    #[command(flatten)]
+    scenario: ScenarioArg,
+    /// Boot without an EKF origin (no GPS): the agent must set one.
+    #[arg(long)]
+    no_gps: bool,
+    #[command(flatten)]
+    faults: FaultArgs,
+    #[command(flatten)]
+    signing: SigningArgs,
+    /// Write the simulator's record (JSON) here on exit.
+    #[arg(long, default_value = "out/sim/record.json")]
+    record: PathBuf,
+}
+
+#[derive(Debug, Args)]
+pub struct FaultArgs {
+    /// Probability that a message is lost, each way (0–1).
+    #[arg(long, default_value_t = LossProbability(Faults::default().loss))]
+    loss: LossProbability,
+    /// Added latency on everything the simulator sends, ms.
+    #[arg(long, default_value_t = LatencyMs(Faults::default().latency_s * 1000.0))]
+    latency_ms: LatencyMs,
+    /// Send nothing from START to END seconds after start ("START:END").
+    #[arg(long)]
+    silence: Option<SilenceWindow>,
+    /// The "pilot" switches mode at T seconds ("T:MODE", MODE = loiter|manual|land|rtl).
+    #[arg(long)]
+    pilot_mode: Option<PilotModeChange>,
+    /// Fail the pre-arm checks: arming is denied with a STATUSTEXT reason.
+    #[arg(long)]
+    refuse_arm: bool,
+    /// Seed of the loss process.
+    #[arg(long, default_value_t = Faults::default().seed)]
+    seed: u64,
+}
+
+impl FaultArgs {
+    pub fn faults(&self) -> Faults {
+        Faults::new(
+            self.loss,
+            self.latency_ms,
+            self.silence,
+            self.pilot_mode,
+            self.refuse_arm,
+            self.seed,
+        )
+    }
+}
+
+pub fn run(c: SimCmd) -> Result<std::process::ExitCode> {
+    let world = c.scenario.world()?;
+    let mut sc = agent::setup::sim_config(&world, c.flavour, !c.no_gps);
+    sc.faults = c.faults.faults();
+    let signing = c.signing.signing()?;
+    let rt = runtime(false)?;
+    let rec = Arc::new(Mutex::new(SimRecord::default()));
+    let (listen, flavour) = (&c.listen, c.flavour);
+    rt.block_on(async {
+        let link = MavLink::connect(&format!("udpin:{listen}"), sc.identity, signing).await?;
+        eprintln!("simulated {flavour} listening on {listen} (Ctrl-C to stop)");
+        tokio::select! {
+            r = agent::sim::run(Arc::new(link), sc, rec.clone()) => r?,
+            _ = tokio::signal::ctrl_c() => {}
+        }
+        anyhow::Ok(())
+    })?;
+    let r = rec
+        .lock()
+        .map_err(|_| anyhow::anyhow!("simulator record poisoned"))?;
+    write_json(&c.record, &*r)?;
+    println!(
+        "{} setpoints received; record: {}",
+        r.setpoints.len(),
+        c.record.display()
+    );
+    Ok(std::process::ExitCode::SUCCESS)
+}

@@ -1,0 +1,195 @@
+//! Who commands the vehicle: a plain state machine stepped with the autopilot heartbeat's age and
+//! mode (no clock, no I/O; the flight's main task feeds it and acts on what it returns).
+//!
+//! Heartbeat lost for `heartbeat_timeout_s` → stop commanding (`Suspended`); back (at most
+//! `heartbeat_back_s` old) in our mode → resume; any mode we did not ask for → yield for good
+//! (never fight the pilot or a failsafe).
+
+use crate::flavour::Mode;
+
+/// Who commands the vehicle.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Authority {
+    /// Not yet streaming (before takeoff control).
+    Idle,
+    Commanding,
+    /// Autopilot heartbeat lost: silent until it returns.
+    Suspended,
+    /// Someone else changed the mode: silent for good.
+    Yielded,
+}
+
+/// What a step of the watch changed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum AuthorityChange {
+    /// The heartbeat is `for_s` old: stop commanding. `was_commanding`: a suspension of the
+    /// stream (not of an idle agent).
+    Lost { for_s: f64, was_commanding: bool },
+    /// The mode is someone else's: yielded.
+    Taken,
+    /// The heartbeat is back and the mode still ours: resumed.
+    Resumed,
+    /// The heartbeat is back in a mode that is not ours: yielded.
+    BackNotOurs,
+}
+
+/// The heartbeat ages that decide.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct AuthorityLimits {
+    /// Older than this: lost, s.
+    pub heartbeat_timeout_s: f64,
+    /// At most this old after a loss: back, s.
+    pub heartbeat_back_s: f64,
+}
+
+/// The authority and the one to return to when a lost heartbeat comes back.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct AuthorityWatch {
+    now: Authority,
+    before_suspend: Authority,
+}
+
+impl Default for AuthorityWatch {
+    fn default() -> Self {
+        AuthorityWatch {
+            now: Authority::Idle,
+            before_suspend: Authority::Idle,
+        }
+    }
+}
+
+impl AuthorityWatch {
+    pub fn authority(&self) -> Authority {
+        self.now
+    }
+
+    /// Sets the authority directly (the sequence taking control, or letting go to land).
+    pub fn set(&mut self, a: Authority) {
+        self.now = a;
+    }
+
+    /// One step: the heartbeat is `heartbeat_age_s` old (∞ if none came yet) and shows `mode`;
+    /// `expected` is the mode we are in or asked for (`None`: any mode is ours).
+    pub fn next(
+        &mut self,
+        heartbeat_age_s: f64,
+        mode: Mode,
+        expected: Option<Mode>,
+        limits: &AuthorityLimits,
+    ) -> Option<AuthorityChange> {
+        let ours = expected.is_none_or(|m| mode == m);
+        match self.now {
+            Authority::Commanding | Authority::Idle
+                if heartbeat_age_s > limits.heartbeat_timeout_s =>
+            {
+                let was_commanding = self.now == Authority::Commanding;
+                self.before_suspend = self.now;
+                self.now = Authority::Suspended;
+                Some(AuthorityChange::Lost {
+                    for_s: heartbeat_age_s,
+                    was_commanding,
+                })
+            }
+            Authority::Commanding | Authority::Idle if !ours => {
+                self.now = Authority::Yielded;
+                Some(AuthorityChange::Taken)
+            }
+            Authority::Suspended if heartbeat_age_s <= limits.heartbeat_back_s => {
+                if ours {
+                    self.now = self.before_suspend;
+                    Some(AuthorityChange::Resumed)
+                } else {
+                    self.now = Authority::Yielded;
+                    Some(AuthorityChange::BackNotOurs)
+                }
+            }
+            _ => None,
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const LIMITS: AuthorityLimits = AuthorityLimits {
+        heartbeat_timeout_s: 3.0,
+        heartbeat_back_s: 1.5,
+    };
+
+    fn commanding() -> AuthorityWatch {
+        let mut w = AuthorityWatch::default();
+        w.set(Authority::Commanding);
+        w
+    }
+
+    #[test]
+    fn a_fresh_heartbeat_in_our_mode_changes_nothing() {
+        let mut w = commanding();
+        assert_eq!(w.next(0.2, Mode::Guided, Some(Mode::Guided), &LIMITS), None);
+        assert_eq!(w.next(3.0, Mode::Guided, Some(Mode::Guided), &LIMITS), None);
+        assert_eq!(w.authority(), Authority::Commanding);
+    }
+
+    #[test]
+    fn a_lost_heartbeat_suspends_and_its_return_resumes() {
+        let mut w = commanding();
+        assert_eq!(
+            w.next(3.1, Mode::Guided, Some(Mode::Guided), &LIMITS),
+            Some(AuthorityChange::Lost {
+                for_s: 3.1,
+                was_commanding: true
+            })
+        );
+        assert_eq!(w.authority(), Authority::Suspended);
+        // Not back until the heartbeat is fresh again; a stale mode is not judged meanwhile.
+        assert_eq!(w.next(2.0, Mode::Loiter, Some(Mode::Guided), &LIMITS), None);
+        assert_eq!(
+            w.next(1.5, Mode::Guided, Some(Mode::Guided), &LIMITS),
+            Some(AuthorityChange::Resumed)
+        );
+        assert_eq!(w.authority(), Authority::Commanding);
+    }
+
+    #[test]
+    fn an_idle_agent_that_loses_the_heartbeat_returns_to_idle() {
+        let mut w = AuthorityWatch::default();
+        assert_eq!(
+            w.next(f64::INFINITY, Mode::Other(0), None, &LIMITS),
+            Some(AuthorityChange::Lost {
+                for_s: f64::INFINITY,
+                was_commanding: false
+            })
+        );
+        assert_eq!(
+            w.next(0.0, Mode::Other(0), None, &LIMITS),
+            Some(AuthorityChange::Resumed)
+        );
+        assert_eq!(w.authority(), Authority::Idle);
+    }
+
+    #[test]
+    fn someone_elses_mode_yields_for_good() {
+        let mut w = commanding();
+        assert_eq!(
+            w.next(0.5, Mode::Loiter, Some(Mode::Guided), &LIMITS),
+            Some(AuthorityChange::Taken)
+        );
+        assert_eq!(w.authority(), Authority::Yielded);
+        // Nothing brings it back, not even our mode.
+        assert_eq!(w.next(0.5, Mode::Guided, Some(Mode::Guided), &LIMITS), None);
+        assert_eq!(w.next(9.0, Mode::Guided, Some(Mode::Guided), &LIMITS), None);
+        assert_eq!(w.authority(), Authority::Yielded);
+    }
+
+    #[test]
+    fn a_heartbeat_back_in_another_mode_yields() {
+        let mut w = commanding();
+        w.next(4.0, Mode::Guided, Some(Mode::Guided), &LIMITS);
+        assert_eq!(
+            w.next(1.0, Mode::Rtl, Some(Mode::Guided), &LIMITS),
+            Some(AuthorityChange::BackNotOurs)
+        );
+        assert_eq!(w.authority(), Authority::Yielded);
+    }
+}

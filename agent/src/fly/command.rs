@@ -1,0 +1,143 @@
+//! Commands to the autopilot: COMMAND_LONG with retries until its COMMAND_ACK, arming, and mode
+//! changes confirmed by the heartbeat.
+
+use mavlink::dialects::ardupilotmega::MavResult;
+
+use crate::flavour::{Flavour, Mode};
+use crate::link::VehicleLink;
+use crate::mavmsg;
+
+use super::error::FlyError;
+use super::event::FlightEvent;
+use super::flight::Flight;
+
+/// A MAV_RESULT's name in messages.
+pub fn result_name(r: MavResult) -> &'static str {
+    match r {
+        MavResult::MAV_RESULT_ACCEPTED => "ACCEPTED",
+        MavResult::MAV_RESULT_TEMPORARILY_REJECTED => "TEMPORARILY_REJECTED",
+        MavResult::MAV_RESULT_DENIED => "DENIED",
+        MavResult::MAV_RESULT_UNSUPPORTED => "UNSUPPORTED",
+        MavResult::MAV_RESULT_FAILED => "FAILED",
+        MavResult::MAV_RESULT_IN_PROGRESS => "IN_PROGRESS",
+        _ => "unknown result",
+    }
+}
+
+impl<L: VehicleLink> Flight<L> {
+    /// Sends a COMMAND_LONG and waits for its ACK, retrying; a refusal carries the STATUSTEXT
+    /// the autopilot sent with it.
+    pub async fn command(&self, command: u32, params: [f32; 7]) -> Result<(), FlyError> {
+        let name = mavmsg::mav_cmd(command)
+            .map(|c| format!("{c:?}"))
+            .unwrap_or_else(|| command.to_string());
+        let Some(cmd) = mavmsg::mav_cmd(command) else {
+            return Err(FlyError::CommandFailed {
+                command: name,
+                result: "unknown to the dialect".into(),
+                text: None,
+            });
+        };
+        for attempt in 0..self.cfg.command_attempts {
+            {
+                let mut s = self.s();
+                s.acks.retain(|(c, _)| *c != command);
+                s.texts.clear();
+            }
+            let confirmation = attempt.min(255) as u8;
+            let target = self.s().target();
+            self.link
+                .send(&mavmsg::command_long(target, cmd, params, confirmation))
+                .await?;
+            let mut result = None;
+            self.wait_until(self.cfg.command_timeout_s, |s| {
+                result = s
+                    .acks
+                    .iter()
+                    .find(|(c, r)| *c == command && *r != MavResult::MAV_RESULT_IN_PROGRESS)
+                    .map(|(_, r)| *r);
+                result.is_some()
+            })
+            .await;
+            match result {
+                Some(MavResult::MAV_RESULT_ACCEPTED) => return Ok(()),
+                Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED) => {
+                    // Worth another try.
+                    self.sleep(self.cfg.command_retry_delay_s).await;
+                }
+                Some(r) => {
+                    // Give the STATUSTEXT that explains it a moment to arrive.
+                    self.sleep(self.cfg.refusal_text_wait_s).await;
+                    let text = self.s().texts.iter().last().cloned();
+                    return Err(FlyError::CommandFailed {
+                        command: name,
+                        result: result_name(r).to_owned(),
+                        text,
+                    });
+                }
+                None => tracing::warn!(
+                    "{name}: no ACK (attempt {} of {})",
+                    attempt + 1,
+                    self.cfg.command_attempts
+                ),
+            }
+        }
+        Err(FlyError::CommandTimeout {
+            command: name,
+            attempts: self.cfg.command_attempts,
+            timeout_s: self.cfg.command_timeout_s,
+        })
+    }
+
+    /// MAV_CMD_COMPONENT_ARM_DISARM (arm, not forced).
+    pub async fn arm(&self) -> Result<(), FlyError> {
+        self.command(
+            mavmsg::CMD_COMPONENT_ARM_DISARM,
+            [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+        )
+        .await?;
+        self.event(FlightEvent::Armed);
+        Ok(())
+    }
+
+    /// DO_SET_MODE, then waits until the heartbeat shows the mode.
+    pub async fn set_mode(&self, mode: Mode) -> Result<(), FlyError> {
+        let fl = self.s().flavour.unwrap_or(Flavour::Ardupilot);
+        self.s().expected = Some(mode);
+        let [p1, p2, p3] = fl.set_mode_params(mode);
+        self.command(mavmsg::CMD_DO_SET_MODE, [p1, p2, p3, 0.0, 0.0, 0.0, 0.0])
+            .await?;
+        let want = fl.custom_mode(mode);
+        if !self
+            .wait_until(self.cfg.mode_timeout_s, |s| s.custom_mode == want)
+            .await
+        {
+            let shown = self.s().mode().to_string();
+            return Err(FlyError::ModeNotEntered {
+                wanted: mode.to_string(),
+                shown,
+                timeout_s: self.cfg.mode_timeout_s,
+            });
+        }
+        self.event(FlightEvent::ModeEntered(mode));
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn results_are_named_as_mavlink_names_them() {
+        assert_eq!(result_name(MavResult::MAV_RESULT_DENIED), "DENIED");
+        assert_eq!(
+            result_name(MavResult::MAV_RESULT_TEMPORARILY_REJECTED),
+            "TEMPORARILY_REJECTED"
+        );
+        assert_eq!(
+            result_name(MavResult::MAV_RESULT_CANCELLED),
+            "unknown result"
+        );
+    }
+}

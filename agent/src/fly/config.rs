@@ -1,0 +1,185 @@
+//! What a flight needs: its settings ([`FlyConfig`], every timeout a named field) and the
+//! [`Mission`] it flies.
+
+use std::sync::Arc;
+
+use nalgebra::Vector3;
+use serde::Serialize;
+
+use planner::channel::ChannelModel;
+use planner::env::{EnvConfig, MissionParams};
+use planner::geodesy::GeoPoint;
+use planner::planners::Planner;
+
+use crate::flavour::Flavour;
+use crate::link::Identity;
+use crate::named::Named;
+use crate::radio::Radio;
+use crate::supervisor::SupervisorConfig;
+
+/// What to do once back at the start.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Finish {
+    Land,
+    Rtl,
+}
+
+impl Named for Finish {
+    const WHAT: &'static str = "finish";
+    const ALL: &'static [Finish] = &[Finish::Land, Finish::Rtl];
+    fn name(self) -> &'static str {
+        match self {
+            Finish::Land => "land",
+            Finish::Rtl => "rtl",
+        }
+    }
+    fn help(self) -> &'static str {
+        ""
+    }
+}
+
+impl std::fmt::Display for Finish {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// The flight's settings.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct FlyConfig {
+    pub identity: Identity,
+    /// Expected autopilot; `None` detects it from the heartbeat.
+    pub flavour: Option<Flavour>,
+    /// Setpoint stream rate, Hz (≥ 10: PX4 drops OFFBOARD below 2 Hz).
+    pub stream_hz: f64,
+    /// The autopilot's heartbeat missing this long → stop commanding, s.
+    pub heartbeat_timeout_s: f64,
+    /// A lost heartbeat counts as back once the latest one is at most this old, s.
+    pub heartbeat_back_s: f64,
+    /// No fresh setpoint for this long → stop streaming, s.
+    pub stall_timeout_s: f64,
+    /// The stream stopped for a stall this many `stall_timeout_s` → the flight ends `Stalled`.
+    pub stall_give_up_factor: f64,
+    /// Time for a COMMAND_ACK, s.
+    pub command_timeout_s: f64,
+    /// Attempts per command (the first plus retries).
+    pub command_attempts: u32,
+    /// Wait after a TEMPORARILY_REJECTED before trying again, s.
+    pub command_retry_delay_s: f64,
+    /// Wait after a refusal for the STATUSTEXT that explains it, s.
+    pub refusal_text_wait_s: f64,
+    /// Time for the autopilot's first heartbeat, s.
+    pub connect_timeout_s: f64,
+    /// Time for a mode change to show in the heartbeat, s.
+    pub mode_timeout_s: f64,
+    /// Time for the first LOCAL_POSITION_NED once the frame is known, s.
+    pub position_timeout_s: f64,
+    /// LOCAL_POSITION_NED older than this is stale (no view of the vehicle), s.
+    pub telemetry_stale_s: f64,
+    /// LOCAL_POSITION_NED rate requested, Hz.
+    pub telemetry_hz: f64,
+    pub finish: Finish,
+    /// The vehicle must start within this horizontal distance of the scenario's start, m.
+    pub start_tolerance_m: f64,
+    /// PX4: how long a hold is streamed before OFFBOARD is asked for, s.
+    pub offboard_prestream_s: f64,
+    /// PX4 climb rate to H_min, m/s.
+    pub climb_mps: f64,
+    /// Time to reach H_min after the takeoff starts, s.
+    pub takeoff_timeout_s: f64,
+    /// The mission is aborted this long after its T_max, s.
+    pub mission_overrun_s: f64,
+    /// Time to land (or RTL) and disarm, s.
+    pub land_timeout_s: f64,
+    /// Autopilot velocity response lag, added to the supervisor's look-ahead, s.
+    pub response_lag_s: f64,
+    /// Keep this far inside the geofence, m.
+    pub fence_margin_m: f64,
+    /// Consecutive bad planner outputs that make the supervisor abort the mission.
+    pub max_bad_outputs: u32,
+    /// Fault injection for drills and tests: the planner task hangs this many mission seconds
+    /// in.
+    pub stall_planner_after_s: Option<f64>,
+}
+
+impl Default for FlyConfig {
+    fn default() -> Self {
+        FlyConfig {
+            identity: Identity {
+                system_id: 1,
+                component_id: 191,
+            },
+            flavour: None,
+            stream_hz: 10.0,
+            heartbeat_timeout_s: 3.0,
+            heartbeat_back_s: 1.5,
+            stall_timeout_s: 1.5,
+            stall_give_up_factor: 3.0,
+            command_timeout_s: 1.0,
+            command_attempts: 5,
+            command_retry_delay_s: 0.5,
+            refusal_text_wait_s: 0.2,
+            connect_timeout_s: 30.0,
+            mode_timeout_s: 3.0,
+            position_timeout_s: 5.0,
+            telemetry_stale_s: 1.0,
+            telemetry_hz: 20.0,
+            finish: Finish::Land,
+            start_tolerance_m: 25.0,
+            offboard_prestream_s: 1.5,
+            climb_mps: 10.0,
+            takeoff_timeout_s: 180.0,
+            mission_overrun_s: 120.0,
+            land_timeout_s: 240.0,
+            response_lag_s: 0.5,
+            fence_margin_m: 2.0,
+            max_bad_outputs: 3,
+            stall_planner_after_s: None,
+        }
+    }
+}
+
+impl FlyConfig {
+    /// The safety supervisor's limits for a mission flown with these settings: the mission's
+    /// kinematic limits and fence, the planner step as look-ahead plus the response lag, and
+    /// the radio's power range below P_max.
+    pub fn supervisor(&self, params: &MissionParams, env: &EnvConfig) -> SupervisorConfig {
+        SupervisorConfig {
+            limits: params.limits,
+            fence: params.fence,
+            margin_m: self.fence_margin_m,
+            horizon_s: params.dt_s,
+            lag_s: self.response_lag_s,
+            tx_power_min_dbm: params.p_max_dbm - env.power_range_db,
+            tx_power_max_dbm: params.p_max_dbm,
+            max_bad_outputs: self.max_bad_outputs,
+        }
+    }
+
+    /// A stream stopped for a stall this long ends the flight as `Stalled`, s.
+    pub fn stall_give_up_s(&self) -> f64 {
+        self.stall_give_up_factor * self.stall_timeout_s
+    }
+}
+
+/// Everything a flight needs besides the link.
+pub struct Mission {
+    pub params: MissionParams,
+    pub env: EnvConfig,
+    pub gus_enu_m: Vec<Vector3<f64>>,
+    /// The scenario's geodetic origin (`[geo]`).
+    pub geo: GeoPoint,
+    pub planner: Box<dyn Planner>,
+    pub channel: Arc<dyn ChannelModel>,
+    pub radio: Box<dyn Radio>,
+}
+
+impl std::fmt::Debug for Mission {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Mission")
+            .field("planner", &self.planner.name())
+            .field("channel", &self.channel.name())
+            .finish_non_exhaustive()
+    }
+}

@@ -1,0 +1,81 @@
+//! The flight: connect to the autopilot, take control, take off, run the mission loop, fly back
+//! and land. Generic over [`VehicleLink`], so the same loop flies a real autopilot over UDP, the
+//! simulated one over UDP loopback, and the simulated one in process (dry runs).
+//!
+//! # Tasks
+//! All in one [`tokio::task::JoinSet`] owned by the flight: when [`fly`] returns, is dropped
+//! or its shutdown future fires, they are aborted.
+//! - reader and receiver ([`tasks`], filing in [`shared`]): every frame from the link into the
+//!   shared state (only the autopilot's system/component once it is known);
+//! - heartbeat: our HEARTBEAT at 1 Hz (MAV_TYPE_ONBOARD_CONTROLLER, MAV_AUTOPILOT_INVALID);
+//! - streamer: at `stream_hz` (≥ 10 Hz) re-sends the latest setpoint — unless it is older than
+//!   `stall_timeout_s` (the planner stalled: streaming stops so the autopilot's own failsafe takes
+//!   over; a stale velocity is never replayed) or we do not hold authority;
+//! - main ([`sequence`], [`mission_loop`]): the sequence below; every planner step `dt`, radio →
+//!   controller → supervisor on the blocking pool, publishing a fresh setpoint with its time;
+//!   and the authority watch ([`authority`], a pure state machine): autopilot heartbeat lost for
+//!   `heartbeat_timeout_s` → stop commanding; back with our mode → resume; any mode we did not
+//!   ask for → yield for good (never fight the pilot or a failsafe).
+//!
+//! # Sequence
+//! heartbeat → flavour → telemetry intervals → EKF origin (read it, or set it to the scenario's
+//! `[geo]` with SET_GPS_GLOBAL_ORIGIN) → ArduPilot: GUIDED, arm, NAV_TAKEOFF to H_min;
+//! PX4: stream a hold for 1.5 s, OFFBOARD, arm, climb by velocity → mission → back at the start →
+//! LAND or RTL → disarmed. A mode counts as entered only once the autopilot's HEARTBEAT shows it.
+//! Commands ([`command`]) retry until their COMMAND_ACK; every wait is a [`FlyConfig`] field.
+
+pub mod authority;
+mod command;
+mod config;
+mod error;
+mod event;
+mod flight;
+mod mission_loop;
+mod report;
+mod sequence;
+mod shared;
+mod tasks;
+
+use std::future::Future;
+use std::sync::Arc;
+
+pub use command::result_name;
+pub use config::{Finish, FlyConfig, Mission};
+pub use error::FlyError;
+pub use event::FlightEvent;
+pub use report::{FlightReport, FlownStep, Outcome, Progress, ProgressFn};
+
+use crate::link::VehicleLink;
+use flight::Flight;
+
+/// Flies `mission` over `link` until it ends or `shutdown` completes (then
+/// [`FlyError::Shutdown`]); either way every task of the flight is stopped. Errors are failures
+/// to start or to command; a pilot taking over is an [`Outcome`], not an error.
+pub async fn fly<L: VehicleLink>(
+    link: Arc<L>,
+    mission: Mission,
+    cfg: FlyConfig,
+    shutdown: impl Future,
+) -> Result<FlightReport, FlyError> {
+    fly_with_progress(link, mission, cfg, None, shutdown).await
+}
+
+/// [`fly`], calling `progress` as the flight goes.
+pub async fn fly_with_progress<L: VehicleLink>(
+    link: Arc<L>,
+    mission: Mission,
+    cfg: FlyConfig,
+    progress: Option<ProgressFn>,
+    shutdown: impl Future,
+) -> Result<FlightReport, FlyError> {
+    let gus = mission.gus_enu_m.len();
+    let mut flight = Flight::new(link, cfg, progress, gus);
+    tokio::select! {
+        r = flight.run(mission) => r,
+        _ = shutdown => Err(FlyError::Shutdown),
+    }
+    // `flight` drops here, and its JoinSet aborts the tasks.
+}
+
+#[cfg(test)]
+mod tests;

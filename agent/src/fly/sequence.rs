@@ -1,0 +1,383 @@
+//! The flight's sequence: connect → telemetry → EKF origin → take off → mission → land, and the
+//! report. Each stage is one method; `run` strings them together.
+
+use nalgebra::Vector3;
+use tokio::time::{Duration, Instant};
+
+use planner::env::{EnvConfig, MissionParams};
+use planner::geodesy::{GeoPoint, LocalFrame};
+use planner::planners::max_approach_speed_mps;
+
+use crate::flavour::{Flavour, Mode};
+use crate::frame::{LocalNed, heading_enu_rad};
+use crate::link::VehicleLink;
+use crate::mavmsg;
+use crate::supervisor::{Setpoint, Supervisor, Verdict};
+
+use super::authority::Authority;
+use super::config::{Finish, Mission};
+use super::error::FlyError;
+use super::event::FlightEvent;
+use super::flight::Flight;
+use super::mission_loop::Flown;
+use super::report::{FlightReport, FlownStep, Outcome};
+use super::tasks::spawn_io;
+
+/// Period of the takeoff loop (and of the PX4 pre-stream), s.
+const CLIMB_STEP_S: f64 = 0.1;
+/// H_min counts as reached this far below it, m.
+const CLIMB_REACHED_M: f64 = 0.5;
+
+/// Telemetry requested from the autopilot besides LOCAL_POSITION_NED: (message id, Hz).
+const TELEMETRY: [(u32, f64); 4] = [
+    (mavmsg::ID_ATTITUDE, 10.0),
+    (mavmsg::ID_GLOBAL_POSITION_INT, 5.0),
+    (mavmsg::ID_HOME_POSITION, 0.5),
+    (mavmsg::ID_SYS_STATUS, 1.0),
+];
+
+/// Where the takeoff left the flight.
+enum Climbed {
+    /// At H_min; the supervisor's last ruling (PX4's climb), if any.
+    Up {
+        sup: Supervisor,
+        last_check: Option<Instant>,
+    },
+    /// Someone else took over during the climb.
+    Yielded { sup: Supervisor },
+}
+
+impl<L: VehicleLink> Flight<L> {
+    /// The whole flight.
+    pub async fn run(&mut self, mut mission: Mission) -> Result<FlightReport, FlyError> {
+        spawn_io(&mut self.tasks, &self.link, &self.shared, self.cfg);
+        self.show("connecting", 0.0, 0, Vector3::zeros(), 0.0);
+        let fl = self.connect().await?;
+        self.request_telemetry().await?;
+        // (Only plain data of the mission is held across awaits: its planner and radio are not
+        // `Sync`.)
+        self.ekf_origin(mission.geo).await?;
+        let (here, t0) = self.start_position(mission.params.start_enu_m).await?;
+        let (sup, last_check) = match self
+            .take_off(fl, &mission.params, &mission.env, here, t0)
+            .await?
+        {
+            Climbed::Up { sup, last_check } => (sup, last_check),
+            Climbed::Yielded { sup } => {
+                let mut r = self.report(fl, &mission, None, None, vec![], &sup);
+                r.planner = mission.planner.name().to_owned();
+                return Ok(r);
+            }
+        };
+        let flown = self.mission_loop(&mut mission, sup, last_check).await?;
+        let outcome = self
+            .finish(flown.outcome.clone(), flown.arrived_at, flown.gus_done)
+            .await?;
+        let Flown {
+            steps,
+            arrived_at,
+            payload_at,
+            planner,
+            delivered_bits,
+            gus_done,
+            supervisor,
+            ..
+        } = flown;
+        let mut report = self.report(fl, &mission, arrived_at, payload_at, steps, &supervisor);
+        report.delivered_bits = delivered_bits;
+        report.planner = planner;
+        report.gus_done = gus_done;
+        if let Some(o) = outcome {
+            report.outcome = o;
+        }
+        Ok(report)
+    }
+
+    /// Stage 1: The autopilot's heartbeat, and its flavour checked against the one expected.
+    async fn connect(&self) -> Result<Flavour, FlyError> {
+        let cfg = self.cfg;
+        if !self
+            .wait_until(cfg.connect_timeout_s, |s| s.last_hb.is_some())
+            .await
+        {
+            return Err(FlyError::NoHeartbeat(cfg.connect_timeout_s));
+        }
+        let fl = self.s().flavour.unwrap_or(Flavour::Ardupilot);
+        if let Some(want) = cfg.flavour
+            && want != fl
+        {
+            return Err(FlyError::FlavourMismatch {
+                expected: want,
+                found: fl,
+            });
+        }
+        Ok(fl)
+    }
+
+    /// Stage 2: Telemetry: SET_MESSAGE_INTERVAL for each message the flight reads.
+    async fn request_telemetry(&self) -> Result<(), FlyError> {
+        let interval = |hz: f64| (1e6 / hz) as f32;
+        let local = (mavmsg::ID_LOCAL_POSITION_NED, self.cfg.telemetry_hz);
+        for (id, hz) in std::iter::once(local).chain(TELEMETRY) {
+            self.command(
+                mavmsg::CMD_SET_MESSAGE_INTERVAL,
+                [id as f32, interval(hz), 0.0, 0.0, 0.0, 0.0, 0.0],
+            )
+            .await?;
+        }
+        Ok(())
+    }
+
+    /// Stage 3: The local frame: the autopilot's EKF origin, read or (if it has none) set to the
+    /// scenario's `[geo]`.
+    async fn ekf_origin(&self, geo: GeoPoint) -> Result<(), FlyError> {
+        let cfg = self.cfg;
+        let scenario_frame = LocalFrame::new(geo);
+        // The reply can be lost like any message: ask again until it comes or is refused.
+        let mut have_origin = false;
+        let request = [
+            mavmsg::ID_GPS_GLOBAL_ORIGIN as f32,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+            0.0,
+        ];
+        for _ in 0..cfg.command_attempts {
+            match self.command(mavmsg::CMD_REQUEST_MESSAGE, request).await {
+                Ok(()) => {
+                    if self
+                        .wait_until(cfg.command_timeout_s, |s| s.origin.is_some())
+                        .await
+                    {
+                        have_origin = true;
+                        break;
+                    }
+                }
+                Err(FlyError::CommandFailed { .. }) => break,
+                Err(e) => return Err(e),
+            }
+        }
+        if !have_origin {
+            self.event(FlightEvent::NoEkfOrigin);
+            let target = self.s().target().0;
+            let mut ok = false;
+            for _ in 0..cfg.command_attempts {
+                self.link
+                    .send(&mavmsg::set_gps_global_origin(target, &geo))
+                    .await?;
+                if self
+                    .wait_until(cfg.command_timeout_s, |s| s.origin.is_some())
+                    .await
+                {
+                    ok = true;
+                    break;
+                }
+            }
+            if !ok {
+                return Err(FlyError::Origin(
+                    "SET_GPS_GLOBAL_ORIGIN was not answered with GPS_GLOBAL_ORIGIN".into(),
+                ));
+            }
+        }
+        let mut s = self.s();
+        let origin = s.origin.unwrap_or(geo);
+        s.frame = LocalNed::from_ekf_origin(&scenario_frame, &origin);
+        let origin_enu_m = s.frame.origin_enu_m();
+        s.event(FlightEvent::EkfOrigin { origin_enu_m });
+        Ok(())
+    }
+
+    /// The first position, which must be near the scenario's start, and when it was read.
+    async fn start_position(
+        &self,
+        start_enu_m: Vector3<f64>,
+    ) -> Result<(Vector3<f64>, Instant), FlyError> {
+        let wait_s = self.cfg.position_timeout_s;
+        if !self.wait_until(wait_s, |s| s.local.is_some()).await {
+            return Err(FlyError::NoPosition(wait_s));
+        }
+        let t0 = Instant::now();
+        let here = self
+            .view(t0)
+            .ok_or(FlyError::NoPosition(self.cfg.telemetry_stale_s))?
+            .pos_enu_m;
+        let off = (here - start_enu_m).xy().norm();
+        if off > self.cfg.start_tolerance_m {
+            return Err(FlyError::StartTooFar {
+                distance_m: off,
+                tolerance_m: self.cfg.start_tolerance_m,
+            });
+        }
+        Ok((here, t0))
+    }
+
+    /// Stage 4: Take control and take off to H_min plus the fence margin (the supervisor keeps the
+    /// mission that far above H_min): ArduPilot GUIDED, arm, NAV_TAKEOFF; PX4 a streamed hold,
+    /// OFFBOARD, arm, a climb by velocity through the supervisor.
+    async fn take_off(
+        &self,
+        fl: Flavour,
+        p: &MissionParams,
+        env: &EnvConfig,
+        here: Vector3<f64>,
+        t0: Instant,
+    ) -> Result<Climbed, FlyError> {
+        let cfg = self.cfg;
+        let mut sup = Supervisor::new(cfg.supervisor(p, env));
+        let target_z = p.start_enu_m.z + cfg.fence_margin_m;
+        // Time of the last supervisor ruling: its acceleration limit spans the real interval.
+        let mut last_check: Option<Instant> = None;
+        self.show("taking off", 0.0, 0, here, p.p_max_dbm);
+        match fl {
+            Flavour::Ardupilot => {
+                self.set_mode(Mode::Guided).await?;
+                self.arm().await?;
+                let climb = (target_z - here.z) as f32;
+                self.command(
+                    mavmsg::CMD_NAV_TAKEOFF,
+                    [0.0, 0.0, 0.0, f32::NAN, 0.0, 0.0, climb],
+                )
+                .await?;
+                self.event(FlightEvent::TakeoffTo { z_m: target_z });
+            }
+            Flavour::Px4 => {
+                // Stream a hold for a while so OFFBOARD is accepted, then switch and arm.
+                self.publish(Setpoint::hold(0.0, p.p_max_dbm));
+                self.s().authority.set(Authority::Commanding);
+                let ticks = (cfg.offboard_prestream_s / CLIMB_STEP_S).round() as u32;
+                for _ in 0..ticks {
+                    self.publish(Setpoint::hold(0.0, p.p_max_dbm));
+                    self.sleep(CLIMB_STEP_S).await;
+                }
+                self.set_mode(Mode::Guided).await?;
+                self.arm().await?;
+            }
+        }
+        if fl == Flavour::Ardupilot {
+            self.s().expected = Some(Mode::Guided);
+        }
+        // Climb (PX4: our velocity; ArduPilot: its takeoff), watching authority.
+        let climb_end = Instant::now() + Duration::from_secs_f64(cfg.takeoff_timeout_s);
+        let mut reached = here.z;
+        loop {
+            if self.watch_authority() == Authority::Yielded {
+                return Ok(Climbed::Yielded { sup });
+            }
+            if let Some(v) = self.view(t0) {
+                reached = v.pos_enu_m.z;
+                if reached >= target_z - CLIMB_REACHED_M {
+                    break;
+                }
+                if fl == Flavour::Px4 {
+                    let up = max_approach_speed_mps(
+                        target_z - reached,
+                        p.limits.a_max_mps2,
+                        CLIMB_STEP_S,
+                        cfg.climb_mps,
+                    );
+                    let climb = Setpoint {
+                        vel_enu_mps: Vector3::new(0.0, 0.0, up),
+                        heading_enu_rad: heading_enu_rad(self.s().yaw_ned_rad),
+                        tx_power_dbm: p.p_max_dbm,
+                    };
+                    // The climb goes through the supervisor like every setpoint.
+                    let since =
+                        last_check.map_or(CLIMB_STEP_S, |t| (Instant::now() - t).as_secs_f64());
+                    last_check = Some(Instant::now());
+                    match sup.check(&[0.0; 4], &climb, &v.pos_enu_m, &v.vel_enu_mps, since) {
+                        Verdict::Fly(sp, _) | Verdict::Hold { setpoint: sp, .. } => {
+                            self.publish(sp)
+                        }
+                        Verdict::Abort { reason } => return Err(FlyError::ClimbRejected(reason)),
+                    }
+                }
+            }
+            if Instant::now() >= climb_end {
+                return Err(FlyError::Takeoff {
+                    target_m: target_z,
+                    reached_m: reached,
+                    timeout_s: cfg.takeoff_timeout_s,
+                });
+            }
+            self.sleep(CLIMB_STEP_S).await;
+        }
+        self.event(FlightEvent::MissionStarts { z_m: reached });
+        Ok(Climbed::Up { sup, last_check })
+    }
+
+    /// Stage 6: LAND or RTL (RTL on an abort), unless we yielded or stalled; waits for the disarm.
+    /// Returns the outcome, now that the landing is known.
+    async fn finish(
+        &self,
+        mut outcome: Option<Outcome>,
+        arrived_at: Option<f64>,
+        gus_done: usize,
+    ) -> Result<Option<Outcome>, FlyError> {
+        let cfg = self.cfg;
+        if self.s().authority.authority() == Authority::Yielded
+            || matches!(outcome, Some(Outcome::Stalled { .. }))
+        {
+            return Ok(outcome);
+        }
+        let mode = match (&outcome, cfg.finish) {
+            (Some(Outcome::Aborted { .. }), _) | (_, Finish::Rtl) => Mode::Rtl,
+            _ => Mode::Land,
+        };
+        self.s().fresh = None;
+        self.s().authority.set(Authority::Idle);
+        self.set_mode(mode).await?;
+        self.show("landing", 0.0, gus_done, Vector3::zeros(), 0.0);
+        let landed = self
+            .wait_until(cfg.land_timeout_s, |s| !s.armed && s.last_hb.is_some())
+            .await;
+        if landed {
+            self.event(FlightEvent::LandedAndDisarmed);
+            if outcome.is_none() && arrived_at.is_some() {
+                outcome = Some(Outcome::Completed);
+            }
+        } else if outcome.is_none() {
+            outcome = Some(Outcome::LandTimeout);
+        }
+        Ok(outcome)
+    }
+
+    /// The report as of now; the caller fills in what the mission loop knows.
+    fn report(
+        &self,
+        fl: Flavour,
+        mission: &Mission,
+        arrived_at: Option<f64>,
+        payload_at: Option<f64>,
+        steps: Vec<FlownStep>,
+        sup: &Supervisor,
+    ) -> FlightReport {
+        let s = self.s();
+        let outcome = match &s.yielded {
+            Some((mode, at_s)) => Outcome::Yielded {
+                mode: mode.clone(),
+                at_s: *at_s,
+            },
+            None => Outcome::LandTimeout,
+        };
+        FlightReport {
+            flavour: Some(fl),
+            outcome,
+            mission_time_s: arrived_at,
+            payload_complete_s: payload_at,
+            delivered_bits: vec![0.0; mission.gus_enu_m.len()],
+            gus_done: 0,
+            steps,
+            setpoints_sent: s.setpoints_sent,
+            stream_intervals_s: s.intervals.clone(),
+            supervisor: sup.stats(),
+            link: self.link.stats(),
+            events: s.events.clone(),
+            suspensions: s.suspensions,
+            planner: String::new(),
+            planning_channel: mission.channel.name().to_owned(),
+            radio: mission.radio.name().to_owned(),
+        }
+    }
+}

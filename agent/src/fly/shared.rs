@@ -1,0 +1,232 @@
+//! The state the flight's tasks share (a std mutex, never held across an await), and what each
+//! task does to it: the receiver files every message, the streamer decides each tick whether
+//! (and what) to send, the planner publishes setpoints.
+
+use std::collections::VecDeque;
+use std::sync::{Mutex, MutexGuard};
+
+use mavlink::dialects::ardupilotmega::MavResult;
+use tokio::time::Instant;
+
+use planner::geodesy::GeoPoint;
+
+use crate::controller::VehicleView;
+use crate::flavour::{BASE_MODE_ARMED, Flavour, Mode};
+use crate::frame::{LocalNed, vec_enu, vec_ned, yaw_ned_rad};
+use crate::link::{Identity, Msg};
+use crate::mavmsg;
+use crate::supervisor::Setpoint;
+
+use super::authority::AuthorityWatch;
+use super::event::FlightEvent;
+
+/// The autopilot's address before its heartbeat names it.
+const DEFAULT_AUTOPILOT: Identity = Identity {
+    system_id: 1,
+    component_id: 1,
+};
+/// COMMAND_ACKs kept for the command sender.
+const MAX_ACKS: usize = 64;
+/// STATUSTEXTs kept to explain a refusal.
+const MAX_TEXTS: usize = 32;
+
+#[derive(Debug)]
+pub(super) struct Shared {
+    pub start: Instant,
+    pub ap: Option<Identity>,
+    pub flavour: Option<Flavour>,
+    pub last_hb: Option<Instant>,
+    pub custom_mode: u32,
+    pub armed: bool,
+    /// Latest LOCAL_POSITION_NED: (received, NED position, NED velocity).
+    pub local: Option<(Instant, [f32; 3], [f32; 3])>,
+    pub yaw_ned_rad: f64,
+    pub origin: Option<GeoPoint>,
+    pub acks: VecDeque<(u32, MavResult)>,
+    pub texts: VecDeque<String>,
+    pub authority: AuthorityWatch,
+    /// The mode we are in or asked for; anything else is someone else's.
+    pub expected: Option<Mode>,
+    pub fresh: Option<(Setpoint, Instant)>,
+    pub stalled_at: Option<Instant>,
+    /// The planner is holding because telemetry is stale (not a planner stall).
+    pub telemetry_gap: bool,
+    pub gap_logged: bool,
+    pub setpoints_sent: u64,
+    pub last_send: Option<Instant>,
+    pub intervals: Vec<f64>,
+    pub events: Vec<(f64, FlightEvent)>,
+    pub suspensions: u32,
+    pub yielded: Option<(String, f64)>,
+    pub frame: LocalNed,
+}
+
+pub(super) fn lock(s: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
+    s.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+impl Shared {
+    pub fn new(start: Instant) -> Self {
+        Shared {
+            start,
+            ap: None,
+            flavour: None,
+            last_hb: None,
+            custom_mode: 0,
+            armed: false,
+            local: None,
+            yaw_ned_rad: 0.0,
+            origin: None,
+            acks: VecDeque::new(),
+            texts: VecDeque::new(),
+            authority: AuthorityWatch::default(),
+            expected: None,
+            fresh: None,
+            stalled_at: None,
+            telemetry_gap: false,
+            gap_logged: false,
+            setpoints_sent: 0,
+            last_send: None,
+            intervals: vec![],
+            events: vec![],
+            suspensions: 0,
+            yielded: None,
+            frame: LocalNed::at_scenario_origin(),
+        }
+    }
+
+    /// Logs `what` and keeps it, stamped with the seconds since connect.
+    pub fn event(&mut self, what: FlightEvent) {
+        let t = (Instant::now() - self.start).as_secs_f64();
+        tracing::info!("{what}");
+        self.events.push((t, what));
+    }
+
+    /// The mode the heartbeat shows.
+    pub fn mode(&self) -> Mode {
+        self.flavour
+            .map(|f| f.decode_mode(self.custom_mode))
+            .unwrap_or(Mode::Other(self.custom_mode))
+    }
+
+    /// The autopilot's (system, component), or (1, 1) before its heartbeat.
+    pub fn target(&self) -> (u8, u8) {
+        let ap = self.ap.unwrap_or(DEFAULT_AUTOPILOT);
+        (ap.system_id, ap.component_id)
+    }
+
+    /// The receiver's filing of one message `from` on the link: the first heartbeat of an
+    /// autopilot we fly with (of the flavour `want`, if given) fixes who the autopilot is; after
+    /// that only its messages count.
+    pub fn on_message(&mut self, from: Identity, msg: Msg, want: Option<Flavour>) {
+        if self.ap.is_none() {
+            if let Msg::HEARTBEAT(hb) = &msg
+                && let Some(fl) = Flavour::from_mav_autopilot(hb.autopilot as u8)
+                && want.is_none_or(|w| w == fl)
+            {
+                self.ap = Some(from);
+                self.flavour = Some(fl);
+                self.event(FlightEvent::Autopilot {
+                    flavour: fl,
+                    system_id: from.system_id,
+                    component_id: from.component_id,
+                });
+            } else {
+                return;
+            }
+        }
+        if self.ap != Some(from) {
+            return;
+        }
+        match msg {
+            Msg::HEARTBEAT(hb) => {
+                self.last_hb = Some(Instant::now());
+                self.custom_mode = hb.custom_mode;
+                self.armed = hb.base_mode.bits() & BASE_MODE_ARMED != 0;
+            }
+            Msg::LOCAL_POSITION_NED(p) => {
+                self.local = Some((Instant::now(), [p.x, p.y, p.z], [p.vx, p.vy, p.vz]));
+            }
+            Msg::ATTITUDE(a) => self.yaw_ned_rad = f64::from(a.yaw),
+            Msg::GPS_GLOBAL_ORIGIN(o) => self.origin = Some(mavmsg::origin_of(&o)),
+            Msg::COMMAND_ACK(a) => {
+                self.acks.push_back((a.command as u32, a.result));
+                if self.acks.len() > MAX_ACKS {
+                    self.acks.pop_front();
+                }
+            }
+            Msg::STATUSTEXT(t) => {
+                let text = mavmsg::statustext_str(&t);
+                tracing::info!("autopilot says: {text}");
+                self.texts.push_back(text);
+                if self.texts.len() > MAX_TEXTS {
+                    self.texts.pop_front();
+                }
+            }
+            _ => {}
+        }
+    }
+
+    /// The streamer's tick at `now`: the setpoint message to send, if we command and the latest
+    /// setpoint is at most `stall_timeout_s` old (a stale velocity is never replayed: the
+    /// stream stops and the autopilot's own failsafe takes over).
+    pub fn stream_tick(&mut self, now: Instant, stall_timeout_s: f64) -> Option<Msg> {
+        use super::authority::Authority;
+        if self.authority.authority() != Authority::Commanding {
+            self.last_send = None;
+            return None;
+        }
+        let (sp, at) = self.fresh?;
+        if (now - at).as_secs_f64() > stall_timeout_s {
+            if self.telemetry_gap {
+                if !self.gap_logged {
+                    self.gap_logged = true;
+                    self.event(FlightEvent::TelemetryGap);
+                }
+            } else if self.stalled_at.is_none() {
+                self.stalled_at = Some(now);
+                self.event(FlightEvent::PlannerStalled {
+                    for_s: (now - at).as_secs_f64(),
+                });
+            }
+            self.last_send = None;
+            return None;
+        }
+        if let Some(prev) = self.last_send {
+            self.intervals.push((now - prev).as_secs_f64());
+        }
+        self.last_send = Some(now);
+        self.setpoints_sent += 1;
+        let ms = (now - self.start).as_millis() as u32;
+        Some(mavmsg::velocity_setpoint(
+            self.target(),
+            ms,
+            vec_ned(&sp.vel_enu_mps),
+            yaw_ned_rad(sp.heading_enu_rad) as f32,
+        ))
+    }
+
+    /// Publishes a setpoint for the streamer (a planner that recovers from a stall resumes the
+    /// stream, unless the mode is no longer ours).
+    pub fn publish(&mut self, sp: Setpoint) {
+        self.fresh = Some((sp, Instant::now()));
+        if self.stalled_at.take().is_some() {
+            self.event(FlightEvent::PlannerRecovered);
+        }
+        self.gap_logged = false;
+    }
+
+    /// The vehicle in scenario ENU at mission time since `mission_start`, if telemetry is at
+    /// most `stale_s` old.
+    pub fn view(&self, mission_start: Instant, stale_s: f64) -> Option<VehicleView> {
+        let (at, p, v) = self.local?;
+        if (Instant::now() - at).as_secs_f64() > stale_s {
+            return None;
+        }
+        Some(VehicleView {
+            t_s: (Instant::now() - mission_start).as_secs_f64(),
+            pos_enu_m: self.frame.pos_enu_m(p),
+            vel_enu_mps: vec_enu(v),
+        })
+    }
+}

@@ -1,0 +1,112 @@
+use std::sync::{Arc, Mutex};
+
+use tokio::time::Duration;
+
+use super::*;
+use crate::flavour::Flavour;
+use crate::link::{ChannelLink, LinkError};
+use crate::setup::PlannerChoice;
+use crate::sim::SimRecord;
+use planner::channel::{A2gChannel, ChannelModel};
+use planner::scenario::{Scenario, World};
+
+fn heuristic_mission(world: &World) -> anyhow::Result<Mission> {
+    let a2g: Arc<dyn ChannelModel> = Arc::new(A2gChannel {
+        params: world.a2g,
+        carrier_hz: world.scenario.radio.carrier_hz,
+    });
+    let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
+    Ok(crate::setup::mission(
+        world,
+        &PlannerChoice::Heuristic,
+        a2g,
+        truth,
+    )?)
+}
+
+/// The dry-run path: the same loop over the in-process link, no sockets.
+#[tokio::test(start_paused = true)]
+async fn the_loop_flies_the_simulator_in_process() -> anyhow::Result<()> {
+    let world = Scenario::paper().build()?;
+    let mission = heuristic_mission(&world)?;
+    let cfg = FlyConfig::default();
+    let sc = crate::setup::sim_config(&world, Flavour::Px4, true);
+    let (a, s) = ChannelLink::pair(cfg.identity, sc.identity);
+    let rec = Arc::new(Mutex::new(SimRecord::default()));
+    let sim = tokio::spawn(crate::sim::run(Arc::new(s), sc, rec.clone()));
+    let r = fly(Arc::new(a), mission, cfg, std::future::pending::<()>()).await?;
+    sim.abort();
+    assert_eq!(r.outcome, Outcome::Completed, "{:#?}", r.events);
+    assert_eq!(r.gus_done, world.gus_enu_m.len());
+    assert_eq!(r.flavour, Some(Flavour::Px4), "detected from the heartbeat");
+    // Streamed at 10 Hz: on the paused clock every interval is exactly the period.
+    let p50 = crate::stats::Percentiles::of(r.stream_intervals_s.clone()).p50;
+    assert!((p50 - 0.1).abs() < 1e-6, "median interval {p50}");
+    let received = rec
+        .lock()
+        .map_err(|_| anyhow::anyhow!("poisoned"))?
+        .setpoints
+        .len() as u64;
+    assert_eq!(
+        received, r.setpoints_sent,
+        "the in-process link loses nothing"
+    );
+    Ok(())
+}
+
+/// Reads `peer` (the autopilot's end, with no autopilot behind it) until the agent's end is
+/// gone: `Ok(frames)` once every task holding the agent's link has ended, `Err` if frames still
+/// come after `patience`.
+async fn frames_until_closed(peer: &ChannelLink, patience: Duration) -> Result<u32, String> {
+    let mut frames = 0;
+    loop {
+        match tokio::time::timeout(patience, crate::link::VehicleLink::recv(peer)).await {
+            Ok(Ok(_)) => frames += 1,
+            Ok(Err(LinkError::Closed)) => return Ok(frames),
+            Ok(Err(e)) => return Err(e.to_string()),
+            Err(_) => return Err(format!("the agent's link still open after {frames} frames")),
+        }
+        if frames > 1000 {
+            return Err("the agent's tasks still send".into());
+        }
+    }
+}
+
+/// Dropping the fly future (here: a timeout around it, while it waits for a heartbeat that never
+/// comes) stops the heartbeat, the streamer and the receiver: the peer sees the link close.
+#[tokio::test(start_paused = true)]
+async fn dropping_the_flight_stops_its_tasks() -> anyhow::Result<()> {
+    let world = Scenario::paper().build()?;
+    let cfg = FlyConfig::default();
+    let (agent, peer) = ChannelLink::pair(cfg.identity, cfg.identity);
+    let flight = fly(
+        Arc::new(agent),
+        heuristic_mission(&world)?,
+        cfg,
+        std::future::pending::<()>(),
+    );
+    let cut = tokio::time::timeout(Duration::from_secs(5), flight).await;
+    assert!(cut.is_err(), "no autopilot: the flight cannot have ended");
+    let frames = frames_until_closed(&peer, Duration::from_secs(10))
+        .await
+        .map_err(anyhow::Error::msg)?;
+    // Our heartbeat went out while the flight ran (at 0, 1, …, 5 s).
+    assert!((5..=6).contains(&frames), "{frames} frames");
+    Ok(())
+}
+
+/// The shutdown future ends the flight with `Shutdown`, and its tasks with it.
+#[tokio::test(start_paused = true)]
+async fn shutdown_ends_the_flight_and_its_tasks() -> anyhow::Result<()> {
+    let world = Scenario::paper().build()?;
+    let cfg = FlyConfig::default();
+    let (agent, peer) = ChannelLink::pair(cfg.identity, cfg.identity);
+    let shutdown = tokio::time::sleep(Duration::from_secs(3));
+    let r = fly(Arc::new(agent), heuristic_mission(&world)?, cfg, shutdown).await;
+    assert!(matches!(r, Err(FlyError::Shutdown)), "{r:?}");
+    let frames = frames_until_closed(&peer, Duration::from_secs(10))
+        .await
+        .map_err(anyhow::Error::msg)?;
+    assert!((3..=4).contains(&frames), "{frames} frames");
+    Ok(())
+}
