@@ -142,3 +142,24 @@ fn plan_with_the_shipped_ckm_completes_and_a_missing_model_is_named() -> Result<
     );
     Ok(())
 }
+
+#[test]
+fn bad_fault_strings_fail_naming_the_value() -> Result<()> {
+    for (args, named) in [
+        (
+            &["sim", "--listen", "127.0.0.1:0", "--silence", "5:3"][..],
+            "5:3",
+        ),
+        (
+            &["sim", "--listen", "127.0.0.1:0", "--silence", "x:3"][..],
+            "\"x\"",
+        ),
+        (&["demo", "--pilot-mode", "70:hover"][..], "\"hover\""),
+        (&["demo", "--loss", "1.5"][..], "1.5"),
+        (&["demo", "--latency-ms=-3"][..], "got -3"),
+    ] {
+        let (ok, _, stderr) = ckmpilot(args)?;
+        ensure!(!ok && stderr.contains(named), "{args:?}: {stderr}");
+    }
+    Ok(())
+}
