@@ -111,7 +111,7 @@ fn plan_into_an_unwritable_folder_names_it() -> Result<()> {
 #[test]
 fn plan_with_the_shipped_ckm_completes_and_a_missing_model_is_named() -> Result<()> {
     let repo = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let ckm = repo.join(agent::plan::DEFAULT_CKM);
+    let ckm = repo.join(agent::setup::DEFAULT_CKM);
     let ckm_s = ckm.to_str().context("utf-8 path")?;
     let dir = tempfile::tempdir()?;
     let out = dir.path().join("plan");
@@ -140,5 +140,26 @@ fn plan_with_the_shipped_ckm_completes_and_a_missing_model_is_named() -> Result<
         !ok && stderr.contains("/nonexistent/ckm.onnx"),
         "a missing CKM must fail naming the file: {stderr}"
     );
+    Ok(())
+}
+
+#[test]
+fn bad_fault_strings_fail_naming_the_value() -> Result<()> {
+    for (args, named) in [
+        (
+            &["sim", "--listen", "127.0.0.1:0", "--silence", "5:3"][..],
+            "5:3",
+        ),
+        (
+            &["sim", "--listen", "127.0.0.1:0", "--silence", "x:3"][..],
+            "\"x\"",
+        ),
+        (&["demo", "--pilot-mode", "70:hover"][..], "\"hover\""),
+        (&["demo", "--loss", "1.5"][..], "1.5"),
+        (&["demo", "--latency-ms=-3"][..], "got -3"),
+    ] {
+        let (ok, _, stderr) = ckmpilot(args)?;
+        ensure!(!ok && stderr.contains(named), "{args:?}: {stderr}");
+    }
     Ok(())
 }
