@@ -9,7 +9,7 @@
 //! - [`ckm_export`]: a trained CKM as ONNX (normalisation inside, BatchNorm folded) + model card.
 //! - [`kriging`]: the ordinary-Kriging baseline (exponential covariance, subsample).
 //! - [`plots`]: the radar chart and learning curves (SVG).
-//! - [`ppo`]: PPO for the trajectory policy (so far: GAE).
+//! - [`ppo`]: PPO for the trajectory policy: training, evaluation, export.
 //! - [`report`]: the CKM comparison report (JSON and markdown).
 //! - [`bench`]: throughput benchmarks printed by `ckmpilot-train bench`.
 

@@ -1,5 +1,5 @@
 //! `ckmpilot-train`: offline work — datasets, baselines, CKM training and ONNX export, the
-//! shipped default models, benchmarks. WGAN and PPO training follow.
+//! shipped default models, PPO policy training and evaluation, benchmarks.
 
 use std::path::PathBuf;
 

@@ -1,6 +1,6 @@
 //! The CKM comparison report: every model and baseline scored on the same test split, next to
 //! the floor set by the ground truth's measurement noise. The CKM networks add their rows to the
-//! same table; the WGAN issue adds "MSE reduction with augmentation".
+//! same table.
 
 use std::fmt::Write as _;
 use std::time::Instant;

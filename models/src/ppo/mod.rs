@@ -1,4 +1,4 @@
-//! PPO for the trajectory policy (the paper's Algorithm 3), built up piece by piece.
+//! PPO for the trajectory policy (the paper's Algorithm 3).
 //!
 //! # Layout
 //! - [`gae`]: generalised advantage estimation over time-major rollouts, with truncation
