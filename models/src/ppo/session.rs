@@ -9,9 +9,9 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
-use planner::channel::{A2gChannel, ChannelModel};
+use inference::channel::{ChannelChoice, planning_channel};
+use planner::channel::ChannelModel;
 use planner::env::{EnvConfig, MissionEnv};
-use planner::features::FeatureSpec;
 use planner::scenario::World;
 use planner::seed::derive_seed;
 
@@ -60,22 +60,17 @@ impl TrainChannel {
         }
     }
 
+    /// The same channel as the planning-channel choice shared with the agent.
+    pub fn choice(&self) -> ChannelChoice {
+        match self {
+            TrainChannel::A2g => ChannelChoice::A2g,
+            TrainChannel::Ckm(path) => ChannelChoice::Ckm(path.clone()),
+        }
+    }
+
     /// One instance of the channel for `world`, fixed to `batch` GUs per call.
     pub fn build(&self, world: &World, batch: usize) -> Result<Arc<dyn ChannelModel>> {
-        Ok(match self {
-            TrainChannel::A2g => Arc::new(A2gChannel {
-                params: world.a2g,
-                carrier_hz: world.scenario.radio.carrier_hz,
-            }),
-            TrainChannel::Ckm(path) => {
-                let a = &world.scenario.area;
-                let spec = FeatureSpec::new(a.size_m, a.h_min_m, a.h_max_m);
-                Arc::new(
-                    inference::ckm::CkmModel::load(path, world.site.clone(), &spec, batch)
-                        .with_context(|| format!("loading the CKM {}", path.display()))?,
-                )
-            }
-        })
+        Ok(planning_channel(world, &self.choice(), batch)?)
     }
 }
 
