@@ -1,26 +1,46 @@
 //! Report pictures (SVG, plotters): the paper's radar chart of the CKM comparison and the
 //! learning curves.
 //!
+//! A leaf: it draws plain series (the simple structs below) and knows nothing of the reports or
+//! the training that produce them; the callers convert their data.
+//!
 //! plotters has no radar chart; it is drawn from polygons and text on the backend (by hand).
 
 use plotters::prelude::*;
 
-use crate::ckm::EpochLog;
-use crate::report::{CkmReport, ModelRow};
+/// Why a picture could not be drawn.
+#[derive(Debug, thiserror::Error)]
+pub enum PlotError {
+    /// The drawing backend failed.
+    #[error("drawing the {chart}: {message}")]
+    Draw {
+        chart: &'static str,
+        message: String,
+    },
+    /// A radar series does not give one value per axis.
+    #[error("drawing the radar chart: {label:?} has {values} values for {axes} axes")]
+    RadarShape {
+        label: String,
+        values: usize,
+        axes: usize,
+    },
+}
 
-/// A radar axis: its label and the row's value on it.
-type Axis = (&'static str, fn(&ModelRow) -> f64);
+impl PlotError {
+    fn draw(chart: &'static str) -> impl FnOnce(Box<dyn std::error::Error>) -> PlotError {
+        move |e| PlotError::Draw {
+            chart,
+            message: e.to_string(),
+        }
+    }
+}
 
-/// The radar chart's axes (lower is better on every axis).
-fn axes() -> Vec<Axis> {
-    vec![
-        ("RMSE (dB)", |r| r.test.rmse_db),
-        ("MSE (dB²)", |r| r.test.mse_db2),
-        ("MAPE (%)", |r| r.test.mape_percent),
-        ("training time (s)", |r| r.train_time_s),
-        ("inference (µs/link)", |r| r.infer_per_link_us),
-        ("parameters", |r| r.params as f64),
-    ]
+/// One model on the radar chart: its legend label and its raw values, one per axis (in the
+/// order of the axes; each axis is min–max scaled over the series by [`radar_scale`]).
+#[derive(Debug, Clone, PartialEq)]
+pub struct RadarSeries {
+    pub label: String,
+    pub values: Vec<f64>,
 }
 
 /// Min–max scaling to [0.1, 1] over the models, as in the paper (a constant axis maps to 0.55).
@@ -50,21 +70,30 @@ const PALETTE: [RGBColor; 8] = [
     RGBColor(23, 190, 207),
 ];
 
-/// The radar chart of the report's learned models and baselines (oracle rows left out: they
-/// are floors, not predictors), SVG text.
-pub fn radar_svg(report: &CkmReport) -> Result<String, String> {
-    let rows: Vec<&ModelRow> = report.rows.iter().filter(|r| r.kind != "oracle").collect();
+/// The radar chart of `series` over the axes labelled `axes` (lower is better on every axis),
+/// SVG text.
+pub fn radar_svg(axes: &[&str], series: &[RadarSeries]) -> Result<String, PlotError> {
+    if let Some(s) = series.iter().find(|s| s.values.len() != axes.len()) {
+        return Err(PlotError::RadarShape {
+            label: s.label.clone(),
+            values: s.values.len(),
+            axes: axes.len(),
+        });
+    }
     let mut svg = String::new();
-    draw_radar(&rows, &mut svg).map_err(|e| format!("drawing the radar chart: {e}"))?;
+    draw_radar(axes, series, &mut svg).map_err(PlotError::draw("radar chart"))?;
     Ok(svg)
 }
 
-fn draw_radar(rows: &[&ModelRow], svg: &mut String) -> Result<(), Box<dyn std::error::Error>> {
+fn draw_radar(
+    axes: &[&str],
+    series: &[RadarSeries],
+    svg: &mut String,
+) -> Result<(), Box<dyn std::error::Error>> {
     let (w, h) = (1120i32, 640i32);
     let root = SVGBackend::with_string(svg, (w as u32, h as u32)).into_drawing_area();
     root.fill(&WHITE)?;
     let (cx, cy, radius) = (330.0f64, 330.0f64, 240.0f64);
-    let axes = axes();
     let k = axes.len();
     let at = |i: usize, r: f64| -> (i32, i32) {
         let a = -std::f64::consts::FRAC_PI_2 + 2.0 * std::f64::consts::PI * i as f64 / k as f64;
@@ -83,7 +112,7 @@ fn draw_radar(rows: &[&ModelRow], svg: &mut String) -> Result<(), Box<dyn std::e
         pts.push(pts[0]);
         root.draw(&PathElement::new(pts, RGBColor(200, 200, 200)))?;
     }
-    for (i, (label, _)) in axes.iter().enumerate() {
+    for (i, label) in axes.iter().enumerate() {
         root.draw(&PathElement::new(
             vec![at(i, 0.0), at(i, 1.0)],
             RGBColor(170, 170, 170),
@@ -95,11 +124,10 @@ fn draw_radar(rows: &[&ModelRow], svg: &mut String) -> Result<(), Box<dyn std::e
             ("sans-serif", 14),
         ))?;
     }
-    let scaled: Vec<Vec<f64>> = axes
-        .iter()
-        .map(|(_, f)| radar_scale(&rows.iter().map(|r| f(r)).collect::<Vec<_>>()))
+    let scaled: Vec<Vec<f64>> = (0..k)
+        .map(|i| radar_scale(&series.iter().map(|s| s.values[i]).collect::<Vec<_>>()))
         .collect();
-    for (m, row) in rows.iter().enumerate() {
+    for (m, s) in series.iter().enumerate() {
         let colour = PALETTE[m % PALETTE.len()];
         let mut pts: Vec<(i32, i32)> = (0..k).map(|i| at(i, scaled[i][m])).collect();
         pts.push(pts[0]);
@@ -107,38 +135,49 @@ fn draw_radar(rows: &[&ModelRow], svg: &mut String) -> Result<(), Box<dyn std::e
         root.draw(&PathElement::new(pts, colour.stroke_width(2)))?;
         let y = 80 + 26 * m as i32;
         root.draw(&Rectangle::new([(660, y), (680, y + 14)], colour.filled()))?;
-        root.draw(&Text::new(
-            format!("{} ({:.2} dB)", row.name, row.test.rmse_db),
-            (688, y),
-            ("sans-serif", 14),
-        ))?;
+        root.draw(&Text::new(s.label.clone(), (688, y), ("sans-serif", 14)))?;
     }
     root.present()?;
     Ok(())
 }
 
+/// One epoch of a learning curve: the training and validation losses.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpochPoint {
+    pub epoch: usize,
+    pub train: f64,
+    pub val: f64,
+}
+
+/// A named learning curve.
+#[derive(Debug, Clone, PartialEq)]
+pub struct LearningCurve {
+    pub name: String,
+    pub epochs: Vec<EpochPoint>,
+}
+
 /// Learning curves (normalised MSE, log scale) of each trained variant, SVG text.
-pub fn curves_svg(curves: &[(String, Vec<EpochLog>)]) -> Result<String, String> {
+pub fn curves_svg(curves: &[LearningCurve]) -> Result<String, PlotError> {
     let mut svg = String::new();
-    draw_curves(curves, &mut svg).map_err(|e| format!("drawing the learning curves: {e}"))?;
+    draw_curves(curves, &mut svg).map_err(PlotError::draw("learning curves"))?;
     Ok(svg)
 }
 
 fn draw_curves(
-    curves: &[(String, Vec<EpochLog>)],
+    curves: &[LearningCurve],
     svg: &mut String,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let root = SVGBackend::with_string(svg, (900, 520)).into_drawing_area();
     root.fill(&WHITE)?;
     let epochs = curves
         .iter()
-        .map(|(_, c)| c.len())
+        .map(|c| c.epochs.len())
         .max()
         .unwrap_or(1)
         .max(2);
     let vals = curves
         .iter()
-        .flat_map(|(_, c)| c.iter().flat_map(|e| [e.train_mse, e.val_mse]))
+        .flat_map(|c| c.epochs.iter().flat_map(|e| [e.train, e.val]))
         .filter(|v| v.is_finite() && *v > 0.0);
     let (lo, hi) = vals.fold((f64::INFINITY, 0.0f64), |(a, b), v| (a.min(v), b.max(v)));
     let (lo, hi) = if lo < hi {
@@ -160,17 +199,17 @@ fn draw_curves(
         .x_desc("epoch")
         .y_desc("MSE (normalised gain)")
         .draw()?;
-    for (m, (name, c)) in curves.iter().enumerate() {
+    for (m, c) in curves.iter().enumerate() {
         let colour = PALETTE[m % PALETTE.len()];
         chart
             .draw_series(LineSeries::new(
-                c.iter().map(|e| (e.epoch, e.val_mse)),
+                c.epochs.iter().map(|e| (e.epoch, e.val)),
                 colour.stroke_width(2),
             ))?
-            .label(format!("{name} validation"))
+            .label(format!("{} validation", c.name))
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
         chart.draw_series(DashedLineSeries::new(
-            c.iter().map(|e| (e.epoch, e.train_mse)),
+            c.epochs.iter().map(|e| (e.epoch, e.train)),
             6,
             4,
             colour.into(),
@@ -185,43 +224,37 @@ fn draw_curves(
     Ok(())
 }
 
-/// The columns of a PPO `train_log.csv` the learning-curve plot uses.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
-pub struct CurveRow {
+/// One PPO update on the policy learning curve: the training episodes' mean return and success
+/// rate after `global_step` environment steps (NaN: no episode ended; such points are skipped).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrainingPoint {
     pub global_step: usize,
-    #[serde(rename = "charts/episodic_return")]
     pub episodic_return: f64,
-    #[serde(rename = "charts/success_rate")]
     pub success_rate: f64,
 }
 
-/// Reads the rows of a PPO training log (NaN cells stay NaN).
-pub fn read_learning_curve(path: &std::path::Path) -> anyhow::Result<Vec<CurveRow>> {
-    use anyhow::Context as _;
-    let mut r =
-        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
-    r.deserialize()
-        .map(|row| {
-            row.with_context(|| format!("{}: a row that is not a training log row", path.display()))
-        })
-        .collect()
+/// One held-out validation on the policy learning curve.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ValidationPoint {
+    pub global_step: usize,
+    pub success_rate: f64,
 }
 
 /// Two panels against environment steps: the training episodes' mean return, and the success
 /// rate of training episodes (line) and of held-out validation (points).
 pub fn policy_curves_svg(
-    rows: &[CurveRow],
-    validation: &[crate::ppo::session::Validation],
-) -> Result<String, String> {
+    rows: &[TrainingPoint],
+    validation: &[ValidationPoint],
+) -> Result<String, PlotError> {
     let mut svg = String::new();
     draw_policy_curves(rows, validation, &mut svg)
-        .map_err(|e| format!("drawing the policy learning curves: {e}"))?;
+        .map_err(PlotError::draw("policy learning curves"))?;
     Ok(svg)
 }
 
 fn draw_policy_curves(
-    rows: &[CurveRow],
-    validation: &[crate::ppo::session::Validation],
+    rows: &[TrainingPoint],
+    validation: &[ValidationPoint],
     svg: &mut String,
 ) -> Result<(), Box<dyn std::error::Error>> {
     let root = SVGBackend::with_string(svg, (900, 720)).into_drawing_area();
@@ -300,18 +333,30 @@ mod tests {
 
     #[test]
     fn learning_curves_draw_one_line_per_variant() {
-        let curve = |k: f64| -> Vec<EpochLog> {
-            (1..=5)
-                .map(|e| EpochLog {
+        let curve = |name: &str, k: f64| LearningCurve {
+            name: name.into(),
+            epochs: (1..=5)
+                .map(|e| EpochPoint {
                     epoch: e,
-                    train_mse: k / e as f64,
-                    val_mse: 1.2 * k / e as f64,
-                    lr: 1e-3,
+                    train: k / e as f64,
+                    val: 1.2 * k / e as f64,
                 })
-                .collect()
+                .collect(),
         };
-        let svg =
-            curves_svg(&[("kd".into(), curve(0.1)), ("basic".into(), curve(0.2))]).expect("svg");
+        let svg = curves_svg(&[curve("kd", 0.1), curve("basic", 0.2)]).expect("svg");
         assert!(svg.contains("kd validation") && svg.contains("basic validation"));
+    }
+
+    #[test]
+    fn a_radar_series_without_one_value_per_axis_is_an_error_naming_it() {
+        let series = [RadarSeries {
+            label: "kNN".into(),
+            values: vec![1.0],
+        }];
+        let e = radar_svg(&["RMSE (dB)", "MAPE (%)"], &series).expect_err("shape");
+        assert_eq!(
+            e.to_string(),
+            "drawing the radar chart: \"kNN\" has 1 values for 2 axes"
+        );
     }
 }

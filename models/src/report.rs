@@ -12,6 +12,7 @@ use planner::scenario::World;
 use crate::baselines::{Metrics, a2g_gain_db, fit_a2g, knn_predict, metrics};
 use crate::ckm::CkmData;
 use crate::dataset::{Sample, Split};
+use crate::plots::{EpochPoint, LearningCurve, PlotError, RadarSeries};
 
 /// One model's row.
 #[derive(Debug, Clone, Serialize)]
@@ -330,11 +331,22 @@ pub fn with_ckms(
                 "onnx_bytes": onnx.len(),
             }),
         });
-        curves.push((stem.trim_start_matches("ckm_").to_string(), model.curve));
+        curves.push(LearningCurve {
+            name: stem.trim_start_matches("ckm_").to_string(),
+            epochs: model
+                .curve
+                .iter()
+                .map(|e| EpochPoint {
+                    epoch: e.epoch,
+                    train: e.train_mse,
+                    val: e.val_mse,
+                })
+                .collect(),
+        });
     }
     if !curves.is_empty() {
         let path = out.join("curves.svg");
-        let svg = crate::plots::curves_svg(&curves).map_err(anyhow::Error::msg)?;
+        let svg = crate::plots::curves_svg(&curves)?;
         std::fs::write(&path, svg).with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(report)
@@ -348,12 +360,44 @@ pub fn write(report: &CkmReport, out: &std::path::Path) -> anyhow::Result<String
     std::fs::write(&json, serde_json::to_string_pretty(report)?)
         .with_context(|| format!("writing {}", json.display()))?;
     let radar = out.join("radar.svg");
-    let svg = crate::plots::radar_svg(report).map_err(anyhow::Error::msg)?;
+    let svg = radar_svg(report)?;
     std::fs::write(&radar, svg).with_context(|| format!("writing {}", radar.display()))?;
     let md = markdown(report);
     let md_path = out.join("report.md");
     std::fs::write(&md_path, &md).with_context(|| format!("writing {}", md_path.display()))?;
     Ok(md)
+}
+
+/// A radar axis: its label and the row's value on it.
+type Axis = (&'static str, fn(&ModelRow) -> f64);
+
+/// The radar chart's axes (lower is better on every axis).
+fn radar_axes() -> Vec<Axis> {
+    vec![
+        ("RMSE (dB)", |r| r.test.rmse_db),
+        ("MSE (dB²)", |r| r.test.mse_db2),
+        ("MAPE (%)", |r| r.test.mape_percent),
+        ("training time (s)", |r| r.train_time_s),
+        ("inference (µs/link)", |r| r.infer_per_link_us),
+        ("parameters", |r| r.params as f64),
+    ]
+}
+
+/// The radar chart of the report's learned models and baselines (oracle rows left out: they
+/// are floors, not predictors), SVG text.
+pub fn radar_svg(report: &CkmReport) -> Result<String, PlotError> {
+    let axes = radar_axes();
+    let labels: Vec<&str> = axes.iter().map(|(label, _)| *label).collect();
+    let series: Vec<RadarSeries> = report
+        .rows
+        .iter()
+        .filter(|r| r.kind != "oracle")
+        .map(|r| RadarSeries {
+            label: format!("{} ({:.2} dB)", r.name, r.test.rmse_db),
+            values: axes.iter().map(|(_, f)| f(r)).collect(),
+        })
+        .collect();
+    crate::plots::radar_svg(&labels, &series)
 }
 
 /// The report as a markdown table.

@@ -15,6 +15,8 @@ use planner::env::{EnvConfig, MissionEnv};
 use planner::scenario::World;
 use planner::seed::derive_seed;
 
+use crate::plots::{TrainingPoint, ValidationPoint, policy_curves_svg};
+
 use super::eval::{BurnPolicy, run_episode};
 use super::export::{RunInfo, write};
 use super::train::{PpoConfig, Trainer, UpdateLog};
@@ -238,8 +240,15 @@ pub fn train_policy(
     };
     let card = super::export::card(&net, t.obs_rms(), &run);
     let (policy, card_path) = write(out, "policy", &net, &card)?;
-    let rows = crate::plots::read_learning_curve(&log_path)?;
-    let svg = crate::plots::policy_curves_svg(&rows, &vals).map_err(anyhow::Error::msg)?;
+    let rows = read_learning_curve(&log_path)?;
+    let val_points: Vec<ValidationPoint> = vals
+        .iter()
+        .map(|v| ValidationPoint {
+            global_step: v.global_step,
+            success_rate: v.success_rate,
+        })
+        .collect();
+    let svg = policy_curves_svg(&rows, &val_points)?;
     std::fs::write(out.join("learning_curve.svg"), svg)
         .with_context(|| format!("writing {}", out.join("learning_curve.svg").display()))?;
     Ok(SessionOutcome {
@@ -249,6 +258,34 @@ pub fn train_policy(
         validation: vals.last().copied(),
         train_time_s,
     })
+}
+
+/// The columns of a PPO `train_log.csv` the learning-curve plot uses.
+#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
+struct CurveRow {
+    global_step: usize,
+    #[serde(rename = "charts/episodic_return")]
+    episodic_return: f64,
+    #[serde(rename = "charts/success_rate")]
+    success_rate: f64,
+}
+
+/// Reads the rows of a PPO training log as learning-curve points (NaN cells stay NaN).
+fn read_learning_curve(path: &Path) -> Result<Vec<TrainingPoint>> {
+    let mut r =
+        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
+    r.deserialize()
+        .map(|row| {
+            let row: CurveRow = row.with_context(|| {
+                format!("{}: a row that is not a training log row", path.display())
+            })?;
+            Ok(TrainingPoint {
+                global_step: row.global_step,
+                episodic_return: row.episodic_return,
+                success_rate: row.success_rate,
+            })
+        })
+        .collect()
 }
 
 #[cfg(test)]
