@@ -7,9 +7,10 @@ use anyhow::{Context, Result};
 
 use agent::plan::{Firmware, PlannerChoice, fly_in_process};
 use agent::policy::PolicyModel;
+use models::ppo::config::PpoConfig;
 use models::ppo::eval::BurnPolicy;
 use models::ppo::export::{RunInfo, card, write};
-use models::ppo::train::{PpoConfig, Trainer};
+use models::ppo::train::Trainer;
 use planner::channel::{A2gChannel, ChannelModel};
 use planner::env::{EnvConfig, MissionEnv, MissionParams, ObsSpec};
 use planner::layouts::LayoutConfig;

@@ -147,7 +147,8 @@ pub fn ppo(
     updates: usize,
     seed: u64,
 ) -> anyhow::Result<()> {
-    use crate::ppo::train::{PpoConfig, Trainer};
+    use crate::ppo::config::PpoConfig;
+    use crate::ppo::train::Trainer;
     let n = world.gus_enu_m.len();
     println!("PPO training (16 envs × 128 steps, 32 minibatches × 10 epochs, 64-64 MLPs, {n} GUs)");
     for ch in channels {

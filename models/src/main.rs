@@ -226,9 +226,9 @@ struct PpoArgs {
 }
 
 impl PpoArgs {
-    fn config(&self, world: &planner::scenario::World) -> models::ppo::train::PpoConfig {
+    fn config(&self, world: &planner::scenario::World) -> models::ppo::config::PpoConfig {
         let n = world.gus_enu_m.len();
-        models::ppo::train::PpoConfig {
+        models::ppo::config::PpoConfig {
             total_steps: self.total_steps,
             n_envs: self.n_envs,
             n_steps: self.n_steps,

@@ -7,9 +7,9 @@ use planner::channel::ChannelModel;
 use planner::env::{ACTION_DIM, EnvError, MissionEnv};
 use planner::planners::{Planner, PlannerInput, PolicyDriver, run_mission};
 
+use super::config::PpoConfig;
 use super::net::ActorCritic;
 use super::normalize::RunningMeanStd;
-use super::train::PpoConfig;
 
 /// The deterministic policy μ(normalise(obs)), its action read under `actions`
 /// ([`PolicyDriver`]) as the exported policy's is onboard.

@@ -17,9 +17,9 @@ use planner::policy_card::{
 };
 use planner::scenario::World;
 
+use super::config::PpoConfig;
 use super::net::ActorCritic;
 use super::normalize::{NORM_EPS, RunningMeanStd};
-use super::train::PpoConfig;
 use crate::onnx::{Dim, GraphBuilder, encode, value_info};
 
 fn values<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {

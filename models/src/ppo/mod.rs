@@ -5,17 +5,26 @@
 //!   bootstrapped from the value of the true next state.
 //! - [`normalize`]: running observation statistics, saved with the policy.
 //! - [`net`]: the Gaussian actor-critic (burn).
-//! - [`train`]: rollouts over random GU layouts and the clipped-surrogate update.
+//! - [`tensors`]: host vectors to tensors and back, global gradient-norm clipping.
+//! - [`config`]: PPO's settings ([`config::PpoConfig`], CleanRL's defaults).
+//! - [`checkpoint`]: weights, Adam state and statistics saved and restored.
+//! - [`log`]: the figures of each update, as `train_log.csv` rows, and the rows read back.
+//! - [`train`]: the loop: rollouts over random GU layouts, GAE, the clipped-surrogate update and
+//!   the logged figures.
 //! - [`eval`]: the trained policy as a planner, and whole-mission outcomes.
 //! - [`export`]: the deterministic policy as ONNX with its card.
 //! - [`session`]: a whole `train-policy` run (logs, validation, checkpoints, export).
 //! - [`compare`]: the held-out comparison behind `eval-policy`.
 
+pub mod checkpoint;
 pub mod compare;
+pub mod config;
 pub mod eval;
 pub mod export;
 pub mod gae;
+pub mod log;
 pub mod net;
 pub mod normalize;
 pub mod session;
+pub mod tensors;
 pub mod train;

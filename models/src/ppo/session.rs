@@ -15,11 +15,13 @@ use planner::env::{EnvConfig, MissionEnv};
 use planner::scenario::World;
 use planner::seed::derive_seed;
 
-use crate::plots::{TrainingPoint, ValidationPoint, policy_curves_svg};
+use crate::plots::{ValidationPoint, policy_curves_svg};
 
+use super::config::PpoConfig;
 use super::eval::{BurnPolicy, run_episode};
 use super::export::{RunInfo, write};
-use super::train::{PpoConfig, Trainer, UpdateLog};
+use super::log::{UpdateLog, read_learning_curve};
+use super::train::Trainer;
 
 /// The default CKM a `ckm` channel means: the shipped compact KD-CKM.
 pub use inference::ckm::DEFAULT_CKM;
@@ -79,9 +81,11 @@ impl TrainChannel {
 /// Settings of a run beyond PPO's.
 #[derive(Debug, Clone, Serialize)]
 pub struct SessionConfig {
+    /// The planning channel's label ([`TrainChannel::label`]).
     pub channel: String,
     /// Validate every this many updates (0: only at the end).
     pub eval_every: usize,
+    /// Held-out layouts of each validation.
     pub eval_layouts: usize,
     /// Checkpoint every this many updates (0: only at the end).
     pub checkpoint_every: usize,
@@ -258,34 +262,6 @@ pub fn train_policy(
         validation: vals.last().copied(),
         train_time_s,
     })
-}
-
-/// The columns of a PPO `train_log.csv` the learning-curve plot uses.
-#[derive(Debug, Clone, Copy, PartialEq, serde::Deserialize)]
-struct CurveRow {
-    global_step: usize,
-    #[serde(rename = "charts/episodic_return")]
-    episodic_return: f64,
-    #[serde(rename = "charts/success_rate")]
-    success_rate: f64,
-}
-
-/// Reads the rows of a PPO training log as learning-curve points (NaN cells stay NaN).
-fn read_learning_curve(path: &Path) -> Result<Vec<TrainingPoint>> {
-    let mut r =
-        csv::Reader::from_path(path).with_context(|| format!("reading {}", path.display()))?;
-    r.deserialize()
-        .map(|row| {
-            let row: CurveRow = row.with_context(|| {
-                format!("{}: a row that is not a training log row", path.display())
-            })?;
-            Ok(TrainingPoint {
-                global_step: row.global_step,
-                episodic_return: row.episodic_return,
-                success_rate: row.success_rate,
-            })
-        })
-        .collect()
 }
 
 #[cfg(test)]

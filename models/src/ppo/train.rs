@@ -7,6 +7,12 @@
 //! of the discounted return; both are clipped to ±10. Unlike CleanRL, a time-out bootstraps the
 //! value of the state it reached ([`super::gae`]).
 //!
+//! One update ([`Trainer::step`]) reads top to bottom: [`Trainer::rollout`] (act, step, scale
+//! rewards, bootstrap, GAE), [`Trainer::optimise`] (epochs of shuffled minibatches of the
+//! clipped-surrogate loss) and [`Trainer::update_log`] (the figures CleanRL logs,
+//! [`super::log`]). The settings are in [`super::config`], checkpoints in [`super::checkpoint`],
+//! tensor plumbing in [`super::tensors`].
+//!
 //! Randomness: one `seed` gives the network initialisation, every environment's layout stream and
 //! a per-update action-noise stream, so the same binary and seed train the same policy. Resuming
 //! from a checkpoint restores weights, Adam state and statistics and starts fresh episodes.
@@ -15,225 +21,26 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use burn::module::{Module, ModuleVisitor, Param};
 use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
 use burn::prelude::*;
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng, rngs::StdRng};
 use rand_distr::StandardNormal;
-use serde::{Deserialize, Serialize};
 
 use planner::channel::ChannelModel;
-use planner::env::{ACTION_DIM, EnvConfig, MissionEnv, ModelError, PolicyActions};
-use planner::layouts::{LayoutConfig, random_layout};
+use planner::env::{ACTION_DIM, EnvConfig, MissionEnv, ModelError};
+use planner::layouts::random_layout;
 use planner::scenario::World;
 use planner::seed::derive_seed;
 use planner::vec_env::{LayoutSampler, VecEnv, VecStep};
 
+use super::checkpoint::{self, CheckpointState};
+use super::config::PpoConfig;
 use super::gae::{StepRecord, gae};
+use super::log::UpdateLog;
 use super::net::ActorCritic;
 use super::normalize::{NORM_EPS, RunningMeanStd};
-
-/// PPO settings; defaults are CleanRL's continuous-action ones where they exist.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct PpoConfig {
-    pub total_steps: usize,
-    pub n_envs: usize,
-    /// Steps per environment per rollout (n_envs × n_steps = 2048 by default).
-    pub n_steps: usize,
-    pub minibatches: usize,
-    pub epochs: usize,
-    pub lr: f64,
-    /// Linear decay of the learning rate to 0 over the run.
-    pub anneal_lr: bool,
-    pub gamma: f32,
-    pub gae_lambda: f32,
-    pub clip: f32,
-    pub clip_value_loss: bool,
-    pub ent_coef: f32,
-    pub vf_coef: f32,
-    pub max_grad_norm: f32,
-    /// Stop an update's epochs early once the approximate KL passes this (CleanRL: off).
-    pub target_kl: Option<f32>,
-    pub norm_adv: bool,
-    /// Clip of normalised observations and scaled rewards.
-    pub obs_clip: f64,
-    pub reward_clip: f64,
-    pub normalize_reward: bool,
-    pub hidden: Vec<usize>,
-    pub log_std_init: f32,
-    pub seed: u64,
-    pub layouts: LayoutConfig,
-    /// How the policy's actions are read (relative heading, return left to `fly_towards`).
-    pub actions: PolicyActions,
-    /// σ of the planning channel's error that decides delivery in training ([`ModelError`]),
-    /// dB; 0: the planning channel delivers exactly what it predicts.
-    pub model_error_db: f64,
-    /// The error field's decorrelation distances over the GU and the UAV position, m.
-    pub model_error_decorrelation_m: [f64; 2],
-}
-
-impl Default for PpoConfig {
-    fn default() -> Self {
-        PpoConfig {
-            total_steps: 1_000_000,
-            n_envs: 16,
-            n_steps: 128,
-            minibatches: 32,
-            epochs: 10,
-            lr: 3e-4,
-            anneal_lr: true,
-            gamma: 0.99,
-            gae_lambda: 0.95,
-            clip: 0.2,
-            clip_value_loss: true,
-            ent_coef: 0.0,
-            vf_coef: 0.5,
-            max_grad_norm: 0.5,
-            target_kl: None,
-            norm_adv: true,
-            obs_clip: 10.0,
-            reward_clip: 10.0,
-            normalize_reward: true,
-            hidden: vec![64, 64],
-            log_std_init: 0.0,
-            seed: 1,
-            layouts: LayoutConfig {
-                min_gus: 15,
-                max_gus: 15,
-            },
-            actions: PolicyActions::default(),
-            model_error_db: 6.0,
-            model_error_decorrelation_m: [40.0, 120.0],
-        }
-    }
-}
-
-impl PpoConfig {
-    pub fn batch(&self) -> usize {
-        self.n_envs * self.n_steps
-    }
-
-    pub fn updates(&self) -> usize {
-        self.total_steps.div_ceil(self.batch().max(1))
-    }
-}
-
-/// One update's figures, under CleanRL's metric names (CSV columns in this order).
-#[derive(Debug, Clone, Copy, Default, PartialEq, Serialize, Deserialize)]
-pub struct UpdateLog {
-    pub update: usize,
-    pub global_step: usize,
-    #[serde(rename = "charts/learning_rate")]
-    pub learning_rate: f64,
-    /// Mean undiscounted return of the episodes that ended in this rollout (NaN if none).
-    #[serde(rename = "charts/episodic_return")]
-    pub episodic_return: f64,
-    #[serde(rename = "charts/episodic_length")]
-    pub episodic_length: f64,
-    #[serde(rename = "charts/episodes")]
-    pub episodes: usize,
-    /// Share of those episodes that ended in success (every payload delivered, back home).
-    #[serde(rename = "charts/success_rate")]
-    pub success_rate: f64,
-    /// Mean mission time of the successful ones, s (NaN if none).
-    #[serde(rename = "charts/mission_time_s")]
-    pub mission_time_s: f64,
-    #[serde(rename = "losses/value_loss")]
-    pub value_loss: f64,
-    #[serde(rename = "losses/policy_loss")]
-    pub policy_loss: f64,
-    #[serde(rename = "losses/entropy")]
-    pub entropy: f64,
-    #[serde(rename = "losses/old_approx_kl")]
-    pub old_approx_kl: f64,
-    #[serde(rename = "losses/approx_kl")]
-    pub approx_kl: f64,
-    #[serde(rename = "losses/clipfrac")]
-    pub clipfrac: f64,
-    #[serde(rename = "losses/explained_variance")]
-    pub explained_variance: f64,
-    #[serde(rename = "charts/SPS")]
-    pub sps: f64,
-    /// Wall-clock seconds of the rollout and of the update.
-    pub rollout_s: f64,
-    pub update_s: f64,
-}
-
-/// Sums the squares of every gradient (for global-norm clipping, as PyTorch's
-/// `clip_grad_norm_`; burn's own norm clipping works per tensor).
-struct GradNorm<'a> {
-    grads: &'a GradientsParams,
-    sum_sq: f64,
-}
-
-impl ModuleVisitor for GradNorm<'_> {
-    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        if let Some(g) = self.grads.get::<D>(param.id) {
-            self.sum_sq += f64::from(g.square().sum().into_scalar::<f32>());
-        }
-    }
-}
-
-/// Scales every gradient by `k`.
-struct GradScale<'a> {
-    grads: &'a mut GradientsParams,
-    k: f32,
-}
-
-impl ModuleVisitor for GradScale<'_> {
-    fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
-        if let Some(g) = self.grads.remove::<D>(param.id) {
-            self.grads.register::<D>(param.id, g.mul_scalar(self.k));
-        }
-    }
-}
-
-/// Clips the global gradient norm to `max_norm`; returns the norm before clipping.
-fn clip_global_norm(net: &ActorCritic, grads: &mut GradientsParams, max_norm: f32) -> f64 {
-    let mut n = GradNorm { grads, sum_sq: 0.0 };
-    net.visit(&mut n);
-    let norm = n.sum_sq.sqrt();
-    if norm > f64::from(max_norm) {
-        let k = (f64::from(max_norm) / (norm + 1e-6)) as f32;
-        net.visit(&mut GradScale { grads, k });
-    }
-    norm
-}
-
-fn tensor2(data: Vec<f32>, rows: usize, cols: usize, device: &Device) -> Tensor<2> {
-    Tensor::from_data(TensorData::new(data, [rows, cols]), device)
-}
-
-fn tensor1(data: Vec<f32>, device: &Device) -> Tensor<1> {
-    let n = data.len();
-    Tensor::from_data(TensorData::new(data, [n]), device)
-}
-
-fn host(t: Tensor<1>) -> Vec<f32> {
-    t.into_data()
-        .as_slice::<f32>()
-        .map(|s| s.to_vec())
-        .unwrap_or_default()
-}
-
-fn host2(t: Tensor<2>) -> Vec<f32> {
-    t.into_data()
-        .as_slice::<f32>()
-        .map(|s| s.to_vec())
-        .unwrap_or_default()
-}
-
-/// What is saved beside the weights in a checkpoint.
-#[derive(Debug, Clone, Serialize, Deserialize)]
-struct CheckpointState {
-    config: PpoConfig,
-    update: usize,
-    global_step: usize,
-    obs_rms: RunningMeanStd,
-    ret_rms: RunningMeanStd,
-}
+use super::tensors::{clip_global_norm, host, host2, tensor1, tensor2};
 
 /// A PPO run in progress over the planning channel `C`.
 pub struct Trainer<C> {
@@ -378,20 +185,38 @@ impl<C: ChannelModel> Trainer<C> {
 
     /// One rollout and one PPO update.
     pub fn step(&mut self) -> Result<UpdateLog> {
-        let cfg = self.cfg.clone();
-        let (n, t_len, d) = (cfg.n_envs, cfg.n_steps, self.obs_dim());
-        let lr = if cfg.anneal_lr {
-            cfg.lr * (1.0 - self.update as f64 / cfg.updates().max(1) as f64)
-        } else {
-            cfg.lr
-        };
+        let lr = self.learning_rate();
+        // One stream per update: the rollout's action noise, then the minibatch shuffles.
         let mut rng = StdRng::seed_from_u64(derive_seed(
-            cfg.seed ^ (self.update as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
+            self.cfg.seed ^ (self.update as u64).wrapping_mul(0x9E37_79B9_7F4A_7C15),
             "ppo-actions",
         ));
         let t0 = Instant::now();
+        let rollout = self.rollout(&mut rng)?;
+        let rollout_s = t0.elapsed().as_secs_f64();
+        let t1 = Instant::now();
+        let losses = self.optimise(&rollout, lr, &mut rng);
+        let update_s = t1.elapsed().as_secs_f64();
+        self.update += 1;
+        Ok(self.update_log(lr, &rollout, &losses, rollout_s, update_s))
+    }
 
-        // ---- rollout ----
+    /// This update's learning rate (decayed linearly to 0 over the run with `anneal_lr`).
+    fn learning_rate(&self) -> f64 {
+        let cfg = &self.cfg;
+        if cfg.anneal_lr {
+            cfg.lr * (1.0 - self.update as f64 / cfg.updates().max(1) as f64)
+        } else {
+            cfg.lr
+        }
+    }
+
+    /// Steps every environment `n_steps` times with actions sampled from the current policy
+    /// (noise from `rng`), updating the observation statistics before each step and scaling the
+    /// rewards once the return statistics include it; then V(s_{t+1}) for every row and GAE.
+    fn rollout(&mut self, rng: &mut StdRng) -> Result<Rollout> {
+        let cfg = self.cfg.clone();
+        let (n, t_len, d) = (cfg.n_envs, cfg.n_steps, self.obs_dim());
         let plain = Device::flex();
         let policy = self.policy();
         let mut b_obs = Vec::with_capacity(t_len * n * d);
@@ -399,7 +224,7 @@ impl<C: ChannelModel> Trainer<C> {
         let mut b_logp = Vec::with_capacity(t_len * n);
         let mut records: Vec<StepRecord> = Vec::with_capacity(t_len * n);
         let mut final_values: Vec<Option<f32>> = Vec::with_capacity(t_len * n);
-        let (mut ep_returns, mut ep_lens, mut successes, mut times) = (vec![], vec![], 0, vec![]);
+        let mut episodes = Episodes::default();
         let mut out = VecStep::default();
         let mut next_obs = vec![0.0f32; n * d];
         let std: Vec<f32> = host(policy.std());
@@ -453,11 +278,12 @@ impl<C: ChannelModel> Trainer<C> {
                 });
                 final_values.push(trunc_v[e]);
                 if out.terminated[e] || out.truncated[e] {
-                    ep_returns.push(self.ep_return[e]);
-                    ep_lens.push(self.ep_len[e]);
+                    episodes.returns.push(self.ep_return[e]);
+                    episodes.lens.push(self.ep_len[e]);
                     if out.terminated[e] {
-                        successes += 1;
-                        times.push(self.ep_len[e] as f64 * self.venv.envs()[e].params().dt_s);
+                        episodes
+                            .success_times_s
+                            .push(self.ep_len[e] as f64 * self.venv.envs()[e].params().dt_s);
                     }
                     self.ep_return[e] = 0.0;
                     self.ep_len[e] = 0;
@@ -493,20 +319,30 @@ impl<C: ChannelModel> Trainer<C> {
             };
         }
         let (adv, ret) = gae(&records, n, cfg.gamma, cfg.gae_lambda);
-        let rollout_s = t0.elapsed().as_secs_f64();
+        Ok(Rollout {
+            obs: b_obs,
+            act: b_act,
+            logp: b_logp,
+            values: records.iter().map(|r| r.value).collect(),
+            adv,
+            ret,
+            episodes,
+        })
+    }
 
-        // ---- update ----
-        let t1 = Instant::now();
-        let batch = t_len * n;
+    /// `epochs` passes of shuffled minibatches (order from `rng`) of the clipped-surrogate loss
+    /// over the rollout, each followed by global-norm clipping and an Adam step at `lr`; stops
+    /// early past `target_kl`.
+    fn optimise(&mut self, r: &Rollout, lr: f64, rng: &mut StdRng) -> LossSums {
+        let cfg = self.cfg.clone();
+        let d = self.obs_dim();
+        let batch = r.values.len();
         let mb = batch / cfg.minibatches;
         let mut idx: Vec<usize> = (0..batch).collect();
-        let values: Vec<f32> = records.iter().map(|r| r.value).collect();
-        let (mut pg_sum, mut v_sum, mut ent_sum, mut kl_sum, mut okl_sum, mut cf_sum) =
-            (0.0, 0.0, 0.0, 0.0, 0.0, 0.0);
-        let mut count = 0usize;
+        let mut sums = LossSums::default();
         let dev = self.device.clone();
         'epochs: for _ in 0..cfg.epochs {
-            idx.shuffle(&mut rng);
+            idx.shuffle(rng);
             let mut epoch_kl = 0.0;
             let mut epoch_n = 0usize;
             for chunk in idx.chunks(mb).filter(|c| c.len() == mb) {
@@ -519,12 +355,12 @@ impl<C: ChannelModel> Trainer<C> {
                     Vec::with_capacity(mb),
                 );
                 for &i in chunk {
-                    o.extend_from_slice(&b_obs[i * d..(i + 1) * d]);
-                    a.extend_from_slice(&b_act[i * ACTION_DIM..(i + 1) * ACTION_DIM]);
-                    lp.push(b_logp[i]);
-                    ad.push(adv[i]);
-                    rt.push(ret[i]);
-                    v0.push(values[i]);
+                    o.extend_from_slice(&r.obs[i * d..(i + 1) * d]);
+                    a.extend_from_slice(&r.act[i * ACTION_DIM..(i + 1) * ACTION_DIM]);
+                    lp.push(r.logp[i]);
+                    ad.push(r.adv[i]);
+                    rt.push(r.ret[i]);
+                    v0.push(r.values[i]);
                 }
                 if cfg.norm_adv {
                     let m = ad.iter().sum::<f32>() / mb as f32;
@@ -574,13 +410,13 @@ impl<C: ChannelModel> Trainer<C> {
                     .filter(|r| (*r - 1.0).abs() > cfg.clip)
                     .count() as f32
                     / mb as f32;
-                pg_sum += f64::from(pg_loss.clone().detach().into_scalar::<f32>());
-                v_sum += f64::from(v_loss.clone().detach().into_scalar::<f32>());
-                ent_sum += f64::from(ent.detach().into_scalar::<f32>());
-                kl_sum += f64::from(kl);
-                okl_sum += f64::from(okl);
-                cf_sum += f64::from(cf);
-                count += 1;
+                sums.policy += f64::from(pg_loss.clone().detach().into_scalar::<f32>());
+                sums.value += f64::from(v_loss.clone().detach().into_scalar::<f32>());
+                sums.entropy += f64::from(ent.detach().into_scalar::<f32>());
+                sums.approx_kl += f64::from(kl);
+                sums.old_approx_kl += f64::from(okl);
+                sums.clipfrac += f64::from(cf);
+                sums.minibatches += 1;
                 epoch_kl += f64::from(kl);
                 epoch_n += 1;
 
@@ -596,16 +432,26 @@ impl<C: ChannelModel> Trainer<C> {
                 break 'epochs;
             }
         }
-        let update_s = t1.elapsed().as_secs_f64();
-        self.update += 1;
+        sums
+    }
 
+    /// The update's figures: its rollout's episodes, its losses averaged over the minibatches,
+    /// the value function's explained variance and the throughput.
+    fn update_log(
+        &self,
+        lr: f64,
+        r: &Rollout,
+        losses: &LossSums,
+        rollout_s: f64,
+        update_s: f64,
+    ) -> UpdateLog {
         let var = |x: &[f32]| {
             let m = x.iter().map(|v| f64::from(*v)).sum::<f64>() / x.len().max(1) as f64;
             x.iter().map(|v| (f64::from(*v) - m).powi(2)).sum::<f64>() / x.len().max(1) as f64
         };
-        let resid: Vec<f32> = ret.iter().zip(&values).map(|(r, v)| r - v).collect();
-        let var_y = var(&ret);
-        let c = count.max(1) as f64;
+        let resid: Vec<f32> = r.ret.iter().zip(&r.values).map(|(r, v)| r - v).collect();
+        let var_y = var(&r.ret);
+        let c = losses.minibatches.max(1) as f64;
         let mean = |v: &[f64]| {
             if v.is_empty() {
                 f64::NAN
@@ -613,48 +459,40 @@ impl<C: ChannelModel> Trainer<C> {
                 v.iter().sum::<f64>() / v.len() as f64
             }
         };
-        let lens: Vec<f64> = ep_lens.iter().map(|l| *l as f64).collect();
-        Ok(UpdateLog {
+        let ep = &r.episodes;
+        let lens: Vec<f64> = ep.lens.iter().map(|l| *l as f64).collect();
+        UpdateLog {
             update: self.update,
             global_step: self.global_step,
             learning_rate: lr,
-            episodic_return: mean(&ep_returns),
+            episodic_return: mean(&ep.returns),
             episodic_length: mean(&lens),
-            episodes: ep_returns.len(),
-            success_rate: if ep_returns.is_empty() {
+            episodes: ep.returns.len(),
+            success_rate: if ep.returns.is_empty() {
                 f64::NAN
             } else {
-                successes as f64 / ep_returns.len() as f64
+                ep.success_times_s.len() as f64 / ep.returns.len() as f64
             },
-            mission_time_s: mean(&times),
-            value_loss: v_sum / c,
-            policy_loss: pg_sum / c,
-            entropy: ent_sum / c,
-            old_approx_kl: okl_sum / c,
-            approx_kl: kl_sum / c,
-            clipfrac: cf_sum / c,
+            mission_time_s: mean(&ep.success_times_s),
+            value_loss: losses.value / c,
+            policy_loss: losses.policy / c,
+            entropy: losses.entropy / c,
+            old_approx_kl: losses.old_approx_kl / c,
+            approx_kl: losses.approx_kl / c,
+            clipfrac: losses.clipfrac / c,
             explained_variance: if var_y == 0.0 {
                 f64::NAN
             } else {
                 1.0 - var(&resid) / var_y
             },
-            sps: batch as f64 / (rollout_s + update_s),
+            sps: r.values.len() as f64 / (rollout_s + update_s),
             rollout_s,
             update_s,
-        })
+        }
     }
 
     /// Writes `net.bpk`, `optim.bpk` and `state.json` into `dir`.
     pub fn save_checkpoint(&self, dir: &Path) -> Result<()> {
-        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
-        self.net
-            .clone()
-            .into_record()
-            .save(dir.join("net.bpk"))
-            .map_err(|e| anyhow::anyhow!("writing {}: {e}", dir.join("net.bpk").display()))?;
-        self.optim
-            .save(dir.join("optim.bpk"))
-            .map_err(|e| anyhow::anyhow!("writing {}: {e}", dir.join("optim.bpk").display()))?;
         let state = CheckpointState {
             config: self.cfg.clone(),
             update: self.update,
@@ -662,37 +500,21 @@ impl<C: ChannelModel> Trainer<C> {
             obs_rms: self.obs_rms.clone(),
             ret_rms: self.ret_rms.clone(),
         };
-        let path = dir.join("state.json");
-        std::fs::write(&path, serde_json::to_string_pretty(&state)?)
-            .with_context(|| format!("writing {}", path.display()))
+        checkpoint::save(dir, &self.net, &self.optim, &state)
     }
 
     /// Restores weights, Adam state, statistics and counters from `dir` (written by
     /// [`Trainer::save_checkpoint`] of a run with the same network shape). Episodes restart.
     pub fn load_checkpoint(&mut self, dir: &Path) -> Result<()> {
-        let path = dir.join("state.json");
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("reading {}", path.display()))?;
-        let state: CheckpointState = serde_json::from_str(&text)
-            .with_context(|| format!("{}: not a PPO checkpoint state", path.display()))?;
-        anyhow::ensure!(
-            state.config.hidden == self.cfg.hidden && state.obs_rms.dim() == self.obs_dim(),
-            "{}: the checkpoint's network (hidden {:?}, {} inputs) does not match this run's \
-             (hidden {:?}, {} inputs)",
-            path.display(),
-            state.config.hidden,
-            state.obs_rms.dim(),
-            self.cfg.hidden,
-            self.obs_dim()
-        );
-        let rec = burn::store::ModuleRecord::load(dir.join("net.bpk"))
-            .map_err(|e| anyhow::anyhow!("reading {}: {e}", dir.join("net.bpk").display()))?;
-        self.net = self.net.clone().load_record(rec);
-        self.optim = self
-            .optim
-            .clone()
-            .load(dir.join("optim.bpk"))
-            .map_err(|e| anyhow::anyhow!("reading {}: {e}", dir.join("optim.bpk").display()))?;
+        let (net, optim, state) = checkpoint::load(
+            dir,
+            self.net.clone(),
+            self.optim.clone(),
+            &self.cfg.hidden,
+            self.obs_dim(),
+        )?;
+        self.net = net;
+        self.optim = optim;
         self.update = state.update;
         self.global_step = state.global_step;
         self.obs_rms = state.obs_rms;
@@ -701,11 +523,52 @@ impl<C: ChannelModel> Trainer<C> {
     }
 }
 
+/// What one rollout collected, time-major: row `t·n_envs + e` is environment `e` at step `t`.
+#[derive(Debug)]
+struct Rollout {
+    /// Normalised observations, `obs_dim` per row.
+    obs: Vec<f32>,
+    /// Sampled (unclipped) actions, [`ACTION_DIM`] per row.
+    act: Vec<f32>,
+    /// The actions' log-probabilities under the rollout's policy.
+    logp: Vec<f32>,
+    /// V(s_t) of the rollout's policy (scaled-return units).
+    values: Vec<f32>,
+    /// GAE advantages and the returns `adv + value`.
+    adv: Vec<f32>,
+    ret: Vec<f32>,
+    episodes: Episodes,
+}
+
+/// The episodes that ended during a rollout.
+#[derive(Debug, Default)]
+struct Episodes {
+    /// Undiscounted returns of the unscaled rewards.
+    returns: Vec<f64>,
+    /// Lengths, environment steps.
+    lens: Vec<usize>,
+    /// Mission times of the successful ones (every payload delivered, back home), s.
+    success_times_s: Vec<f64>,
+}
+
+/// An update's loss figures, summed over its minibatches.
+#[derive(Debug, Default)]
+struct LossSums {
+    policy: f64,
+    value: f64,
+    entropy: f64,
+    approx_kl: f64,
+    old_approx_kl: f64,
+    clipfrac: f64,
+    minibatches: usize,
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::ppo::eval::{BurnPolicy, run_episode};
     use planner::channel::A2gChannel;
+    use planner::layouts::LayoutConfig;
     use planner::scenario::Scenario;
 
     fn tiny() -> World {

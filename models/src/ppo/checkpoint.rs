@@ -1,0 +1,79 @@
+//! PPO checkpoints: a folder with the network's weights (`net.bpk`), Adam's state (`optim.bpk`)
+//! and the run's settings, counters and statistics (`state.json`).
+
+use std::path::Path;
+
+use anyhow::{Context, Result};
+use burn::module::Module;
+use burn::optim::ModuleOptimizer;
+use serde::{Deserialize, Serialize};
+
+use super::config::PpoConfig;
+use super::net::ActorCritic;
+use super::normalize::RunningMeanStd;
+
+/// What is saved beside the weights in a checkpoint.
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub(crate) struct CheckpointState {
+    pub config: PpoConfig,
+    /// Updates done.
+    pub update: usize,
+    /// Environment steps done, all environments together.
+    pub global_step: usize,
+    pub obs_rms: RunningMeanStd,
+    pub ret_rms: RunningMeanStd,
+}
+
+/// Writes `net.bpk`, `optim.bpk` and `state.json` into `dir`.
+pub(crate) fn save(
+    dir: &Path,
+    net: &ActorCritic,
+    optim: &ModuleOptimizer,
+    state: &CheckpointState,
+) -> Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    net.clone()
+        .into_record()
+        .save(dir.join("net.bpk"))
+        .map_err(|e| anyhow::anyhow!("writing {}: {e}", dir.join("net.bpk").display()))?;
+    optim
+        .save(dir.join("optim.bpk"))
+        .map_err(|e| anyhow::anyhow!("writing {}: {e}", dir.join("optim.bpk").display()))?;
+    let path = dir.join("state.json");
+    std::fs::write(&path, serde_json::to_string_pretty(state)?)
+        .with_context(|| format!("writing {}", path.display()))
+}
+
+/// Reads the checkpoint in `dir` into `net` and `optim` (which give the network's shape), checking
+/// that it was written by a run with `hidden` widths over `obs_dim` inputs; returns the restored
+/// network, optimiser and state.
+pub(crate) fn load(
+    dir: &Path,
+    net: ActorCritic,
+    optim: ModuleOptimizer,
+    hidden: &[usize],
+    obs_dim: usize,
+) -> Result<(ActorCritic, ModuleOptimizer, CheckpointState)> {
+    let path = dir.join("state.json");
+    let text =
+        std::fs::read_to_string(&path).with_context(|| format!("reading {}", path.display()))?;
+    let state: CheckpointState = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a PPO checkpoint state", path.display()))?;
+    anyhow::ensure!(
+        state.config.hidden == hidden && state.obs_rms.dim() == obs_dim,
+        "{}: the checkpoint's network (hidden {:?}, {} inputs) does not match this run's \
+         (hidden {:?}, {} inputs)",
+        path.display(),
+        state.config.hidden,
+        state.obs_rms.dim(),
+        hidden,
+        obs_dim
+    );
+    let rec = burn::store::ModuleRecord::load(dir.join("net.bpk"))
+        .map_err(|e| anyhow::anyhow!("reading {}: {e}", dir.join("net.bpk").display()))?;
+    let net = net.load_record(rec);
+    let optim = optim
+        .load(dir.join("optim.bpk"))
+        .map_err(|e| anyhow::anyhow!("reading {}: {e}", dir.join("optim.bpk").display()))?;
+    Ok((net, optim, state))
+}

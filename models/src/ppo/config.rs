@@ -1,0 +1,121 @@
+//! PPO's settings, with CleanRL's continuous-action defaults where they exist.
+
+use serde::{Deserialize, Serialize};
+
+use planner::env::PolicyActions;
+use planner::layouts::LayoutConfig;
+
+/// PPO settings; defaults are CleanRL's continuous-action ones where they exist.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct PpoConfig {
+    /// Environment steps in all, summed over the environments; the run does
+    /// `⌈total_steps / batch⌉` updates.
+    pub total_steps: usize,
+    /// Environments stepped together, each over its own stream of random GU layouts.
+    pub n_envs: usize,
+    /// Steps per environment per rollout (n_envs × n_steps = 2048 by default).
+    pub n_steps: usize,
+    /// Minibatches each epoch cuts the rollout's batch into (`batch / minibatches` steps each;
+    /// a remainder that does not fill one is left out).
+    pub minibatches: usize,
+    /// Passes over the rollout's batch per update.
+    pub epochs: usize,
+    /// Adam's learning rate (at the start of the run when annealed).
+    pub lr: f64,
+    /// Linear decay of the learning rate to 0 over the run.
+    pub anneal_lr: bool,
+    /// Discount factor per environment step (one step is the mission's `dt_s`).
+    pub gamma: f32,
+    /// λ of generalised advantage estimation.
+    pub gae_lambda: f32,
+    /// ε of the clipped surrogate: the probability ratio is clipped to [1 − ε, 1 + ε]; with
+    /// `clip_value_loss`, also how far a value may move from the rollout's (scaled-return units).
+    pub clip: f32,
+    /// Clip the value loss as CleanRL does (the larger of the clipped and unclipped squared
+    /// errors).
+    pub clip_value_loss: bool,
+    /// Weight of the entropy bonus in the loss.
+    pub ent_coef: f32,
+    /// Weight of the value loss in the loss.
+    pub vf_coef: f32,
+    /// Global L2 norm of all gradients together, clipped to this before each Adam step.
+    pub max_grad_norm: f32,
+    /// Stop an update's epochs early once the approximate KL passes this (CleanRL: off).
+    pub target_kl: Option<f32>,
+    /// Normalise the advantages per minibatch (zero mean, unit standard deviation).
+    pub norm_adv: bool,
+    /// Clip of normalised observations, in standard deviations: each is kept within ±obs_clip.
+    pub obs_clip: f64,
+    /// Clip of scaled rewards: each is kept within ±reward_clip.
+    pub reward_clip: f64,
+    /// Scale rewards by the running standard deviation of the discounted return (CleanRL's
+    /// `NormalizeReward`).
+    pub normalize_reward: bool,
+    /// Hidden-layer widths of the policy MLP and of the value MLP (both the same).
+    pub hidden: Vec<usize>,
+    /// Initial log σ of the Gaussian policy, every action dimension (σ in the units of the
+    /// network's [−1, 1] action output).
+    pub log_std_init: f32,
+    /// Seed of everything random in the run: the network's initialisation, the layouts, the
+    /// action noise and the model-error field.
+    pub seed: u64,
+    /// GUs per random training layout (drawn anew each episode).
+    pub layouts: LayoutConfig,
+    /// How the policy's actions are read (relative heading, return left to `fly_towards`).
+    pub actions: PolicyActions,
+    /// σ of the planning channel's error that decides delivery in training
+    /// ([`planner::env::ModelError`]), dB; 0: the planning channel delivers exactly what it
+    /// predicts.
+    pub model_error_db: f64,
+    /// The error field's decorrelation distances over the GU and the UAV position, m.
+    pub model_error_decorrelation_m: [f64; 2],
+}
+
+impl Default for PpoConfig {
+    fn default() -> Self {
+        PpoConfig {
+            total_steps: 1_000_000,
+            n_envs: 16,
+            n_steps: 128,
+            minibatches: 32,
+            epochs: 10,
+            lr: 3e-4,
+            anneal_lr: true,
+            gamma: 0.99,
+            gae_lambda: 0.95,
+            clip: 0.2,
+            clip_value_loss: true,
+            ent_coef: 0.0,
+            vf_coef: 0.5,
+            max_grad_norm: 0.5,
+            target_kl: None,
+            norm_adv: true,
+            obs_clip: 10.0,
+            reward_clip: 10.0,
+            normalize_reward: true,
+            hidden: vec![64, 64],
+            log_std_init: 0.0,
+            seed: 1,
+            layouts: LayoutConfig {
+                min_gus: 15,
+                max_gus: 15,
+            },
+            actions: PolicyActions::default(),
+            model_error_db: 6.0,
+            model_error_decorrelation_m: [40.0, 120.0],
+        }
+    }
+}
+
+impl PpoConfig {
+    /// Environment steps per rollout, all environments together.
+    pub fn batch(&self) -> usize {
+        self.n_envs * self.n_steps
+    }
+
+    /// Updates in the whole run.
+    pub fn updates(&self) -> usize {
+        self.total_steps.div_ceil(self.batch().max(1))
+    }
+}
