@@ -38,7 +38,7 @@ pub const POS_FEATURES: usize = 8;
 pub const ENV_FEATURES: usize = CKM_FEATURES - POS_FEATURES;
 
 /// Which CKM.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Variant {
     Basic,
@@ -167,7 +167,7 @@ pub const WIDTHS: [usize; 4] = [512, 256, 128, 64];
 pub const COMPACT_WIDTHS: [usize; 4] = [128, 64, 32, 16];
 
 /// Width of the main network.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum Size {
     /// The paper's widths, [`WIDTHS`].

@@ -27,7 +27,7 @@ use planner::scenario::World;
 use planner::seed::derive_seed;
 
 /// How samples are drawn.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize, clap::ValueEnum)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
 pub enum SamplingMode {
     Uniform,

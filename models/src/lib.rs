@@ -1,17 +1,26 @@
 //! `models`: offline training for ckmpilot. Only this crate depends on the training framework.
 //!
 //! # Layout
+//! Bottom up: each module uses only modules listed above it (and the `planner` and `inference`
+//! crates); `scripts/module-deps.py` checks there is no cycle.
+//! - [`plots`]: SVG pictures of plain series (the radar chart, the CKM and the PPO learning
+//!   curves) with a `thiserror` error; a leaf: callers convert their data to its series.
 //! - [`dataset`]: site-specific channel datasets (uniform or measurement flights) with a split by
 //!   flight or region, as CSV.
 //! - [`baselines`]: A2G preset, A2G least-squares fit, kNN; the accuracy metrics.
+//! - [`kriging`]: the ordinary-Kriging baseline (exponential covariance, subsample).
 //! - [`ckm`]: the basic, KF and KD CKM networks (burn, flex backend) and their training.
 //! - [`onnx`]: a small ONNX writer over tract's prost types, and a tract runner.
 //! - [`ckm_export`]: a trained CKM as ONNX (normalisation inside, BatchNorm folded) + model card.
-//! - [`kriging`]: the ordinary-Kriging baseline (exponential covariance, subsample).
-//! - [`plots`]: the radar chart and learning curves (SVG).
-//! - [`ppo`]: PPO for the trajectory policy: training, evaluation, export.
-//! - [`report`]: the CKM comparison report (JSON and markdown).
+//! - [`report`]: the CKM comparison report (JSON, markdown and its radar chart).
+//! - [`ppo`]: PPO for the trajectory policy: settings, the training loop, checkpoints, the
+//!   training log, evaluation, export, the `train-policy` session and the `eval-policy`
+//!   comparison (its own Layout lists them). The planning channel comes from
+//!   `inference::channel`.
 //! - [`bench`]: throughput benchmarks printed by `ckmpilot-train bench`.
+//!
+//! The binary `ckmpilot-train` (`src/bin/ckmpilot-train/`, one file per subcommand) holds the
+//! command line: clap appears only there, and its defaults come from the `Default` impls here.
 
 pub mod baselines;
 pub mod bench;

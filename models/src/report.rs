@@ -48,6 +48,10 @@ pub struct CkmReport {
     pub rows: Vec<ModelRow>,
 }
 
+/// Neighbours of the kNN baseline in the CKM reports (`train-ckm`, `pretrain`) and the default
+/// of `baselines --k`.
+pub const KNN_K: usize = 8;
+
 /// Support points of the Kriging baselines (the system is dense: O(n³) to fit).
 pub const KRIGING_SUPPORT: usize = 2000;
 

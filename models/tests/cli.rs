@@ -35,3 +35,25 @@ fn bad_train_policy_settings_fail_naming_the_flag_and_value() -> Result<()> {
     }
     Ok(())
 }
+
+#[test]
+fn train_policy_help_shows_the_default_values() -> Result<()> {
+    let run = Command::new(env!("CARGO_BIN_EXE_ckmpilot-train"))
+        .args(["train-policy", "--help"])
+        .output()
+        .context("running ckmpilot-train")?;
+    ensure!(run.status.success(), "train-policy --help fails");
+    let help = String::from_utf8_lossy(&run.stdout);
+    for shown in [
+        "[default: 1000000]",
+        "[default: 0.0003]",
+        "[default: 64,64]",
+        "[default: 45]",
+        "[default: 6]",
+        "[default: 5]",
+        "[default: ckm]",
+    ] {
+        ensure!(help.contains(shown), "{shown} missing from:\n{help}");
+    }
+    Ok(())
+}

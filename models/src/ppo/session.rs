@@ -34,12 +34,19 @@ pub enum TrainChannel {
     Ckm(PathBuf),
 }
 
+impl Default for TrainChannel {
+    /// The shipped CKM, [`DEFAULT_CKM`].
+    fn default() -> Self {
+        TrainChannel::Ckm(PathBuf::from(DEFAULT_CKM))
+    }
+}
+
 impl std::str::FromStr for TrainChannel {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
             "a2g" => Ok(TrainChannel::A2g),
-            "ckm" => Ok(TrainChannel::Ckm(PathBuf::from(DEFAULT_CKM))),
+            "ckm" => Ok(TrainChannel::default()),
             _ => match s.strip_prefix("ckm:") {
                 Some(p) if !p.is_empty() => Ok(TrainChannel::Ckm(PathBuf::from(p))),
                 _ => Err(format!(
@@ -89,6 +96,17 @@ pub struct SessionConfig {
     pub eval_layouts: usize,
     /// Checkpoint every this many updates (0: only at the end).
     pub checkpoint_every: usize,
+}
+
+impl Default for SessionConfig {
+    fn default() -> Self {
+        SessionConfig {
+            channel: TrainChannel::default().label(),
+            eval_every: 10,
+            eval_layouts: 8,
+            checkpoint_every: 10,
+        }
+    }
 }
 
 /// Validation of the current policy: deterministic, held-out layouts, scored by the

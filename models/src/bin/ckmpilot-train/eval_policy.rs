@@ -1,0 +1,130 @@
+//! `ckmpilot-train eval-policy`: the held-out comparison of the shipped policies with the
+//! heuristic planner.
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::{Context, Result};
+use nalgebra::Vector3;
+
+use inference::policy::PolicyModel;
+use models::ppo::compare::{Comparison, MakePlanner, Method};
+use models::ppo::session::TrainChannel;
+use planner::channel::ChannelModel;
+use planner::planners::Planner;
+use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
+use planner::scenario::World;
+
+use crate::world::load_world;
+
+#[derive(Debug, clap::Args)]
+pub struct EvalPolicyArgs {
+    /// Scenario TOML; the built-in paper scenario if omitted.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// The policy trained with the CKM channel.
+    #[arg(long, default_value = inference::policy::DEFAULT_POLICY)]
+    ckm_policy: PathBuf,
+    /// The policy trained with the A2G channel.
+    #[arg(long, default_value = inference::policy::DEFAULT_A2G_POLICY)]
+    a2g_policy: PathBuf,
+    /// The CKM the ckm-PPO policy and the CKM heuristic observe.
+    #[arg(long, default_value = models::ppo::session::DEFAULT_CKM)]
+    ckm: PathBuf,
+    /// Held-out layouts (at least 20 for the record).
+    #[arg(long, default_value_t = 20)]
+    layouts: usize,
+    /// Seed of the held-out layouts.
+    #[arg(long, default_value_t = 2026)]
+    seed: u64,
+    #[arg(long, default_value = "out/eval-policy")]
+    out: PathBuf,
+}
+
+pub fn run(args: EvalPolicyArgs) -> Result<()> {
+    let EvalPolicyArgs {
+        scenario,
+        ckm_policy,
+        a2g_policy,
+        ckm,
+        layouts,
+        seed,
+        out,
+    } = args;
+    let world = load_world(scenario.as_deref())?;
+    let c = eval_policies(&world, &ckm_policy, &a2g_policy, &ckm, layouts, seed)?;
+    std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
+    let json = out.join("eval.json");
+    std::fs::write(&json, serde_json::to_string_pretty(&c)?)
+        .with_context(|| format!("writing {}", json.display()))?;
+    let md = models::ppo::compare::render(&c);
+    std::fs::write(out.join("eval.md"), &md)
+        .with_context(|| format!("writing {}", out.join("eval.md").display()))?;
+    print!("{md}");
+    Ok(())
+}
+
+/// The held-out comparison: ckm-PPO, a2g-PPO and the heuristic planner (with the A2G model and
+/// with the CKM).
+fn eval_policies(
+    world: &World,
+    ckm_policy: &Path,
+    a2g_policy: &Path,
+    ckm: &Path,
+    layouts: usize,
+    seed: u64,
+) -> Result<Comparison> {
+    anyhow::ensure!(layouts >= 1, "--layouts must be at least 1");
+    let held =
+        planner::layouts::held_out(world, layouts, seed).context("drawing the held-out layouts")?;
+    let batch = world.scenario.env.max_gus;
+    let a2g = TrainChannel::A2g.build(world, batch)?;
+    let ckm_ch = TrainChannel::Ckm(ckm.to_path_buf()).build(world, batch)?;
+    let params = planner::env::MissionParams::from_world(world);
+    let env = world.scenario.env;
+    let spec = planner::env::ObsSpec::new(env.max_gus);
+    let mission = planner::policy_card::TrainedFor::of(&params, env.power_range_db);
+    let policy = |path: &Path| -> Result<Box<MakePlanner>> {
+        // Loaded once up front so a bad file fails before any flying.
+        PolicyModel::load(path, spec, &mission)
+            .with_context(|| format!("loading the policy {}", path.display()))?;
+        let path = path.to_path_buf();
+        Ok(Box::new(move |_gus: &[Vector3<f64>]| {
+            Ok(Box::new(PolicyModel::load(&path, spec, &mission)?) as Box<dyn Planner>)
+        }))
+    };
+    let heuristic = |ch: Arc<dyn ChannelModel>| -> Box<MakePlanner> {
+        let params = params.clone();
+        Box::new(move |gus: &[Vector3<f64>]| {
+            Ok(Box::new(HeuristicPlanner::plan(
+                &params,
+                gus,
+                ch.as_ref(),
+                HeuristicConfig::default(),
+            )) as Box<dyn Planner>)
+        })
+    };
+    let methods = vec![
+        Method {
+            name: "ckm-PPO".into(),
+            planning: ckm_ch.clone(),
+            make: policy(ckm_policy)?,
+        },
+        Method {
+            name: "a2g-PPO".into(),
+            planning: a2g.clone(),
+            make: policy(a2g_policy)?,
+        },
+        Method {
+            name: "heuristic (A2G)".into(),
+            planning: a2g.clone(),
+            make: heuristic(a2g.clone()),
+        },
+        Method {
+            name: "heuristic (CKM)".into(),
+            planning: ckm_ch.clone(),
+            make: heuristic(ckm_ch.clone()),
+        },
+    ];
+    models::ppo::compare::compare(world, &held, seed, &methods)
+}

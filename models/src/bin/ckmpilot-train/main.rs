@@ -1,0 +1,89 @@
+//! `ckmpilot-train`: offline work — datasets, baselines, CKM training and ONNX export, the
+//! shipped default models, PPO policy training and evaluation, benchmarks.
+//!
+//! # Layout
+//! One file per subcommand, each with its arguments (clap derive) and a `run` that calls the
+//! `models` library; defaults come from the library's `Default` impls.
+//! - [`dataset`]: `dataset` (and the progress bar of every dataset draw).
+//! - [`train_ckm`]: `train-ckm` (and the CKM training settings and report shared with `pretrain`).
+//! - [`pretrain`]: `pretrain`, the shipped default CKMs.
+//! - [`baselines`]: the `baselines` subcommand.
+//! - [`train_policy`]: `train-policy` (the PPO settings).
+//! - [`eval_policy`]: `eval-policy`, the held-out comparison.
+//! - [`bench`]: the `bench` subcommand.
+//! - [`world`]: the scenario every subcommand runs on.
+
+use anyhow::Result;
+use clap::{Parser, Subcommand};
+
+mod baselines;
+mod bench;
+mod dataset;
+mod eval_policy;
+mod pretrain;
+mod train_ckm;
+mod train_policy;
+mod world;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "ckmpilot-train",
+    version,
+    about = "Offline training and benchmarks for ckmpilot"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Draw a site-specific channel dataset (ENU m; gains g = −loss in dB, noise included) and
+    /// write it as CSV, with the resolved settings beside it as `<out>.json`.
+    Dataset(dataset::DatasetArgs),
+    /// Train CKM networks on a dataset's train split (early stopping on val), score them with the
+    /// baselines on the test split, export each as ONNX with its model card, and write
+    /// report.json, report.md, radar.svg, learning curves (curves_<variant>.csv, curves.svg)
+    /// and the resolved settings (settings.json, scenario.toml) into `--out`.
+    TrainCkm(train_ckm::TrainCkmArgs),
+    /// Produce the shipped default CKMs: draw the paper dataset (measurement flights), train the
+    /// basic, KF and KD networks at the paper's widths and the compact KD network flown onboard,
+    /// score them with the baselines, and write `ckm_<variant>[_compact].onnx` + model cards, report.{json,md}, radar.svg, curves.svg and the
+    /// resolved settings into `--out`. The dataset CSV goes to `--work`.
+    Pretrain(pretrain::PretrainArgs),
+    /// Fit and score the CKM baselines (A2G preset, A2G least-squares fit, kNN, ordinary Kriging) on a dataset's
+    /// train/test split; writes report.json and report.md into `--out`.
+    Baselines(baselines::BaselinesArgs),
+    /// Train a PPO trajectory policy (Gaussian actor-critic, burn) over random GU layouts of the
+    /// scenario with the given planning channel, and write into `--out`: train_log.csv
+    /// (CleanRL's metric names), validation.json, learning_curve.svg, checkpoint/ (resume with
+    /// `--resume`), policy.onnx + policy.json (the deterministic policy with its card) and the
+    /// resolved settings (settings.json, scenario.toml).
+    TrainPolicy(train_policy::TrainPolicyArgs),
+    /// Evaluate policies against the heuristic planner on held-out GU layouts of the scenario
+    /// (never seen in training), scored under the ground truth; writes eval.json and eval.md.
+    EvalPolicy(eval_policy::EvalPolicyArgs),
+    /// Print throughput figures: ground-truth link evaluations per second on a scenario's site,
+    /// environment steps per second (one and many environments, A2G channel), and PPO training
+    /// throughput (environment steps per second, A2G and CKM channels).
+    Bench(bench::BenchArgs),
+}
+
+fn main() -> Result<()> {
+    tracing_subscriber::fmt()
+        .with_env_filter(
+            tracing_subscriber::EnvFilter::try_from_default_env()
+                .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new("info")),
+        )
+        .with_writer(std::io::stderr)
+        .init();
+    match Cli::parse().command {
+        Command::Dataset(args) => dataset::run(args),
+        Command::TrainCkm(args) => train_ckm::run(args),
+        Command::Pretrain(args) => pretrain::run(args),
+        Command::Baselines(args) => baselines::run(args),
+        Command::TrainPolicy(args) => train_policy::run(args),
+        Command::EvalPolicy(args) => eval_policy::run(args),
+        Command::Bench(args) => bench::run(args),
+    }
+}

@@ -1,0 +1,266 @@
+//! `ckmpilot-train train-policy`: train a PPO trajectory policy and export it. The flags'
+//! defaults are [`PpoConfig::default`] and [`SessionConfig::default`].
+
+use std::path::PathBuf;
+use std::sync::LazyLock;
+
+use anyhow::{Result, bail};
+
+use models::ppo::config::PpoConfig;
+use models::ppo::session::{SessionConfig, TrainChannel};
+use planner::env::PolicyActions;
+use planner::layouts::LayoutConfig;
+use planner::scenario::World;
+
+use crate::world::load_world;
+
+#[derive(Debug, clap::Args)]
+pub struct TrainPolicyArgs {
+    /// Scenario TOML; the built-in paper scenario if omitted.
+    #[arg(long)]
+    scenario: Option<PathBuf>,
+    /// Planning channel: `a2g` (the scenario's A2G model), `ckm` (the shipped compact
+    /// KD-CKM, run by tract) or `ckm:FILE.onnx`.
+    #[arg(long, default_value = "ckm")]
+    channel: TrainChannel,
+    #[command(flatten)]
+    ppo: PpoArgs,
+    /// Continue from a checkpoint folder (weights, Adam state, statistics; fresh episodes).
+    #[arg(long)]
+    resume: Option<PathBuf>,
+    #[arg(long, default_value = "out/policy")]
+    out: PathBuf,
+}
+
+/// `PpoConfig::default().hidden` as the flag writes it (comma separated).
+static DEFAULT_HIDDEN: LazyLock<String> = LazyLock::new(|| {
+    PpoConfig::default()
+        .hidden
+        .iter()
+        .map(|w| w.to_string())
+        .collect::<Vec<_>>()
+        .join(",")
+});
+
+/// The default heading action's turn limit, degrees (0: absolute heading).
+fn default_max_turn_deg() -> f64 {
+    PolicyActions::default()
+        .max_turn_rad
+        .map_or(0.0, f64::to_degrees)
+}
+
+/// PPO settings (defaults: CleanRL's continuous PPO, 16 environments × 128 steps).
+#[derive(Debug, Clone, clap::Args)]
+struct PpoArgs {
+    /// Environment steps in all.
+    #[arg(long, default_value_t = PpoConfig::default().total_steps)]
+    total_steps: usize,
+    #[arg(long, default_value_t = PpoConfig::default().n_envs)]
+    n_envs: usize,
+    /// Steps per environment per rollout.
+    #[arg(long, default_value_t = PpoConfig::default().n_steps)]
+    n_steps: usize,
+    #[arg(long, default_value_t = PpoConfig::default().minibatches)]
+    minibatches: usize,
+    #[arg(long, default_value_t = PpoConfig::default().epochs)]
+    epochs: usize,
+    /// Adam learning rate (annealed linearly to 0).
+    #[arg(long, default_value_t = PpoConfig::default().lr)]
+    lr: f64,
+    #[arg(long, default_value_t = PpoConfig::default().ent_coef)]
+    ent_coef: f32,
+    /// Hidden widths of both MLPs, comma separated.
+    #[arg(long, value_delimiter = ',', default_value = DEFAULT_HIDDEN.as_str())]
+    hidden: Vec<usize>,
+    /// GUs per training layout: min and max (the scenario's count if omitted).
+    #[arg(long)]
+    min_gus: Option<usize>,
+    #[arg(long)]
+    max_gus: Option<usize>,
+    /// The heading action turns by at most this many degrees per step from the current heading
+    /// (0: the action is the absolute heading, as the planner trait reads it).
+    #[arg(long, default_value_t = default_max_turn_deg())]
+    max_turn_deg: f64,
+    /// Make the policy fly the return leg itself (default: once every payload is in, the return
+    /// is flown straight to the start at V_max, as onboard, and training episodes end there).
+    #[arg(long)]
+    policy_flies_home: bool,
+    /// σ of the planning channel's error in training, dB: delivery is decided by the planning
+    /// loss plus a correlated random field of this deviation (40 m over the GU, 120 m over the
+    /// UAV), drawn anew each episode, so the policy learns to act on the association it observes
+    /// rather than trust the model blindly (0: off).
+    #[arg(long, default_value_t = PpoConfig::default().model_error_db)]
+    model_error_db: f64,
+    /// Stall guard, s: after this long slower than V_max/5 without data to the target GU, fly
+    /// over it at H_min until it receives data, in training as in flight (0: off).
+    #[arg(long, default_value_t = PolicyActions::default().stall_rescue_s.unwrap_or(0.0))]
+    stall_rescue_s: f64,
+    /// Validate on held-out layouts every this many updates.
+    #[arg(long, default_value_t = SessionConfig::default().eval_every)]
+    eval_every: usize,
+    #[arg(long, default_value_t = SessionConfig::default().eval_layouts)]
+    eval_layouts: usize,
+    #[arg(long, default_value_t = SessionConfig::default().checkpoint_every)]
+    checkpoint_every: usize,
+    #[arg(long, default_value_t = PpoConfig::default().seed)]
+    seed: u64,
+}
+
+impl PpoArgs {
+    /// Fails naming the flag and its value if one is out of range.
+    fn check(&self) -> Result<()> {
+        if !(self.model_error_db >= 0.0 && self.model_error_db.is_finite()) {
+            bail!(
+                "--model-error-db {} is out of range: use 0 (off) or more dB",
+                self.model_error_db
+            );
+        }
+        if !(self.stall_rescue_s >= 0.0 && self.stall_rescue_s.is_finite()) {
+            bail!(
+                "--stall-rescue-s {} is out of range: use 0 (off) or more seconds",
+                self.stall_rescue_s
+            );
+        }
+        if !(0.0..=180.0).contains(&self.max_turn_deg) {
+            bail!(
+                "--max-turn-deg {} is out of range: use 0 (absolute heading) to 180",
+                self.max_turn_deg
+            );
+        }
+        Ok(())
+    }
+
+    fn config(&self, world: &World) -> PpoConfig {
+        let n = world.gus_enu_m.len();
+        PpoConfig {
+            total_steps: self.total_steps,
+            n_envs: self.n_envs,
+            n_steps: self.n_steps,
+            minibatches: self.minibatches,
+            epochs: self.epochs,
+            lr: self.lr,
+            ent_coef: self.ent_coef,
+            hidden: self.hidden.clone(),
+            seed: self.seed,
+            layouts: LayoutConfig {
+                min_gus: self.min_gus.unwrap_or(n),
+                max_gus: self.max_gus.unwrap_or(n),
+            },
+            actions: PolicyActions {
+                max_turn_rad: (self.max_turn_deg > 0.0).then(|| self.max_turn_deg.to_radians()),
+                auto_return: !self.policy_flies_home,
+                fence_braking: true,
+                stall_rescue_s: (self.stall_rescue_s > 0.0).then_some(self.stall_rescue_s),
+            },
+            model_error_db: self.model_error_db,
+            ..Default::default()
+        }
+    }
+}
+
+pub fn run(args: TrainPolicyArgs) -> Result<()> {
+    let TrainPolicyArgs {
+        scenario,
+        channel,
+        ppo,
+        resume,
+        out,
+    } = args;
+    let world = load_world(scenario.as_deref())?;
+    ppo.check()?;
+    let cfg = ppo.config(&world);
+    let session = SessionConfig {
+        channel: channel.label(),
+        eval_every: ppo.eval_every,
+        eval_layouts: ppo.eval_layouts,
+        checkpoint_every: ppo.checkpoint_every,
+    };
+    let bar = indicatif::ProgressBar::new(cfg.updates() as u64);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(
+            "{msg} [{bar:30}] update {pos}/{len} ({eta}) {prefix}",
+        )
+        .unwrap_or_else(|_| indicatif::ProgressStyle::default_bar()),
+    );
+    bar.set_message(format!("PPO ({})", channel.label()));
+    let r = models::ppo::session::train_policy(
+        &world,
+        &channel,
+        cfg,
+        &session,
+        resume.as_deref(),
+        &out,
+        |log, val| {
+            bar.set_position(log.update as u64);
+            bar.set_prefix(format!(
+                "return {:.2}, success {:.0} %, SPS {:.0}",
+                log.episodic_return,
+                100.0 * log.success_rate,
+                log.sps
+            ));
+            if let Some(v) = val {
+                bar.println(format!(
+                    "update {} ({} steps): validation success {:.0} %, mean time {}, return {:.2}",
+                    v.update,
+                    v.global_step,
+                    100.0 * v.success_rate,
+                    v.mean_mission_time_s
+                        .map_or("–".into(), |t| format!("{t:.1} s")),
+                    v.mean_return
+                ));
+            }
+        },
+    )?;
+    bar.finish_and_clear();
+    println!(
+        "trained in {:.0} s; wrote {} and {} (validation: {})",
+        r.train_time_s,
+        r.policy.display(),
+        r.card.display(),
+        r.validation.map_or("none".into(), |v| format!(
+            "success {:.0} %, mean time {}",
+            100.0 * v.success_rate,
+            v.mean_mission_time_s
+                .map_or("–".into(), |t| format!("{t:.1} s"))
+        ))
+    );
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    #[derive(Debug, Parser)]
+    struct Cli {
+        #[command(flatten)]
+        args: TrainPolicyArgs,
+    }
+
+    #[test]
+    fn without_flags_the_settings_are_the_default_impls() {
+        let world = planner::scenario::Scenario::paper()
+            .build()
+            .expect("paper world");
+        let cli = Cli::try_parse_from(["train-policy"]).expect("no flags");
+        let ppo = cli.args.ppo;
+        assert_eq!(
+            ppo.config(&world),
+            PpoConfig {
+                layouts: LayoutConfig::like(&world),
+                ..PpoConfig::default()
+            }
+        );
+        let session = SessionConfig::default();
+        assert_eq!(
+            [ppo.eval_every, ppo.eval_layouts, ppo.checkpoint_every],
+            [
+                session.eval_every,
+                session.eval_layouts,
+                session.checkpoint_every
+            ]
+        );
+        assert_eq!(cli.args.channel, TrainChannel::default());
+    }
+}
