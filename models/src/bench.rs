@@ -150,7 +150,19 @@ pub fn ppo(
     use crate::ppo::config::PpoConfig;
     use crate::ppo::train::Trainer;
     let n = world.gus_enu_m.len();
-    println!("PPO training (16 envs × 128 steps, 32 minibatches × 10 epochs, 64-64 MLPs, {n} GUs)");
+    let d = PpoConfig::default();
+    println!(
+        "PPO training ({} envs × {} steps, {} minibatches × {} epochs, {} MLPs, {n} GUs)",
+        d.n_envs,
+        d.n_steps,
+        d.minibatches,
+        d.epochs,
+        d.hidden
+            .iter()
+            .map(|w| w.to_string())
+            .collect::<Vec<_>>()
+            .join("-")
+    );
     for ch in channels {
         let cfg = PpoConfig {
             total_steps: usize::MAX / 2,
