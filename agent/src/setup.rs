@@ -6,9 +6,9 @@ use std::net::UdpSocket;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use planner::channel::{A2gChannel, ChannelModel};
-use planner::mission::MissionParams;
-use planner::mission::Planner;
+use inference::channel::{ChannelChoice, ChannelError};
+use planner::channel::ChannelModel;
+use planner::mission::{MissionParams, Planner};
 use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::scenario::World;
 
@@ -32,12 +32,8 @@ pub enum SetupError {
         #[source]
         source: Box<inference::policy::PolicyError>,
     },
-    #[error("loading the CKM {}", path.display())]
-    Ckm {
-        path: PathBuf,
-        #[source]
-        source: Box<inference::ckm::CkmError>,
-    },
+    #[error(transparent)]
+    Channel(Box<ChannelError>),
 }
 
 /// Which planner to run.
@@ -154,35 +150,20 @@ impl Named for PlanningChannel {
     }
 }
 
-/// The planning channel for `channel`; `ckm` is the ONNX file used when it is `Ckm`.
+/// The planning channel for `channel`; `ckm` is the ONNX file used when it is `Ckm`. Built by
+/// the one wiring the offline tools use too ([`inference::channel::planning_channel`]).
 pub fn planning_channel(
     world: &World,
     channel: PlanningChannel,
     ckm: &Path,
 ) -> Result<Arc<dyn ChannelModel>, SetupError> {
-    Ok(match channel {
-        PlanningChannel::A2g => Arc::new(A2gChannel {
-            params: world.a2g,
-            carrier_hz: world.scenario.radio.carrier_hz,
-        }),
-        PlanningChannel::Truth => Arc::new(world.truth.clone()),
-        PlanningChannel::Ckm => {
-            let s = &world.scenario.area;
-            let spec = planner::features::FeatureSpec::new(s.size_m, s.h_min_m, s.h_max_m);
-            Arc::new(
-                crate::ckm::CkmModel::load(
-                    ckm,
-                    world.site.clone(),
-                    &spec,
-                    world.gus_enu_m.len().max(1),
-                )
-                .map_err(|source| SetupError::Ckm {
-                    path: ckm.to_path_buf(),
-                    source: Box::new(source),
-                })?,
-            )
-        }
-    })
+    let choice = match channel {
+        PlanningChannel::A2g => ChannelChoice::A2g,
+        PlanningChannel::Truth => ChannelChoice::Truth,
+        PlanningChannel::Ckm => ChannelChoice::Ckm(ckm.to_path_buf()),
+    };
+    inference::channel::planning_channel(world, &choice, world.gus_enu_m.len().max(1))
+        .map_err(|e| SetupError::Channel(Box::new(e)))
 }
 
 /// The mission for `world`: the planner plans with `planning`; the simulated radio delivers by

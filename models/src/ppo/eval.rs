@@ -10,9 +10,9 @@ use planner::mission::{Planner, PlannerInput};
 use planner::policy_actions::PolicyDriver;
 use planner::rollout::run_mission;
 
+use super::config::PpoConfig;
 use super::net::ActorCritic;
 use super::normalize::RunningMeanStd;
-use super::train::PpoConfig;
 
 /// The deterministic policy μ(normalise(obs)), its action read under `actions`
 /// ([`PolicyDriver`]) as the exported policy's is onboard.

@@ -9,15 +9,19 @@ use std::time::Instant;
 use anyhow::{Context, Result, bail};
 use serde::Serialize;
 
-use planner::channel::{A2gChannel, ChannelModel};
+use inference::channel::{ChannelChoice, planning_channel};
+use planner::channel::ChannelModel;
 use planner::env::{EnvConfig, MissionEnv};
-use planner::features::FeatureSpec;
 use planner::scenario::World;
 use planner::seed::derive_seed;
 
+use crate::plots::{ValidationPoint, policy_curves_svg};
+
+use super::config::PpoConfig;
 use super::eval::{BurnPolicy, run_episode};
 use super::export::{RunInfo, write};
-use super::train::{PpoConfig, Trainer, UpdateLog};
+use super::log::{UpdateLog, read_learning_curve};
+use super::train::Trainer;
 
 /// The default CKM a `ckm` channel means: the shipped compact KD-CKM.
 pub use inference::ckm::DEFAULT_CKM;
@@ -30,12 +34,19 @@ pub enum TrainChannel {
     Ckm(PathBuf),
 }
 
+impl Default for TrainChannel {
+    /// The shipped CKM, [`DEFAULT_CKM`].
+    fn default() -> Self {
+        TrainChannel::Ckm(PathBuf::from(DEFAULT_CKM))
+    }
+}
+
 impl std::str::FromStr for TrainChannel {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
         match s {
             "a2g" => Ok(TrainChannel::A2g),
-            "ckm" => Ok(TrainChannel::Ckm(PathBuf::from(DEFAULT_CKM))),
+            "ckm" => Ok(TrainChannel::default()),
             _ => match s.strip_prefix("ckm:") {
                 Some(p) if !p.is_empty() => Ok(TrainChannel::Ckm(PathBuf::from(p))),
                 _ => Err(format!(
@@ -60,34 +71,42 @@ impl TrainChannel {
         }
     }
 
+    /// The same channel as the planning-channel choice shared with the agent.
+    pub fn choice(&self) -> ChannelChoice {
+        match self {
+            TrainChannel::A2g => ChannelChoice::A2g,
+            TrainChannel::Ckm(path) => ChannelChoice::Ckm(path.clone()),
+        }
+    }
+
     /// One instance of the channel for `world`, fixed to `batch` GUs per call.
     pub fn build(&self, world: &World, batch: usize) -> Result<Arc<dyn ChannelModel>> {
-        Ok(match self {
-            TrainChannel::A2g => Arc::new(A2gChannel {
-                params: world.a2g,
-                carrier_hz: world.scenario.radio.carrier_hz,
-            }),
-            TrainChannel::Ckm(path) => {
-                let a = &world.scenario.area;
-                let spec = FeatureSpec::new(a.size_m, a.h_min_m, a.h_max_m);
-                Arc::new(
-                    inference::ckm::CkmModel::load(path, world.site.clone(), &spec, batch)
-                        .with_context(|| format!("loading the CKM {}", path.display()))?,
-                )
-            }
-        })
+        Ok(planning_channel(world, &self.choice(), batch)?)
     }
 }
 
 /// Settings of a run beyond PPO's.
 #[derive(Debug, Clone, Serialize)]
 pub struct SessionConfig {
+    /// The planning channel's label ([`TrainChannel::label`]).
     pub channel: String,
     /// Validate every this many updates (0: only at the end).
     pub eval_every: usize,
+    /// Held-out layouts of each validation.
     pub eval_layouts: usize,
     /// Checkpoint every this many updates (0: only at the end).
     pub checkpoint_every: usize,
+}
+
+impl Default for SessionConfig {
+    fn default() -> Self {
+        SessionConfig {
+            channel: TrainChannel::default().label(),
+            eval_every: 10,
+            eval_layouts: 8,
+            checkpoint_every: 10,
+        }
+    }
 }
 
 /// Validation of the current policy: deterministic, held-out layouts, scored by the
@@ -243,8 +262,15 @@ pub fn train_policy(
     };
     let card = super::export::card(&net, t.obs_rms(), &run);
     let (policy, card_path) = write(out, "policy", &net, &card)?;
-    let rows = crate::plots::read_learning_curve(&log_path)?;
-    let svg = crate::plots::policy_curves_svg(&rows, &vals).map_err(anyhow::Error::msg)?;
+    let rows = read_learning_curve(&log_path)?;
+    let val_points: Vec<ValidationPoint> = vals
+        .iter()
+        .map(|v| ValidationPoint {
+            global_step: v.global_step,
+            success_rate: v.success_rate,
+        })
+        .collect();
+    let svg = policy_curves_svg(&rows, &val_points)?;
     std::fs::write(out.join("learning_curve.svg"), svg)
         .with_context(|| format!("writing {}", out.join("learning_curve.svg").display()))?;
     Ok(SessionOutcome {
