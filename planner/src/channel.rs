@@ -1,5 +1,6 @@
 //! The planning channel as a trait: anything that predicts path loss from a UAV position to every
-//! GU in one batched call — the A2G model, the site-specific ground truth, later the CKM (ONNX).
+//! GU in one batched call — the A2G model and the site-specific ground truth here, the CKM (ONNX,
+//! run by tract) in the `inference` crate.
 
 use std::sync::Arc;
 

@@ -31,7 +31,7 @@ use crate::site::geojson::GeoJsonError;
 use crate::truth::GroundTruth;
 pub use spec::{AreaSpec, ChannelSpec, GeoSpec, GuSpec, MissionSpec, RadioSpec, SiteSpec, UavSpec};
 
-/// The most GUs a scenario may hold (the observation layout of later issues is sized by it).
+/// The most GUs a scenario may hold, and the most observation slots (`env.max_gus`) it may ask for.
 pub const MAX_GUS: usize = 64;
 
 /// The paper's scenario file, built in.
