@@ -63,9 +63,20 @@ impl AuthorityWatch {
         self.now
     }
 
-    /// Sets the authority directly (the sequence taking control, or letting go to land).
+    /// Sets the authority directly (letting go to land).
     pub fn set(&mut self, a: Authority) {
         self.now = a;
+    }
+
+    /// The agent starts commanding (the stream begins): an idle agent commands now; a suspended
+    /// one commands once the heartbeat is back (a gap during take-off must not leave it idle for
+    /// the whole mission); a yielded one stays yielded.
+    pub fn take_control(&mut self) {
+        match self.now {
+            Authority::Idle => self.now = Authority::Commanding,
+            Authority::Suspended => self.before_suspend = Authority::Commanding,
+            Authority::Commanding | Authority::Yielded => {}
+        }
     }
 
     /// One step: the heartbeat is `heartbeat_age_s` old (∞ if none came yet) and shows `mode`;
@@ -191,5 +202,31 @@ mod tests {
             Some(AuthorityChange::BackNotOurs)
         );
         assert_eq!(w.authority(), Authority::Yielded);
+    }
+
+    #[test]
+    fn control_taken_during_a_suspension_commands_once_the_heartbeat_is_back() {
+        // Heartbeat lost during take-off, while the agent was still idle.
+        let mut w = AuthorityWatch::default();
+        assert!(matches!(
+            w.next(4.0, Mode::Guided, Some(Mode::Guided), &LIMITS),
+            Some(AuthorityChange::Lost {
+                was_commanding: false,
+                ..
+            })
+        ));
+        // The mission starts meanwhile.
+        w.take_control();
+        assert_eq!(w.authority(), Authority::Suspended);
+        assert_eq!(
+            w.next(0.5, Mode::Guided, Some(Mode::Guided), &LIMITS),
+            Some(AuthorityChange::Resumed)
+        );
+        assert_eq!(w.authority(), Authority::Commanding);
+        // Taking control never overrides a yield.
+        let mut y = AuthorityWatch::default();
+        y.set(Authority::Yielded);
+        y.take_control();
+        assert_eq!(y.authority(), Authority::Yielded);
     }
 }

@@ -48,12 +48,7 @@ impl<L: VehicleLink> Flight<L> {
     ) -> Result<Flown, FlyError> {
         let cfg = self.cfg;
         let mission_start = Instant::now();
-        {
-            let mut s = self.s();
-            if s.authority.authority() == Authority::Idle {
-                s.authority.set(Authority::Commanding);
-            }
-        }
+        self.s().authority.take_control();
         let planner_name = mission.planner.name().to_owned();
         let ctl = MissionController::new(
             std::mem::replace(&mut mission.planner, Box::new(NoPlanner)),

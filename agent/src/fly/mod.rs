@@ -43,7 +43,7 @@ pub use command::result_name;
 pub use config::{Finish, FlyConfig, Mission};
 pub use error::FlyError;
 pub use event::FlightEvent;
-pub use report::{FlightReport, FlownStep, Outcome, Progress, ProgressFn};
+pub use report::{FlightReport, FlownStep, Outcome, Progress, ProgressFn, landed_outcome};
 
 use crate::link::VehicleLink;
 use flight::Flight;

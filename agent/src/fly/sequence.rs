@@ -7,7 +7,7 @@ use tokio::time::{Duration, Instant};
 use planner::env::EnvConfig;
 use planner::geodesy::{GeoPoint, LocalFrame};
 use planner::kinematics::max_approach_speed_mps;
-use planner::mission::MissionParams;
+use planner::mission::{MissionParams, gu_finished};
 
 use crate::flavour::{Flavour, Mode};
 use crate::frame::{LocalNed, heading_enu_rad};
@@ -21,8 +21,16 @@ use super::error::FlyError;
 use super::event::FlightEvent;
 use super::flight::Flight;
 use super::mission_loop::Flown;
-use super::report::{FlightReport, FlownStep, Outcome};
+use super::report::{FlightReport, FlownStep, Outcome, landed_outcome};
 use super::tasks::spawn_io;
+
+/// What the landed flight's outcome is judged by ([`landed_outcome`]).
+struct LandedRule {
+    delivered_bits: Vec<f64>,
+    params: MissionParams,
+    return_radius_m: f64,
+    arrived_at: Option<f64>,
+}
 
 /// Period of the takeoff loop (and of the PX4 pre-stream), s.
 const CLIMB_STEP_S: f64 = 0.1;
@@ -72,7 +80,15 @@ impl<L: VehicleLink> Flight<L> {
         };
         let flown = self.mission_loop(&mut mission, sup, last_check).await?;
         let outcome = self
-            .finish(flown.outcome.clone(), flown.arrived_at, flown.gus_done)
+            .finish(
+                flown.outcome.clone(),
+                LandedRule {
+                    delivered_bits: flown.delivered_bits.clone(),
+                    params: mission.params.clone(),
+                    return_radius_m: mission.env.return_radius_m,
+                    arrived_at: flown.arrived_at,
+                },
+            )
             .await?;
         let Flown {
             steps,
@@ -246,7 +262,7 @@ impl<L: VehicleLink> Flight<L> {
             Flavour::Px4 => {
                 // Stream a hold for a while so OFFBOARD is accepted, then switch and arm.
                 self.publish(Setpoint::hold(0.0, p.p_max_dbm));
-                self.s().authority.set(Authority::Commanding);
+                self.s().authority.take_control();
                 let ticks = (cfg.offboard_prestream_s / CLIMB_STEP_S).round() as u32;
                 for _ in 0..ticks {
                     self.publish(Setpoint::hold(0.0, p.p_max_dbm));
@@ -313,10 +329,14 @@ impl<L: VehicleLink> Flight<L> {
     async fn finish(
         &self,
         mut outcome: Option<Outcome>,
-        arrived_at: Option<f64>,
-        gus_done: usize,
+        rule: LandedRule,
     ) -> Result<Option<Outcome>, FlyError> {
         let cfg = self.cfg;
+        let gus_done = rule
+            .delivered_bits
+            .iter()
+            .filter(|d| gu_finished(**d, rule.params.payload_bits))
+            .count();
         if self.s().authority.authority() == Authority::Yielded
             || matches!(outcome, Some(Outcome::Stalled { .. }))
         {
@@ -335,8 +355,15 @@ impl<L: VehicleLink> Flight<L> {
             .await;
         if landed {
             self.event(FlightEvent::LandedAndDisarmed);
-            if outcome.is_none() && arrived_at.is_some() {
-                outcome = Some(Outcome::Completed);
+            if outcome.is_none() {
+                let landed = self.view(Instant::now()).map(|v| v.pos_enu_m);
+                outcome = Some(landed_outcome(
+                    &rule.delivered_bits,
+                    &rule.params,
+                    rule.return_radius_m,
+                    rule.arrived_at,
+                    landed,
+                ));
             }
         } else if outcome.is_none() {
             outcome = Some(Outcome::LandTimeout);

@@ -110,3 +110,66 @@ async fn shutdown_ends_the_flight_and_its_tasks() -> anyhow::Result<()> {
     assert!((3..=4).contains(&frames), "{frames} frames");
     Ok(())
 }
+
+/// Flies `world`'s heuristic mission in process on `flavour` with the simulator's `faults`.
+async fn fly_in_process(
+    world: &World,
+    flavour: Flavour,
+    faults: crate::sim::Faults,
+) -> anyhow::Result<FlightReport> {
+    let mission = heuristic_mission(world)?;
+    let cfg = FlyConfig::default();
+    let mut sc = crate::setup::sim_config(world, flavour, false);
+    sc.faults = faults;
+    let (a, s) = ChannelLink::pair(cfg.identity, sc.identity);
+    let rec = Arc::new(Mutex::new(SimRecord::default()));
+    let sim = tokio::spawn(crate::sim::run(Arc::new(s), sc, rec));
+    let r = fly(Arc::new(a), mission, cfg, std::future::pending::<()>()).await;
+    sim.abort();
+    Ok(r?)
+}
+
+/// Issue 14, defect 2: T_max running out with GUs unserved is not a completed mission, even
+/// though the UAV flew home and landed.
+#[tokio::test(start_paused = true)]
+async fn t_max_with_gus_unserved_is_not_completed() -> anyhow::Result<()> {
+    let mut s = Scenario::paper();
+    s.mission.t_max_s = 30.0;
+    let world = s.build()?;
+    let r = fly_in_process(&world, Flavour::Ardupilot, crate::sim::Faults::default()).await?;
+    assert!(
+        r.gus_done < world.gus_enu_m.len(),
+        "{} GUs done",
+        r.gus_done
+    );
+    match &r.outcome {
+        Outcome::Incomplete { reason } => assert!(
+            reason.contains(&format!("of {} GUs", world.gus_enu_m.len())),
+            "{reason}"
+        ),
+        other => panic!("expected Incomplete, got {other:?}: {:#?}", r.events),
+    }
+    Ok(())
+}
+
+/// Issue 14, defect 1: a heartbeat gap during the take-off used to leave the agent idle for the
+/// whole mission (no setpoint sent, reported as completed); now it commands once the
+/// heartbeat is back and completes the mission.
+#[tokio::test(start_paused = true)]
+async fn a_heartbeat_gap_during_take_off_does_not_leave_the_agent_idle() -> anyhow::Result<()> {
+    let world = Scenario::paper().build()?;
+    let faults = crate::sim::Faults {
+        silence_s: Some((25.0, 37.5)),
+        ..crate::sim::Faults::default()
+    };
+    let r = fly_in_process(&world, Flavour::Ardupilot, faults).await?;
+    assert!(
+        r.events.iter().any(|e| e.1 == FlightEvent::Resumed),
+        "the gap was noticed: {:#?}",
+        r.events
+    );
+    assert!(r.setpoints_sent > 100, "{} setpoints", r.setpoints_sent);
+    assert_eq!(r.outcome, Outcome::Completed, "{:#?}", r.events);
+    assert_eq!(r.gus_done, world.gus_enu_m.len());
+    Ok(())
+}

@@ -142,11 +142,13 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
         .with_context(|| format!("writing {}", path.display()))
 }
 
-/// Exit code of a flight: 0 completed, 3 yielded to the pilot, 4 aborted/stalled/land timeout.
+/// Exit code of a flight: 0 completed (by the mission's success rule), 3 yielded to the pilot,
+/// 4 aborted/stalled/land timeout, 5 flown and landed but not completed.
 pub fn flight_exit(r: &FlightReport) -> std::process::ExitCode {
     match r.outcome {
         Outcome::Completed => std::process::ExitCode::SUCCESS,
         Outcome::Yielded { .. } => std::process::ExitCode::from(3),
+        Outcome::Incomplete { .. } => std::process::ExitCode::from(5),
         _ => std::process::ExitCode::from(4),
     }
 }
@@ -177,7 +179,7 @@ pub fn summary(r: &FlightReport) -> String {
     let fmt = |v: Option<f64>| v.map(|x| format!("{x:.1} s")).unwrap_or_else(|| "—".into());
     let jitter = agent::stats::jitter_ms(&r.stream_intervals_s);
     format!(
-        "outcome            {:?}\nautopilot          {}\nplanner            {} (plans with {})\nradio              {}\nmission time       {}\npayload complete   {}\nGUs served         {} of {}\nsetpoints sent     {} (interval p50 {:.1} ms, jitter p99 {:.2} ms)\nsupervisor         {:?}\nlink               {:?}\n",
+        "outcome            {}\nautopilot          {}\nplanner            {} (plans with {})\nradio              {}\nmission time       {}\npayload complete   {}\nGUs served         {} of {}\nsetpoints sent     {} (interval p50 {:.1} ms, jitter p99 {:.2} ms)\nsupervisor         {:?}\nlink               {:?}\n",
         r.outcome,
         r.flavour.map(|f| f.to_string()).unwrap_or_default(),
         r.planner,
