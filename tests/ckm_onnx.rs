@@ -144,8 +144,13 @@ fn load_err(path: &Path, t: &Trained) -> CkmError {
 
 /// A graph with the CKM's names but `cols` feature columns (output = the prior).
 fn graph_with_feature_columns(cols: i64, card: Option<&CkmCard>) -> Result<Vec<u8>> {
+    graph_scaling_the_prior(cols, 1.0, card)
+}
+
+/// A graph with the CKM's names and `cols` feature columns whose output is `scale` × the prior.
+fn graph_scaling_the_prior(cols: i64, scale: f32, card: Option<&CkmCard>) -> Result<Vec<u8>> {
     let mut g = GraphBuilder::default();
-    g.affine_out(INPUT_A2G_GAIN, 1.0, 0.0, OUTPUT_GAIN);
+    g.affine_out(INPUT_A2G_GAIN, scale, 0.0, OUTPUT_GAIN);
     let meta: Vec<(&str, String)> = match card {
         Some(c) => vec![(CARD_METADATA_KEY, serde_json::to_string(c)?)],
         None => vec![],
@@ -187,6 +192,15 @@ fn bad_model_files_are_rejected_with_a_message_naming_the_problem() -> Result<()
     let e = msg(load_err(&wrong, &t));
     assert!(
         e.contains("input `features` shape: expected [batch, 26], found [batch, 25]"),
+        "{e}"
+    );
+
+    // A model that predicts NaN is refused at load (issue 14: it used to plan, and exit 0).
+    let nan = dir.path().join("nan.onnx");
+    std::fs::write(&nan, graph_scaling_the_prior(26, f32::NAN, Some(&t.card))?)?;
+    let e = msg(load_err(&nan, &t));
+    assert!(
+        e.contains("nan.onnx") && e.contains("non-finite gain"),
         "{e}"
     );
 

@@ -157,6 +157,41 @@ fn bad_fault_strings_fail_naming_the_value() -> Result<()> {
         (&["demo", "--pilot-mode", "70:hover"][..], "\"hover\""),
         (&["demo", "--loss", "1.5"][..], "1.5"),
         (&["demo", "--latency-ms=-3"][..], "got -3"),
+        // A negative number is the flag's value, not another flag (issue 14, validation holes).
+        (&["demo", "--loss", "-0.5"][..], "-0.5"),
+        (&["demo", "--latency-ms", "-3"][..], "got -3"),
+    ] {
+        let (ok, _, stderr) = ckmpilot(args)?;
+        ensure!(!ok && stderr.contains(named), "{args:?}: {stderr}");
+    }
+    Ok(())
+}
+
+/// Issue 14, validation holes: flag combinations where one flag would be silently ignored are
+/// refused before anything flies, naming both flags.
+#[test]
+fn contradictory_flags_are_refused_naming_them() -> Result<()> {
+    for (args, named) in [
+        (
+            &[
+                "plan",
+                "--planner",
+                "heuristic",
+                "--policy",
+                "p.onnx",
+                "--out",
+                "/nonexistent/x",
+            ][..],
+            "--planner heuristic",
+        ),
+        (
+            &["fly", "--connect", "udpout:127.0.0.1:9", "--allow-unsigned"][..],
+            "--signing-key",
+        ),
+        (
+            &["sim", "--listen", "127.0.0.1:0", "--allow-unsigned"][..],
+            "--signing-key",
+        ),
     ] {
         let (ok, _, stderr) = ckmpilot(args)?;
         ensure!(!ok && stderr.contains(named), "{args:?}: {stderr}");

@@ -35,6 +35,21 @@ pub enum CkmError {
     Card { path: PathBuf, source: CardError },
     #[error("CKM inference failed: {0}")]
     Run(String),
+    #[error(
+        "{path}: the model predicts a non-finite gain ({gain_db}) for the probe link from {} to {} (ENU m): refusing a model that outputs NaN or infinity",
+        point(uav_enu_m),
+        point(gu_enu_m)
+    )]
+    NotFinite {
+        path: PathBuf,
+        gain_db: f64,
+        uav_enu_m: [f64; 3],
+        gu_enu_m: [f64; 3],
+    },
+}
+
+fn point(p: &[f64; 3]) -> String {
+    format!("({:.0}, {:.0}, {:.1})", p[0], p[1], p[2])
 }
 
 /// A loaded CKM.
@@ -78,7 +93,7 @@ impl CkmModel {
             .into_runnable()
             .map_err(|e| model_file::onnx_err(onnx, e))?;
         let state = plan.spawn().map_err(|e| model_file::onnx_err(onnx, e))?;
-        Ok(CkmModel {
+        let model = CkmModel {
             // Widths go into the name only when they are not the paper's, so reports tell the
             // compact onboard network from the paper-width one.
             name: match card.widths.as_slice() {
@@ -100,7 +115,33 @@ impl CkmModel {
                 features: vec![0.0; batch * CKM_FEATURES],
                 prior: vec![0.0; batch],
             }),
-        })
+        };
+        model.probe(onnx, spec)?;
+        Ok(model)
+    }
+
+    /// Refuses a model whose predictions are not finite: from the middle of the flight box (at
+    /// H_min and at H_max) to the ground at the area's centre and corners.
+    fn probe(&self, onnx: &Path, spec: &FeatureSpec) -> Result<(), CkmError> {
+        let x = spec.size_m;
+        let gus: Vec<Vector3<f64>> = [(0.5, 0.5), (0.0, 0.0), (1.0, 0.0), (0.0, 1.0), (1.0, 1.0)]
+            .iter()
+            .map(|(a, b)| Vector3::new(a * x, b * x, 1.5))
+            .collect();
+        let mut gain = vec![0.0; gus.len()];
+        for z in [spec.h_min_m, spec.h_max_m] {
+            let uav = Vector3::new(0.5 * x, 0.5 * x, z);
+            self.gain_db_batch(&uav, &gus, &mut gain)?;
+            if let Some((g, gu)) = gain.iter().zip(&gus).find(|(g, _)| !g.is_finite()) {
+                return Err(CkmError::NotFinite {
+                    path: onnx.to_path_buf(),
+                    gain_db: *g,
+                    uav_enu_m: uav.into(),
+                    gu_enu_m: (*gu).into(),
+                });
+            }
+        }
+        Ok(())
     }
 
     pub fn card(&self) -> &CkmCard {

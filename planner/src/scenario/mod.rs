@@ -203,6 +203,42 @@ mod tests {
     }
 
     #[test]
+    fn validation_holes_are_closed() {
+        // Issue 14, item 8: each was accepted before, and failed (or hung) later.
+        let refused = |edit: &dyn Fn(&mut Scenario), field: &str| {
+            let mut s = Scenario::paper();
+            edit(&mut s);
+            let e = s.validate().expect_err(field).to_string();
+            assert!(e.contains(field), "{field}: {e}");
+        };
+        refused(&|s| s.area.size_m = 100_000.0, "area.size_m");
+        refused(&|s| s.mission.dt_s = 1e-6, "mission.dt_s");
+        refused(
+            &|s| {
+                s.mission.t_max_s = 86_400.0;
+                s.mission.dt_s = 0.1;
+            },
+            "mission.dt_s",
+        );
+        refused(&|s| s.geo.alt_m = f64::NAN, "geo.alt_m");
+        refused(
+            &|s| s.env.reward.time_per_s = f64::NAN,
+            "env.reward.time_per_s",
+        );
+        refused(
+            &|s| s.env.reward.shaping_per_gu = -1.0,
+            "env.reward.shaping_per_gu",
+        );
+        refused(
+            &|s| s.env.reward.completion_bonus = f64::INFINITY,
+            "env.reward.completion_bonus",
+        );
+        Scenario::paper()
+            .validate()
+            .expect("the paper scenario stays valid");
+    }
+
+    #[test]
     fn out_of_range_fields_are_named() {
         let e = with(|t| set(t, "uav", "v_max_mps", toml::Value::Float(-5.0)))
             .expect_err("negative speed")

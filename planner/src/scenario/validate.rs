@@ -3,6 +3,14 @@
 
 use super::{MAX_GUS, Scenario, ScenarioError, SiteSpec};
 
+/// The largest area a scenario may cover, m a side (a memory bound: the site and its index grow
+/// with the area).
+pub const MAX_AREA_SIZE_M: f64 = 20_000.0;
+/// The shortest planner step, s, and the most steps a mission may have (T_max / dt): bounds on
+/// the run time of one mission.
+pub const MIN_DT_S: f64 = 0.01;
+pub const MAX_STEPS: f64 = 100_000.0;
+
 impl Scenario {
     fn invalid(
         &self,
@@ -38,8 +46,11 @@ impl Scenario {
         self.check(
             "area.size_m",
             a.size_m,
-            |v| v > 0.0 && v <= 100_000.0,
-            "(0, 100000] m",
+            |v| v > 0.0 && v <= MAX_AREA_SIZE_M,
+            &format!(
+                "(0, {MAX_AREA_SIZE_M}] m (the site's buildings and index grow with the area: \
+                 100 km a side took over 4 GB)"
+            ),
         )?;
         self.check("area.h_min_m", a.h_min_m, |v| v > 0.0, "> 0 m")?;
         self.check(
@@ -131,8 +142,11 @@ impl Scenario {
         self.check(
             "mission.dt_s",
             m.dt_s,
-            |v| v > 0.0 && v <= m.t_max_s,
-            &format!("(0, mission.t_max_s = {}] s", m.t_max_s),
+            |v| v >= MIN_DT_S && v <= m.t_max_s && m.t_max_s / v <= MAX_STEPS,
+            &format!(
+                "[{MIN_DT_S}, mission.t_max_s = {}] s, and at most {MAX_STEPS} steps in T_max",
+                m.t_max_s
+            ),
         )?;
         let t = &self.channel.truth;
         let sigma = |v: f64| (0.0..=20.0).contains(&v);
@@ -280,6 +294,24 @@ impl Scenario {
             |v| (0.0..=100.0).contains(&v),
             "[0, 100] dB",
         )?;
+        let w = &e.reward;
+        for (field, v) in [
+            ("env.reward.time_per_s", w.time_per_s),
+            ("env.reward.fence_contact", w.fence_contact),
+            ("env.reward.data_per_payload", w.data_per_payload),
+            ("env.reward.completion_bonus", w.completion_bonus),
+            ("env.reward.timeout_penalty", w.timeout_penalty),
+            ("env.reward.low_elevation_per_s", w.low_elevation_per_s),
+            ("env.reward.shaping", w.shaping),
+            ("env.reward.shaping_per_gu", w.shaping_per_gu),
+        ] {
+            self.check(
+                field,
+                v,
+                |v| (0.0..=1e6).contains(&v),
+                "[0, 1e6] (a finite weight)",
+            )?;
+        }
         self.check(
             "env.reward.gamma",
             e.reward.gamma,
@@ -291,6 +323,12 @@ impl Scenario {
             e.reward.elevation_threshold_deg,
             |v| (0.0..=90.0).contains(&v),
             "[0, 90]°",
+        )?;
+        self.check(
+            "geo.alt_m",
+            self.geo.alt_m,
+            |v| (-500.0..=10_000.0).contains(&v),
+            "[-500, 10000] m",
         )?;
         self.check(
             "geo.lat_deg",

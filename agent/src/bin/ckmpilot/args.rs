@@ -88,9 +88,19 @@ pub struct PlannerArgs {
 }
 
 impl PlannerArgs {
-    /// The planner asked for, `default` if none was.
-    pub fn choice(&self, default: PlannerKind) -> PlannerChoice {
-        PlannerChoice::new(self.planner.unwrap_or(default), self.policy.as_deref())
+    /// The planner asked for, `default` if none was. `--policy` with `--planner heuristic` is
+    /// refused: one of the two would be silently ignored.
+    pub fn choice(&self, default: PlannerKind) -> Result<PlannerChoice> {
+        if let (Some(PlannerKind::Heuristic), Some(p)) = (self.planner, &self.policy) {
+            anyhow::bail!(
+                "--policy {} flies a policy, but --planner heuristic asks for the heuristic: give one of the two",
+                p.display()
+            );
+        }
+        Ok(PlannerChoice::new(
+            self.planner.unwrap_or(default),
+            self.policy.as_deref(),
+        ))
     }
 }
 
@@ -110,6 +120,11 @@ pub struct SigningArgs {
 
 impl SigningArgs {
     pub fn signing(&self) -> Result<Option<Signing>> {
+        if self.allow_unsigned && self.signing_key.is_none() {
+            anyhow::bail!(
+                "--allow-unsigned only relaxes a signed link: give --signing-key FILE (without a key nothing is signed or checked)"
+            );
+        }
         self.signing_key
             .as_deref()
             .map(|p| {

@@ -45,7 +45,7 @@ pub fn run(c: BenchCmd) -> Result<std::process::ExitCode> {
     let rt = runtime(false)?;
     let r = rt.block_on(agent::bench::run(
         &world,
-        &c.planner.choice(PlannerKind::Heuristic),
+        &c.planner.choice(PlannerKind::Heuristic)?,
         plan_ch,
         c.steps,
         c.stream_seconds,

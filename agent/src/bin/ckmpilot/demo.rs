@@ -43,7 +43,7 @@ pub fn run(c: DemoCmd) -> Result<std::process::ExitCode> {
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
     let mission = agent::setup::mission(
         &world,
-        &c.planner.choice(PlannerKind::Policy),
+        &c.planner.choice(PlannerKind::Policy)?,
         plan_ch,
         truth,
     )?;

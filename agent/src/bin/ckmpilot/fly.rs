@@ -115,6 +115,8 @@ impl FlyArgs {
 }
 
 pub fn run(c: FlyCmd) -> Result<std::process::ExitCode> {
+    // Flags first: a bad combination is refused before anything is loaded or connected.
+    let signing = c.signing.signing()?;
     let world = c.scenario.world()?;
     let cfg = c.fly.config()?;
     let plan_ch = c.channel.planning(&world)?;
@@ -124,11 +126,10 @@ pub fn run(c: FlyCmd) -> Result<std::process::ExitCode> {
     };
     let mission = agent::setup::mission(
         &world,
-        &c.planner.choice(PlannerKind::Heuristic),
+        &c.planner.choice(PlannerKind::Heuristic)?,
         plan_ch,
         deliver,
     )?;
-    let signing = c.signing.signing()?;
     let rt = runtime(false)?;
     let report = rt.block_on(async {
         let link = MavLink::connect(&c.connect, cfg.identity, signing).await?;

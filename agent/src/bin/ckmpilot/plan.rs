@@ -43,7 +43,7 @@ pub fn run(c: PlanCmd) -> Result<std::process::ExitCode> {
     let out = &c.out;
     let outcome = agent::plan::run(
         &world,
-        &c.planner.choice(PlannerKind::Heuristic),
+        &c.planner.choice(PlannerKind::Heuristic)?,
         planning,
         c.firmware,
         c.engine,

@@ -36,10 +36,10 @@ pub struct SimCmd {
 #[derive(Debug, Args)]
 pub struct FaultArgs {
     /// Probability that a message is lost, each way (0–1).
-    #[arg(long, default_value_t = LossProbability(Faults::default().loss))]
+    #[arg(long, allow_negative_numbers = true, default_value_t = LossProbability(Faults::default().loss))]
     loss: LossProbability,
     /// Added latency on everything the simulator sends, ms.
-    #[arg(long, default_value_t = LatencyMs(Faults::default().latency_s * 1000.0))]
+    #[arg(long, allow_negative_numbers = true, default_value_t = LatencyMs(Faults::default().latency_s * 1000.0))]
     latency_ms: LatencyMs,
     /// Send nothing from START to END seconds after start ("START:END").
     #[arg(long)]
@@ -69,10 +69,10 @@ impl FaultArgs {
 }
 
 pub fn run(c: SimCmd) -> Result<std::process::ExitCode> {
+    let signing = c.signing.signing()?;
     let world = c.scenario.world()?;
     let mut sc = agent::setup::sim_config(&world, c.flavour, !c.no_gps);
     sc.faults = c.faults.faults();
-    let signing = c.signing.signing()?;
     let rt = runtime(false)?;
     let rec = Arc::new(Mutex::new(SimRecord::default()));
     let (listen, flavour) = (&c.listen, c.flavour);
