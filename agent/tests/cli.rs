@@ -192,6 +192,19 @@ fn contradictory_flags_are_refused_naming_them() -> Result<()> {
             &["sim", "--listen", "127.0.0.1:0", "--allow-unsigned"][..],
             "--signing-key",
         ),
+        // A report that cannot be written stops the flight before it connects (issue 14, item
+        // 6: it used to fly the whole mission and then fail).
+        (
+            &[
+                "fly",
+                "--connect",
+                "udpout:127.0.0.1:9",
+                "--report",
+                "/proc/no/flight.json",
+            ][..],
+            "/proc/no",
+        ),
+        (&["demo", "--out", "/proc/no"][..], "/proc/no"),
     ] {
         let (ok, _, stderr) = ckmpilot(args)?;
         ensure!(!ok && stderr.contains(named), "{args:?}: {stderr}");

@@ -45,6 +45,34 @@ impl Scenario {
         })
     }
 
+    /// Every building must lie within one area side of the flight area: a footprint far beyond
+    /// it is a wrong origin or a wrong file (and would only cost memory and time).
+    fn check_footprints_near_the_area(
+        &self,
+        file: &Path,
+        site: &Site,
+    ) -> Result<(), ScenarioError> {
+        let x = self.area.size_m;
+        for (i, b) in site.buildings().iter().enumerate() {
+            let bb = b.bbox();
+            let gap = (0..2)
+                .map(|k| (-bb.max[k]).max(bb.min[k] - x).max(0.0))
+                .fold(0.0, f64::max);
+            if gap > x {
+                return Err(self.invalid(
+                    "site.path",
+                    format!(
+                        "{} (building {i} lies {:.1} km outside the flight area)",
+                        file.display(),
+                        gap / 1000.0
+                    ),
+                    "footprints within one area side of [0, area.size_m]² around the origin `geo`",
+                ));
+            }
+        }
+        Ok(())
+    }
+
     fn build_site(&self) -> Result<Site, ScenarioError> {
         match &self.site {
             SiteSpec::Synthetic { preset, seed } => {
@@ -73,6 +101,7 @@ impl Scenario {
                         path: self.source.clone(),
                         source,
                     })?;
+                self.check_footprints_near_the_area(&resolved, &imported.site)?;
                 Ok(imported.site)
             }
         }

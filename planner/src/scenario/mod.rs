@@ -350,6 +350,27 @@ mod tests {
             .expect("builds");
         assert_eq!(w.site.buildings().len(), 1);
         assert_eq!(w.site.buildings()[0].height_m(), 30.0);
+        // Footprints 1000 km away (a wrong origin or file) are refused, naming the building.
+        let far_lat = lat + 9.0;
+        let far = format!(
+            r#"{{"type":"FeatureCollection","features":[{{"type":"Feature","properties":{{"height":30}},"geometry":{{"type":"Polygon","coordinates":[[[{lon},{far_lat}],[{},{far_lat}],[{},{}],[{lon},{}],[{lon},{far_lat}]]]}}}}]}}"#,
+            lon + d,
+            lon + d,
+            far_lat + d,
+            far_lat + d
+        );
+        std::fs::write(dir.path().join("city.geojson"), far).expect("write");
+        let e = Scenario::load(&scen_path)
+            .expect("valid")
+            .build()
+            .expect_err("far away")
+            .to_string();
+        assert!(
+            e.contains("site.path")
+                && e.contains("building 0")
+                && e.contains("outside the flight area"),
+            "{e}"
+        );
         // A missing GeoJSON file is named in the error.
         std::fs::remove_file(dir.path().join("city.geojson")).expect("rm");
         let e = Scenario::load(&scen_path)

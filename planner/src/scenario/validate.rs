@@ -12,7 +12,7 @@ pub const MIN_DT_S: f64 = 0.01;
 pub const MAX_STEPS: f64 = 100_000.0;
 
 impl Scenario {
-    fn invalid(
+    pub(super) fn invalid(
         &self,
         field: &'static str,
         value: impl std::fmt::Display,

@@ -63,9 +63,14 @@ pub enum BuildingError {
     NonFiniteVertex { index: usize, x: f64, y: f64 },
     #[error("footprint has zero area")]
     ZeroArea,
-    #[error("building height must be a finite number > 0 m, got {0}")]
+    #[error("building height must be a finite number in (0, {MAX_BUILDING_HEIGHT_M}] m, got {0}")]
     BadHeight(f64),
+    #[error("footprint edges {0} and {1} cross: the ring intersects itself (a bow-tie?)")]
+    SelfIntersecting(usize, usize),
 }
+
+/// The tallest roof accepted, m (the tallest building stands 828 m).
+pub const MAX_BUILDING_HEIGHT_M: f64 = 1000.0;
 
 /// One building: a footprint polygon (outer ring, ENU metres) extruded from the ground to a flat roof.
 #[derive(Debug, Clone, PartialEq)]
@@ -89,7 +94,7 @@ impl Building {
     /// A building with an arbitrary simple polygon footprint (either orientation; a repeated
     /// closing vertex is dropped).
     pub fn polygon(mut ring: Vec<[f64; 2]>, height_m: f64) -> Result<Self, BuildingError> {
-        if !(height_m.is_finite() && height_m > 0.0) {
+        if !(height_m.is_finite() && height_m > 0.0 && height_m <= MAX_BUILDING_HEIGHT_M) {
             return Err(BuildingError::BadHeight(height_m));
         }
         for (index, p) in ring.iter().enumerate() {
@@ -110,6 +115,9 @@ impl Building {
         }
         if signed_area(&ring).abs() < 1e-9 {
             return Err(BuildingError::ZeroArea);
+        }
+        if let Some((a, b)) = crossing_edges(&ring) {
+            return Err(BuildingError::SelfIntersecting(a, b));
         }
         let bbox = ring
             .iter()
@@ -219,4 +227,39 @@ fn signed_area(ring: &[[f64; 2]]) -> f64 {
         j = i;
     }
     s / 2.0
+}
+
+/// The first pair of non-adjacent edges of the closed `ring` that cross or touch (edge `i` runs
+/// from vertex `i` to `i + 1`), if any: a simple polygon has none.
+fn crossing_edges(ring: &[[f64; 2]]) -> Option<(usize, usize)> {
+    let n = ring.len();
+    let edge = |i: usize| (ring[i], ring[(i + 1) % n]);
+    let orient = |a: [f64; 2], b: [f64; 2], c: [f64; 2]| {
+        (b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0])
+    };
+    let on_segment = |a: [f64; 2], b: [f64; 2], p: [f64; 2]| {
+        p[0] >= a[0].min(b[0])
+            && p[0] <= a[0].max(b[0])
+            && p[1] >= a[1].min(b[1])
+            && p[1] <= a[1].max(b[1])
+    };
+    for i in 0..n {
+        for j in i + 2..n {
+            if i == 0 && j == n - 1 {
+                continue; // adjacent through the closing vertex
+            }
+            let ((p1, p2), (q1, q2)) = (edge(i), edge(j));
+            let (d1, d2) = (orient(q1, q2, p1), orient(q1, q2, p2));
+            let (d3, d4) = (orient(p1, p2, q1), orient(p1, p2, q2));
+            let proper = d1 * d2 < 0.0 && d3 * d4 < 0.0;
+            let touching = (d1 == 0.0 && on_segment(q1, q2, p1))
+                || (d2 == 0.0 && on_segment(q1, q2, p2))
+                || (d3 == 0.0 && on_segment(p1, p2, q1))
+                || (d4 == 0.0 && on_segment(p1, p2, q2));
+            if proper || touching {
+                return Some((i, j));
+            }
+        }
+    }
+    None
 }

@@ -306,6 +306,25 @@ mod tests {
             Building::polygon(vec![[0.0, f64::NAN], [1.0, 0.0], [1.0, 1.0]], 5.0),
             Err(BuildingError::NonFiniteVertex { index: 0, .. })
         ));
+        // Issue 14, validation holes: a bow-tie and a 1e6 m roof were accepted.
+        assert_eq!(
+            Building::polygon(vec![[0.0, 0.0], [2.0, 2.0], [2.0, 0.0], [0.0, 1.0]], 5.0),
+            Err(BuildingError::SelfIntersecting(0, 2))
+        );
+        assert_eq!(
+            Building::rectangle([0.0, 0.0], [1.0, 1.0], 1e6),
+            Err(BuildingError::BadHeight(1e6))
+        );
+        // A concave but simple ring (an L) is fine, and so is the tallest roof allowed.
+        let l = vec![
+            [0.0, 0.0],
+            [2.0, 0.0],
+            [2.0, 1.0],
+            [1.0, 1.0],
+            [1.0, 2.0],
+            [0.0, 2.0],
+        ];
+        assert!(Building::polygon(l, building::MAX_BUILDING_HEIGHT_M).is_ok());
     }
 
     fn random_site() -> Site {

@@ -149,6 +149,21 @@ pub fn runtime(virtual_time: bool) -> Result<tokio::runtime::Runtime> {
     rt.context("starting the tokio runtime")
 }
 
+/// Checks before a flight that `path` can be written (creating its folder): a report that
+/// cannot be written must stop the flight before take-off, not after the mission. An existing
+/// file is left as it is until the report replaces it.
+pub fn ensure_writable(path: &Path) -> Result<()> {
+    if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    }
+    std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(path)
+        .map(drop)
+        .with_context(|| format!("the report {} cannot be written", path.display()))
+}
+
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;

@@ -12,8 +12,8 @@ use agent::setup::PlannerKind;
 use planner::channel::ChannelModel;
 
 use crate::args::{
-    ChannelArgs, PlannerArgs, ScenarioArg, flight_exit, named, progress_bar, runtime, summary,
-    write_json,
+    ChannelArgs, PlannerArgs, ScenarioArg, ensure_writable, flight_exit, named, progress_bar,
+    runtime, summary, write_json,
 };
 use crate::sim::FaultArgs;
 
@@ -38,6 +38,7 @@ pub struct DemoCmd {
 }
 
 pub fn run(c: DemoCmd) -> Result<std::process::ExitCode> {
+    ensure_writable(&c.out.join("flight.json"))?;
     let world = c.scenario.world()?;
     let plan_ch = c.channel.planning(&world)?;
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());

@@ -13,8 +13,8 @@ use agent::setup::PlannerKind;
 use planner::channel::ChannelModel;
 
 use crate::args::{
-    ChannelArgs, PlannerArgs, ScenarioArg, SigningArgs, flight_exit, named, progress_bar, runtime,
-    summary, write_json,
+    ChannelArgs, PlannerArgs, ScenarioArg, SigningArgs, ensure_writable, flight_exit, named,
+    progress_bar, runtime, summary, write_json,
 };
 
 #[derive(Debug, Args)]
@@ -115,8 +115,9 @@ impl FlyArgs {
 }
 
 pub fn run(c: FlyCmd) -> Result<std::process::ExitCode> {
-    // Flags first: a bad combination is refused before anything is loaded or connected.
+    // Flags and outputs first: refused before anything is loaded, connected or armed.
     let signing = c.signing.signing()?;
+    ensure_writable(&c.fly.report)?;
     let world = c.scenario.world()?;
     let cfg = c.fly.config()?;
     let plan_ch = c.channel.planning(&world)?;
