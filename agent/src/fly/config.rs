@@ -99,6 +99,17 @@ pub struct FlyConfig {
     pub fence_margin_m: f64,
     /// Consecutive bad planner outputs that make the supervisor abort the mission.
     pub max_bad_outputs: u32,
+    /// The autopilot's MAVLink system id; `None`: the first autopilot heartbeat's, then pinned.
+    /// Anything else that claims to be an autopilot is ignored.
+    pub autopilot_system_id: Option<u8>,
+    /// Position reports faster than this, or that jump further than it allows since the last
+    /// believed one, are not believed, m/s (a margin over any scenario's V_max: an airframe
+    /// may fly faster than the scenario asks).
+    pub implausible_speed_mps: f64,
+    /// Extra distance any position report may move (estimator noise, delayed bursts), m.
+    pub implausible_jump_slack_m: f64,
+    /// Implausible position reports in a row that abort the mission (RTL).
+    pub max_implausible_positions: u32,
     /// Fault injection for drills and tests: the planner task hangs this many mission seconds
     /// in.
     pub stall_planner_after_s: Option<f64>,
@@ -136,6 +147,10 @@ impl Default for FlyConfig {
             response_lag_s: 0.5,
             fence_margin_m: 2.0,
             max_bad_outputs: 3,
+            autopilot_system_id: None,
+            implausible_speed_mps: 150.0,
+            implausible_jump_slack_m: 10.0,
+            max_implausible_positions: 10,
             stall_planner_after_s: None,
         }
     }

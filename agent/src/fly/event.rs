@@ -55,6 +55,10 @@ pub enum FlightEvent {
     PlannerRecovered,
     /// The planner holds for stale telemetry: the stream pauses.
     TelemetryGap,
+    /// A position report was not believed (the first of a streak).
+    ImplausiblePosition {
+        why: String,
+    },
     /// Injected fault: the planner hangs from now on.
     PlannerHangs,
     /// The supervisor replaced an unusable output with a hold.
@@ -111,6 +115,9 @@ impl fmt::Display for FlightEvent {
             ),
             FlightEvent::PlannerRecovered => f.write_str("planner recovered: streaming again"),
             FlightEvent::TelemetryGap => f.write_str("no telemetry: setpoint stream paused"),
+            FlightEvent::ImplausiblePosition { why } => {
+                write!(f, "position report not believed: {why}")
+            }
             FlightEvent::PlannerHangs => f.write_str("fault injection: the planner hangs"),
             FlightEvent::SupervisorHold { reason } => write!(f, "supervisor hold: {reason}"),
             FlightEvent::SupervisorAbort { reason } => write!(f, "supervisor abort: {reason}"),

@@ -15,6 +15,7 @@ use crate::supervisor::Setpoint;
 use super::authority::{Authority, AuthorityChange, AuthorityLimits};
 use super::config::FlyConfig;
 use super::event::FlightEvent;
+use super::plausibility::TelemetryLimits;
 use super::report::{Progress, ProgressFn};
 use super::shared::{Shared, lock};
 
@@ -37,7 +38,13 @@ impl<L: VehicleLink> Flight<L> {
         Flight {
             link,
             cfg,
-            shared: Arc::new(Mutex::new(Shared::new(Instant::now()))),
+            shared: Arc::new(Mutex::new(Shared::new(
+                Instant::now(),
+                TelemetryLimits {
+                    max_speed_mps: cfg.implausible_speed_mps,
+                    jump_slack_m: cfg.implausible_jump_slack_m,
+                },
+            ))),
             tasks: JoinSet::new(),
             progress,
             gus,

@@ -80,6 +80,20 @@ impl<L: VehicleLink> Flight<L> {
             if auth == Authority::Yielded {
                 break;
             }
+            let implausible = {
+                let s = self.s();
+                (s.gate.streak >= cfg.max_implausible_positions)
+                    .then(|| (s.gate.streak, s.implausible))
+            };
+            if let Some((streak, why)) = implausible {
+                // Never navigate on telemetry that cannot be true: the autopilot's own RTL has
+                // the vehicle.
+                let why = why.map(|w| w.to_string()).unwrap_or_default();
+                outcome = Some(Outcome::Aborted {
+                    reason: format!("{streak} implausible position reports in a row ({why})"),
+                });
+                break;
+            }
             if let Some(at) = self.s().stalled_at
                 && (Instant::now() - at).as_secs_f64() > cfg.stall_give_up_s()
             {

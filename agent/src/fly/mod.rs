@@ -31,6 +31,7 @@ mod error;
 mod event;
 mod flight;
 mod mission_loop;
+pub mod plausibility;
 mod report;
 mod sequence;
 mod shared;

@@ -131,6 +131,8 @@ pub struct FlightReport {
     /// (seconds since connect, what happened).
     pub events: Vec<(f64, FlightEvent)>,
     pub suspensions: u32,
+    /// Position reports not believed (implausible: NaN, too fast, a jump).
+    pub implausible_positions: u64,
     pub planner: String,
     pub planning_channel: String,
     pub radio: String,

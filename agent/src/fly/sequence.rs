@@ -403,6 +403,7 @@ impl<L: VehicleLink> Flight<L> {
             link: self.link.stats(),
             events: s.events.clone(),
             suspensions: s.suspensions,
+            implausible_positions: s.gate.rejected,
             planner: String::new(),
             planning_channel: mission.channel.name().to_owned(),
             radio: mission.radio.name().to_owned(),

@@ -19,6 +19,7 @@ use crate::supervisor::Setpoint;
 
 use super::authority::AuthorityWatch;
 use super::event::FlightEvent;
+use super::plausibility::{Implausible, TelemetryGate, TelemetryLimits};
 
 /// The autopilot's address before its heartbeat names it.
 const DEFAULT_AUTOPILOT: Identity = Identity {
@@ -59,6 +60,10 @@ pub(super) struct Shared {
     pub suspensions: u32,
     pub yielded: Option<(String, f64)>,
     pub frame: LocalNed,
+    /// Every LOCAL_POSITION_NED passes it before it is filed.
+    pub gate: TelemetryGate,
+    /// Why the latest refused report was refused.
+    pub implausible: Option<Implausible>,
 }
 
 pub(super) fn lock(s: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
@@ -66,7 +71,7 @@ pub(super) fn lock(s: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
 }
 
 impl Shared {
-    pub fn new(start: Instant) -> Self {
+    pub fn new(start: Instant, limits: TelemetryLimits) -> Self {
         Shared {
             start,
             ap: None,
@@ -92,6 +97,8 @@ impl Shared {
             suspensions: 0,
             yielded: None,
             frame: LocalNed::at_scenario_origin(),
+            gate: TelemetryGate::new(limits),
+            implausible: None,
         }
     }
 
@@ -116,13 +123,21 @@ impl Shared {
     }
 
     /// The receiver's filing of one message `from` on the link: the first heartbeat of an
-    /// autopilot we fly with (of the flavour `want`, if given) fixes who the autopilot is; after
-    /// that only its messages count.
-    pub fn on_message(&mut self, from: Identity, msg: Msg, want: Option<Flavour>) {
+    /// autopilot we fly with (of the flavour `want` and the system id `want_system`, if given)
+    /// fixes who the autopilot is; after that only its messages count, and its position reports
+    /// only if plausible ([`TelemetryGate`]).
+    pub fn on_message(
+        &mut self,
+        from: Identity,
+        msg: Msg,
+        want: Option<Flavour>,
+        want_system: Option<u8>,
+    ) {
         if self.ap.is_none() {
             if let Msg::HEARTBEAT(hb) = &msg
                 && let Some(fl) = Flavour::from_mav_autopilot(hb.autopilot as u8)
                 && want.is_none_or(|w| w == fl)
+                && want_system.is_none_or(|id| id == from.system_id)
             {
                 self.ap = Some(from);
                 self.flavour = Some(fl);
@@ -145,7 +160,18 @@ impl Shared {
                 self.armed = hb.base_mode.bits() & BASE_MODE_ARMED != 0;
             }
             Msg::LOCAL_POSITION_NED(p) => {
-                self.local = Some((Instant::now(), [p.x, p.y, p.z], [p.vx, p.vy, p.vz]));
+                let (now, pos, vel) = (Instant::now(), [p.x, p.y, p.z], [p.vx, p.vy, p.vz]);
+                match self.gate.check(now, pos, vel) {
+                    Ok(()) => self.local = Some((now, pos, vel)),
+                    Err(why) => {
+                        if self.gate.streak == 1 {
+                            self.event(FlightEvent::ImplausiblePosition {
+                                why: why.to_string(),
+                            });
+                        }
+                        self.implausible = Some(why);
+                    }
+                }
             }
             Msg::ATTITUDE(a) => self.yaw_ned_rad = f64::from(a.yaw),
             Msg::GPS_GLOBAL_ORIGIN(o) => self.origin = Some(mavmsg::origin_of(&o)),
@@ -228,5 +254,74 @@ impl Shared {
             pos_enu_m: self.frame.pos_enu_m(p),
             vel_enu_mps: vec_enu(v),
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::Vector3;
+
+    use super::*;
+
+    const LIMITS: TelemetryLimits = TelemetryLimits {
+        max_speed_mps: 150.0,
+        jump_slack_m: 10.0,
+    };
+    const AP: Identity = Identity {
+        system_id: 1,
+        component_id: 1,
+    };
+
+    fn heartbeat() -> Msg {
+        // MAV_AUTOPILOT_ARDUPILOTMEGA (3), custom mode GUIDED (4).
+        mavmsg::heartbeat_autopilot(3, 1 | 128, 4, true)
+    }
+
+    /// Issue 14, defect 4: whatever claims to be an autopilot is not trusted.
+    #[tokio::test(start_paused = true)]
+    async fn only_the_expected_autopilot_is_followed() {
+        let mut s = Shared::new(Instant::now(), LIMITS);
+        let fake = Identity {
+            system_id: 79,
+            component_id: 1,
+        };
+        s.on_message(fake, heartbeat(), None, Some(1));
+        assert_eq!(
+            s.ap, None,
+            "a heartbeat from system 79 is not the autopilot"
+        );
+        s.on_message(AP, heartbeat(), None, Some(1));
+        assert_eq!(s.ap, Some(AP));
+        // Pinned: the fake's position reports are ignored.
+        let far = mavmsg::local_position_ned(0, Vector3::new(620.0, 0.0, -250.0), Vector3::zeros());
+        s.on_message(fake, far, None, Some(1));
+        assert!(s.local.is_none());
+    }
+
+    /// Issue 14, defect 4: forged positions under the autopilot's identity are not filed.
+    #[tokio::test(start_paused = true)]
+    async fn implausible_positions_are_not_filed_and_are_counted() {
+        let mut s = Shared::new(Instant::now(), LIMITS);
+        s.on_message(AP, heartbeat(), None, None);
+        let at =
+            |x: f64| mavmsg::local_position_ned(0, Vector3::new(x, 0.0, -250.0), Vector3::zeros());
+        s.on_message(AP, at(0.0), None, None);
+        tokio::time::advance(std::time::Duration::from_millis(100)).await;
+        s.on_message(AP, at(620.0), None, None);
+        s.on_message(AP, at(f64::NAN), None, None);
+        let filed = s.local.map(|(_, p, _)| p[0]);
+        assert_eq!(filed, Some(0.0), "the forged reports were not believed");
+        assert_eq!((s.gate.rejected, s.gate.streak), (2, 2));
+        assert_eq!(
+            s.events
+                .iter()
+                .filter(|e| matches!(e.1, FlightEvent::ImplausiblePosition { .. }))
+                .count(),
+            1,
+            "one event per streak"
+        );
+        s.on_message(AP, at(3.0), None, None);
+        assert_eq!(s.local.map(|(_, p, _)| p[0]), Some(3.0));
+        assert_eq!(s.gate.streak, 0);
     }
 }

@@ -32,7 +32,7 @@ pub(super) fn spawn_io<L: VehicleLink>(
                 system_id: h.system_id as u8,
                 component_id: h.component_id,
             };
-            lock(&s).on_message(from, msg, cfg.flavour);
+            lock(&s).on_message(from, msg, cfg.flavour, cfg.autopilot_system_id);
         }
     });
     // Heartbeat.

@@ -68,6 +68,10 @@ pub struct FlyArgs {
     /// Our MAVLink component id (must differ from the autopilot's; 191 = onboard computer).
     #[arg(long, default_value_t = FlyConfig::default().identity.component_id)]
     component_id: u8,
+    /// The autopilot's MAVLink system id: only its heartbeat and telemetry are followed.
+    /// Default: the first autopilot heard, then pinned.
+    #[arg(long)]
+    autopilot_sysid: Option<u8>,
     /// Write the flight report (JSON) here.
     #[arg(long, default_value = "out/fly/flight.json")]
     report: PathBuf,
@@ -109,6 +113,7 @@ impl FlyArgs {
             stall_timeout_s: self.stall_timeout_s,
             heartbeat_timeout_s: self.heartbeat_timeout_s,
             finish: self.finish,
+            autopilot_system_id: self.autopilot_sysid,
             ..FlyConfig::default()
         })
     }

@@ -1,0 +1,158 @@
+//! Telemetry plausibility: a position report is believed only if it is finite and could have
+//! been flown from the last believed one (no I/O; the receiver feeds it every
+//! LOCAL_POSITION_NED with its time of receipt).
+//!
+//! A report is implausible when a coordinate or velocity is NaN/∞, the velocity exceeds
+//! [`TelemetryLimits::max_speed_mps`], or the position moved further from the last believed
+//! one than that speed allows over the time between their receipts, plus
+//! [`TelemetryLimits::jump_slack_m`] for estimator noise and the batching of delayed messages.
+//! Receipt times are ours, so a forged `time_boot_ms` buys nothing. Implausible reports are
+//! not filed (the planner then holds on stale telemetry) and counted; a streak of them aborts
+//! the mission (see `FlyConfig::max_implausible_positions`).
+
+use tokio::time::Instant;
+
+/// How far telemetry may move.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TelemetryLimits {
+    /// The fastest the vehicle can really fly, m/s (a margin over the scenario's V_max: the
+    /// airframe's own limits are not the scenario's).
+    pub max_speed_mps: f64,
+    /// Extra distance any report may move, m.
+    pub jump_slack_m: f64,
+}
+
+/// Why a report was not believed.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Implausible {
+    NotFinite,
+    TooFast { speed_mps: f64 },
+    Jump { moved_m: f64, allowed_m: f64 },
+}
+
+impl std::fmt::Display for Implausible {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        match self {
+            Implausible::NotFinite => write!(f, "a NaN or infinite position or velocity"),
+            Implausible::TooFast { speed_mps } => {
+                write!(f, "a velocity of {speed_mps:.0} m/s")
+            }
+            Implausible::Jump { moved_m, allowed_m } => write!(
+                f,
+                "a jump of {moved_m:.0} m where at most {allowed_m:.0} m could be flown"
+            ),
+        }
+    }
+}
+
+/// The gate every position report passes.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TelemetryGate {
+    limits: TelemetryLimits,
+    last: Option<(Instant, [f32; 3])>,
+    /// Reports refused in a row, and in all.
+    pub streak: u32,
+    pub rejected: u64,
+}
+
+impl TelemetryGate {
+    pub fn new(limits: TelemetryLimits) -> Self {
+        TelemetryGate {
+            limits,
+            last: None,
+            streak: 0,
+            rejected: 0,
+        }
+    }
+
+    /// Checks the report `pos_ned_m`/`vel_ned_mps` received at `at`; a believed one becomes
+    /// the reference for the next.
+    pub fn check(
+        &mut self,
+        at: Instant,
+        pos_ned_m: [f32; 3],
+        vel_ned_mps: [f32; 3],
+    ) -> Result<(), Implausible> {
+        let verdict = self.verdict(at, pos_ned_m, vel_ned_mps);
+        match verdict {
+            Ok(()) => {
+                self.last = Some((at, pos_ned_m));
+                self.streak = 0;
+            }
+            Err(_) => {
+                self.streak += 1;
+                self.rejected += 1;
+            }
+        }
+        verdict
+    }
+
+    fn verdict(&self, at: Instant, pos: [f32; 3], vel: [f32; 3]) -> Result<(), Implausible> {
+        if pos.iter().chain(&vel).any(|v| !v.is_finite()) {
+            return Err(Implausible::NotFinite);
+        }
+        let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let speed_mps = norm(vel.map(f64::from));
+        if speed_mps > self.limits.max_speed_mps {
+            return Err(Implausible::TooFast { speed_mps });
+        }
+        if let Some((t0, p0)) = self.last {
+            let dt = (at - t0).as_secs_f64();
+            let moved_m = norm([0, 1, 2].map(|k| f64::from(pos[k]) - f64::from(p0[k])));
+            let allowed_m = self.limits.max_speed_mps * dt + self.limits.jump_slack_m;
+            if moved_m > allowed_m {
+                return Err(Implausible::Jump { moved_m, allowed_m });
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use tokio::time::Duration;
+
+    const LIMITS: TelemetryLimits = TelemetryLimits {
+        max_speed_mps: 100.0,
+        jump_slack_m: 10.0,
+    };
+
+    #[test]
+    fn flyable_reports_pass_and_forged_ones_do_not() {
+        let t0 = Instant::now();
+        let at = |s: f64| t0 + Duration::from_secs_f64(s);
+        let mut g = TelemetryGate::new(LIMITS);
+        assert_eq!(g.check(at(0.0), [0.0, 0.0, -250.0], [0.0; 3]), Ok(()));
+        // 50 m/s for 0.1 s, and a burst of delayed reports arriving together.
+        assert_eq!(
+            g.check(at(0.1), [5.0, 0.0, -250.0], [50.0, 0.0, 0.0]),
+            Ok(())
+        );
+        assert_eq!(
+            g.check(at(0.1), [10.0, 0.0, -250.0], [50.0, 0.0, 0.0]),
+            Ok(())
+        );
+        // A forged position 620 m away, a NaN and an absurd velocity.
+        assert!(matches!(
+            g.check(at(0.2), [630.0, 0.0, -250.0], [0.0; 3]),
+            Err(Implausible::Jump { .. })
+        ));
+        assert_eq!(
+            g.check(at(0.2), [f32::NAN, 0.0, -250.0], [0.0; 3]),
+            Err(Implausible::NotFinite)
+        );
+        assert!(matches!(
+            g.check(at(0.2), [10.0, 0.0, -250.0], [1e30, 0.0, 0.0]),
+            Err(Implausible::TooFast { .. })
+        ));
+        assert_eq!((g.streak, g.rejected), (3, 3));
+        // The real vehicle's next report is still believed: the reference stayed the last
+        // believed one.
+        assert_eq!(
+            g.check(at(0.3), [20.0, 0.0, -250.0], [50.0, 0.0, 0.0]),
+            Ok(())
+        );
+        assert_eq!((g.streak, g.rejected), (0, 3));
+    }
+}
