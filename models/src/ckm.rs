@@ -365,9 +365,8 @@ pub fn train(
 ) -> TrainedCkm {
     let t0 = Instant::now();
     let device = Device::flex().autodiff();
-    device.seed(cfg.seed);
     let norm = GainNorm::fit(&train_set.gain_db);
-    let mut net = CkmNet::new(variant, size, &device);
+    let mut net = crate::seeded::seeded(&device, cfg.seed, || CkmNet::new(variant, size, &device));
     let params = net.num_params();
     let mut optim = AdamConfig::new()
         .with_weight_decay(Some(WeightDecayConfig::new(cfg.weight_decay)))
@@ -501,8 +500,9 @@ mod tests {
         let (tr, _) = small(Split::Test, 64);
         let device = Device::flex();
         let norm = GainNorm::fit(&tr.gain_db);
-        let net = CkmNet::new(Variant::Kd, Size::Paper, &device);
-        let mut net = net;
+        let mut net = crate::seeded::seeded(&device, 3, || {
+            CkmNet::new(Variant::Kd, Size::Paper, &device)
+        });
         net.head = LinearConfig::new(WIDTHS[3], 1)
             .with_initializer(burn::nn::Initializer::Zeros)
             .init(&device);

@@ -32,3 +32,4 @@ pub mod onnx;
 pub mod plots;
 pub mod ppo;
 pub mod report;
+pub mod seeded;

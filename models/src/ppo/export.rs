@@ -163,7 +163,9 @@ mod tests {
         let env = EnvConfig::default();
         let dim = ObsSpec::new(env.max_gus).dim();
         let device = Device::flex();
-        let net = ActorCritic::new(dim, &[32, 32], 0.0, &device);
+        let net = crate::seeded::seeded(&device, 5, || {
+            ActorCritic::new(dim, &[32, 32], 0.0, &device)
+        });
         // Non-trivial statistics and larger head weights, so the check is not near zero.
         let mut rng = StdRng::seed_from_u64(3);
         let mut rms = RunningMeanStd::new(dim);

@@ -153,7 +153,7 @@ mod tests {
     #[test]
     fn log_prob_and_entropy_match_the_closed_form() {
         let device = Device::flex();
-        let net = ActorCritic::new(3, &[8, 8], -0.5, &device);
+        let net = crate::seeded::seeded(&device, 1, || ActorCritic::new(3, &[8, 8], -0.5, &device));
         let obs = Tensor::<2>::from_data(
             TensorData::new(vec![0.1f32, -0.2, 0.3, 1.0, 0.0, -1.0], [2, 3]),
             &device,
@@ -192,7 +192,8 @@ mod tests {
     #[test]
     fn the_initial_policy_is_near_zero_and_bounded() {
         let device = Device::flex();
-        let net = ActorCritic::new(5, &[16, 16], 0.0, &device);
+        let net =
+            crate::seeded::seeded(&device, 2, || ActorCritic::new(5, &[16, 16], 0.0, &device));
         let obs = Tensor::<2>::from_data(TensorData::new(vec![3.0f32; 10], [2, 5]), &device);
         let m = net
             .mean(obs)

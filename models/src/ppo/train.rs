@@ -97,7 +97,6 @@ impl<C: ChannelModel> Trainer<C> {
             env_cfg.max_gus
         );
         let device = Device::flex().autodiff();
-        device.seed(cfg.seed);
         let envs = (0..cfg.n_envs)
             .map(|k| {
                 MissionEnv::new(world, channel(k), env_cfg).map(|e| {
@@ -126,7 +125,11 @@ impl<C: ChannelModel> Trainer<C> {
         let venv = VecEnv::new(envs, sampler, derive_seed(cfg.seed, "ppo-layouts"))?;
         let mut obs = vec![0.0; cfg.n_envs * obs_dim];
         venv.observe(&mut obs);
-        let net = ActorCritic::new(obs_dim, &cfg.hidden, cfg.log_std_init, &device);
+        // Nothing above draws from the device's random state: the network is what the seed
+        // alone makes it.
+        let net = crate::seeded::seeded(&device, cfg.seed, || {
+            ActorCritic::new(obs_dim, &cfg.hidden, cfg.log_std_init, &device)
+        });
         Ok(Trainer {
             optim: AdamConfig::new().with_epsilon(1e-5).init(),
             net,
