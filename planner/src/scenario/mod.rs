@@ -327,15 +327,15 @@ mod tests {
     #[test]
     fn geojson_sites_load_relative_to_the_scenario_and_report_their_errors() {
         let dir = tempfile::tempdir().expect("tempdir");
-        let d = 0.0002;
+        // One 30 m building on a square footprint of 0.0002° with its south-west corner at (lon, lat).
+        let square = |lon: f64, lat: f64| {
+            let (e, n) = (lon + 0.0002, lat + 0.0002);
+            format!(
+                r#"{{"type":"FeatureCollection","features":[{{"type":"Feature","properties":{{"height":30}},"geometry":{{"type":"Polygon","coordinates":[[[{lon},{lat}],[{e},{lat}],[{e},{n}],[{lon},{n}],[{lon},{lat}]]]}}}}]}}"#
+            )
+        };
         let (lon, lat) = (149.1660, -35.3630);
-        let city = format!(
-            r#"{{"type":"FeatureCollection","features":[{{"type":"Feature","properties":{{"height":30}},"geometry":{{"type":"Polygon","coordinates":[[[{lon},{lat}],[{},{lat}],[{},{}],[{lon},{}],[{lon},{lat}]]]}}}}]}}"#,
-            lon + d,
-            lon + d,
-            lat + d,
-            lat + d
-        );
+        let city = square(lon, lat);
         std::fs::write(dir.path().join("city.geojson"), city).expect("write");
         let text = PAPER_TOML.replace(
             "kind = \"synthetic\"         # or \"geojson\" with path = \"...\", default_height_m = ...\npreset = \"urban\"",
@@ -351,14 +351,7 @@ mod tests {
         assert_eq!(w.site.buildings().len(), 1);
         assert_eq!(w.site.buildings()[0].height_m(), 30.0);
         // Footprints 1000 km away (a wrong origin or file) are refused, naming the building.
-        let far_lat = lat + 9.0;
-        let far = format!(
-            r#"{{"type":"FeatureCollection","features":[{{"type":"Feature","properties":{{"height":30}},"geometry":{{"type":"Polygon","coordinates":[[[{lon},{far_lat}],[{},{far_lat}],[{},{}],[{lon},{}],[{lon},{far_lat}]]]}}}}]}}"#,
-            lon + d,
-            lon + d,
-            far_lat + d,
-            far_lat + d
-        );
+        let far = square(lon, lat + 9.0);
         std::fs::write(dir.path().join("city.geojson"), far).expect("write");
         let e = Scenario::load(&scen_path)
             .expect("valid")
