@@ -17,7 +17,7 @@ use planner::channel::{A2gChannel, ChannelModel};
 use planner::env::{EnvConfig, MissionEnv};
 use planner::layouts::LayoutConfig;
 use planner::mission::MissionParams;
-use planner::mission::{Planner, PlannerInput};
+use planner::mission::Planner;
 use planner::obs::ObsSpec;
 use planner::policy_card::TrainedFor;
 use planner::scenario::{Scenario, World};
@@ -97,14 +97,7 @@ fn the_onboard_policy_matches_the_trainer_and_flies_the_control_loop() -> Result
     let mut worst = 0.0f64;
     for _ in 0..60 {
         env.observe(&mut obs);
-        let input = PlannerInput {
-            obs: &obs,
-            state: env.state(),
-            t_s: env.time_s(),
-            gus_enu_m: env.gus(),
-            delivered_bits: env.delivered_bits(),
-            params: env.params(),
-        };
+        let input = env.planner_input(&obs);
         let (a, b) = (onboard.act(&input), burn.act(&input));
         for (x, y) in a.iter().zip(&b) {
             worst = worst.max((x - y).abs());

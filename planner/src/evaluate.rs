@@ -6,7 +6,7 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use crate::channel::ChannelModel;
-use crate::mission::{MissionParams, all_gus_finished, deliver_step, is_home};
+use crate::mission::{MissionParams, all_gus_finished, deliver_step, mission_complete};
 use crate::trajectory::Trajectory;
 
 /// Smallest margin to each constraint over the trajectory (negative: violated).
@@ -113,11 +113,13 @@ pub fn evaluate(
         if payload_complete_s.is_none() && all_gus_finished(&delivered, params.payload_bits) {
             payload_complete_s = Some(pt.t_s);
         }
-        // Every GU finished and back at the start: `mission::mission_complete`, with the payload
-        // remembered from the step it completed.
-        if payload_complete_s.is_some()
-            && is_home(&pt.pos_enu_m, &params.start_enu_m, return_radius_m)
-        {
+        if mission_complete(
+            &delivered,
+            params.payload_bits,
+            &pt.pos_enu_m,
+            &params.start_enu_m,
+            return_radius_m,
+        ) {
             mission_time_s = Some(pt.t_s);
         }
     }

@@ -72,8 +72,10 @@ pub fn is_home(pos_enu_m: &Vector3<f64>, start_enu_m: &Vector3<f64>, return_radi
     (pos_enu_m - start_enu_m).norm() <= return_radius_m
 }
 
-/// The mission's success state: every GU finished and the UAV back at the start. The rule the
-/// environment terminates on, the evaluation scores by and the agent reports.
+/// The mission's success state: every GU finished and the UAV back at the start. The evaluation
+/// scores by it; the environment terminates on it (or, when a fixed rule flies the return, on
+/// [`all_gus_finished`] alone), and the agent's landed outcome checks its two parts one by one to
+/// say which is missing.
 pub fn mission_complete(
     delivered_bits: &[f64],
     payload_bits: f64,

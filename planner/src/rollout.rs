@@ -5,7 +5,7 @@ use serde::Serialize;
 
 use crate::channel::ChannelModel;
 use crate::env::{EnvError, MissionEnv};
-use crate::mission::{Planner, PlannerInput};
+use crate::mission::Planner;
 use crate::trajectory::{Trajectory, TrajectoryPoint};
 
 /// Everything one mission produced.
@@ -44,14 +44,7 @@ pub fn run_mission<C: ChannelModel>(
     };
     while !env.is_done() {
         env.observe(&mut obs);
-        let action = planner.act(&PlannerInput {
-            obs: &obs,
-            state: env.state(),
-            t_s: env.time_s(),
-            gus_enu_m: env.gus(),
-            delivered_bits: env.delivered_bits(),
-            params: env.params(),
-        });
+        let action = planner.act(&env.planner_input(&obs));
         let tr = env.step(&action)?;
         let s = env.state();
         log.trajectory.points.push(TrajectoryPoint {
@@ -77,7 +70,7 @@ mod tests {
     use crate::channel::A2gChannel;
     use crate::env::EnvConfig;
     use crate::manoeuvre::fly_towards;
-    use crate::mission::ACTION_DIM;
+    use crate::mission::{ACTION_DIM, PlannerInput};
     use crate::scenario::Scenario;
     use nalgebra::Vector3;
 

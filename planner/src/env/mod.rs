@@ -245,6 +245,18 @@ impl<C: ChannelModel> MissionEnv<C> {
         &self.delivered
     }
 
+    /// What a planner sees now, with `obs` the observation ([`Self::observe`]).
+    pub fn planner_input<'a>(&'a self, obs: &'a [f32]) -> PlannerInput<'a> {
+        PlannerInput {
+            obs,
+            state: &self.state,
+            t_s: self.t_s,
+            gus_enu_m: &self.gus,
+            delivered_bits: &self.delivered,
+            params: &self.params,
+        }
+    }
+
     pub fn is_done(&self) -> bool {
         self.done
     }
