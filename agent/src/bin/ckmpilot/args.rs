@@ -8,8 +8,8 @@ use anyhow::{Context, Result};
 use clap::Args;
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 
-use agent::fly::{FlightReport, Outcome, Progress, ProgressFn};
-use agent::link::{Signing, SigningKey};
+use agent::fly::{FlightReport, FlyConfig, FlyError, Mission, Outcome, Progress, ProgressFn};
+use agent::link::{Signing, SigningKey, VehicleLink};
 use agent::named::Named;
 use agent::setup::{DEFAULT_CKM, PlannerChoice, PlannerKind, PlanningChannel};
 use planner::channel::ChannelModel;
@@ -151,17 +151,21 @@ pub fn runtime(virtual_time: bool) -> Result<tokio::runtime::Runtime> {
 
 /// Checks before a flight that `path` can be written (creating its folder): a report that
 /// cannot be written must stop the flight before take-off, not after the mission. An existing
-/// file is left as it is until the report replaces it.
+/// file is left as it is until the report replaces it; a probe file is removed again.
 pub fn ensure_writable(path: &Path) -> Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
     }
+    let existed = path.exists();
     std::fs::OpenOptions::new()
         .create(true)
         .append(true)
         .open(path)
-        .map(drop)
-        .with_context(|| format!("the report {} cannot be written", path.display()))
+        .with_context(|| format!("the report {} cannot be written", path.display()))?;
+    if !existed {
+        std::fs::remove_file(path).with_context(|| format!("removing {}", path.display()))?;
+    }
+    Ok(())
 }
 
 pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
@@ -183,7 +187,27 @@ pub fn flight_exit(r: &FlightReport) -> std::process::ExitCode {
     }
 }
 
-pub fn progress_bar(gus: usize) -> (indicatif::ProgressBar, ProgressFn) {
+/// Flies `mission` over `link` with a live progress bar over its GUs, cleared at the end. No
+/// shutdown besides the flight's end: Ctrl-C ends the process, as it always has.
+pub async fn fly_with_bar<L: VehicleLink>(
+    link: Arc<L>,
+    mission: Mission,
+    cfg: FlyConfig,
+) -> Result<FlightReport, FlyError> {
+    let (bar, progress) = progress_bar(mission.gus_enu_m.len());
+    let r = agent::fly::fly_with_progress(
+        link,
+        mission,
+        cfg,
+        Some(progress),
+        std::future::pending::<()>(),
+    )
+    .await;
+    bar.finish_and_clear();
+    r
+}
+
+fn progress_bar(gus: usize) -> (indicatif::ProgressBar, ProgressFn) {
     let bar = indicatif::ProgressBar::new(gus as u64);
     bar.set_style(
         indicatif::ProgressStyle::with_template(

@@ -12,7 +12,7 @@ use agent::setup::PlannerKind;
 use planner::channel::ChannelModel;
 
 use crate::args::{
-    ChannelArgs, PlannerArgs, ScenarioArg, ensure_writable, flight_exit, named, progress_bar,
+    ChannelArgs, PlannerArgs, ScenarioArg, ensure_writable, flight_exit, fly_with_bar, named,
     runtime, summary, write_json,
 };
 use crate::sim::FaultArgs;
@@ -62,16 +62,7 @@ pub fn run(c: DemoCmd) -> Result<std::process::ExitCode> {
             "simulated {flavour} on 127.0.0.1:{}; the agent connects with udpout",
             lb.port
         );
-        let (bar, progress) = progress_bar(world.gus_enu_m.len());
-        let r = agent::fly::fly_with_progress(
-            Arc::new(lb.agent),
-            mission,
-            cfg,
-            Some(progress),
-            std::future::pending::<()>(),
-        )
-        .await;
-        bar.finish_and_clear();
+        let r = fly_with_bar(Arc::new(lb.agent), mission, cfg).await;
         lb.task.abort();
         anyhow::Ok((r?, lb.record))
     })?;

@@ -13,8 +13,8 @@ use agent::setup::PlannerKind;
 use planner::channel::ChannelModel;
 
 use crate::args::{
-    ChannelArgs, PlannerArgs, ScenarioArg, SigningArgs, ensure_writable, flight_exit, named,
-    progress_bar, runtime, summary, write_json,
+    ChannelArgs, PlannerArgs, ScenarioArg, SigningArgs, ensure_writable, flight_exit, fly_with_bar,
+    named, runtime, summary, write_json,
 };
 
 #[derive(Debug, Args)]
@@ -139,18 +139,7 @@ pub fn run(c: FlyCmd) -> Result<std::process::ExitCode> {
     let rt = runtime(false)?;
     let report = rt.block_on(async {
         let link = MavLink::connect(&c.connect, cfg.identity, signing).await?;
-        let (bar, progress) = progress_bar(world.gus_enu_m.len());
-        // No shutdown besides the flight's end: Ctrl-C ends the process, as it always has.
-        let r = agent::fly::fly_with_progress(
-            Arc::new(link),
-            mission,
-            cfg,
-            Some(progress),
-            std::future::pending::<()>(),
-        )
-        .await;
-        bar.finish_and_clear();
-        anyhow::Ok(r?)
+        anyhow::Ok(fly_with_bar(Arc::new(link), mission, cfg).await?)
     })?;
     write_json(&c.fly.report, &report)?;
     print!("{}", summary(&report));
