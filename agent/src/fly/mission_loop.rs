@@ -83,7 +83,7 @@ impl<L: VehicleLink> Flight<L> {
             let implausible = {
                 let s = self.s();
                 (s.gate.streak >= cfg.max_implausible_positions)
-                    .then(|| (s.gate.streak, s.implausible))
+                    .then(|| (s.gate.streak, s.gate.last_refusal))
             };
             if let Some((streak, why)) = implausible {
                 // Never navigate on telemetry that cannot be true: the autopilot's own RTL has

@@ -50,9 +50,10 @@ impl std::fmt::Display for Implausible {
 pub struct TelemetryGate {
     limits: TelemetryLimits,
     last: Option<(Instant, [f32; 3])>,
-    /// Reports refused in a row, and in all.
+    /// Reports refused in a row, and in all, and why the latest refused one was.
     pub streak: u32,
     pub rejected: u64,
+    pub last_refusal: Option<Implausible>,
 }
 
 impl TelemetryGate {
@@ -62,6 +63,7 @@ impl TelemetryGate {
             last: None,
             streak: 0,
             rejected: 0,
+            last_refusal: None,
         }
     }
 
@@ -79,9 +81,10 @@ impl TelemetryGate {
                 self.last = Some((at, pos_ned_m));
                 self.streak = 0;
             }
-            Err(_) => {
+            Err(why) => {
                 self.streak += 1;
                 self.rejected += 1;
+                self.last_refusal = Some(why);
             }
         }
         verdict

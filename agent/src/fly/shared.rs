@@ -19,7 +19,7 @@ use crate::supervisor::Setpoint;
 
 use super::authority::AuthorityWatch;
 use super::event::FlightEvent;
-use super::plausibility::{Implausible, TelemetryGate, TelemetryLimits};
+use super::plausibility::{TelemetryGate, TelemetryLimits};
 
 /// The autopilot's address before its heartbeat names it.
 const DEFAULT_AUTOPILOT: Identity = Identity {
@@ -62,8 +62,6 @@ pub(super) struct Shared {
     pub frame: LocalNed,
     /// Every LOCAL_POSITION_NED passes it before it is filed.
     pub gate: TelemetryGate,
-    /// Why the latest refused report was refused.
-    pub implausible: Option<Implausible>,
 }
 
 pub(super) fn lock(s: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
@@ -98,7 +96,6 @@ impl Shared {
             yielded: None,
             frame: LocalNed::at_scenario_origin(),
             gate: TelemetryGate::new(limits),
-            implausible: None,
         }
     }
 
@@ -163,14 +160,12 @@ impl Shared {
                 let (now, pos, vel) = (Instant::now(), [p.x, p.y, p.z], [p.vx, p.vy, p.vz]);
                 match self.gate.check(now, pos, vel) {
                     Ok(()) => self.local = Some((now, pos, vel)),
-                    Err(why) => {
-                        if self.gate.streak == 1 {
-                            self.event(FlightEvent::ImplausiblePosition {
-                                why: why.to_string(),
-                            });
-                        }
-                        self.implausible = Some(why);
+                    Err(why) if self.gate.streak == 1 => {
+                        self.event(FlightEvent::ImplausiblePosition {
+                            why: why.to_string(),
+                        });
                     }
+                    Err(_) => {}
                 }
             }
             Msg::ATTITUDE(a) => self.yaw_ned_rad = f64::from(a.yaw),
