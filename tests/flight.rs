@@ -1,191 +1,20 @@
 //! End-to-end flights: the agent (`agent::fly`) against the simulated autopilot (`agent::sim`)
 //! over UDP loopback (ports from 127.0.0.1:0), on the paper scenario, with tokio's paused clock
 //! so a three-minute flight takes seconds. Each test checks the flight's outcome and, from the
-//! simulator's own record, what the autopilot actually received.
-
-use std::sync::{Arc, Mutex};
+//! simulator's own record, what the autopilot actually received (the harness:
+//! `ckmpilot_e2e::harness`).
 
 use anyhow::{Context, Result};
 use nalgebra::Vector3;
 
 use agent::flavour::{Flavour, Mode};
-use agent::fly::{FlightEvent, FlightReport, FlyConfig, Outcome, fly};
-use agent::link::{Identity, Signing, SigningKey, VehicleLink};
+use agent::fly::{FlightEvent, FlyConfig, Outcome};
+use agent::link::Signing;
 use agent::mavmsg;
-use agent::setup::{PlannerChoice, Topology, loopback, mission, sim_config};
-use agent::sim::{Faults, SimRecord};
-use planner::channel::{A2gChannel, ChannelModel};
+use agent::setup::Topology;
+use agent::sim::Faults;
+use ckmpilot_e2e::harness::{AGENT, Opts, check_limits, completed, run, test_key};
 use planner::mission::{Planner, PlannerInput};
-use planner::scenario::{Scenario, World};
-
-const AGENT: Identity = Identity {
-    system_id: 1,
-    component_id: 191,
-};
-const SIM: Identity = Identity {
-    system_id: 1,
-    component_id: 1,
-};
-
-fn world() -> Result<World> {
-    Scenario::paper().build().context("paper world")
-}
-
-struct Run {
-    report: FlightReport,
-    sim: SimRecord,
-    world: World,
-}
-
-#[derive(Default)]
-struct Opts {
-    faults: Faults,
-    cfg: Option<FlyConfig>,
-    gps: bool,
-    topology: Option<Topology>,
-    signing: Option<(Signing, Signing)>,
-    /// Frames another sender injects into the listening end at this time (s).
-    inject: Option<(f64, Vec<agent::link::Msg>)>,
-    /// Capture the agent's link to this telemetry log.
-    tlog: Option<std::path::PathBuf>,
-    /// Replace the heuristic planner.
-    planner: Option<Box<dyn Planner>>,
-}
-
-async fn run(flavour: Flavour, o: Opts) -> Result<Run> {
-    let world = world()?;
-    let planning: Arc<dyn ChannelModel> = Arc::new(A2gChannel {
-        params: world.a2g,
-        carrier_hz: world.scenario.radio.carrier_hz,
-    });
-    let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
-    let mut m = mission(&world, &PlannerChoice::Heuristic, planning, truth).expect("mission");
-    if let Some(p) = o.planner {
-        m.planner = p;
-    }
-    let topology = o.topology.unwrap_or(Topology::SimListens);
-    let (sa, ss) = o
-        .signing
-        .clone()
-        .map_or((None, None), |(a, s)| (Some(a), Some(s)));
-    let (mut agent_link, sim_link, port) = loopback(topology, AGENT, SIM, sa, ss).await?;
-    if let Some(p) = &o.tlog {
-        agent_link = agent_link.with_capture(p)?;
-    }
-    let mut sc = sim_config(&world, flavour, o.gps);
-    sc.faults = o.faults;
-    let record = Arc::new(Mutex::new(SimRecord::default()));
-    let sim = tokio::spawn(agent::sim::run(Arc::new(sim_link), sc, record.clone()));
-    let injector = o.inject.map(|(at, msgs)| {
-        tokio::spawn(async move {
-            tokio::time::sleep(std::time::Duration::from_secs_f64(at)).await;
-            let sock = std::net::UdpSocket::bind("127.0.0.1:0")?;
-            sock.connect(("127.0.0.1", port))?;
-            // Unsigned frames, claiming to come from the autopilot.
-            let spoof = agent::link::MavLink::from_socket(sock, false, SIM, None).await?;
-            for m in &msgs {
-                spoof.send(m).await?;
-            }
-            anyhow::Ok(())
-        })
-    });
-    let mut cfg = o.cfg.unwrap_or_default();
-    cfg.flavour = Some(flavour);
-    let report = match fly(Arc::new(agent_link), m, cfg, std::future::pending::<()>()).await {
-        Ok(r) => r,
-        Err(e) => {
-            sim.abort();
-            return Err(e.into());
-        }
-    };
-    // Watch what the autopilot does for a while after the agent let go.
-    tokio::time::sleep(std::time::Duration::from_secs(6)).await;
-    sim.abort();
-    if let Some(i) = injector {
-        i.await??;
-    }
-    let sim = record
-        .lock()
-        .map_err(|_| anyhow::anyhow!("poisoned"))?
-        .clone();
-    Ok(Run { report, sim, world })
-}
-
-/// Every setpoint the autopilot received is within V_max, velocity + yaw in LOCAL_NED; every
-/// planner-step setpoint the agent published changed by at most a_max·Δt (unless the fence
-/// overrode it: the fence has priority); during the mission (from reaching H_min to landing) the
-/// vehicle never left the geofence and never went below H_min.
-fn check_limits(r: &Run) {
-    let lim = r.world.limits;
-    for s in r.sim.setpoints.iter().filter(|s| s.accepted) {
-        let v = Vector3::from(s.vel_ned_mps);
-        assert!(
-            v.norm() <= lim.v_max_mps + 1e-3,
-            "setpoint {v:?} over V_max"
-        );
-        assert_eq!(s.type_mask, mavmsg::TYPE_MASK_VELOCITY_YAW);
-        assert_eq!(s.frame, mavmsg::FRAME_LOCAL_NED);
-    }
-    for w in r.report.steps.windows(2) {
-        let dv = (w[1].setpoint.vel_enu_mps - w[0].setpoint.vel_enu_mps).norm();
-        let dt = w[1].t_s - w[0].t_s;
-        // Where the fence overrode the acceleration limit, by a few per cent at most.
-        let allowed = if w[1].clamps.fence { 1.05 } else { 1.0 } * lim.a_max_mps2 * dt + 1e-6;
-        assert!(
-            dv <= allowed,
-            "setpoint changed by {dv:.2} m/s in {dt:.2} s at t = {:.1} s ({:?})",
-            w[1].t_s,
-            w[1].clamps
-        );
-    }
-    let h_min = r.world.fence.min_enu_m[2];
-    let mission_from = r
-        .sim
-        .track
-        .iter()
-        .find(|p| -p.pos_ned_m[2] >= h_min)
-        .map(|p| p.t_s)
-        .expect("reached H_min");
-    let land_at = r
-        .sim
-        .modes
-        .iter()
-        .filter(|(_, m)| {
-            let f = r.report.flavour.expect("flavour");
-            matches!(f.decode_mode(*m), Mode::Land | Mode::Rtl)
-        })
-        .map(|(t, _)| *t)
-        .next()
-        .unwrap_or(f64::INFINITY);
-    let worst = r
-        .sim
-        .worst_fence_point(&r.world.fence, mission_from, land_at)
-        .expect("track during the mission");
-    // f32 telemetry: a millimetre of slack.
-    assert!(
-        worst.0 <= 1e-3,
-        "left the geofence by {:.3} m during the mission, at t = {:.2} s at {:?} (mission from {mission_from:.2} s, landing at {land_at:.2} s)",
-        worst.0,
-        worst.1,
-        worst.2
-    );
-}
-
-fn completed(r: &Run) {
-    assert_eq!(
-        r.report.outcome,
-        Outcome::Completed,
-        "events: {:#?}",
-        r.report.events
-    );
-    assert_eq!(r.report.gus_done, r.world.gus_enu_m.len());
-    assert!(r.report.mission_time_s.is_some());
-    let last = r.sim.track.last().expect("track");
-    assert!(
-        !last.armed && last.pos_ned_m[2] >= -0.05,
-        "landed and disarmed"
-    );
-}
 
 #[tokio::test(start_paused = true)]
 async fn ardupilot_flies_the_mission_and_lands() -> Result<()> {
@@ -368,74 +197,13 @@ async fn a_stalled_planner_stops_the_stream() -> Result<()> {
     Ok(())
 }
 
-fn key() -> SigningKey {
-    SigningKey([0x5a; 32])
-}
-
-fn spoofed_takeover() -> Vec<agent::link::Msg> {
-    // A forged autopilot heartbeat showing LOITER (would make the agent yield) and a forged
-    // command.
-    let loiter = Flavour::Ardupilot.custom_mode(Mode::Loiter);
-    vec![
-        mavmsg::heartbeat_autopilot(3, 1 | 128, loiter, true),
-        mavmsg::command_long(
-            (AGENT.system_id, AGENT.component_id),
-            mavmsg::mav_cmd(mavmsg::CMD_DO_SET_MODE).expect("cmd"),
-            [1.0, 9.0, 0.0, 0.0, 0.0, 0.0, 0.0],
-            0,
-        ),
-    ]
-}
-
-#[tokio::test(start_paused = true)]
-async fn signed_mode_rejects_unsigned_injected_frames() -> Result<()> {
-    let signing = |link_id| Signing {
-        key: key(),
-        link_id,
-        allow_unsigned: false,
-    };
-    let r = run(
-        Flavour::Ardupilot,
-        Opts {
-            topology: Some(Topology::AgentListens),
-            signing: Some((signing(1), signing(2))),
-            inject: Some((60.0, spoofed_takeover())),
-            ..Opts::default()
-        },
-    )
-    .await?;
-    completed(&r);
-    assert_eq!(r.report.link.rx_rejected_unsigned, 2, "{:?}", r.report.link);
-    Ok(())
-}
-
-#[tokio::test(start_paused = true)]
-async fn without_signing_the_same_injection_takes_over() -> Result<()> {
-    // The control for the test above: the forged heartbeat is believed and the agent yields.
-    let r = run(
-        Flavour::Ardupilot,
-        Opts {
-            topology: Some(Topology::AgentListens),
-            inject: Some((60.0, spoofed_takeover())),
-            ..Opts::default()
-        },
-    )
-    .await?;
-    assert!(
-        matches!(r.report.outcome, Outcome::Yielded { .. }),
-        "{:?}",
-        r.report.outcome
-    );
-    Ok(())
-}
-
 #[tokio::test(start_paused = true)]
 async fn pymavlink_decodes_and_verifies_the_signed_stream() -> Result<()> {
     let python = ckmpilot_e2e::interop_python().map_err(anyhow::Error::msg)?;
     let dir = tempfile::tempdir()?;
     let tlog = dir.path().join("flight.tlog");
     let signing = |link_id| Signing {
-        key: key(),
+        key: test_key(),
         link_id,
         allow_unsigned: false,
     };
@@ -452,7 +220,7 @@ async fn pymavlink_decodes_and_verifies_the_signed_stream() -> Result<()> {
     let out = std::process::Command::new(&python)
         .arg(ckmpilot_e2e::scripts_dir().join("mavlink_interop.py"))
         .arg(&tlog)
-        .arg(key().to_hex())
+        .arg(test_key().to_hex())
         .arg(AGENT.system_id.to_string())
         .arg(AGENT.component_id.to_string())
         .output()

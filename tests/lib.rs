@@ -7,7 +7,9 @@
 //! - `policy_onnx.rs`: the exported PPO policy — tract against burn, onnxruntime against tract,
 //!   the agent's control loop flying it, and refusals of mismatched files.
 //! - `flight.rs`: the agent against the simulated autopilot over UDP loopback (both flavours,
-//!   faults, signing).
+//!   faults, pymavlink reading the signed stream), through [`harness`].
+//! - `link_attack.rs`: hostile traffic on the link (injected frames from the autopilot's address
+//!   and from a third one, signing, a flood of junk and forged frames).
 
 use std::path::PathBuf;
 
@@ -87,3 +89,5 @@ pub fn onnx_interop(
     }
     serde_json::from_slice(&run.stdout).map_err(|e| format!("the interop report: {e}"))
 }
+
+pub mod harness;

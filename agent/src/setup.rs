@@ -17,7 +17,7 @@ pub use inference::policy::DEFAULT_POLICY;
 
 use crate::flavour::Flavour;
 use crate::fly::Mission;
-use crate::link::{Identity, LinkError, MavLink, Signing};
+use crate::link::{Identity, LinkError, MavLink, PeerPolicy, Signing};
 use crate::named::Named;
 use crate::radio::ChannelRadio;
 use crate::sim::SimConfig;
@@ -259,7 +259,9 @@ pub async fn start_loopback_sim(
 }
 
 /// Two linked MAVLink endpoints on 127.0.0.1 with kernel-chosen ports: (agent, simulator, the
-/// listening end's port).
+/// listening end's port). A listening agent pins the first autopilot it hears (the default
+/// [`FlyConfig::peer_policy`](crate::fly::FlyConfig::peer_policy)); a listening simulator answers
+/// the latest sender.
 pub async fn loopback(
     topology: Topology,
     agent_id: Identity,
@@ -277,13 +279,25 @@ pub async fn loopback(
     sender.connect(("127.0.0.1", port)).map_err(io)?;
     Ok(match topology {
         Topology::SimListens => (
-            MavLink::from_socket(sender, false, agent_id, agent_signing).await?,
-            MavLink::from_socket(listener, true, sim_id, sim_signing).await?,
+            MavLink::from_socket(sender, None, agent_id, agent_signing).await?,
+            MavLink::from_socket(
+                listener,
+                Some(PeerPolicy::FollowLatest),
+                sim_id,
+                sim_signing,
+            )
+            .await?,
             port,
         ),
         Topology::AgentListens => (
-            MavLink::from_socket(listener, true, agent_id, agent_signing).await?,
-            MavLink::from_socket(sender, false, sim_id, sim_signing).await?,
+            MavLink::from_socket(
+                listener,
+                Some(crate::fly::FlyConfig::default().peer_policy()),
+                agent_id,
+                agent_signing,
+            )
+            .await?,
+            MavLink::from_socket(sender, None, sim_id, sim_signing).await?,
             port,
         ),
     })

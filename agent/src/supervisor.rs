@@ -93,6 +93,21 @@ pub struct SupervisorStats {
     pub holds: u64,
 }
 
+impl std::fmt::Display for SupervisorStats {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} setpoints checked; clamped for speed {}, acceleration {}, fence {}, power {}; {} held",
+            self.checked,
+            self.clamped_speed,
+            self.clamped_accel,
+            self.clamped_fence,
+            self.clamped_power,
+            self.holds
+        )
+    }
+}
+
 #[derive(Debug, Clone)]
 pub struct Supervisor {
     cfg: SupervisorConfig,

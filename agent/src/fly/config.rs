@@ -13,7 +13,7 @@ use planner::mission::MissionParams;
 use planner::mission::Planner;
 
 use crate::flavour::Flavour;
-use crate::link::Identity;
+use crate::link::{Identity, Msg, PeerPolicy};
 use crate::named::Named;
 use crate::radio::Radio;
 use crate::supervisor::SupervisorConfig;
@@ -156,7 +156,34 @@ impl Default for FlyConfig {
     }
 }
 
+/// The one rule for "this is the autopilot to fly with": a heartbeat of an ArduPilot or PX4
+/// autopilot, of the wanted flavour and system id where they are set. The flight picks its
+/// autopilot by it ([`super::shared`]) and a listening link pins its peer by it
+/// ([`FlyConfig::peer_policy`]).
+pub fn autopilot_of(
+    system_id: u8,
+    msg: &Msg,
+    want: Option<Flavour>,
+    want_system: Option<u8>,
+) -> Option<Flavour> {
+    let Msg::HEARTBEAT(hb) = msg else {
+        return None;
+    };
+    Flavour::from_mav_autopilot(hb.autopilot as u8)
+        .filter(|fl| want.is_none_or(|w| w == *fl) && want_system.is_none_or(|id| id == system_id))
+}
+
 impl FlyConfig {
+    /// How a listening link picks its peer for this flight: the address the autopilot's first
+    /// heartbeat came from ([`autopilot_of`]), then only that address.
+    pub fn peer_policy(&self) -> PeerPolicy {
+        let (want, want_system) = (self.flavour, self.autopilot_system_id);
+        PeerPolicy::PinFirst(Box::new(move |h, m| {
+            u8::try_from(h.system_id)
+                .is_ok_and(|id| autopilot_of(id, m, want, want_system).is_some())
+        }))
+    }
+
     /// The safety supervisor's limits for a mission flown with these settings: the mission's
     /// kinematic limits and fence, the planner step as look-ahead plus the response lag, and
     /// the radio's power range below P_max.

@@ -18,6 +18,7 @@ use crate::mavmsg;
 use crate::supervisor::Setpoint;
 
 use super::authority::AuthorityWatch;
+use super::config::autopilot_of;
 use super::event::FlightEvent;
 use super::plausibility::{TelemetryGate, TelemetryLimits};
 
@@ -131,11 +132,7 @@ impl Shared {
         want_system: Option<u8>,
     ) {
         if self.ap.is_none() {
-            if let Msg::HEARTBEAT(hb) = &msg
-                && let Some(fl) = Flavour::from_mav_autopilot(hb.autopilot as u8)
-                && want.is_none_or(|w| w == fl)
-                && want_system.is_none_or(|id| id == from.system_id)
-            {
+            if let Some(fl) = autopilot_of(from.system_id, &msg, want, want_system) {
                 self.ap = Some(from);
                 self.flavour = Some(fl);
                 self.event(FlightEvent::Autopilot {

@@ -233,7 +233,7 @@ pub fn summary(r: &FlightReport) -> String {
     let fmt = |v: Option<f64>| v.map(|x| format!("{x:.1} s")).unwrap_or_else(|| "—".into());
     let jitter = agent::stats::jitter_ms(&r.stream_intervals_s);
     format!(
-        "outcome            {}\nautopilot          {}\nplanner            {} (plans with {})\nradio              {}\nmission time       {}\npayload complete   {}\nGUs served         {} of {}\nsetpoints sent     {} (interval p50 {:.1} ms, jitter p99 {:.2} ms)\nsupervisor         {:?}\nlink               {:?}\n",
+        "outcome            {}\nautopilot          {}\nplanner            {} (plans with {})\nradio              {}\nmission time       {}\npayload complete   {}\nGUs served         {} of {}\nsetpoints sent     {} (interval p50 {:.1} ms, jitter p99 {:.2} ms)\nsupervisor         {}\nlink               {}\ntelemetry          {} implausible position reports refused\n",
         r.outcome,
         r.flavour.map(|f| f.to_string()).unwrap_or_default(),
         r.planner,
@@ -248,5 +248,6 @@ pub fn summary(r: &FlightReport) -> String {
         jitter.1,
         r.supervisor,
         r.link,
+        r.implausible_positions,
     )
 }

@@ -20,7 +20,9 @@ use crate::args::{
 #[derive(Debug, Args)]
 pub struct FlyCmd {
     /// MAVLink address: udpin:HOST:PORT (listen, e.g. udpin:0.0.0.0:14550 for a SITL that
-    /// sends to 14550), udpout:HOST:PORT (send to the autopilot), tcpout:HOST:PORT.
+    /// sends to 14550; the address the autopilot's first heartbeat comes from is pinned and
+    /// every other sender ignored), udpout:HOST:PORT (send to the autopilot, read only its
+    /// replies), tcpout:HOST:PORT.
     #[arg(long)]
     connect: String,
     #[command(flatten)]
@@ -138,7 +140,7 @@ pub fn run(c: FlyCmd) -> Result<std::process::ExitCode> {
     )?;
     let rt = runtime(false)?;
     let report = rt.block_on(async {
-        let link = MavLink::connect(&c.connect, cfg.identity, signing).await?;
+        let link = MavLink::connect(&c.connect, cfg.identity, signing, cfg.peer_policy()).await?;
         anyhow::Ok(fly_with_bar(Arc::new(link), mission, cfg).await?)
     })?;
     write_json(&c.fly.report, &report)?;

@@ -7,7 +7,7 @@ use anyhow::Result;
 use clap::Args;
 
 use agent::flavour::Flavour;
-use agent::link::MavLink;
+use agent::link::{MavLink, PeerPolicy};
 use agent::sim::{Faults, LatencyMs, LossProbability, PilotModeChange, SilenceWindow, SimRecord};
 
 use crate::args::{ScenarioArg, SigningArgs, named, runtime, write_json};
@@ -77,7 +77,13 @@ pub fn run(c: SimCmd) -> Result<std::process::ExitCode> {
     let rec = Arc::new(Mutex::new(SimRecord::default()));
     let (listen, flavour) = (&c.listen, c.flavour);
     rt.block_on(async {
-        let link = MavLink::connect(&format!("udpin:{listen}"), sc.identity, signing).await?;
+        let link = MavLink::connect(
+            &format!("udpin:{listen}"),
+            sc.identity,
+            signing,
+            PeerPolicy::FollowLatest,
+        )
+        .await?;
         eprintln!("simulated {flavour} listening on {listen} (Ctrl-C to stop)");
         tokio::select! {
             r = agent::sim::run(Arc::new(link), sc, rec.clone()) => r?,
