@@ -346,3 +346,97 @@ async fn a_refused_command_reports_the_autopilots_reason() -> Result<()> {
     );
     Ok(())
 }
+
+#[tokio::test(start_paused = true)]
+async fn an_interrupt_holds_the_vehicle_where_it_is_and_reports() -> Result<()> {
+    for flavour in [Flavour::Ardupilot, Flavour::Px4] {
+        let at = 75.0;
+        let r = run(
+            flavour,
+            Opts {
+                gps: true,
+                interrupt_at_s: Some(at),
+                ..Opts::default()
+            },
+        )
+        .await?;
+        let Outcome::Interrupted { at_s, action } = &r.report.outcome else {
+            panic!("{flavour}: {:?}", r.report.outcome)
+        };
+        assert!((*at_s - at).abs() < 0.1, "{flavour}: {at_s}");
+        assert!(action.contains("entered"), "{flavour}: {action}");
+        // The steps flown so far are in the report.
+        assert!(
+            r.report.steps.len() > 10 && r.report.gus_done > 0,
+            "{flavour}: {} steps, {} GUs done",
+            r.report.steps.len(),
+            r.report.gus_done
+        );
+        // Nothing streamed once the hold mode was in (a mode change takes ~1 s here), and the
+        // vehicle hovers armed where it was, in the hold mode, inside the fence.
+        let late = r.sim.setpoints.iter().filter(|s| s.t_s > at + 3.0).count();
+        assert_eq!(late, 0, "{flavour}: setpoints after the interrupt");
+        let last = r.sim.track.last().expect("track");
+        assert_eq!(
+            flavour.decode_mode(last.custom_mode),
+            Mode::Loiter,
+            "{flavour}"
+        );
+        assert!(
+            last.armed && -last.pos_ned_m[2] > 50.0,
+            "{flavour}: {last:?}"
+        );
+        assert!(
+            Vector3::from(last.vel_ned_mps).norm() < 0.5,
+            "{flavour}: {last:?}"
+        );
+        check_limits(&r);
+    }
+    Ok(())
+}
+
+#[tokio::test(start_paused = true)]
+async fn an_interrupt_with_rtl_brings_it_home_and_one_before_arming_commands_nothing() -> Result<()>
+{
+    let r = run(
+        Flavour::Ardupilot,
+        Opts {
+            interrupt_at_s: Some(40.0),
+            cfg: Some(FlyConfig {
+                on_interrupt: agent::fly::OnInterrupt::Rtl,
+                ..FlyConfig::default()
+            }),
+            ..Opts::default()
+        },
+    )
+    .await?;
+    assert!(matches!(r.report.outcome, Outcome::Interrupted { .. }));
+    assert!(
+        r.sim
+            .modes
+            .iter()
+            .any(|(t, m)| *t > 40.0 && Flavour::Ardupilot.decode_mode(*m) == Mode::Rtl),
+        "{:?}",
+        r.sim.modes
+    );
+    // Before arming: nothing is commanded after the interrupt, and the vehicle stays disarmed.
+    let r = run(
+        Flavour::Ardupilot,
+        Opts {
+            interrupt_at_s: Some(0.5),
+            ..Opts::default()
+        },
+    )
+    .await?;
+    let Outcome::Interrupted { action, .. } = &r.report.outcome else {
+        panic!("{:?}", r.report.outcome)
+    };
+    assert!(action.contains("not armed"), "{action}");
+    assert!(
+        r.sim.commands.iter().all(|c| c.0 < 0.5),
+        "{:?}",
+        r.sim.commands
+    );
+    assert!(!r.sim.track.last().expect("track").armed);
+    Ok(())
+}

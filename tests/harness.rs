@@ -61,6 +61,8 @@ pub enum InjectFrom {
 pub struct Injection {
     pub at_s: f64,
     pub msgs: Vec<agent::link::Msg>,
+    /// Raw datagrams sent after `msgs`.
+    pub datagrams: Vec<Vec<u8>>,
     pub from: InjectFrom,
 }
 
@@ -96,6 +98,8 @@ pub struct Opts {
     pub tlog: Option<std::path::PathBuf>,
     /// Replace the heuristic planner.
     pub planner: Option<Box<dyn Planner>>,
+    /// The flight's shutdown future fires this long after it starts, s (Ctrl-C, SIGTERM).
+    pub interrupt_at_s: Option<f64>,
 }
 
 /// Flies the paper mission against the simulated autopilot over UDP loopback.
@@ -147,7 +151,14 @@ pub async fn run(flavour: Flavour, o: Opts) -> Result<Run> {
     let flooder = o
         .flood
         .map(|f| tokio::spawn(flood(f, port, flood_record.clone())));
-    let report = match fly(Arc::new(agent_link), m, cfg, std::future::pending::<()>()).await {
+    let interrupt_at = o.interrupt_at_s;
+    let shutdown = async move {
+        match interrupt_at {
+            Some(t) => tokio::time::sleep(std::time::Duration::from_secs_f64(t)).await,
+            None => std::future::pending().await,
+        }
+    };
+    let report = match fly(Arc::new(agent_link), m, cfg, shutdown).await {
         Ok(r) => r,
         Err(e) => {
             sim.abort();
@@ -197,9 +208,13 @@ async fn inject(i: Injection, port: u16, sim_socket: Option<UdpSocket>) -> Resul
             sim_socket.context("injecting from the autopilot's address needs AgentListens")?
         }
     };
+    let raw = sock.try_clone()?;
     let spoof = MavLink::from_socket(sock, None, SIM, None).await?;
     for m in &i.msgs {
         spoof.send(m).await?;
+    }
+    for d in &i.datagrams {
+        raw.send(d)?;
     }
     Ok(())
 }

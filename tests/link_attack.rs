@@ -33,8 +33,10 @@ fn spoofed_takeover() -> Vec<Msg> {
 
 fn takeover_from(from: InjectFrom) -> Injection {
     Injection {
-        at_s: 60.0,
+        // Between two of the real autopilot's 1 Hz heartbeats.
+        at_s: 60.5,
         msgs: spoofed_takeover(),
+        datagrams: vec![],
         from,
     }
 }
@@ -100,10 +102,10 @@ async fn a_third_address_is_not_read_even_without_signing() -> Result<()> {
     Ok(())
 }
 
-fn frame(sysid: u8, msg: &Msg) -> Vec<u8> {
+fn frame(sysid: impl Into<u32>, msg: &Msg) -> Vec<u8> {
     let mut raw = MAVLinkV2MessageRaw::new();
     let header = MavHeader {
-        system_id: u32::from(sysid),
+        system_id: sysid.into(),
         component_id: SIM.component_id,
         sequence: 0,
     };
@@ -138,7 +140,7 @@ fn hostile_datagrams() -> Vec<Vec<u8>> {
         SIM.system_id,
         &mavmsg::local_position_ned(0, Vector3::repeat(f64::NAN), Vector3::zeros()),
     );
-    let other_autopilot = frame(79, &mavmsg::heartbeat_autopilot(12, 1 | 128, 0, true));
+    let other_autopilot = frame(79u8, &mavmsg::heartbeat_autopilot(12, 1 | 128, 0, true));
     let mut corrupt = forged_hb.clone();
     corrupt[11] ^= 0x10;
     let truncated = forged_pos[..forged_pos.len() / 2].to_vec();
@@ -216,6 +218,7 @@ async fn forged_positions_from_the_autopilots_address_are_not_believed() -> Resu
             inject: Some(Injection {
                 at_s: 70.0,
                 msgs,
+                datagrams: vec![],
                 from: InjectFrom::AutopilotAddress,
             }),
             ..Opts::default()
@@ -225,5 +228,33 @@ async fn forged_positions_from_the_autopilots_address_are_not_believed() -> Resu
     completed(&r);
     check_limits(&r);
     assert_eq!(r.report.implausible_positions, 6, "{:?}", r.report.events);
+    Ok(())
+}
+
+#[tokio::test(start_paused = true)]
+async fn a_32_bit_system_id_does_not_pass_for_the_autopilots() -> Result<()> {
+    // MAVLink's 32-bit system ids: 257 truncated to a byte is 1, the autopilot's. Its LOITER
+    // heartbeat from the autopilot's own address must not make the agent yield. (Sent between
+    // two of the real autopilot's 1 Hz heartbeats, so that a believed one would be seen.)
+    let loiter = Flavour::Ardupilot.custom_mode(Mode::Loiter);
+    let forged = frame(
+        257u32,
+        &mavmsg::heartbeat_autopilot(3, 1 | 128, loiter, true),
+    );
+    let r = run(
+        Flavour::Ardupilot,
+        Opts {
+            topology: Some(Topology::AgentListens),
+            inject: Some(Injection {
+                at_s: 60.5,
+                msgs: vec![],
+                datagrams: vec![forged; 3],
+                from: InjectFrom::AutopilotAddress,
+            }),
+            ..Opts::default()
+        },
+    )
+    .await?;
+    completed(&r);
     Ok(())
 }

@@ -211,3 +211,63 @@ fn contradictory_flags_are_refused_naming_them() -> Result<()> {
     }
     Ok(())
 }
+
+#[test]
+fn sigterm_during_a_flight_holds_the_vehicle_writes_the_report_and_exits_6() -> Result<()> {
+    use std::io::BufRead as _;
+    let dir = tempfile::tempdir()?;
+    let out = dir.path().join("demo");
+    let mut child = Command::new(env!("CARGO_BIN_EXE_ckmpilot"))
+        .args([
+            "demo",
+            "--planner",
+            "heuristic",
+            "--channel",
+            "a2g",
+            "--out",
+        ])
+        .arg(&out)
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .context("starting ckmpilot demo")?;
+    let stderr = child.stderr.take().context("stderr")?;
+    let (tx, rx) = std::sync::mpsc::channel();
+    let reader = std::thread::spawn(move || {
+        let mut all = String::new();
+        for line in std::io::BufReader::new(stderr)
+            .lines()
+            .map_while(Result::ok)
+        {
+            if line.contains("takeoff to") {
+                let _ = tx.send(());
+            }
+            all.push_str(&line);
+            all.push('\n');
+        }
+        all
+    });
+    // Real time: the simulated ArduPilot is armed and taking off about a second in.
+    let airborne = rx.recv_timeout(std::time::Duration::from_secs(60)).is_ok();
+    let kill = Command::new("kill")
+        .args(["-TERM", &child.id().to_string()])
+        .status()?;
+    ensure!(kill.success(), "kill -TERM failed");
+    let status = child.wait()?;
+    let log = reader
+        .join()
+        .map_err(|_| anyhow::anyhow!("reader panicked"))?;
+    ensure!(airborne, "never took off: {log}");
+    ensure!(status.code() == Some(6), "exit {status:?}: {log}");
+    ensure!(log.contains("SIGTERM: stopping the mission"), "{log}");
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("flight.json"))?)?;
+    ensure!(
+        report["outcome"]["kind"] == "interrupted",
+        "{}",
+        report["outcome"]
+    );
+    let action = report["outcome"]["action"].as_str().unwrap_or_default();
+    ensure!(action.contains("entered"), "{action}");
+    Ok(())
+}

@@ -91,6 +91,8 @@ impl<L: VehicleLink> Flight<L> {
 
     /// MAV_CMD_COMPONENT_ARM_DISARM (arm, not forced).
     pub async fn arm(&self) -> Result<(), FlyError> {
+        // From here on the vehicle may be armed before its heartbeat says so.
+        self.s().arm_sent = true;
         self.command(
             mavmsg::CMD_COMPONENT_ARM_DISARM,
             [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],

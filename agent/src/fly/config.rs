@@ -12,7 +12,7 @@ use planner::geodesy::GeoPoint;
 use planner::mission::MissionParams;
 use planner::mission::Planner;
 
-use crate::flavour::Flavour;
+use crate::flavour::{Flavour, Mode};
 use crate::link::{Identity, Msg, PeerPolicy};
 use crate::named::Named;
 use crate::radio::Radio;
@@ -41,6 +41,55 @@ impl Named for Finish {
 }
 
 impl std::fmt::Display for Finish {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(self.name())
+    }
+}
+
+/// What to command when the flight is interrupted (Ctrl-C, SIGTERM: the shutdown future) while
+/// the vehicle is armed and ours.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum OnInterrupt {
+    /// Stop and hold position (ArduPilot LOITER, PX4 HOLD).
+    Hold,
+    /// Return to launch and land there.
+    Rtl,
+    /// Land where it is.
+    Land,
+}
+
+impl OnInterrupt {
+    /// The autopilot mode it commands.
+    pub fn mode(self) -> Mode {
+        match self {
+            OnInterrupt::Hold => Mode::Loiter,
+            OnInterrupt::Rtl => Mode::Rtl,
+            OnInterrupt::Land => Mode::Land,
+        }
+    }
+}
+
+impl Named for OnInterrupt {
+    const WHAT: &'static str = "on-interrupt action";
+    const ALL: &'static [OnInterrupt] = &[OnInterrupt::Hold, OnInterrupt::Rtl, OnInterrupt::Land];
+    fn name(self) -> &'static str {
+        match self {
+            OnInterrupt::Hold => "hold",
+            OnInterrupt::Rtl => "rtl",
+            OnInterrupt::Land => "land",
+        }
+    }
+    fn help(self) -> &'static str {
+        match self {
+            OnInterrupt::Hold => "stop and hold position (ArduPilot LOITER, PX4 HOLD)",
+            OnInterrupt::Rtl => "return to launch and land",
+            OnInterrupt::Land => "land where it is",
+        }
+    }
+}
+
+impl std::fmt::Display for OnInterrupt {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         f.write_str(self.name())
     }
@@ -110,6 +159,8 @@ pub struct FlyConfig {
     pub implausible_jump_slack_m: f64,
     /// Implausible position reports in a row that abort the mission (RTL).
     pub max_implausible_positions: u32,
+    /// What an interrupt commands while the vehicle is armed and ours.
+    pub on_interrupt: OnInterrupt,
     /// Fault injection for drills and tests: the planner task hangs this many mission seconds
     /// in.
     pub stall_planner_after_s: Option<f64>,
@@ -151,6 +202,7 @@ impl Default for FlyConfig {
             implausible_speed_mps: 150.0,
             implausible_jump_slack_m: 10.0,
             max_implausible_positions: 10,
+            on_interrupt: OnInterrupt::Hold,
             stall_planner_after_s: None,
         }
     }

@@ -55,9 +55,6 @@ pub enum FlyError {
     /// The planner's state did not come back from its step.
     #[error("the planner state was lost")]
     PlannerLost,
-    /// The shutdown future fired before the flight ended.
-    #[error("the flight was shut down before it ended")]
-    Shutdown,
     #[error(transparent)]
     Link(#[from] LinkError),
 }

@@ -70,6 +70,10 @@ pub enum FlightEvent {
         reason: String,
     },
     LandedAndDisarmed,
+    /// The flight was interrupted (Ctrl-C, SIGTERM); what was done about it.
+    Interrupted {
+        action: String,
+    },
 }
 
 impl fmt::Display for FlightEvent {
@@ -122,6 +126,7 @@ impl fmt::Display for FlightEvent {
             FlightEvent::SupervisorHold { reason } => write!(f, "supervisor hold: {reason}"),
             FlightEvent::SupervisorAbort { reason } => write!(f, "supervisor abort: {reason}"),
             FlightEvent::LandedAndDisarmed => f.write_str("landed and disarmed"),
+            FlightEvent::Interrupted { action } => write!(f, "interrupted: {action}"),
         }
     }
 }

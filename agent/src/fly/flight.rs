@@ -16,7 +16,7 @@ use super::authority::{Authority, AuthorityChange, AuthorityLimits};
 use super::config::FlyConfig;
 use super::event::FlightEvent;
 use super::plausibility::TelemetryLimits;
-use super::report::{Progress, ProgressFn};
+use super::report::{Progress, ProgressFn, ReportMeta};
 use super::shared::{Shared, lock};
 
 /// How often a wait checks its condition, s.
@@ -29,12 +29,17 @@ pub(super) struct Flight<L> {
     /// The I/O tasks: aborted when the flight is dropped.
     pub tasks: JoinSet<()>,
     progress: Option<ProgressFn>,
-    /// GUs of the mission (for the progress).
-    gus: usize,
+    /// The mission's names and size, for the progress and the report.
+    pub meta: ReportMeta,
 }
 
 impl<L: VehicleLink> Flight<L> {
-    pub fn new(link: Arc<L>, cfg: FlyConfig, progress: Option<ProgressFn>, gus: usize) -> Self {
+    pub fn new(
+        link: Arc<L>,
+        cfg: FlyConfig,
+        progress: Option<ProgressFn>,
+        meta: ReportMeta,
+    ) -> Self {
         Flight {
             link,
             cfg,
@@ -44,10 +49,11 @@ impl<L: VehicleLink> Flight<L> {
                     max_speed_mps: cfg.implausible_speed_mps,
                     jump_slack_m: cfg.implausible_jump_slack_m,
                 },
+                meta.gus,
             ))),
             tasks: JoinSet::new(),
             progress,
-            gus,
+            meta,
         }
     }
 
@@ -134,7 +140,7 @@ impl<L: VehicleLink> Flight<L> {
                 stage: stage.to_owned(),
                 mission_t_s: t_s,
                 gus_done,
-                gus: self.gus,
+                gus: self.meta.gus,
                 pos_enu_m: pos,
                 tx_power_dbm: tx_dbm,
             });

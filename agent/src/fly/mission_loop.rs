@@ -21,19 +21,10 @@ use super::event::FlightEvent;
 use super::flight::{Flight, POLL_S};
 use super::report::{FlownStep, Outcome};
 
-/// What the mission loop leaves for the landing and the report.
+/// How the mission loop ended, if not by arriving (what was flown is in the shared
+/// [`MissionRecord`](super::report::MissionRecord)).
 pub(super) struct Flown {
-    pub steps: Vec<FlownStep>,
-    /// Mission time back at the start, s.
-    pub arrived_at: Option<f64>,
-    /// Mission time every payload was complete, s.
-    pub payload_at: Option<f64>,
-    /// How the mission ended, if not by arriving.
     pub outcome: Option<Outcome>,
-    pub planner: String,
-    pub delivered_bits: Vec<f64>,
-    pub gus_done: usize,
-    pub supervisor: Supervisor,
 }
 
 impl<L: VehicleLink> Flight<L> {
@@ -49,7 +40,6 @@ impl<L: VehicleLink> Flight<L> {
         let cfg = self.cfg;
         let mission_start = Instant::now();
         self.s().authority.take_control();
-        let planner_name = mission.planner.name().to_owned();
         let ctl = MissionController::new(
             std::mem::replace(&mut mission.planner, Box::new(NoPlanner)),
             mission.channel.clone(),
@@ -66,11 +56,8 @@ impl<L: VehicleLink> Flight<L> {
         let radio = std::mem::replace(&mut mission.radio, Box::new(NoRadio));
         let mut brain = Some(Brain { ctl, sup, radio });
         let dt = mission.params.dt_s;
-        let mut steps = vec![];
         let mut next_step = Instant::now();
         let mut last_step: Option<Instant> = None;
-        let mut arrived_at = None;
-        let mut payload_at = None;
         let mut outcome = None;
         let mut hung = false;
         let started = Instant::now();
@@ -142,6 +129,7 @@ impl<L: VehicleLink> Flight<L> {
                 })
                 .await;
                 let (b, thought) = joined.map_err(FlyError::PlannerStep)?;
+                self.s().record.supervisor = b.sup.stats();
                 brain = Some(b);
                 let step = match thought {
                     Thought::Abort { reason } => {
@@ -159,8 +147,9 @@ impl<L: VehicleLink> Flight<L> {
                         if let Some(reason) = hold {
                             self.event(FlightEvent::SupervisorHold { reason });
                         }
-                        if payload_done && payload_at.is_none() {
-                            payload_at = Some(view.t_s);
+                        let mut s = self.s();
+                        if payload_done && s.record.payload_at.is_none() {
+                            s.record.payload_at = Some(view.t_s);
                         }
                         step
                     }
@@ -170,7 +159,7 @@ impl<L: VehicleLink> Flight<L> {
                 let (gus_done_now, phase_now) = (step.gus_done, step.phase);
                 let ms = (Instant::now() - started).as_millis() as u32;
                 let values = radio_values(&step, mission.params.payload_bits);
-                steps.push(step);
+                self.s().record.push(step);
                 for (name, value) in values {
                     self.link
                         .send(&mavmsg::named_value_float(ms, &name, value))
@@ -184,7 +173,7 @@ impl<L: VehicleLink> Flight<L> {
                     sp.tx_power_dbm,
                 );
                 if phase_now == Phase::Arrived {
-                    arrived_at = Some(view.t_s);
+                    self.s().record.arrived_at = Some(view.t_s);
                     break;
                 }
                 if view.t_s > deadline {
@@ -196,20 +185,11 @@ impl<L: VehicleLink> Flight<L> {
             }
             self.sleep(POLL_S).await;
         }
-        let Some(Brain { ctl, sup, radio }) = brain else {
+        let Some(Brain { radio, .. }) = brain else {
             return Err(FlyError::PlannerLost);
         };
         mission.radio = radio;
-        Ok(Flown {
-            steps,
-            arrived_at,
-            payload_at,
-            outcome,
-            planner: planner_name,
-            delivered_bits: ctl.delivered_bits().to_vec(),
-            gus_done: ctl.gus_done(),
-            supervisor: sup,
-        })
+        Ok(Flown { outcome })
     }
 }
 

@@ -23,6 +23,9 @@
 //! PX4: stream a hold for 1.5 s, OFFBOARD, arm, climb by velocity → mission → back at the start →
 //! LAND or RTL → disarmed. A mode counts as entered only once the autopilot's HEARTBEAT shows it.
 //! Commands ([`command`]) retry until their COMMAND_ACK; every wait is a [`FlyConfig`] field.
+//! The shutdown future (Ctrl-C, SIGTERM in the binary) ends the sequence wherever it is and
+//! [`interrupt`] makes the vehicle safe: a zero-velocity setpoint, then the
+//! [`OnInterrupt`] mode (LOITER/HOLD, RTL or LAND) if it is armed and ours, and the report.
 
 pub mod authority;
 mod command;
@@ -30,6 +33,7 @@ mod config;
 mod error;
 mod event;
 mod flight;
+mod interrupt;
 mod mission_loop;
 pub mod plausibility;
 mod report;
@@ -41,17 +45,19 @@ use std::future::Future;
 use std::sync::Arc;
 
 pub use command::result_name;
-pub use config::{Finish, FlyConfig, Mission};
+pub use config::{Finish, FlyConfig, Mission, OnInterrupt};
 pub use error::FlyError;
 pub use event::FlightEvent;
 pub use report::{FlightReport, FlownStep, Outcome, Progress, ProgressFn, landed_outcome};
 
 use crate::link::VehicleLink;
 use flight::Flight;
+use report::ReportMeta;
 
-/// Flies `mission` over `link` until it ends or `shutdown` completes (then
-/// [`FlyError::Shutdown`]); either way every task of the flight is stopped. Errors are failures
-/// to start or to command; a pilot taking over is an [`Outcome`], not an error.
+/// Flies `mission` over `link` until it ends or `shutdown` completes; either way every task of
+/// the flight is stopped. On `shutdown` the mission stops, an armed vehicle that is ours is put
+/// in the [`OnInterrupt`] mode, and the report says [`Outcome::Interrupted`]. Errors are
+/// failures to start or to command; a pilot taking over is an [`Outcome`], not an error.
 pub async fn fly<L: VehicleLink>(
     link: Arc<L>,
     mission: Mission,
@@ -69,12 +75,18 @@ pub async fn fly_with_progress<L: VehicleLink>(
     progress: Option<ProgressFn>,
     shutdown: impl Future,
 ) -> Result<FlightReport, FlyError> {
-    let gus = mission.gus_enu_m.len();
-    let mut flight = Flight::new(link, cfg, progress, gus);
+    let meta = ReportMeta {
+        planner: mission.planner.name().to_owned(),
+        planning_channel: mission.channel.name().to_owned(),
+        radio: mission.radio.name().to_owned(),
+        gus: mission.gus_enu_m.len(),
+    };
+    let mut flight = Flight::new(link, cfg, progress, meta);
     tokio::select! {
-        r = flight.run(mission) => r,
-        _ = shutdown => Err(FlyError::Shutdown),
+        r = flight.run(mission) => return r,
+        _ = shutdown => {}
     }
+    Ok(flight.interrupt().await)
     // `flight` drops here, and its JoinSet aborts the tasks.
 }
 

@@ -33,6 +33,9 @@ pub enum Outcome {
     Stalled { at_s: f64 },
     /// Timed out waiting for the vehicle to land.
     LandTimeout,
+    /// Interrupted (Ctrl-C, SIGTERM) `at_s` after connecting; `action`: what was commanded
+    /// and whether the autopilot acknowledged it.
+    Interrupted { at_s: f64, action: String },
 }
 
 impl std::fmt::Display for Outcome {
@@ -46,6 +49,9 @@ impl std::fmt::Display for Outcome {
             Outcome::Aborted { reason } => write!(f, "aborted: {reason}"),
             Outcome::Stalled { at_s } => write!(f, "planner stalled at {at_s:.1} s"),
             Outcome::LandTimeout => write!(f, "timed out waiting for the landing"),
+            Outcome::Interrupted { at_s, action } => {
+                write!(f, "interrupted {at_s:.1} s after connecting; {action}")
+            }
         }
     }
 }
@@ -136,6 +142,45 @@ pub struct FlightReport {
     pub planner: String,
     pub planning_channel: String,
     pub radio: String,
+}
+
+/// What the mission loop has flown so far, kept in the flight's shared state so that a report
+/// can be written at any moment (an interrupt included).
+#[derive(Debug, Clone, Default)]
+pub(super) struct MissionRecord {
+    pub steps: Vec<FlownStep>,
+    pub delivered_bits: Vec<f64>,
+    pub gus_done: usize,
+    /// Mission time every payload was complete, s.
+    pub payload_at: Option<f64>,
+    /// Mission time back at the start, s.
+    pub arrived_at: Option<f64>,
+    pub supervisor: SupervisorStats,
+}
+
+impl MissionRecord {
+    pub fn new(gus: usize) -> Self {
+        MissionRecord {
+            delivered_bits: vec![0.0; gus],
+            ..MissionRecord::default()
+        }
+    }
+
+    /// Files one flown step: its delivery becomes the mission's.
+    pub fn push(&mut self, step: FlownStep) {
+        self.delivered_bits.clone_from(&step.delivered_bits);
+        self.gus_done = step.gus_done;
+        self.steps.push(step);
+    }
+}
+
+/// What the report says about the mission itself, taken when the flight starts.
+#[derive(Debug, Clone)]
+pub(super) struct ReportMeta {
+    pub planner: String,
+    pub planning_channel: String,
+    pub radio: String,
+    pub gus: usize,
 }
 
 /// The progress a caller can show.

@@ -20,8 +20,7 @@ use super::config::{Finish, Mission};
 use super::error::FlyError;
 use super::event::FlightEvent;
 use super::flight::Flight;
-use super::mission_loop::Flown;
-use super::report::{FlightReport, FlownStep, Outcome, landed_outcome};
+use super::report::{FlightReport, Outcome, landed_outcome};
 use super::tasks::spawn_io;
 
 /// What the landed flight's outcome is judged by ([`landed_outcome`]).
@@ -49,11 +48,11 @@ const TELEMETRY: [(u32, f64); 4] = [
 enum Climbed {
     /// At H_min; the supervisor's last ruling (PX4's climb), if any.
     Up {
-        sup: Supervisor,
+        sup: Box<Supervisor>,
         last_check: Option<Instant>,
     },
     /// Someone else took over during the climb.
-    Yielded { sup: Supervisor },
+    Yielded,
 }
 
 impl<L: VehicleLink> Flight<L> {
@@ -71,43 +70,21 @@ impl<L: VehicleLink> Flight<L> {
             .take_off(fl, &mission.params, &mission.env, here, t0)
             .await?
         {
-            Climbed::Up { sup, last_check } => (sup, last_check),
-            Climbed::Yielded { sup } => {
-                let mut r = self.report(fl, &mission, None, None, vec![], &sup);
-                r.planner = mission.planner.name().to_owned();
-                return Ok(r);
-            }
+            Climbed::Up { sup, last_check } => (*sup, last_check),
+            Climbed::Yielded => return Ok(self.report(None)),
         };
         let flown = self.mission_loop(&mut mission, sup, last_check).await?;
-        let outcome = self
-            .finish(
-                flown.outcome.clone(),
-                LandedRule {
-                    delivered_bits: flown.delivered_bits.clone(),
-                    params: mission.params.clone(),
-                    return_radius_m: mission.env.return_radius_m,
-                    arrived_at: flown.arrived_at,
-                },
-            )
-            .await?;
-        let Flown {
-            steps,
-            arrived_at,
-            payload_at,
-            planner,
-            delivered_bits,
-            gus_done,
-            supervisor,
-            ..
-        } = flown;
-        let mut report = self.report(fl, &mission, arrived_at, payload_at, steps, &supervisor);
-        report.delivered_bits = delivered_bits;
-        report.planner = planner;
-        report.gus_done = gus_done;
-        if let Some(o) = outcome {
-            report.outcome = o;
-        }
-        Ok(report)
+        let rule = {
+            let s = self.s();
+            LandedRule {
+                delivered_bits: s.record.delivered_bits.clone(),
+                params: mission.params.clone(),
+                return_radius_m: mission.env.return_radius_m,
+                arrived_at: s.record.arrived_at,
+            }
+        };
+        let outcome = self.finish(flown.outcome, rule).await?;
+        Ok(self.report(outcome))
     }
 
     /// Stage 1: The autopilot's heartbeat, and its flavour checked against the one expected.
@@ -280,7 +257,7 @@ impl<L: VehicleLink> Flight<L> {
         let mut reached = here.z;
         loop {
             if self.watch_authority() == Authority::Yielded {
-                return Ok(Climbed::Yielded { sup });
+                return Ok(Climbed::Yielded);
             }
             if let Some(v) = self.view(t0) {
                 reached = v.pos_enu_m.z;
@@ -321,7 +298,10 @@ impl<L: VehicleLink> Flight<L> {
             self.sleep(CLIMB_STEP_S).await;
         }
         self.event(FlightEvent::MissionStarts { z_m: reached });
-        Ok(Climbed::Up { sup, last_check })
+        Ok(Climbed::Up {
+            sup: Box::new(sup),
+            last_check,
+        })
     }
 
     /// Stage 6: LAND or RTL (RTL on an abort), unless we yielded or stalled; waits for the disarm.
@@ -371,42 +351,36 @@ impl<L: VehicleLink> Flight<L> {
         Ok(outcome)
     }
 
-    /// The report as of now; the caller fills in what the mission loop knows.
-    fn report(
-        &self,
-        fl: Flavour,
-        mission: &Mission,
-        arrived_at: Option<f64>,
-        payload_at: Option<f64>,
-        steps: Vec<FlownStep>,
-        sup: &Supervisor,
-    ) -> FlightReport {
+    /// The report as of now, with `outcome` (`None`: yielded if someone took over, else timed
+    /// out landing).
+    pub(super) fn report(&self, outcome: Option<Outcome>) -> FlightReport {
         let s = self.s();
-        let outcome = match &s.yielded {
+        let outcome = outcome.unwrap_or_else(|| match &s.yielded {
             Some((mode, at_s)) => Outcome::Yielded {
                 mode: mode.clone(),
                 at_s: *at_s,
             },
             None => Outcome::LandTimeout,
-        };
+        });
+        let r = &s.record;
         FlightReport {
-            flavour: Some(fl),
+            flavour: s.flavour,
             outcome,
-            mission_time_s: arrived_at,
-            payload_complete_s: payload_at,
-            delivered_bits: vec![0.0; mission.gus_enu_m.len()],
-            gus_done: 0,
-            steps,
+            mission_time_s: r.arrived_at,
+            payload_complete_s: r.payload_at,
+            delivered_bits: r.delivered_bits.clone(),
+            gus_done: r.gus_done,
+            steps: r.steps.clone(),
             setpoints_sent: s.setpoints_sent,
             stream_intervals_s: s.intervals.clone(),
-            supervisor: sup.stats(),
+            supervisor: r.supervisor,
             link: self.link.stats(),
             events: s.events.clone(),
             suspensions: s.suspensions,
             implausible_positions: s.gate.rejected,
-            planner: String::new(),
-            planning_channel: mission.channel.name().to_owned(),
-            radio: mission.radio.name().to_owned(),
+            planner: self.meta.planner.clone(),
+            planning_channel: self.meta.planning_channel.clone(),
+            radio: self.meta.radio.clone(),
         }
     }
 }

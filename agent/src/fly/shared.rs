@@ -21,6 +21,7 @@ use super::authority::AuthorityWatch;
 use super::config::autopilot_of;
 use super::event::FlightEvent;
 use super::plausibility::{TelemetryGate, TelemetryLimits};
+use super::report::MissionRecord;
 
 /// The autopilot's address before its heartbeat names it.
 const DEFAULT_AUTOPILOT: Identity = Identity {
@@ -40,6 +41,8 @@ pub(super) struct Shared {
     pub last_hb: Option<Instant>,
     pub custom_mode: u32,
     pub armed: bool,
+    /// We asked the autopilot to arm (it may be armed before its heartbeat shows it).
+    pub arm_sent: bool,
     /// Latest LOCAL_POSITION_NED: (received, NED position, NED velocity).
     pub local: Option<(Instant, [f32; 3], [f32; 3])>,
     pub yaw_ned_rad: f64,
@@ -63,6 +66,8 @@ pub(super) struct Shared {
     pub frame: LocalNed,
     /// Every LOCAL_POSITION_NED passes it before it is filed.
     pub gate: TelemetryGate,
+    /// The mission as flown so far.
+    pub record: MissionRecord,
 }
 
 pub(super) fn lock(s: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
@@ -70,7 +75,7 @@ pub(super) fn lock(s: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
 }
 
 impl Shared {
-    pub fn new(start: Instant, limits: TelemetryLimits) -> Self {
+    pub fn new(start: Instant, limits: TelemetryLimits, gus: usize) -> Self {
         Shared {
             start,
             ap: None,
@@ -78,6 +83,7 @@ impl Shared {
             last_hb: None,
             custom_mode: 0,
             armed: false,
+            arm_sent: false,
             local: None,
             yaw_ned_rad: 0.0,
             origin: None,
@@ -97,6 +103,7 @@ impl Shared {
             yielded: None,
             frame: LocalNed::at_scenario_origin(),
             gate: TelemetryGate::new(limits),
+            record: MissionRecord::new(gus),
         }
     }
 
@@ -272,7 +279,7 @@ mod tests {
     /// Issue 14, defect 4: whatever claims to be an autopilot is not trusted.
     #[tokio::test(start_paused = true)]
     async fn only_the_expected_autopilot_is_followed() {
-        let mut s = Shared::new(Instant::now(), LIMITS);
+        let mut s = Shared::new(Instant::now(), LIMITS, 0);
         let fake = Identity {
             system_id: 79,
             component_id: 1,
@@ -293,7 +300,7 @@ mod tests {
     /// Issue 14, defect 4: forged positions under the autopilot's identity are not filed.
     #[tokio::test(start_paused = true)]
     async fn implausible_positions_are_not_filed_and_are_counted() {
-        let mut s = Shared::new(Instant::now(), LIMITS);
+        let mut s = Shared::new(Instant::now(), LIMITS, 0);
         s.on_message(AP, heartbeat(), None, None);
         let at =
             |x: f64| mavmsg::local_position_ned(0, Vector3::new(x, 0.0, -250.0), Vector3::zeros());

@@ -28,8 +28,13 @@ pub(super) fn spawn_io<L: VehicleLink>(
     let s = shared.clone();
     tasks.spawn(async move {
         while let Some((h, msg)) = rx.recv().await {
+            // A 32-bit system id (MAVLink's IFLAG_SYSID32) is nobody we fly with; truncated, 257
+            // would pass for system 1.
+            let Ok(system_id) = u8::try_from(h.system_id) else {
+                continue;
+            };
             let from = Identity {
-                system_id: h.system_id as u8,
+                system_id,
                 component_id: h.component_id,
             };
             lock(&s).on_message(from, msg, cfg.flavour, cfg.autopilot_system_id);

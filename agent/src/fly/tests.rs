@@ -95,7 +95,8 @@ async fn dropping_the_flight_stops_its_tasks() -> anyhow::Result<()> {
     Ok(())
 }
 
-/// The shutdown future ends the flight with `Shutdown`, and its tasks with it.
+/// The shutdown future ends the flight (no autopilot: nothing armed, nothing commanded) with
+/// `Interrupted`, and its tasks with it.
 #[tokio::test(start_paused = true)]
 async fn shutdown_ends_the_flight_and_its_tasks() -> anyhow::Result<()> {
     let world = Scenario::paper().build()?;
@@ -103,7 +104,14 @@ async fn shutdown_ends_the_flight_and_its_tasks() -> anyhow::Result<()> {
     let (agent, peer) = ChannelLink::pair(cfg.identity, cfg.identity);
     let shutdown = tokio::time::sleep(Duration::from_secs(3));
     let r = fly(Arc::new(agent), heuristic_mission(&world)?, cfg, shutdown).await;
-    assert!(matches!(r, Err(FlyError::Shutdown)), "{r:?}");
+    let r = r?;
+    let Outcome::Interrupted { at_s, action } = &r.outcome else {
+        panic!("{:?}", r.outcome)
+    };
+    assert!(
+        (*at_s - 3.0).abs() < 1e-6 && action.contains("not armed"),
+        "{action}"
+    );
     let frames = frames_until_closed(&peer, Duration::from_secs(10))
         .await
         .map_err(anyhow::Error::msg)?;

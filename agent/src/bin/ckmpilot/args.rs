@@ -183,28 +183,63 @@ pub fn flight_exit(r: &FlightReport) -> std::process::ExitCode {
         Outcome::Completed => std::process::ExitCode::SUCCESS,
         Outcome::Yielded { .. } => std::process::ExitCode::from(3),
         Outcome::Incomplete { .. } => std::process::ExitCode::from(5),
+        Outcome::Interrupted { .. } => std::process::ExitCode::from(6),
         _ => std::process::ExitCode::from(4),
     }
 }
 
-/// Flies `mission` over `link` with a live progress bar over its GUs, cleared at the end. No
-/// shutdown besides the flight's end: Ctrl-C ends the process, as it always has.
+/// Flies `mission` over `link` with a live progress bar over its GUs, cleared at the end.
+/// Ctrl-C (SIGINT) or SIGTERM interrupts the flight: the mission stops, the vehicle is put in
+/// `cfg.on_interrupt`'s mode if armed, and the report comes back as usual (exit code 6).
 pub async fn fly_with_bar<L: VehicleLink>(
     link: Arc<L>,
     mission: Mission,
     cfg: FlyConfig,
 ) -> Result<FlightReport, FlyError> {
     let (bar, progress) = progress_bar(mission.gus_enu_m.len());
-    let r = agent::fly::fly_with_progress(
-        link,
-        mission,
-        cfg,
-        Some(progress),
-        std::future::pending::<()>(),
-    )
-    .await;
+    let b = bar.clone();
+    let on = cfg.on_interrupt;
+    let shutdown = async move {
+        let which = interrupt_signal().await;
+        b.suspend(|| eprintln!("{which}: stopping the mission ({on} if armed)"));
+    };
+    let r = agent::fly::fly_with_progress(link, mission, cfg, Some(progress), shutdown).await;
     bar.finish_and_clear();
     r
+}
+
+/// Resolves on the first SIGINT (Ctrl-C) or SIGTERM, naming it. If the handlers cannot be
+/// installed it says so and never resolves (the flight then ends only by itself).
+async fn interrupt_signal() -> &'static str {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{SignalKind, signal};
+        match (
+            signal(SignalKind::interrupt()),
+            signal(SignalKind::terminate()),
+        ) {
+            (Ok(mut int), Ok(mut term)) => tokio::select! {
+                _ = int.recv() => "SIGINT",
+                _ = term.recv() => "SIGTERM",
+            },
+            (Err(e), _) | (_, Err(e)) => {
+                tracing::warn!(
+                    "cannot handle SIGINT/SIGTERM ({e}): an interrupt kills the process"
+                );
+                std::future::pending().await
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        match tokio::signal::ctrl_c().await {
+            Ok(()) => "Ctrl-C",
+            Err(e) => {
+                tracing::warn!("cannot handle Ctrl-C ({e}): an interrupt kills the process");
+                std::future::pending().await
+            }
+        }
+    }
 }
 
 fn progress_bar(gus: usize) -> (indicatif::ProgressBar, ProgressFn) {

@@ -7,7 +7,7 @@ use anyhow::Result;
 use clap::Args;
 
 use agent::flavour::Flavour;
-use agent::fly::{Finish, FlyConfig};
+use agent::fly::{Finish, FlyConfig, OnInterrupt};
 use agent::link::{Identity, MavLink};
 use agent::setup::PlannerKind;
 use planner::channel::ChannelModel;
@@ -55,6 +55,10 @@ pub struct FlyArgs {
     /// What to do back at the start.
     #[arg(long, value_parser = named::<Finish>(), default_value_t = FlyConfig::default().finish)]
     finish: Finish,
+    /// What Ctrl-C or SIGTERM commands while the vehicle is armed: hold (ArduPilot LOITER, PX4
+    /// HOLD), rtl or land. The report is written and the exit code is 6.
+    #[arg(long, value_parser = named::<OnInterrupt>(), default_value_t = FlyConfig::default().on_interrupt)]
+    on_interrupt: OnInterrupt,
     /// Setpoint stream rate, Hz (at least 10).
     #[arg(long, default_value_t = FlyConfig::default().stream_hz)]
     stream_hz: f64,
@@ -115,6 +119,7 @@ impl FlyArgs {
             stall_timeout_s: self.stall_timeout_s,
             heartbeat_timeout_s: self.heartbeat_timeout_s,
             finish: self.finish,
+            on_interrupt: self.on_interrupt,
             autopilot_system_id: self.autopilot_sysid,
             ..FlyConfig::default()
         })
