@@ -87,6 +87,39 @@ async fn twenty_percent_packet_loss_and_latency_still_complete() -> Result<()> {
 }
 
 #[tokio::test(start_paused = true)]
+async fn both_flavours_complete_at_20_percent_loss_and_200_ms_latency() -> Result<()> {
+    // Issue 14's target: ≥ 95 % of seeds (before: PX4 0 of 6 — a lost ACK stopped the
+    // OFFBOARD stream, three lost heartbeats stopped it too; ArduPilot lost 1 of 8 to five lost
+    // NAV_TAKEOFF ACKs). Ten seeds each here; the fault matrix runs more.
+    for flavour in [Flavour::Px4, Flavour::Ardupilot] {
+        let mut failed = vec![];
+        for seed in 1..=10 {
+            let r = run(
+                flavour,
+                Opts {
+                    gps: true,
+                    faults: Faults {
+                        loss: 0.2,
+                        latency_s: 0.2,
+                        seed,
+                        ..Faults::default()
+                    },
+                    ..Opts::default()
+                },
+            )
+            .await;
+            match r {
+                Ok(r) if r.report.outcome == Outcome::Completed => check_limits(&r),
+                Ok(r) => failed.push(format!("seed {seed}: {}", r.report.outcome)),
+                Err(e) => failed.push(format!("seed {seed}: {e:#}")),
+            }
+        }
+        assert!(failed.len() <= 1, "{flavour}: {failed:?}");
+    }
+    Ok(())
+}
+
+#[tokio::test(start_paused = true)]
 async fn heartbeat_silence_stops_commanding_and_resumes() -> Result<()> {
     let (a, b) = (60.0, 66.0);
     let r = run(

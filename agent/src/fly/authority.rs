@@ -1,9 +1,10 @@
 //! Who commands the vehicle: a plain state machine stepped with the autopilot heartbeat's age and
 //! mode (no clock, no I/O; the flight's main task feeds it and acts on what it returns).
 //!
-//! Heartbeat lost for `heartbeat_timeout_s` → stop commanding (`Suspended`); back (at most
+//! Link lost for `heartbeat_timeout_s` → stop commanding (`Suspended`); back (at most
 //! `heartbeat_back_s` old) in our mode → resume; any mode we did not ask for → yield for good
-//! (never fight the pilot or a failsafe).
+//! (never fight the pilot or a failsafe). The age fed in is [`link_age_s`]: a dropped heartbeat
+//! while the autopilot's telemetry keeps arriving is a lossy link, not a lost one.
 
 use crate::flavour::Mode;
 
@@ -40,6 +41,19 @@ pub struct AuthorityLimits {
     pub heartbeat_timeout_s: f64,
     /// At most this old after a loss: back, s.
     pub heartbeat_back_s: f64,
+}
+
+/// How long the autopilot has been silent, for the watch: the age of its latest message of any
+/// kind while its latest heartbeat is at most `max_heartbeat_gap_s` old, else the heartbeat's
+/// age. At 20 % loss three heartbeats in a row go missing every couple of minutes while the 20 Hz
+/// telemetry never pauses; stopping the stream then makes PX4 fail safe out of OFFBOARD. The
+/// mode (which only the heartbeat carries) is never older than `max_heartbeat_gap_s`.
+pub fn link_age_s(heartbeat_age_s: f64, any_message_age_s: f64, max_heartbeat_gap_s: f64) -> f64 {
+    if heartbeat_age_s > max_heartbeat_gap_s {
+        heartbeat_age_s
+    } else {
+        any_message_age_s.min(heartbeat_age_s)
+    }
 }
 
 /// The authority and the one to return to when a lost heartbeat comes back.
@@ -127,6 +141,18 @@ mod tests {
         heartbeat_timeout_s: 3.0,
         heartbeat_back_s: 1.5,
     };
+
+    #[test]
+    fn telemetry_keeps_the_link_alive_through_a_short_heartbeat_gap_only() {
+        // Heartbeat 4 s old, telemetry 50 ms: alive (up to the 10 s gap).
+        assert_eq!(link_age_s(4.0, 0.05, 10.0), 0.05);
+        // Nothing at all for 4 s: lost, as before.
+        assert_eq!(link_age_s(4.0, 4.0, 10.0), 4.0);
+        // A heartbeat older than the gap counts, however fresh the telemetry.
+        assert_eq!(link_age_s(10.5, 0.05, 10.0), 10.5);
+        // Never younger than the heartbeat's own age says nothing older arrived.
+        assert_eq!(link_age_s(0.2, 0.5, 10.0), 0.2);
+    }
 
     fn commanding() -> AuthorityWatch {
         let mut w = AuthorityWatch::default();

@@ -10,6 +10,7 @@ use crate::mavmsg;
 use super::error::FlyError;
 use super::event::FlightEvent;
 use super::flight::Flight;
+use super::shared::Shared;
 
 /// A MAV_RESULT's name in messages.
 pub fn result_name(r: MavResult) -> &'static str {
@@ -24,10 +25,26 @@ pub fn result_name(r: MavResult) -> &'static str {
     }
 }
 
+/// DO_SET_MODE requests (each with its own retries) before a mode that the heartbeat never shows
+/// counts as not entered.
+const MODE_REQUESTS: u32 = 2;
+
 impl<L: VehicleLink> Flight<L> {
     /// Sends a COMMAND_LONG and waits for its ACK, retrying; a refusal carries the STATUSTEXT
     /// the autopilot sent with it.
     pub async fn command(&self, command: u32, params: [f32; 7]) -> Result<(), FlyError> {
+        self.command_confirmed(command, params, |_| false).await
+    }
+
+    /// [`command`](Self::command) for a command whose effect the telemetry shows: `done` holding
+    /// counts as its acceptance, so a lost ACK (a third of the attempts at 20 % loss each way)
+    /// does not fail a command that took effect, and a retry is not sent after it did.
+    pub async fn command_confirmed(
+        &self,
+        command: u32,
+        params: [f32; 7],
+        done: impl Fn(&Shared) -> bool,
+    ) -> Result<(), FlyError> {
         let name = mavmsg::mav_cmd(command)
             .map(|c| format!("{c:?}"))
             .unwrap_or_else(|| command.to_string());
@@ -39,6 +56,9 @@ impl<L: VehicleLink> Flight<L> {
             });
         };
         for attempt in 0..self.cfg.command_attempts {
+            if done(&self.s()) {
+                return Ok(());
+            }
             {
                 let mut s = self.s();
                 s.acks.retain(|(c, _)| *c != command);
@@ -49,6 +69,7 @@ impl<L: VehicleLink> Flight<L> {
             self.link
                 .send(&mavmsg::command_long(target, cmd, params, confirmation))
                 .await?;
+            let sent = tokio::time::Instant::now();
             let mut result = None;
             self.wait_until(self.cfg.command_timeout_s, |s| {
                 result = s
@@ -56,9 +77,15 @@ impl<L: VehicleLink> Flight<L> {
                     .iter()
                     .find(|(c, r)| *c == command && *r != MavResult::MAV_RESULT_IN_PROGRESS)
                     .map(|(_, r)| *r);
-                result.is_some()
+                result.is_some() || done(s)
             })
             .await;
+            if result.is_some() {
+                self.s()
+                    .round_trip((tokio::time::Instant::now() - sent).as_secs_f64());
+            } else if done(&self.s()) {
+                return Ok(());
+            }
             match result {
                 Some(MavResult::MAV_RESULT_ACCEPTED) => return Ok(()),
                 Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED) => {
@@ -82,6 +109,9 @@ impl<L: VehicleLink> Flight<L> {
                 ),
             }
         }
+        if done(&self.s()) {
+            return Ok(());
+        }
         Err(FlyError::CommandTimeout {
             command: name,
             attempts: self.cfg.command_attempts,
@@ -93,27 +123,39 @@ impl<L: VehicleLink> Flight<L> {
     pub async fn arm(&self) -> Result<(), FlyError> {
         // From here on the vehicle may be armed before its heartbeat says so.
         self.s().arm_sent = true;
-        self.command(
+        self.command_confirmed(
             mavmsg::CMD_COMPONENT_ARM_DISARM,
             [1.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0],
+            |s| s.armed,
         )
         .await?;
         self.event(FlightEvent::Armed);
         Ok(())
     }
 
-    /// DO_SET_MODE, then waits until the heartbeat shows the mode.
+    /// DO_SET_MODE, then waits until the heartbeat shows the mode; an accepted change whose
+    /// heartbeat does not come within `mode_timeout_s` (lost heartbeats) is asked once more.
     pub async fn set_mode(&self, mode: Mode) -> Result<(), FlyError> {
         let fl = self.s().flavour.unwrap_or(Flavour::Ardupilot);
         self.s().expected = Some(mode);
         let [p1, p2, p3] = fl.set_mode_params(mode);
-        self.command(mavmsg::CMD_DO_SET_MODE, [p1, p2, p3, 0.0, 0.0, 0.0, 0.0])
-            .await?;
         let want = fl.custom_mode(mode);
-        if !self
-            .wait_until(self.cfg.mode_timeout_s, |s| s.custom_mode == want)
-            .await
-        {
+        let mut shown = false;
+        for _ in 0..MODE_REQUESTS {
+            self.command_confirmed(
+                mavmsg::CMD_DO_SET_MODE,
+                [p1, p2, p3, 0.0, 0.0, 0.0, 0.0],
+                |s| s.custom_mode == want,
+            )
+            .await?;
+            shown = self
+                .wait_until(self.cfg.mode_timeout_s, |s| s.custom_mode == want)
+                .await;
+            if shown {
+                break;
+            }
+        }
+        if !shown {
             let shown = self.s().mode().to_string();
             return Err(FlyError::ModeNotEntered {
                 wanted: mode.to_string(),

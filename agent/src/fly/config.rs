@@ -107,6 +107,9 @@ pub struct FlyConfig {
     pub heartbeat_timeout_s: f64,
     /// A lost heartbeat counts as back once the latest one is at most this old, s.
     pub heartbeat_back_s: f64,
+    /// While the autopilot's other messages keep arriving, missing heartbeats count as a lossy
+    /// link, not a lost one, for at most this long, s.
+    pub max_heartbeat_gap_s: f64,
     /// No fresh setpoint for this long → stop streaming, s.
     pub stall_timeout_s: f64,
     /// The stream stopped for a stall this many `stall_timeout_s` → the flight ends `Stalled`.
@@ -177,6 +180,7 @@ impl Default for FlyConfig {
             stream_hz: 10.0,
             heartbeat_timeout_s: 3.0,
             heartbeat_back_s: 1.5,
+            max_heartbeat_gap_s: 10.0,
             stall_timeout_s: 1.5,
             stall_give_up_factor: 3.0,
             command_timeout_s: 1.0,

@@ -70,6 +70,16 @@ pub enum FlightEvent {
         reason: String,
     },
     LandedAndDisarmed,
+    /// The supervisor's response lag: the setting plus the link's measured round trip, s.
+    LookAhead {
+        lag_s: f64,
+        round_trip_s: f64,
+    },
+    /// An optional request (a telemetry rate) was refused or never acknowledged.
+    OptionalRequestFailed {
+        what: String,
+        why: String,
+    },
     /// The flight was interrupted (Ctrl-C, SIGTERM); what was done about it.
     Interrupted {
         action: String,
@@ -126,6 +136,16 @@ impl fmt::Display for FlightEvent {
             FlightEvent::SupervisorHold { reason } => write!(f, "supervisor hold: {reason}"),
             FlightEvent::SupervisorAbort { reason } => write!(f, "supervisor abort: {reason}"),
             FlightEvent::LandedAndDisarmed => f.write_str("landed and disarmed"),
+            FlightEvent::LookAhead {
+                lag_s,
+                round_trip_s,
+            } => write!(
+                f,
+                "the supervisor allows {lag_s:.2} s of response lag (link round trip {round_trip_s:.2} s)"
+            ),
+            FlightEvent::OptionalRequestFailed { what, why } => {
+                write!(f, "optional request for {what} failed ({why}); going on")
+            }
             FlightEvent::Interrupted { action } => write!(f, "interrupted: {action}"),
         }
     }

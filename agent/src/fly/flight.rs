@@ -12,7 +12,7 @@ use crate::controller::VehicleView;
 use crate::link::VehicleLink;
 use crate::supervisor::Setpoint;
 
-use super::authority::{Authority, AuthorityChange, AuthorityLimits};
+use super::authority::{Authority, AuthorityChange, AuthorityLimits, link_age_s};
 use super::config::FlyConfig;
 use super::event::FlightEvent;
 use super::plausibility::TelemetryLimits;
@@ -96,10 +96,9 @@ impl<L: VehicleLink> Flight<L> {
     /// One step of the authority watch on the latest heartbeat; returns the new authority.
     pub fn watch_authority(&self) -> Authority {
         let mut s = self.s();
-        let hb_age = s
-            .last_hb
-            .map(|t| (Instant::now() - t).as_secs_f64())
-            .unwrap_or(f64::INFINITY);
+        let age =
+            |t: Option<Instant>| t.map_or(f64::INFINITY, |t| (Instant::now() - t).as_secs_f64());
+        let hb_age = link_age_s(age(s.last_hb), age(s.last_rx), self.cfg.max_heartbeat_gap_s);
         let t = (Instant::now() - s.start).as_secs_f64();
         let mode = s.mode();
         let expected = s.expected;

@@ -33,6 +33,8 @@ struct LandedRule {
 
 /// Period of the takeoff loop (and of the PX4 pre-stream), s.
 const CLIMB_STEP_S: f64 = 0.1;
+/// A climb of this much shows a NAV_TAKEOFF was accepted (its ACK may be lost), m.
+const TAKEOFF_SEEN_M: f32 = 1.0;
 /// H_min counts as reached this far below it, m.
 const CLIMB_REACHED_M: f64 = 0.5;
 
@@ -108,16 +110,28 @@ impl<L: VehicleLink> Flight<L> {
         Ok(fl)
     }
 
-    /// Stage 2: Telemetry: SET_MESSAGE_INTERVAL for each message the flight reads.
+    /// Stage 2: Telemetry: SET_MESSAGE_INTERVAL for each message the flight reads. Each request
+    /// is optional: the autopilot may stream the message already (its SRx_/default rates), and
+    /// whether the position arrives is checked next ([`Self::start_position`]); a request that is
+    /// refused or never acknowledged is an event, not a failure. The link's own failure is.
     async fn request_telemetry(&self) -> Result<(), FlyError> {
         let interval = |hz: f64| (1e6 / hz) as f32;
         let local = (mavmsg::ID_LOCAL_POSITION_NED, self.cfg.telemetry_hz);
         for (id, hz) in std::iter::once(local).chain(TELEMETRY) {
-            self.command(
-                mavmsg::CMD_SET_MESSAGE_INTERVAL,
-                [id as f32, interval(hz), 0.0, 0.0, 0.0, 0.0, 0.0],
-            )
-            .await?;
+            let r = self
+                .command(
+                    mavmsg::CMD_SET_MESSAGE_INTERVAL,
+                    [id as f32, interval(hz), 0.0, 0.0, 0.0, 0.0, 0.0],
+                )
+                .await;
+            match r {
+                Ok(()) => {}
+                Err(FlyError::Link(e)) => return Err(FlyError::Link(e)),
+                Err(e) => self.event(FlightEvent::OptionalRequestFailed {
+                    what: format!("message {id} at {hz} Hz"),
+                    why: e.to_string(),
+                }),
+            }
         }
         Ok(())
     }
@@ -139,7 +153,10 @@ impl<L: VehicleLink> Flight<L> {
             0.0,
         ];
         for _ in 0..cfg.command_attempts {
-            match self.command(mavmsg::CMD_REQUEST_MESSAGE, request).await {
+            match self
+                .command_confirmed(mavmsg::CMD_REQUEST_MESSAGE, request, |s| s.origin.is_some())
+                .await
+            {
                 Ok(()) => {
                     if self
                         .wait_until(cfg.command_timeout_s, |s| s.origin.is_some())
@@ -219,7 +236,14 @@ impl<L: VehicleLink> Flight<L> {
         t0: Instant,
     ) -> Result<Climbed, FlyError> {
         let cfg = self.cfg;
-        let mut sup = Supervisor::new(cfg.supervisor(p, env));
+        let mut sup_cfg = cfg.supervisor(p, env);
+        let round_trip_s = self.s().round_trip_s();
+        sup_cfg.lag_s += round_trip_s;
+        self.event(FlightEvent::LookAhead {
+            lag_s: sup_cfg.lag_s,
+            round_trip_s,
+        });
+        let mut sup = Supervisor::new(sup_cfg);
         let target_z = p.start_enu_m.z + cfg.fence_margin_m;
         // Time of the last supervisor ruling: its acceleration limit spans the real interval.
         let mut last_check: Option<Instant> = None;
@@ -229,22 +253,26 @@ impl<L: VehicleLink> Flight<L> {
                 self.set_mode(Mode::Guided).await?;
                 self.arm().await?;
                 let climb = (target_z - here.z) as f32;
-                self.command(
+                // The climb under way shows the takeoff was accepted.
+                let z0_ned = self.s().local.map_or(0.0, |(_, p, _)| p[2]);
+                self.command_confirmed(
                     mavmsg::CMD_NAV_TAKEOFF,
                     [0.0, 0.0, 0.0, f32::NAN, 0.0, 0.0, climb],
+                    |s| {
+                        s.local
+                            .is_some_and(|(_, p, _)| z0_ned - p[2] > TAKEOFF_SEEN_M)
+                    },
                 )
                 .await?;
                 self.event(FlightEvent::TakeoffTo { z_m: target_z });
             }
             Flavour::Px4 => {
-                // Stream a hold for a while so OFFBOARD is accepted, then switch and arm.
-                self.publish(Setpoint::hold(0.0, p.p_max_dbm));
+                // Stream a hold for a while so OFFBOARD is accepted, then switch and arm; the hold
+                // stands until the climb replaces it.
+                let yaw = heading_enu_rad(self.s().yaw_ned_rad);
+                self.s().publish_standing_hold(yaw, p.p_max_dbm);
                 self.s().authority.take_control();
-                let ticks = (cfg.offboard_prestream_s / CLIMB_STEP_S).round() as u32;
-                for _ in 0..ticks {
-                    self.publish(Setpoint::hold(0.0, p.p_max_dbm));
-                    self.sleep(CLIMB_STEP_S).await;
-                }
+                self.sleep(cfg.offboard_prestream_s).await;
                 self.set_mode(Mode::Guided).await?;
                 self.arm().await?;
             }

@@ -32,6 +32,8 @@ const DEFAULT_AUTOPILOT: Identity = Identity {
 const MAX_ACKS: usize = 64;
 /// STATUSTEXTs kept to explain a refusal.
 const MAX_TEXTS: usize = 32;
+/// Command round trips kept for the link's delay.
+const MAX_ROUND_TRIPS: usize = 32;
 
 #[derive(Debug)]
 pub(super) struct Shared {
@@ -39,6 +41,8 @@ pub(super) struct Shared {
     pub ap: Option<Identity>,
     pub flavour: Option<Flavour>,
     pub last_hb: Option<Instant>,
+    /// The autopilot's latest message of any kind.
+    pub last_rx: Option<Instant>,
     pub custom_mode: u32,
     pub armed: bool,
     /// We asked the autopilot to arm (it may be armed before its heartbeat shows it).
@@ -53,6 +57,9 @@ pub(super) struct Shared {
     /// The mode we are in or asked for; anything else is someone else's.
     pub expected: Option<Mode>,
     pub fresh: Option<(Setpoint, Instant)>,
+    /// `fresh` is a standing hold (zero velocity, published during PX4's setup): safe to
+    /// replay for as long as it takes, so it never goes stale.
+    pub standing: bool,
     pub stalled_at: Option<Instant>,
     /// The planner is holding because telemetry is stale (not a planner stall).
     pub telemetry_gap: bool,
@@ -68,6 +75,8 @@ pub(super) struct Shared {
     pub gate: TelemetryGate,
     /// The mission as flown so far.
     pub record: MissionRecord,
+    /// Command → COMMAND_ACK round trips, s (the latest [`MAX_ROUND_TRIPS`]).
+    pub round_trips_s: VecDeque<f64>,
 }
 
 pub(super) fn lock(s: &Mutex<Shared>) -> MutexGuard<'_, Shared> {
@@ -81,6 +90,7 @@ impl Shared {
             ap: None,
             flavour: None,
             last_hb: None,
+            last_rx: None,
             custom_mode: 0,
             armed: false,
             arm_sent: false,
@@ -92,6 +102,7 @@ impl Shared {
             authority: AuthorityWatch::default(),
             expected: None,
             fresh: None,
+            standing: false,
             stalled_at: None,
             telemetry_gap: false,
             gap_logged: false,
@@ -104,6 +115,7 @@ impl Shared {
             frame: LocalNed::at_scenario_origin(),
             gate: TelemetryGate::new(limits),
             record: MissionRecord::new(gus),
+            round_trips_s: VecDeque::new(),
         }
     }
 
@@ -112,6 +124,26 @@ impl Shared {
         let t = (Instant::now() - self.start).as_secs_f64();
         tracing::info!("{what}");
         self.events.push((t, what));
+    }
+
+    /// Files one command → ACK round trip, s.
+    pub fn round_trip(&mut self, s: f64) {
+        self.round_trips_s.push_back(s);
+        if self.round_trips_s.len() > MAX_ROUND_TRIPS {
+            self.round_trips_s.pop_front();
+        }
+    }
+
+    /// The link's round trip as measured by the commands so far: their median, s (0 before any).
+    /// Telemetry is at least half of it old when it arrives, and a setpoint takes the other half
+    /// to act: the supervisor looks that much further ahead.
+    pub fn round_trip_s(&self) -> f64 {
+        let mut v: Vec<f64> = self.round_trips_s.iter().copied().collect();
+        if v.is_empty() {
+            return 0.0;
+        }
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
     }
 
     /// The mode the heartbeat shows.
@@ -154,6 +186,7 @@ impl Shared {
         if self.ap != Some(from) {
             return;
         }
+        self.last_rx = Some(Instant::now());
         match msg {
             Msg::HEARTBEAT(hb) => {
                 self.last_hb = Some(Instant::now());
@@ -202,7 +235,7 @@ impl Shared {
             return None;
         }
         let (sp, at) = self.fresh?;
-        if (now - at).as_secs_f64() > stall_timeout_s {
+        if !self.standing && (now - at).as_secs_f64() > stall_timeout_s {
             if self.telemetry_gap {
                 if !self.gap_logged {
                     self.gap_logged = true;
@@ -231,10 +264,21 @@ impl Shared {
         ))
     }
 
+    /// Publishes a zero-velocity hold that the streamer replays until the next [`publish`]
+    /// (PX4 needs an unbroken stream before and while OFFBOARD is entered and the vehicle armed,
+    /// however long lost ACKs make that take).
+    ///
+    /// [`publish`]: Shared::publish
+    pub fn publish_standing_hold(&mut self, heading_enu_rad: f64, tx_power_dbm: f64) {
+        self.publish(Setpoint::hold(heading_enu_rad, tx_power_dbm));
+        self.standing = true;
+    }
+
     /// Publishes a setpoint for the streamer (a planner that recovers from a stall resumes the
     /// stream, unless the mode is no longer ours).
     pub fn publish(&mut self, sp: Setpoint) {
         self.fresh = Some((sp, Instant::now()));
+        self.standing = false;
         if self.stalled_at.take().is_some() {
             self.event(FlightEvent::PlannerRecovered);
         }

@@ -64,15 +64,23 @@ pub fn run(c: DemoCmd) -> Result<std::process::ExitCode> {
         );
         let r = fly_with_bar(Arc::new(lb.agent), mission, cfg).await;
         lb.task.abort();
-        anyhow::Ok((r?, lb.record))
+        anyhow::Ok((r, lb.record))
     })?;
     let out = &c.out;
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
-    write_json(&out.join("flight.json"), &report)?;
+    // What the simulated autopilot saw is written even when the flight failed: it is what
+    // explains the failure.
     let r = rec
         .lock()
         .map_err(|_| anyhow::anyhow!("simulator record poisoned"))?;
     write_json(&out.join("sim.json"), &*r)?;
+    let report = report.with_context(|| {
+        format!(
+            "the flight failed (what the simulator saw: {})",
+            out.join("sim.json").display()
+        )
+    })?;
+    write_json(&out.join("flight.json"), &report)?;
     print!("{}", summary(&report));
     println!(
         "\nwrote {} and {}",
