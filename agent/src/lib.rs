@@ -13,6 +13,7 @@
 //! - [`stats`]: the percentile rule (flight summary, `ckmpilot bench`).
 //! - [`controller`]: the mission controller, a plain `step(view) -> setpoint` (observation,
 //!   planner, DCM velocity, Serving → Returning → Arrived).
+//! - [`response`]: the acceleration the vehicle really achieves (the fence brakes by it).
 //! - [`supervisor`]: the safety supervisor every setpoint passes through (speed, acceleration,
 //!   geofence braking, power; holds and aborts on bad outputs).
 //! - [`fly::authority`]: who commands the vehicle, a state machine stepped with the heartbeat's
@@ -46,6 +47,7 @@
 //! impls.
 
 pub mod bench;
+pub mod drill;
 pub use inference::{ckm, policy};
 pub mod controller;
 pub mod flavour;
@@ -57,6 +59,7 @@ pub mod named;
 pub mod plan;
 pub mod plot;
 pub mod radio;
+pub mod response;
 pub mod setup;
 pub mod sim;
 pub mod stats;

@@ -6,7 +6,8 @@
 //! - Speed is clamped to V_max, the change from the last setpoint to `a_max·dt`.
 //! - The geofence: on each axis the velocity towards a wall is limited so that flying it for the
 //!   look-ahead `T = horizon_s + lag_s` (the planner step plus the autopilot's response lag) and
-//!   then braking at `a_max` stops inside the box less `margin_m`, after the distance the vehicle
+//!   then braking at `a` stops inside the box less `margin_m` (`a`: the acceleration the vehicle
+//!   has been seen to achieve, [`crate::response::AchievedAccel`], at most a_max), after the distance the vehicle
 //!   still covers while its measured velocity `u` towards the wall settles (`u·lag_s`):
 //!   `v·T + v²/(2a) ≤ d − u·lag`, i.e. `v ≤ a·(√(T² + 2d'/a) − T)`
 //!   ([`planner::kinematics::max_speed_towards_wall`], beside the planner's discrete rule). The
@@ -18,6 +19,8 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use planner::kinematics::{FlightBox, KinematicLimits, max_speed_towards_wall, wrap_pi};
+
+use crate::response::AchievedAccel;
 
 /// What the controller wants flown until the next planner step.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -114,6 +117,10 @@ pub struct Supervisor {
     last_vel_enu_mps: Vector3<f64>,
     bad_in_a_row: u32,
     stats: SupervisorStats,
+    /// What the vehicle has been seen to achieve: the fence brakes by it.
+    response: AchievedAccel,
+    /// The measured velocity at the last ruling.
+    last_measured_enu_mps: Option<Vector3<f64>>,
 }
 
 impl Supervisor {
@@ -123,6 +130,8 @@ impl Supervisor {
             last_vel_enu_mps: Vector3::zeros(),
             bad_in_a_row: 0,
             stats: SupervisorStats::default(),
+            response: AchievedAccel::new(cfg.limits.a_max_mps2),
+            last_measured_enu_mps: None,
         }
     }
 
@@ -134,6 +143,15 @@ impl Supervisor {
         self.stats
     }
 
+    /// The decelerations the geofence brakes by, horizontal and vertical: the vehicle's achieved
+    /// acceleration ([`AchievedAccel`]), at most a_max, m/s².
+    pub fn braking_mps2(&self) -> (f64, f64) {
+        (
+            self.response.estimate_mps2(false),
+            self.response.estimate_mps2(true),
+        )
+    }
+
     /// Forgets the last setpoint (after a hold by someone else, e.g. the autopilot's takeoff):
     /// the acceleration limit then starts from the vehicle's measured velocity.
     pub fn reset_to(&mut self, vel_enu_mps: Vector3<f64>) {
@@ -142,6 +160,7 @@ impl Supervisor {
         } else {
             Vector3::zeros()
         };
+        self.last_measured_enu_mps = None;
     }
 
     /// Rules on the planner's `action` (its raw output in [−1, 1]) and the `proposed` setpoint
@@ -193,6 +212,11 @@ impl Supervisor {
         } else {
             Vector3::zeros()
         };
+        if let Some(from) = self.last_measured_enu_mps {
+            self.response
+                .observe(dt_s, &from, &vel, &self.last_vel_enu_mps);
+        }
+        self.last_measured_enu_mps = Some(vel);
         let (sp, clamps) = self.clamp(proposed, pos_enu_m, &vel, dt_s);
         self.last_vel_enu_mps = sp.vel_enu_mps;
         Verdict::Fly(sp, clamps)
@@ -217,12 +241,13 @@ impl Supervisor {
         let (mut lo, mut hi) = ([0.0; 3], [0.0; 3]);
         let t = c.horizon_s + c.lag_s;
         for k in 0..3 {
+            let brake = self.response.estimate_mps2(k == 2);
             let wall_lo = c.fence.min_enu_m[k] + c.margin_m;
             let wall_hi = c.fence.max_enu_m[k] - c.margin_m;
             let d_hi = wall_hi - pos[k] - vel[k].max(0.0) * c.lag_s;
             let d_lo = pos[k] - wall_lo - (-vel[k]).max(0.0) * c.lag_s;
-            hi[k] = max_speed_towards_wall(d_hi, t, c.limits.a_max_mps2);
-            lo[k] = -max_speed_towards_wall(d_lo, t, c.limits.a_max_mps2);
+            hi[k] = max_speed_towards_wall(d_hi, t, brake);
+            lo[k] = -max_speed_towards_wall(d_lo, t, brake);
         }
         let into_box = |v: &mut Vector3<f64>| {
             let mut changed = false;

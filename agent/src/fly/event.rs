@@ -70,6 +70,12 @@ pub enum FlightEvent {
         reason: String,
     },
     LandedAndDisarmed,
+    /// The vehicle achieves less acceleration than the scenario's a_max: the geofence now
+    /// brakes by this, m/s².
+    Braking {
+        horizontal_mps2: f64,
+        vertical_mps2: f64,
+    },
     /// The supervisor's response lag: the setting plus the link's measured round trip, s.
     LookAhead {
         lag_s: f64,
@@ -136,6 +142,13 @@ impl fmt::Display for FlightEvent {
             FlightEvent::SupervisorHold { reason } => write!(f, "supervisor hold: {reason}"),
             FlightEvent::SupervisorAbort { reason } => write!(f, "supervisor abort: {reason}"),
             FlightEvent::LandedAndDisarmed => f.write_str("landed and disarmed"),
+            FlightEvent::Braking {
+                horizontal_mps2,
+                vertical_mps2,
+            } => write!(
+                f,
+                "the vehicle achieves {horizontal_mps2:.1} m/s² horizontally and {vertical_mps2:.1} m/s² vertically: the fence brakes by that"
+            ),
             FlightEvent::LookAhead {
                 lag_s,
                 round_trip_s,

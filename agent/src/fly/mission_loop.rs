@@ -60,6 +60,9 @@ impl<L: VehicleLink> Flight<L> {
         let mut last_step: Option<Instant> = None;
         let mut outcome = None;
         let mut hung = false;
+        // The braking last told in an event: the scenario's a_max until the vehicle shows less.
+        let a_max = mission.params.limits.a_max_mps2;
+        let mut braking_told = (a_max, a_max);
         let started = Instant::now();
         let deadline = mission.params.t_max_s + cfg.mission_overrun_s;
         loop {
@@ -130,6 +133,14 @@ impl<L: VehicleLink> Flight<L> {
                 .await;
                 let (b, thought) = joined.map_err(FlyError::PlannerStep)?;
                 self.s().record.supervisor = b.sup.stats();
+                let braking = b.sup.braking_mps2();
+                if braking.0 < 0.9 * braking_told.0 || braking.1 < 0.9 * braking_told.1 {
+                    braking_told = braking;
+                    self.event(FlightEvent::Braking {
+                        horizontal_mps2: braking.0,
+                        vertical_mps2: braking.1,
+                    });
+                }
                 brain = Some(b);
                 let step = match thought {
                     Thought::Abort { reason } => {

@@ -38,13 +38,26 @@ pub enum Outcome {
     Interrupted { at_s: f64, action: String },
 }
 
+impl Outcome {
+    /// The exit code of `ckmpilot fly` (and `demo`) for this outcome: 0 only for `Completed`.
+    pub fn exit_code(&self) -> u8 {
+        match self {
+            Outcome::Completed => 0,
+            Outcome::Yielded { .. } => 3,
+            Outcome::Aborted { .. } | Outcome::Stalled { .. } | Outcome::LandTimeout => 4,
+            Outcome::Incomplete { .. } => 5,
+            Outcome::Interrupted { .. } => 6,
+        }
+    }
+}
+
 impl std::fmt::Display for Outcome {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Outcome::Completed => write!(f, "completed"),
             Outcome::Incomplete { reason } => write!(f, "not completed: {reason}"),
             Outcome::Yielded { mode, at_s } => {
-                write!(f, "yielded to {mode} at {at_s:.1} s of the mission")
+                write!(f, "yielded to {mode} {at_s:.1} s after connecting")
             }
             Outcome::Aborted { reason } => write!(f, "aborted: {reason}"),
             Outcome::Stalled { at_s } => write!(f, "planner stalled at {at_s:.1} s"),

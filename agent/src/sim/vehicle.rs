@@ -24,7 +24,11 @@ use crate::flavour::{Flavour, Mode};
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct VehicleConfig {
     pub flavour: Flavour,
+    /// Horizontal speed and acceleration limits (and the vertical speed limit).
     pub limits: KinematicLimits,
+    /// Vertical acceleration limit (ArduPilot PILOT_ACCEL_Z, PX4 MPC_ACC_UP_MAX), m/s²; at most
+    /// `limits.a_max_mps2`.
+    pub a_max_z_mps2: f64,
     /// First-order velocity response time constant, s.
     pub tau_s: f64,
     /// Takeoff climb rate (ArduPilot's WPNAV_SPEED_UP), m/s.
@@ -50,6 +54,7 @@ impl VehicleConfig {
         VehicleConfig {
             flavour,
             limits,
+            a_max_z_mps2: limits.a_max_mps2,
             tau_s: 0.3,
             climb_mps: 10.0,
             descend_mps: 10.0,
@@ -433,16 +438,27 @@ impl VehicleSim {
                 }
             }
         };
-        // First-order response, limited to a_max and V_max.
-        let mut dv = (cmd - self.vel_ned) * (dt_s / c.tau_s.max(dt_s));
-        let dv_max = c.limits.a_max_mps2 * dt_s;
-        if dv.norm() > dv_max {
-            dv *= dv_max / dv.norm();
+        // First-order response, limited as autopilots limit it: horizontally to a_max and V_max
+        // (the xy vector), vertically to its own acceleration and V_max.
+        let dv = (cmd - self.vel_ned) * (dt_s / c.tau_s.max(dt_s));
+        let mut dv_xy = Vector3::new(dv.x, dv.y, 0.0);
+        let dv_xy_max = c.limits.a_max_mps2 * dt_s;
+        if dv_xy.norm() > dv_xy_max {
+            dv_xy *= dv_xy_max / dv_xy.norm();
         }
-        self.vel_ned += dv;
-        if self.vel_ned.norm() > c.limits.v_max_mps {
-            self.vel_ned *= c.limits.v_max_mps / self.vel_ned.norm();
+        let dv_z_max = c.a_max_z_mps2.min(c.limits.a_max_mps2) * dt_s;
+        let dv_z = dv.z.clamp(-dv_z_max, dv_z_max);
+        self.vel_ned += dv_xy + Vector3::new(0.0, 0.0, dv_z);
+        let xy = Vector3::new(self.vel_ned.x, self.vel_ned.y, 0.0);
+        if xy.norm() > c.limits.v_max_mps {
+            let k = c.limits.v_max_mps / xy.norm();
+            self.vel_ned.x *= k;
+            self.vel_ned.y *= k;
         }
+        self.vel_ned.z = self
+            .vel_ned
+            .z
+            .clamp(-c.limits.v_max_mps, c.limits.v_max_mps);
         self.pos_ned += self.vel_ned * dt_s;
         if self.pos_ned.z >= 0.0 {
             // The ground.
@@ -556,7 +572,10 @@ mod tests {
 
     #[test]
     fn velocity_response_respects_the_limits() {
-        let mut v = VehicleSim::new(cfg(Flavour::Px4));
+        // Horizontal and vertical apart, as autopilots limit them: a lower vertical limit.
+        let mut c = cfg(Flavour::Px4);
+        c.a_max_z_mps2 = 3.0;
+        let mut v = VehicleSim::new(c);
         for _ in 0..10 {
             v.velocity_setpoint([0.0, 0.0, 0.0], 0.0, MASK, 1);
             run(&mut v, 0.1);
@@ -568,8 +587,10 @@ mod tests {
             v.velocity_setpoint([400.0, 0.0, -30.0], 0.0, MASK, 1);
             v.step(0.02);
             let now = v.vel_ned_mps();
-            assert!(now.norm() <= 50.0 + 1e-9);
-            assert!((now - prev).norm() <= 20.0 * 0.02 + 1e-9);
+            let d = now - prev;
+            assert!(now.xy().norm() <= 50.0 + 1e-9 && now.z.abs() <= 50.0 + 1e-9);
+            assert!(d.xy().norm() <= 20.0 * 0.02 + 1e-9, "{d:?}");
+            assert!(d.z.abs() <= 3.0 * 0.02 + 1e-9, "{d:?}");
             prev = now;
         }
     }

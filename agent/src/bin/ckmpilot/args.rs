@@ -8,7 +8,7 @@ use anyhow::{Context, Result};
 use clap::Args;
 use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
 
-use agent::fly::{FlightReport, FlyConfig, FlyError, Mission, Outcome, Progress, ProgressFn};
+use agent::fly::{FlightReport, FlyConfig, FlyError, Mission, Progress, ProgressFn};
 use agent::link::{Signing, SigningKey, VehicleLink};
 use agent::named::Named;
 use agent::setup::{DEFAULT_CKM, PlannerChoice, PlannerKind, PlanningChannel};
@@ -179,13 +179,7 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
 /// Exit code of a flight: 0 completed (by the mission's success rule), 3 yielded to the pilot,
 /// 4 aborted/stalled/land timeout, 5 flown and landed but not completed.
 pub fn flight_exit(r: &FlightReport) -> std::process::ExitCode {
-    match r.outcome {
-        Outcome::Completed => std::process::ExitCode::SUCCESS,
-        Outcome::Yielded { .. } => std::process::ExitCode::from(3),
-        Outcome::Incomplete { .. } => std::process::ExitCode::from(5),
-        Outcome::Interrupted { .. } => std::process::ExitCode::from(6),
-        _ => std::process::ExitCode::from(4),
-    }
+    std::process::ExitCode::from(r.outcome.exit_code())
 }
 
 /// Flies `mission` over `link` with a live progress bar over its GUs, cleared at the end.

@@ -6,6 +6,7 @@
 mod args;
 mod bench;
 mod demo;
+mod drill;
 mod fly;
 mod plan;
 mod sim;
@@ -41,6 +42,12 @@ enum Command {
     /// p50/p99 µs) and the setpoint stream's period jitter (a real-time loopback flight: p50/p99
     /// ms), against the targets p99 ≤ 0.5 ms and ≤ 2 ms. Build with --release.
     Bench(bench::BenchCmd),
+    /// The fault matrix: the mission against the simulated autopilot (virtual time) under loss
+    /// 0–30 %, latency 0/200 ms, silence in take-off, mission and landing, and a pilot's mode
+    /// change, on both flavours and several seeds; a table of outcomes, each judged by the
+    /// simulator's record. Exits 1 if any flight ended with exit 0 without truly succeeding or
+    /// left the geofence.
+    Drill(drill::DrillCmd),
     /// Survey a scenario: its site, each GU's coverage under the ground truth and under the A2G
     /// model, and the best single hover point.
     Survey(survey::SurveyCmd),
@@ -64,6 +71,7 @@ fn main() -> std::process::ExitCode {
         Command::Sim(c) => sim::run(c),
         Command::Demo(c) => demo::run(c),
         Command::Bench(c) => bench::run(c),
+        Command::Drill(c) => drill::run(c),
         Command::Survey(c) => survey::run(c),
         Command::Plan(c) => plan::run(c),
     };
