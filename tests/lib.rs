@@ -10,6 +10,7 @@
 //!   faults, pymavlink reading the signed stream), through [`harness`].
 //! - `link_attack.rs`: hostile traffic on the link (injected frames from the autopilot's address
 //!   and from a third one, signing, a flood of junk and forged frames).
+//! - `resume.rs`: a killed flight resumed from its journal by a second agent.
 
 use std::path::PathBuf;
 

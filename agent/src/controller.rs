@@ -134,6 +134,17 @@ impl MissionController {
         }
     }
 
+    /// Goes on from a journaled mission: `delivered_bits` already acknowledged (clamped to the
+    /// payload; a finished GU stays finished and is never served again), `t_s` into the mission.
+    pub fn resume(&mut self, delivered_bits: &[f64], t_s: f64) {
+        for (d, j) in self.delivered.iter_mut().zip(delivered_bits) {
+            if j.is_finite() {
+                *d = j.clamp(0.0, self.params.payload_bits);
+            }
+        }
+        self.last_progress_s.fill(t_s.max(0.0));
+    }
+
     pub fn gus(&self) -> &[Vector3<f64>] {
         &self.gus
     }

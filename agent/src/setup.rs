@@ -188,6 +188,8 @@ pub fn mission(
         geo: world.scenario.origin(),
         planner,
         channel: planning,
+        journal: None,
+        resume: None,
     })
 }
 

@@ -271,3 +271,40 @@ fn sigterm_during_a_flight_holds_the_vehicle_writes_the_report_and_exits_6() -> 
     ensure!(action.contains("entered"), "{action}");
     Ok(())
 }
+
+#[test]
+fn resuming_with_a_journal_of_another_mission_is_refused_before_connecting() -> Result<()> {
+    let dir = tempfile::tempdir()?;
+    let journal = dir.path().join("other.jsonl");
+    let header = serde_json::json!({
+        "kind": "header", "version": 1, "gus_enu_m": [[1.0, 2.0, 0.0]], "payload_bits": 1e6,
+        "t_max_s": 300.0, "start_enu_m": [0.0, 0.0, 250.0], "planner": "heuristic"
+    });
+    std::fs::write(&journal, format!("{header}\n"))?;
+    let j = journal.to_str().context("utf-8 path")?;
+    let (ok, _, stderr) = ckmpilot(&[
+        "fly",
+        "--connect",
+        "udpout:127.0.0.1:9",
+        "--channel",
+        "a2g",
+        "--resume",
+        j,
+    ])?;
+    ensure!(!ok, "must be refused");
+    ensure!(
+        stderr.contains("other.jsonl") && stderr.contains("the GUs differ"),
+        "{stderr}"
+    );
+    let (ok, _, stderr) = ckmpilot(&[
+        "fly",
+        "--connect",
+        "udpout:127.0.0.1:9",
+        "--channel",
+        "a2g",
+        "--resume",
+        "/nonexistent/j.jsonl",
+    ])?;
+    ensure!(!ok && stderr.contains("/nonexistent/j.jsonl"), "{stderr}");
+    Ok(())
+}

@@ -272,6 +272,11 @@ pub struct Mission {
     pub planner: Box<dyn Planner>,
     pub channel: Arc<dyn ChannelModel>,
     pub radio: Box<dyn Radio>,
+    /// Journal the mission here ([`super::journal`]), step by step.
+    pub journal: Option<std::path::PathBuf>,
+    /// Resume the mission this journal tells of, taking over the airborne vehicle (its journal
+    /// is appended to; `journal` is then ignored).
+    pub resume: Option<super::journal::JournalState>,
 }
 
 impl std::fmt::Debug for Mission {

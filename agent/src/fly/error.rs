@@ -57,4 +57,9 @@ pub enum FlyError {
     PlannerLost,
     #[error(transparent)]
     Link(#[from] LinkError),
+    #[error(transparent)]
+    Journal(#[from] super::journal::JournalError),
+    /// `--resume` found the vehicle in no state to take over.
+    #[error("cannot resume the mission: {0}")]
+    ResumeRefused(String),
 }

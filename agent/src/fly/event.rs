@@ -70,6 +70,15 @@ pub enum FlightEvent {
         reason: String,
     },
     LandedAndDisarmed,
+    /// The journal could not be written: no more journal for this flight.
+    JournalFailed {
+        why: String,
+    },
+    /// The mission resumed from its journal at this mission time, s, with these GUs done.
+    ResumedFromJournal {
+        t_s: f64,
+        gus_done: usize,
+    },
     /// The vehicle achieves less acceleration than the scenario's a_max: the geofence now
     /// brakes by this, m/s².
     Braking {
@@ -142,6 +151,11 @@ impl fmt::Display for FlightEvent {
             FlightEvent::SupervisorHold { reason } => write!(f, "supervisor hold: {reason}"),
             FlightEvent::SupervisorAbort { reason } => write!(f, "supervisor abort: {reason}"),
             FlightEvent::LandedAndDisarmed => f.write_str("landed and disarmed"),
+            FlightEvent::JournalFailed { why } => write!(f, "journal stopped: {why}"),
+            FlightEvent::ResumedFromJournal { t_s, gus_done } => write!(
+                f,
+                "resuming the journaled mission at {t_s:.1} s with {gus_done} GUs served"
+            ),
             FlightEvent::Braking {
                 horizontal_mps2,
                 vertical_mps2,

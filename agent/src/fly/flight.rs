@@ -15,9 +15,16 @@ use crate::supervisor::Setpoint;
 use super::authority::{Authority, AuthorityChange, AuthorityLimits, link_age_s};
 use super::config::FlyConfig;
 use super::event::FlightEvent;
+use super::journal::{Journal, JournalStep};
 use super::plausibility::TelemetryLimits;
 use super::report::{Progress, ProgressFn, ReportMeta};
 use super::shared::{Shared, lock};
+
+/// One line for the journal.
+pub(super) enum JournalLine {
+    Step(JournalStep),
+    End(String),
+}
 
 /// How often a wait checks its condition, s.
 pub(super) const POLL_S: f64 = 0.01;
@@ -31,6 +38,8 @@ pub(super) struct Flight<L> {
     progress: Option<ProgressFn>,
     /// The mission's names and size, for the progress and the report.
     pub meta: ReportMeta,
+    /// The mission journal, if one is kept (taken out while a write is under way).
+    pub journal: Mutex<Option<Journal>>,
 }
 
 impl<L: VehicleLink> Flight<L> {
@@ -54,6 +63,7 @@ impl<L: VehicleLink> Flight<L> {
             tasks: JoinSet::new(),
             progress,
             meta,
+            journal: Mutex::new(None),
         }
     }
 
@@ -130,6 +140,33 @@ impl<L: VehicleLink> Flight<L> {
             None => {}
         }
         s.authority.authority()
+    }
+
+    /// Journals `line` durably off the async workers (an fsync can take tens of ms on an SD
+    /// card; the streamer must not wait for it). A failing journal is an event, then no more
+    /// journal: the flight itself goes on.
+    pub async fn journal(&self, line: JournalLine) {
+        let Some(mut j) = self
+            .journal
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .take()
+        else {
+            return;
+        };
+        let done = tokio::task::spawn_blocking(move || {
+            let r = match &line {
+                JournalLine::Step(s) => j.step(s),
+                JournalLine::End(o) => j.end(o),
+            };
+            (j, r)
+        })
+        .await;
+        match done {
+            Ok((j, Ok(()))) => *self.journal.lock().unwrap_or_else(|e| e.into_inner()) = Some(j),
+            Ok((_, Err(e))) => self.event(FlightEvent::JournalFailed { why: e.to_string() }),
+            Err(e) => self.event(FlightEvent::JournalFailed { why: e.to_string() }),
+        }
     }
 
     /// Tells the caller where the flight is.

@@ -57,6 +57,9 @@ impl<L: VehicleLink> Flight<L> {
         self.event(FlightEvent::Interrupted {
             action: action.clone(),
         });
-        self.report(Some(Outcome::Interrupted { at_s, action }))
+        let report = self.report(Some(Outcome::Interrupted { at_s, action }));
+        self.journal(super::flight::JournalLine::End(report.outcome.to_string()))
+            .await;
+        report
     }
 }

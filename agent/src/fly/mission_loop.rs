@@ -18,7 +18,8 @@ use super::authority::Authority;
 use super::config::Mission;
 use super::error::FlyError;
 use super::event::FlightEvent;
-use super::flight::{Flight, POLL_S};
+use super::flight::{Flight, JournalLine, POLL_S};
+use super::journal::JournalStep;
 use super::report::{FlownStep, Outcome};
 
 /// How the mission loop ended, if not by arriving (what was flown is in the shared
@@ -31,22 +32,39 @@ impl<L: VehicleLink> Flight<L> {
     /// Flies the mission from H_min. `last_check`: the supervisor's last ruling (the PX4 climb),
     /// `None` if the autopilot climbed by itself. The planner and the radio are taken from
     /// `mission` for the loop; the radio is put back.
+    /// `resumed`: the journaled delivery and the mission time to go on from.
     pub async fn mission_loop(
         &self,
         mission: &mut Mission,
         mut sup: Supervisor,
         mut last_check: Option<Instant>,
+        resumed: Option<(Vec<f64>, f64)>,
     ) -> Result<Flown, FlyError> {
         let cfg = self.cfg;
-        let mission_start = Instant::now();
+        // A resumed mission's clock goes on from its journal (T_max counts from the first start).
+        let mission_start =
+            Instant::now() - Duration::from_secs_f64(resumed.as_ref().map_or(0.0, |r| r.1));
         self.s().authority.take_control();
-        let ctl = MissionController::new(
+        let mut ctl = MissionController::new(
             std::mem::replace(&mut mission.planner, Box::new(NoPlanner)),
             mission.channel.clone(),
             mission.params.clone(),
             mission.env,
             mission.gus_enu_m.clone(),
         );
+        if let Some((delivered, t_s)) = &resumed {
+            ctl.resume(delivered, *t_s);
+            let gus_done = ctl.gus_done();
+            let mut s = self.s();
+            s.record
+                .delivered_bits
+                .clone_from(&ctl.delivered_bits().to_vec());
+            s.record.gus_done = gus_done;
+            s.event(FlightEvent::ResumedFromJournal {
+                t_s: *t_s,
+                gus_done,
+            });
+        }
         if last_check.is_none()
             && let Some(v) = self.view(mission_start)
         {
@@ -170,7 +188,15 @@ impl<L: VehicleLink> Flight<L> {
                 let (gus_done_now, phase_now) = (step.gus_done, step.phase);
                 let ms = (Instant::now() - started).as_millis() as u32;
                 let values = radio_values(&step, mission.params.payload_bits);
+                let journaled = JournalStep {
+                    t_s: step.t_s,
+                    delivered_bits: step.delivered_bits.clone(),
+                    phase: format!("{:?}", step.phase).to_lowercase(),
+                    pos_enu_m: [step.pos_enu_m.x, step.pos_enu_m.y, step.pos_enu_m.z],
+                    unix_s: super::journal::unix_now_s(),
+                };
                 self.s().record.push(step);
+                self.journal(JournalLine::Step(journaled)).await;
                 for (name, value) in values {
                     self.link
                         .send(&mavmsg::named_value_float(ms, &name, value))

@@ -34,9 +34,11 @@ mod error;
 mod event;
 mod flight;
 mod interrupt;
+pub mod journal;
 mod mission_loop;
 pub mod plausibility;
 mod report;
+mod resume;
 mod sequence;
 mod shared;
 mod tasks;
@@ -81,7 +83,16 @@ pub async fn fly_with_progress<L: VehicleLink>(
         radio: mission.radio.name().to_owned(),
         gus: mission.gus_enu_m.len(),
     };
+    let journal = match (&mission.resume, &mission.journal) {
+        (Some(r), _) => Some(journal::Journal::append_to(&r.path)?),
+        (None, Some(path)) => Some(journal::Journal::create(
+            path,
+            &journal::JournalHeader::of(&mission.params, &mission.gus_enu_m, &meta.planner),
+        )?),
+        (None, None) => None,
+    };
     let mut flight = Flight::new(link, cfg, progress, meta);
+    flight.journal = std::sync::Mutex::new(journal);
     tokio::select! {
         r = flight.run(mission) => return r,
         _ = shutdown => {}

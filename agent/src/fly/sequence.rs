@@ -19,7 +19,7 @@ use super::authority::Authority;
 use super::config::{Finish, Mission};
 use super::error::FlyError;
 use super::event::FlightEvent;
-use super::flight::Flight;
+use super::flight::{Flight, JournalLine};
 use super::report::{FlightReport, Outcome, landed_outcome};
 use super::tasks::spawn_io;
 
@@ -67,15 +67,34 @@ impl<L: VehicleLink> Flight<L> {
         // (Only plain data of the mission is held across awaits: its planner and radio are not
         // `Sync`.)
         self.ekf_origin(mission.geo).await?;
-        let (here, t0) = self.start_position(mission.params.start_enu_m).await?;
-        let (sup, last_check) = match self
-            .take_off(fl, &mission.params, &mission.env, here, t0)
-            .await?
-        {
-            Climbed::Up { sup, last_check } => (*sup, last_check),
-            Climbed::Yielded => return Ok(self.report(None)),
+        let resume = mission.resume.take();
+        let (sup, last_check, resumed) = match &resume {
+            Some(journal) => {
+                let sup = self.take_over(fl, &mission.params, &mission.env).await?;
+                let from = journal
+                    .last
+                    .as_ref()
+                    .map(|s| (s.delivered_bits.clone(), s.resume_at_s()));
+                (sup, None, from)
+            }
+            None => {
+                let (here, t0) = self.start_position(mission.params.start_enu_m).await?;
+                match self
+                    .take_off(fl, &mission.params, &mission.env, here, t0)
+                    .await?
+                {
+                    Climbed::Up { sup, last_check } => (*sup, last_check, None),
+                    Climbed::Yielded => {
+                        let r = self.report(None);
+                        self.journal(JournalLine::End(r.outcome.to_string())).await;
+                        return Ok(r);
+                    }
+                }
+            }
         };
-        let flown = self.mission_loop(&mut mission, sup, last_check).await?;
+        let flown = self
+            .mission_loop(&mut mission, sup, last_check, resumed)
+            .await?;
         let rule = {
             let s = self.s();
             LandedRule {
@@ -86,7 +105,10 @@ impl<L: VehicleLink> Flight<L> {
             }
         };
         let outcome = self.finish(flown.outcome, rule).await?;
-        Ok(self.report(outcome))
+        let report = self.report(outcome);
+        self.journal(JournalLine::End(report.outcome.to_string()))
+            .await;
+        Ok(report)
     }
 
     /// Stage 1: The autopilot's heartbeat, and its flavour checked against the one expected.

@@ -53,6 +53,14 @@ impl ScenarioArg {
         };
         scenario.build().context("building the scenario's world")
     }
+
+    /// The scenario in words: its file, or the built-in one.
+    pub fn describe(&self) -> String {
+        match &self.scenario {
+            Some(p) => format!("scenario {}", p.display()),
+            None => "the built-in paper scenario".into(),
+        }
+    }
 }
 
 #[derive(Debug, Args)]

@@ -37,6 +37,15 @@ pub struct FlyCmd {
     delivery: Delivery,
     #[command(flatten)]
     fly: FlyArgs,
+    /// Journal the mission here (JSON lines, fsync'd every step: delivered bits per GU, phase,
+    /// position), so that a killed agent can be resumed.
+    #[arg(long, default_value = "out/fly/journal.jsonl")]
+    journal: PathBuf,
+    /// Resume the mission of this journal: take over the airborne vehicle where it is (armed, in
+    /// GUIDED/OFFBOARD or holding in LOITER/HOLD) and finish the mission without re-serving
+    /// finished GUs; the journal goes on in the same file. The scenario must be the journal's.
+    #[arg(long, value_name = "JOURNAL")]
+    resume: Option<PathBuf>,
     #[command(flatten)]
     signing: SigningArgs,
 }
@@ -137,12 +146,42 @@ pub fn run(c: FlyCmd) -> Result<std::process::ExitCode> {
         Delivery::Truth => Arc::new(world.truth.clone()),
         Delivery::Planning => plan_ch.clone(),
     };
-    let mission = agent::setup::mission(
+    let mut mission = agent::setup::mission(
         &world,
         &c.planner.choice(PlannerKind::Heuristic)?,
         plan_ch,
         deliver,
     )?;
+    match &c.resume {
+        Some(path) => {
+            let state = agent::fly::journal::read(path)?;
+            let here = agent::fly::journal::JournalHeader::of(
+                &mission.params,
+                &mission.gus_enu_m,
+                mission.planner.name(),
+            );
+            if let Err(what) = state.header.same_mission(&here) {
+                anyhow::bail!(
+                    "journal {} is for another mission than {}: {what}",
+                    path.display(),
+                    c.scenario.describe()
+                );
+            }
+            if let Some(o) = &state.outcome
+                && o.starts_with("completed")
+            {
+                anyhow::bail!(
+                    "journal {}: the mission already ended ({o})",
+                    path.display()
+                );
+            }
+            mission.resume = Some(state);
+        }
+        None => {
+            ensure_writable(&c.journal)?;
+            mission.journal = Some(c.journal.clone());
+        }
+    }
     let rt = runtime(false)?;
     let report = rt.block_on(async {
         let link = MavLink::connect(&c.connect, cfg.identity, signing, cfg.peer_policy()).await?;
