@@ -11,6 +11,8 @@
 //! - `link_attack.rs`: hostile traffic on the link (injected frames from the autopilot's address
 //!   and from a third one, signing, a flood of junk and forged frames).
 //! - `resume.rs`: a killed flight resumed from its journal by a second agent.
+//! - `hostile.rs`: the fault harness — a hostile proxy between agent and simulator (junk, forged
+//!   identity, impossible positions, floods); truthful outcomes and the fence as tracked.
 
 use std::path::PathBuf;
 

@@ -160,6 +160,12 @@ pub struct FlyConfig {
     pub implausible_speed_mps: f64,
     /// Extra distance any position report may move (estimator noise, delayed bursts), m.
     pub implausible_jump_slack_m: f64,
+    /// Position reports farther than this outside the mission's geofence (from the EKF origin)
+    /// are not believed, m.
+    pub implausible_range_margin_m: f64,
+    /// Before the autopilot is taken, heartbeats are gathered this long: several autopilot
+    /// systems on the link (without `autopilot_system_id`) refuse the flight rather than guess, s.
+    pub autopilot_settle_s: f64,
     /// Implausible position reports in a row that abort the mission (RTL).
     pub max_implausible_positions: u32,
     /// What an interrupt commands while the vehicle is armed and ours.
@@ -206,6 +212,8 @@ impl Default for FlyConfig {
             implausible_speed_mps: 150.0,
             implausible_jump_slack_m: 10.0,
             max_implausible_positions: 10,
+            implausible_range_margin_m: 1_000.0,
+            autopilot_settle_s: 1.5,
             on_interrupt: OnInterrupt::Hold,
             stall_planner_after_s: None,
         }

@@ -10,6 +10,11 @@ pub enum FlyError {
         "no autopilot heartbeat within {0:.0} s (is the autopilot on the link, and is it ArduPilot or PX4?)"
     )]
     NoHeartbeat(f64),
+    #[error(
+        "several autopilots on the link (system ids {}): give the one to fly with (--autopilot-sysid)",
+        .0.iter().map(u8::to_string).collect::<Vec<_>>().join(", ")
+    )]
+    SeveralAutopilots(Vec<u8>),
     #[error("the autopilot is {found}, but --autopilot says {expected}")]
     FlavourMismatch { expected: Flavour, found: Flavour },
     #[error("command {command} was refused: {result}{}", text.as_ref().map(|t| format!(" ({t})")).unwrap_or_default())]

@@ -48,6 +48,7 @@ impl<L: VehicleLink> Flight<L> {
         cfg: FlyConfig,
         progress: Option<ProgressFn>,
         meta: ReportMeta,
+        max_range_m: f64,
     ) -> Self {
         Flight {
             link,
@@ -57,6 +58,7 @@ impl<L: VehicleLink> Flight<L> {
                 TelemetryLimits {
                     max_speed_mps: cfg.implausible_speed_mps,
                     jump_slack_m: cfg.implausible_jump_slack_m,
+                    max_range_m,
                 },
                 meta.gus,
             ))),

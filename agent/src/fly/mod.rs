@@ -91,7 +91,13 @@ pub async fn fly_with_progress<L: VehicleLink>(
         )?),
         (None, None) => None,
     };
-    let mut flight = Flight::new(link, cfg, progress, meta);
+    // Positions beyond the geofence's farthest corner (from the scenario origin, near the EKF
+    // origin) plus a margin cannot be this mission's.
+    let f = &mission.params.fence;
+    let corner = |k: usize| f.min_enu_m[k].abs().max(f.max_enu_m[k].abs());
+    let max_range_m =
+        (0..3).map(|k| corner(k).powi(2)).sum::<f64>().sqrt() + cfg.implausible_range_margin_m;
+    let mut flight = Flight::new(link, cfg, progress, meta, max_range_m);
     flight.journal = std::sync::Mutex::new(journal);
     tokio::select! {
         r = flight.run(mission) => return r,

@@ -2,7 +2,8 @@
 //! been flown from the last believed one (no I/O; the receiver feeds it every
 //! LOCAL_POSITION_NED with its time of receipt).
 //!
-//! A report is implausible when a coordinate or velocity is NaN/∞, the velocity exceeds
+//! A report is implausible when a coordinate or velocity is NaN/∞, it lies farther from the EKF
+//! origin than [`TelemetryLimits::max_range_m`], the velocity exceeds
 //! [`TelemetryLimits::max_speed_mps`], or the position moved further from the last believed
 //! one than that speed allows over the time between their receipts, plus
 //! [`TelemetryLimits::jump_slack_m`] for estimator noise and the batching of delayed messages.
@@ -20,12 +21,17 @@ pub struct TelemetryLimits {
     pub max_speed_mps: f64,
     /// Extra distance any report may move, m.
     pub jump_slack_m: f64,
+    /// No report may lie farther than this from the EKF origin, m (the mission's geofence and
+    /// a margin): the first report has no predecessor to be compared with, and a forged one
+    /// must not become the reference.
+    pub max_range_m: f64,
 }
 
 /// Why a report was not believed.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub enum Implausible {
     NotFinite,
+    OutOfRange { range_m: f64 },
     TooFast { speed_mps: f64 },
     Jump { moved_m: f64, allowed_m: f64 },
 }
@@ -34,6 +40,9 @@ impl std::fmt::Display for Implausible {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         match self {
             Implausible::NotFinite => write!(f, "a NaN or infinite position or velocity"),
+            Implausible::OutOfRange { range_m } => {
+                write!(f, "a position {range_m:.0} m from the EKF origin")
+            }
             Implausible::TooFast { speed_mps } => {
                 write!(f, "a velocity of {speed_mps:.0} m/s")
             }
@@ -95,6 +104,10 @@ impl TelemetryGate {
             return Err(Implausible::NotFinite);
         }
         let norm = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let range_m = norm(pos.map(f64::from));
+        if range_m > self.limits.max_range_m {
+            return Err(Implausible::OutOfRange { range_m });
+        }
         let speed_mps = norm(vel.map(f64::from));
         if speed_mps > self.limits.max_speed_mps {
             return Err(Implausible::TooFast { speed_mps });
@@ -119,7 +132,23 @@ mod tests {
     const LIMITS: TelemetryLimits = TelemetryLimits {
         max_speed_mps: 100.0,
         jump_slack_m: 10.0,
+        max_range_m: 5_000.0,
     };
+
+    #[test]
+    fn a_forged_first_report_far_away_does_not_become_the_reference() {
+        let t0 = Instant::now();
+        let mut g = TelemetryGate::new(LIMITS);
+        assert!(matches!(
+            g.check(t0, [1e30, 1e30, 0.0], [0.0; 3]),
+            Err(Implausible::OutOfRange { .. })
+        ));
+        assert!(matches!(
+            g.check(t0, [11_600.0, 0.0, -250.0], [0.0; 3]),
+            Err(Implausible::OutOfRange { .. })
+        ));
+        assert_eq!(g.check(t0, [0.0, 0.0, 0.0], [0.0; 3]), Ok(()));
+    }
 
     #[test]
     fn flyable_reports_pass_and_forged_ones_do_not() {

@@ -120,6 +120,14 @@ impl<L: VehicleLink> Flight<L> {
         {
             return Err(FlyError::NoHeartbeat(cfg.connect_timeout_s));
         }
+        if cfg.autopilot_system_id.is_none() {
+            // The first autopilot heard is taken only if it is the only one.
+            self.sleep(cfg.autopilot_settle_s).await;
+            let seen = self.s().autopilots_seen.clone();
+            if seen.len() > 1 {
+                return Err(FlyError::SeveralAutopilots(seen));
+            }
+        }
         let fl = self.s().flavour.unwrap_or(Flavour::Ardupilot);
         if let Some(want) = cfg.flavour
             && want != fl

@@ -43,6 +43,8 @@ pub(super) struct Shared {
     pub last_hb: Option<Instant>,
     /// The autopilot's latest message of any kind.
     pub last_rx: Option<Instant>,
+    /// Every system id whose heartbeat passed for an autopilot we could fly with.
+    pub autopilots_seen: Vec<u8>,
     pub custom_mode: u32,
     pub armed: bool,
     /// We asked the autopilot to arm (it may be armed before its heartbeat shows it).
@@ -91,6 +93,7 @@ impl Shared {
             flavour: None,
             last_hb: None,
             last_rx: None,
+            autopilots_seen: vec![],
             custom_mode: 0,
             armed: false,
             arm_sent: false,
@@ -170,8 +173,12 @@ impl Shared {
         want: Option<Flavour>,
         want_system: Option<u8>,
     ) {
+        let candidate = autopilot_of(from.system_id, &msg, want, want_system);
+        if candidate.is_some() && !self.autopilots_seen.contains(&from.system_id) {
+            self.autopilots_seen.push(from.system_id);
+        }
         if self.ap.is_none() {
-            if let Some(fl) = autopilot_of(from.system_id, &msg, want, want_system) {
+            if let Some(fl) = candidate {
                 self.ap = Some(from);
                 self.flavour = Some(fl);
                 self.event(FlightEvent::Autopilot {
@@ -307,6 +314,7 @@ mod tests {
     use super::*;
 
     const LIMITS: TelemetryLimits = TelemetryLimits {
+        max_range_m: 5_000.0,
         max_speed_mps: 150.0,
         jump_slack_m: 10.0,
     };

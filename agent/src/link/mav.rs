@@ -71,6 +71,10 @@ impl Peer {
 
 /// Largest UDP payload.
 const MAX_DATAGRAM: usize = 65_536;
+/// The UDP receive buffer asked for, bytes (the kernel caps it at `net.core.rmem_max`): a burst
+/// of a few thousand frames — a telemetry flood, a parameter download — must not push the
+/// autopilot's COMMAND_ACKs out of a default ~200 kB buffer.
+const RECV_BUFFER_BYTES: usize = 4 << 20;
 
 struct Udp {
     socket: UdpSocket,
@@ -334,6 +338,9 @@ fn lock<T>(m: &std::sync::Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 
 impl Udp {
     fn new(socket: UdpSocket, peer: Peer) -> Self {
+        if let Err(e) = socket2::SockRef::from(&socket).set_recv_buffer_size(RECV_BUFFER_BYTES) {
+            tracing::warn!("UDP receive buffer stays at the default: {e}");
+        }
         Udp {
             socket,
             peer: std::sync::Mutex::new(peer),

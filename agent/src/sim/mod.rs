@@ -12,6 +12,7 @@
 //! "by the pilot" at a given time.
 
 mod faults;
+pub mod proxy;
 pub mod vehicle;
 
 pub use faults::{
