@@ -258,3 +258,32 @@ async fn a_32_bit_system_id_does_not_pass_for_the_autopilots() -> Result<()> {
     completed(&r);
     Ok(())
 }
+
+#[tokio::test(start_paused = true)]
+async fn a_global_position_that_disagrees_with_the_local_one_is_not_believed() -> Result<()> {
+    // GLOBAL_POSITION_INT 620 m north of where LOCAL_POSITION_NED has the vehicle: one of the
+    // two is forged, and the disagreement is counted like any implausible report.
+    let world = ckmpilot_e2e::harness::world()?;
+    let frame = planner::geodesy::LocalFrame::new(world.scenario.origin());
+    let far = frame.to_geodetic(&Vector3::new(0.0, 620.0, 250.0));
+    let msgs = (0..4)
+        .map(|_| mavmsg::global_position_int(0, &far, 250.0, Vector3::zeros(), 0.0))
+        .collect();
+    let r = run(
+        Flavour::Ardupilot,
+        Opts {
+            topology: Some(Topology::AgentListens),
+            inject: Some(Injection {
+                at_s: 70.5,
+                msgs,
+                datagrams: vec![],
+                from: InjectFrom::AutopilotAddress,
+            }),
+            ..Opts::default()
+        },
+    )
+    .await?;
+    completed(&r);
+    assert_eq!(r.report.implausible_positions, 4, "{:?}", r.report.events);
+    Ok(())
+}

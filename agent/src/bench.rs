@@ -60,6 +60,9 @@ pub struct BenchReport {
     /// |interval − nominal period|, ms.
     pub stream_jitter_ms: Percentiles,
     pub stream_nominal_ms: f64,
+    /// Telemetry flood during the stream measurement, messages/s (0: none).
+    pub flood_hz: f64,
+    pub decoder: DecoderFuzz,
 }
 
 /// Times `steps` control steps with `planning` as the channel.
@@ -136,24 +139,48 @@ pub fn control_step(
 }
 
 /// Streams for `seconds` of real time against the simulated PX4 over UDP loopback; returns the
-/// intervals between setpoints as received (ms) and the nominal period (ms).
+/// intervals between setpoints as received (ms) and the nominal period (ms). `flood_hz` > 0:
+/// through the hostile proxy, flooding the agent with that many ATTITUDE messages per second
+/// (and 50 hostile datagrams per second) from the autopilot's address.
 pub async fn stream_jitter(
     world: &World,
     choice: &PlannerChoice,
     planning: Arc<dyn ChannelModel>,
     seconds: f64,
+    flood_hz: f64,
 ) -> Result<(Vec<f64>, f64), BenchError> {
     let cfg = FlyConfig {
         flavour: Some(Flavour::Px4),
+        autopilot_system_id: Some(1),
         ..FlyConfig::default()
     };
     let sc = crate::setup::sim_config(world, Flavour::Px4, true);
+    let sim_id = sc.identity;
     let lb = crate::setup::start_loopback_sim(cfg.identity, sc).await?;
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
     let mission = crate::setup::mission(world, choice, planning, truth)?;
     // The flight is shut down after `seconds` (whatever it returns then is not the figure).
     let shutdown = tokio::time::sleep(std::time::Duration::from_secs_f64(seconds));
-    let flight = tokio::spawn(crate::fly::fly(Arc::new(lb.agent), mission, cfg, shutdown));
+    let (agent, _proxy) = if flood_hz > 0.0 {
+        let h = crate::sim::proxy::Hostility {
+            hostile_hz: 50.0,
+            flood_hz,
+            seed: 1,
+        };
+        let vehicle = std::net::SocketAddr::from(([127, 0, 0, 1], lb.port));
+        let proxy = crate::sim::proxy::start(vehicle, sim_id, Flavour::Px4, h).await?;
+        let io = |source| LinkError::Open {
+            address: proxy.agent_side.to_string(),
+            source,
+        };
+        let sock = std::net::UdpSocket::bind("127.0.0.1:0").map_err(io)?;
+        sock.connect(proxy.agent_side).map_err(io)?;
+        let link = crate::link::MavLink::from_socket(sock, None, cfg.identity, None).await?;
+        (link, Some(proxy))
+    } else {
+        (lb.agent, None)
+    };
+    let flight = tokio::spawn(crate::fly::fly(Arc::new(agent), mission, cfg, shutdown));
     let _ = flight.await;
     lb.task.abort();
     let r = lb.record.lock().map_err(|_| BenchError::Poisoned)?;
@@ -171,10 +198,13 @@ pub async fn run(
     planning: Arc<dyn ChannelModel>,
     steps: usize,
     stream_seconds: f64,
+    flood_hz: f64,
+    fuzz_datagrams: usize,
 ) -> Result<BenchReport, BenchError> {
     let (step_us, channel_us, planner) = control_step(world, choice, planning.clone(), steps)?;
     let (intervals, nominal) =
-        stream_jitter(world, choice, planning.clone(), stream_seconds).await?;
+        stream_jitter(world, choice, planning.clone(), stream_seconds, flood_hz).await?;
+    let decoder = decoder_fuzz(fuzz_datagrams, 1);
     let jitter = intervals.iter().map(|i| (i - nominal).abs()).collect();
     Ok(BenchReport {
         planning_channel: planning.name().to_owned(),
@@ -185,14 +215,67 @@ pub async fn run(
         stream_interval_ms: Percentiles::of(intervals),
         stream_jitter_ms: Percentiles::of(jitter),
         stream_nominal_ms: nominal,
+        flood_hz,
+        decoder,
     })
+}
+
+/// The datagram decoder over random input.
+#[derive(Debug, Clone, Copy, Serialize)]
+pub struct DecoderFuzz {
+    pub datagrams: usize,
+    pub bytes: u64,
+    /// Valid frames found (one is spliced into every tenth datagram).
+    pub frames: u64,
+    pub bad_checksums: u64,
+    pub ns_per_datagram: f64,
+}
+
+/// Feeds `n` random datagrams (1–300 bytes; every tenth with a valid frame spliced in) to the
+/// link's decoder ([`crate::link::wire::scan_datagram`]): that it returns at all is the fuzz
+/// result (a panic ends the bench), the rate is the figure.
+pub fn decoder_fuzz(n: usize, seed: u64) -> DecoderFuzz {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand::rngs::StdRng::seed_from_u64(seed);
+    let mut raw = mavlink::MAVLinkV2MessageRaw::new();
+    raw.serialize_message(
+        mavlink::MavHeader::default(),
+        &crate::mavmsg::heartbeat_onboard(),
+    );
+    let frame = raw.raw_bytes().to_vec();
+    let mut out = DecoderFuzz {
+        datagrams: n,
+        bytes: 0,
+        frames: 0,
+        bad_checksums: 0,
+        ns_per_datagram: 0.0,
+    };
+    let mut d = Vec::with_capacity(600);
+    let mut elapsed = std::time::Duration::ZERO;
+    for k in 0..n {
+        d.clear();
+        let len = rng.random_range(1..300);
+        d.extend((0..len).map(|_| rng.random::<u8>()));
+        if k % 10 == 0 {
+            let at = rng.random_range(0..=d.len());
+            d.splice(at..at, frame.iter().copied());
+        }
+        let t = Instant::now();
+        let s = std::hint::black_box(crate::link::wire::scan_datagram(&d));
+        elapsed += t.elapsed();
+        out.bytes += d.len() as u64;
+        out.frames += s.frames.len() as u64;
+        out.bad_checksums += s.bad_checksum;
+    }
+    out.ns_per_datagram = elapsed.as_secs_f64() * 1e9 / n.max(1) as f64;
+    out
 }
 
 /// The figures as text, with the targets.
 pub fn render(r: &BenchReport) -> String {
     let verdict = |ok: bool| if ok { "meets" } else { "MISSES" };
     format!(
-        "control step ({} GUs, channel {}, planner {}): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs over {} steps — {} the p99 ≤ 500 µs target\n  of which the channel's batched call: p50 {:.1} µs, p99 {:.1} µs\nsetpoint stream (nominal {:.0} ms, {} intervals as received): p50 {:.2} ms; jitter p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms — {} the p99 ≤ 2 ms target\n",
+        "control step ({} GUs, channel {}, planner {}): p50 {:.1} µs, p99 {:.1} µs, max {:.1} µs over {} steps — {} the p99 ≤ 500 µs target\n  of which the channel's batched call: p50 {:.1} µs, p99 {:.1} µs\nsetpoint stream (nominal {:.0} ms, {} intervals as received{}): p50 {:.2} ms; jitter p50 {:.3} ms, p99 {:.3} ms, max {:.3} ms — {} the p99 ≤ 2 ms target\ndatagram decoder: {} random datagrams ({:.1} MB) without a panic, {} valid frames found, {} bad checksums counted; {:.0} ns per datagram\n",
         r.gus,
         r.planning_channel,
         r.planner,
@@ -205,10 +288,20 @@ pub fn render(r: &BenchReport) -> String {
         r.channel_us.p99,
         r.stream_nominal_ms,
         r.stream_interval_ms.n,
+        if r.flood_hz > 0.0 {
+            format!(", under a {:.0} msg/s telemetry flood", r.flood_hz)
+        } else {
+            String::new()
+        },
         r.stream_interval_ms.p50,
         r.stream_jitter_ms.p50,
         r.stream_jitter_ms.p99,
         r.stream_jitter_ms.max,
         verdict(r.stream_jitter_ms.p99 <= 2.0),
+        r.decoder.datagrams,
+        r.decoder.bytes as f64 / 1e6,
+        r.decoder.frames,
+        r.decoder.bad_checksums,
+        r.decoder.ns_per_datagram,
     )
 }

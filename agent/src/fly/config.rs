@@ -160,6 +160,9 @@ pub struct FlyConfig {
     pub implausible_speed_mps: f64,
     /// Extra distance any position report may move (estimator noise, delayed bursts), m.
     pub implausible_jump_slack_m: f64,
+    /// GLOBAL_POSITION_INT and LOCAL_POSITION_NED may disagree by this much horizontally (plus
+    /// what the speed allows between them) before the position counts as implausible, m.
+    pub position_disagreement_m: f64,
     /// Position reports farther than this outside the mission's geofence (from the EKF origin)
     /// are not believed, m.
     pub implausible_range_margin_m: f64,
@@ -213,6 +216,7 @@ impl Default for FlyConfig {
             implausible_jump_slack_m: 10.0,
             max_implausible_positions: 10,
             implausible_range_margin_m: 1_000.0,
+            position_disagreement_m: 30.0,
             autopilot_settle_s: 1.5,
             on_interrupt: OnInterrupt::Hold,
             stall_planner_after_s: None,

@@ -59,6 +59,7 @@ impl<L: VehicleLink> Flight<L> {
                     max_speed_mps: cfg.implausible_speed_mps,
                     jump_slack_m: cfg.implausible_jump_slack_m,
                     max_range_m,
+                    max_disagreement_m: cfg.position_disagreement_m,
                 },
                 meta.gus,
             ))),

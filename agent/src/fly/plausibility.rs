@@ -13,6 +13,8 @@
 
 use tokio::time::Instant;
 
+use planner::geodesy::{GeoPoint, LocalFrame};
+
 /// How far telemetry may move.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct TelemetryLimits {
@@ -25,6 +27,15 @@ pub struct TelemetryLimits {
     /// a margin): the first report has no predecessor to be compared with, and a forged one
     /// must not become the reference.
     pub max_range_m: f64,
+    /// GLOBAL_POSITION_INT may lie this far (horizontally) from the believed LOCAL_POSITION_NED,
+    /// plus what the speed allows over the time between them, m.
+    pub max_disagreement_m: f64,
+}
+
+/// Where a GLOBAL_POSITION_INT puts the vehicle, north and east of the EKF origin, m.
+pub fn global_ne_m(global: &GeoPoint, ekf_origin: &GeoPoint) -> [f64; 2] {
+    let enu = LocalFrame::new(*ekf_origin).to_enu(global);
+    [enu.y, enu.x]
 }
 
 /// Why a report was not believed.
@@ -34,6 +45,7 @@ pub enum Implausible {
     OutOfRange { range_m: f64 },
     TooFast { speed_mps: f64 },
     Jump { moved_m: f64, allowed_m: f64 },
+    Disagree { apart_m: f64, allowed_m: f64 },
 }
 
 impl std::fmt::Display for Implausible {
@@ -46,6 +58,10 @@ impl std::fmt::Display for Implausible {
             Implausible::TooFast { speed_mps } => {
                 write!(f, "a velocity of {speed_mps:.0} m/s")
             }
+            Implausible::Disagree { apart_m, allowed_m } => write!(
+                f,
+                "GLOBAL_POSITION_INT {apart_m:.0} m from LOCAL_POSITION_NED (at most {allowed_m:.0} m)"
+            ),
             Implausible::Jump { moved_m, allowed_m } => write!(
                 f,
                 "a jump of {moved_m:.0} m where at most {allowed_m:.0} m could be flown"
@@ -76,6 +92,35 @@ impl TelemetryGate {
         }
     }
 
+    /// Cross-checks a GLOBAL_POSITION_INT (as north/east of the EKF origin, [`global_ne_m`])
+    /// received at `at` against the last believed local position: two estimates of one vehicle
+    /// must agree. Disagreements count like implausible reports (a forger who moved the local
+    /// position consistently is caught by the global one, and the other way round).
+    pub fn check_global(&mut self, at: Instant, global_ne_m: [f64; 2]) -> Result<(), Implausible> {
+        let Some((t0, p0)) = self.last else {
+            return Ok(());
+        };
+        if global_ne_m.iter().any(|v| !v.is_finite()) {
+            self.refuse(Implausible::NotFinite);
+            return Err(Implausible::NotFinite);
+        }
+        let dt = (at - t0).as_secs_f64();
+        let apart_m = (global_ne_m[0] - f64::from(p0[0])).hypot(global_ne_m[1] - f64::from(p0[1]));
+        let allowed_m = self.limits.max_disagreement_m + self.limits.max_speed_mps * dt;
+        if apart_m > allowed_m {
+            let why = Implausible::Disagree { apart_m, allowed_m };
+            self.refuse(why);
+            return Err(why);
+        }
+        Ok(())
+    }
+
+    fn refuse(&mut self, why: Implausible) {
+        self.streak += 1;
+        self.rejected += 1;
+        self.last_refusal = Some(why);
+    }
+
     /// Checks the report `pos_ned_m`/`vel_ned_mps` received at `at`; a believed one becomes
     /// the reference for the next.
     pub fn check(
@@ -90,11 +135,7 @@ impl TelemetryGate {
                 self.last = Some((at, pos_ned_m));
                 self.streak = 0;
             }
-            Err(why) => {
-                self.streak += 1;
-                self.rejected += 1;
-                self.last_refusal = Some(why);
-            }
+            Err(why) => self.refuse(why),
         }
         verdict
     }
@@ -133,7 +174,37 @@ mod tests {
         max_speed_mps: 100.0,
         jump_slack_m: 10.0,
         max_range_m: 5_000.0,
+        max_disagreement_m: 30.0,
     };
+
+    #[test]
+    fn the_global_position_must_agree_with_the_local_one() {
+        let t0 = Instant::now();
+        let mut g = TelemetryGate::new(LIMITS);
+        // Nothing to compare with yet.
+        assert_eq!(g.check_global(t0, [500.0, 0.0]), Ok(()));
+        g.check(t0, [100.0, 50.0, -250.0], [0.0; 3]).expect("local");
+        assert_eq!(g.check_global(t0, [110.0, 45.0]), Ok(()));
+        assert!(matches!(
+            g.check_global(t0, [720.0, 50.0]),
+            Err(Implausible::Disagree { .. })
+        ));
+        assert_eq!(g.streak, 1);
+        // The conversion: 0.001° of latitude north of the origin is ~111 m north.
+        let o = GeoPoint {
+            lat_deg: 47.0,
+            lon_deg: 8.0,
+            alt_m: 400.0,
+        };
+        let n = global_ne_m(
+            &GeoPoint {
+                lat_deg: 47.001,
+                ..o
+            },
+            &o,
+        );
+        assert!((n[0] - 111.2).abs() < 1.0 && n[1].abs() < 0.1, "{n:?}");
+    }
 
     #[test]
     fn a_forged_first_report_far_away_does_not_become_the_reference() {

@@ -212,6 +212,23 @@ impl Shared {
                     Err(_) => {}
                 }
             }
+            Msg::GLOBAL_POSITION_INT(g) => {
+                if let Some(origin) = self.origin {
+                    let here = GeoPoint {
+                        lat_deg: f64::from(g.lat) * 1e-7,
+                        lon_deg: f64::from(g.lon) * 1e-7,
+                        alt_m: f64::from(g.alt) * 1e-3,
+                    };
+                    let ne = super::plausibility::global_ne_m(&here, &origin);
+                    if let Err(why) = self.gate.check_global(Instant::now(), ne)
+                        && self.gate.streak == 1
+                    {
+                        self.event(FlightEvent::ImplausiblePosition {
+                            why: why.to_string(),
+                        });
+                    }
+                }
+            }
             Msg::ATTITUDE(a) => self.yaw_ned_rad = f64::from(a.yaw),
             Msg::GPS_GLOBAL_ORIGIN(o) => self.origin = Some(mavmsg::origin_of(&o)),
             Msg::COMMAND_ACK(a) => {
@@ -315,6 +332,7 @@ mod tests {
 
     const LIMITS: TelemetryLimits = TelemetryLimits {
         max_range_m: 5_000.0,
+        max_disagreement_m: 30.0,
         max_speed_mps: 150.0,
         jump_slack_m: 10.0,
     };

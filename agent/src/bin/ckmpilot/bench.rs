@@ -23,6 +23,13 @@ pub struct BenchCmd {
     /// Real-time seconds of streaming to measure.
     #[arg(long, default_value_t = 20.0)]
     stream_seconds: f64,
+    /// Flood the agent with this many telemetry messages per second (through a hostile proxy,
+    /// from the autopilot's address) while the stream is measured; 0: no flood.
+    #[arg(long, default_value_t = 0.0)]
+    flood_hz: f64,
+    /// Random datagrams for the decoder fuzz run.
+    #[arg(long, default_value_t = 1_000_000)]
+    fuzz_datagrams: usize,
     /// Also write the figures (JSON) here.
     #[arg(long)]
     out: Option<PathBuf>,
@@ -40,6 +47,11 @@ pub fn run(c: BenchCmd) -> Result<std::process::ExitCode> {
             "warning: a debug build; run `cargo run --release -p agent --bin ckmpilot -- bench` for real figures"
         );
     }
+    anyhow::ensure!(
+        c.flood_hz.is_finite() && (0.0..=100_000.0).contains(&c.flood_hz),
+        "--flood-hz must be 0–100000 messages/s, got {}",
+        c.flood_hz
+    );
     let world = c.scenario.world()?;
     let plan_ch = c.channel.planning(&world)?;
     let rt = runtime(false)?;
@@ -49,6 +61,8 @@ pub fn run(c: BenchCmd) -> Result<std::process::ExitCode> {
         plan_ch,
         c.steps,
         c.stream_seconds,
+        c.flood_hz,
+        c.fuzz_datagrams,
     ))?;
     print!("{}", agent::bench::render(&r));
     if let Some(p) = &c.out {
