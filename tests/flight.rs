@@ -473,3 +473,39 @@ async fn an_interrupt_with_rtl_brings_it_home_and_one_before_arming_commands_not
     assert!(!r.sim.track.last().expect("track").armed);
     Ok(())
 }
+
+#[tokio::test(start_paused = true)]
+async fn a_pilot_taking_over_the_landing_is_a_yield_not_a_landing_timeout() -> Result<()> {
+    // When does LAND begin? A plain flight says; the pilot then switches to LOITER 3 s into it.
+    let plain = run(Flavour::Ardupilot, Opts::default()).await?;
+    let land_at = plain
+        .report
+        .events
+        .iter()
+        .find(|(_, e)| *e == FlightEvent::ModeEntered(Mode::Land))
+        .map(|(t, _)| *t)
+        .context("a plain flight lands")?;
+    let at = land_at + 3.0;
+    let r = run(
+        Flavour::Ardupilot,
+        Opts {
+            faults: Faults {
+                pilot_mode: Some((at, Mode::Loiter)),
+                ..Faults::default()
+            },
+            ..Opts::default()
+        },
+    )
+    .await?;
+    let Outcome::Yielded { mode, at_s } = &r.report.outcome else {
+        panic!("{:?}", r.report.outcome)
+    };
+    assert_eq!(mode, "Loiter");
+    // Within a heartbeat of the switch, not after the 240 s landing timeout.
+    assert!(*at_s > at && *at_s < at + 2.0, "{at_s} vs {at}");
+    assert!(
+        r.report.mission_time_s.is_some(),
+        "the mission itself was flown"
+    );
+    Ok(())
+}

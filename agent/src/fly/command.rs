@@ -55,6 +55,7 @@ impl<L: VehicleLink> Flight<L> {
                 text: None,
             });
         };
+        let mut rejected = false;
         for attempt in 0..self.cfg.command_attempts {
             if done(&self.s()) {
                 return Ok(());
@@ -90,6 +91,7 @@ impl<L: VehicleLink> Flight<L> {
                 Some(MavResult::MAV_RESULT_ACCEPTED) => return Ok(()),
                 Some(MavResult::MAV_RESULT_TEMPORARILY_REJECTED) => {
                     // Worth another try.
+                    rejected = true;
                     self.sleep(self.cfg.command_retry_delay_s).await;
                 }
                 Some(r) => {
@@ -111,6 +113,18 @@ impl<L: VehicleLink> Flight<L> {
         }
         if done(&self.s()) {
             return Ok(());
+        }
+        if rejected {
+            // It was answered: say so, with the autopilot's reason (not "no ACK").
+            let text = self.s().texts.iter().last().cloned();
+            return Err(FlyError::CommandFailed {
+                command: name,
+                result: format!(
+                    "TEMPORARILY_REJECTED (still after {} attempts)",
+                    self.cfg.command_attempts
+                ),
+                text,
+            });
         }
         Err(FlyError::CommandTimeout {
             command: name,

@@ -197,10 +197,17 @@ impl<L: VehicleLink> Flight<L> {
                 };
                 self.s().record.push(step);
                 self.journal(JournalLine::Step(journaled)).await;
+                // The radio's values are for the ground station: a failed send is logged, not the
+                // end of the flight.
                 for (name, value) in values {
-                    self.link
+                    if let Err(e) = self
+                        .link
                         .send(&mavmsg::named_value_float(ms, &name, value))
-                        .await?;
+                        .await
+                    {
+                        tracing::warn!("NAMED_VALUE_FLOAT {name}: {e}");
+                        break;
+                    }
                 }
                 self.show(
                     "mission",

@@ -388,9 +388,28 @@ impl<L: VehicleLink> Flight<L> {
         self.s().authority.set(Authority::Idle);
         self.set_mode(mode).await?;
         self.show("landing", 0.0, gus_done, Vector3::zeros(), 0.0);
+        // Until disarmed, LAND or RTL are the modes we asked for; any other is someone else's
+        // (the pilot took over the landing): stop waiting and yield.
+        let mut taken = None;
         let landed = self
-            .wait_until(cfg.land_timeout_s, |s| !s.armed && s.last_hb.is_some())
+            .wait_until(cfg.land_timeout_s, |s| {
+                let m = s.mode();
+                if s.armed && !matches!(m, Mode::Land | Mode::Rtl) {
+                    taken = Some(m);
+                    return true;
+                }
+                !s.armed && s.last_hb.is_some()
+            })
             .await;
+        if let Some(m) = taken {
+            let at_s = (Instant::now() - self.s().start).as_secs_f64();
+            self.s().yielded = Some((m.to_string(), at_s));
+            self.event(FlightEvent::ModeTaken { mode: m });
+            return Ok(Some(Outcome::Yielded {
+                mode: m.to_string(),
+                at_s,
+            }));
+        }
         if landed {
             self.event(FlightEvent::LandedAndDisarmed);
             if outcome.is_none() {
