@@ -63,7 +63,7 @@ impl Run {
 
 /// The matrix of the issue: loss 0/10/20/30 % × latency 0/200 ms, silence windows in take-off,
 /// mission and landing, an airframe slower than the scenario asks, and a pilot's LOITER during
-/// the mission; each on both flavours.
+/// the mission and during the landing; each on both flavours.
 pub fn matrix() -> Vec<Cell> {
     let mut cells = vec![];
     for flavour in [Flavour::Ardupilot, Flavour::Px4] {
@@ -107,13 +107,15 @@ pub fn matrix() -> Vec<Cell> {
                 )
             });
         }
-        cells.push(cell(
-            "pilot takes LOITER at 70 s".into(),
-            Faults {
-                pilot_mode: Some((70.0, Mode::Loiter)),
-                ..Faults::default()
-            },
-        ));
+        for (at, phase) in [(70.0, "mission"), (110.0, "landing")] {
+            cells.push(cell(
+                format!("pilot takes LOITER at {at:.0} s ({phase})"),
+                Faults {
+                    pilot_mode: Some((at, Mode::Loiter)),
+                    ..Faults::default()
+                },
+            ));
+        }
     }
     cells
 }
@@ -320,13 +322,14 @@ mod tests {
                 .all(|r| r.fence_excursion_m <= FENCE_TOLERANCE_M),
             "{table}"
         );
-        // The faults do bite: the pilot's LOITER ends both flavours' missions as yielded.
+        // The faults do bite: the pilot's LOITER (in the mission, in the landing) ends both
+        // flavours' flights as yielded.
         let pilot: Vec<&Run> = runs
             .iter()
             .filter(|r| r.fault.starts_with("pilot"))
             .collect();
         assert!(
-            pilot.len() == 2 && pilot.iter().all(|r| r.exit_code == 3),
+            pilot.len() == 4 && pilot.iter().all(|r| r.exit_code == 3),
             "{table}"
         );
     }
