@@ -509,3 +509,38 @@ async fn a_pilot_taking_over_the_landing_is_a_yield_not_a_landing_timeout() -> R
     );
     Ok(())
 }
+
+#[tokio::test(start_paused = true)]
+async fn a_slower_airframe_is_warned_about_and_kept_inside_the_fence() -> Result<()> {
+    // The real-SITL case: an 18 m/s airframe under the scenario's 50 m/s and 20 m/s² (there it
+    // left the flight box by 21–23 m). Both flavours name their limits in parameters.
+    for flavour in [Flavour::Ardupilot, Flavour::Px4] {
+        let r = run(
+            flavour,
+            Opts {
+                gps: true,
+                airframe: Some((18.0, 5.0, 2.5)),
+                ..Opts::default()
+            },
+        )
+        .await?;
+        completed(&r);
+        check_limits(&r);
+        let warned: Vec<String> = r
+            .report
+            .events
+            .iter()
+            .filter_map(|(_, e)| match e {
+                FlightEvent::AirframeSlower { param, .. } => Some(param.clone()),
+                _ => None,
+            })
+            .collect();
+        let want: Vec<String> = flavour
+            .limit_params()
+            .iter()
+            .map(|(n, _)| (*n).to_owned())
+            .collect();
+        assert_eq!(warned, want, "{flavour}");
+    }
+    Ok(())
+}

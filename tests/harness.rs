@@ -100,6 +100,9 @@ pub struct Opts {
     pub planner: Option<Box<dyn Planner>>,
     /// The flight's shutdown future fires this long after it starts, s (Ctrl-C, SIGTERM).
     pub interrupt_at_s: Option<f64>,
+    /// The simulated airframe's own limits: speed, horizontal and vertical acceleration (m/s,
+    /// m/s², m/s²), below the scenario's.
+    pub airframe: Option<(f64, f64, f64)>,
 }
 
 /// Flies the paper mission against the simulated autopilot over UDP loopback.
@@ -144,6 +147,11 @@ pub async fn run(flavour: Flavour, o: Opts) -> Result<Run> {
     }
     let mut sc = sim_config(&world, flavour, o.gps);
     sc.faults = o.faults;
+    if let Some((v, a, az)) = o.airframe {
+        sc.vehicle.limits.v_max_mps = v;
+        sc.vehicle.limits.a_max_mps2 = a;
+        sc.vehicle.a_max_z_mps2 = az;
+    }
     let record = Arc::new(Mutex::new(SimRecord::default()));
     let sim = tokio::spawn(agent::sim::run(Arc::new(sim_link), sc, record.clone()));
     let injector = o.inject.map(|i| tokio::spawn(inject(i, port, sim_socket)));

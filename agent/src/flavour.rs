@@ -67,6 +67,16 @@ const PX4_AUTO_RTL: u32 = px4(4, 5);
 const PX4_AUTO_LAND: u32 = px4(4, 6);
 
 impl Flavour {
+    /// The parameters that limit the autopilot's horizontal speed and acceleration when it is
+    /// flown by velocity setpoints, with the factor that turns each into m/s and m/s²:
+    /// ArduPilot WPNAV_SPEED (cm/s) and WPNAV_ACCEL (cm/s²), PX4 MPC_XY_VEL_MAX and MPC_ACC_HOR.
+    pub fn limit_params(self) -> [(&'static str, f64); 2] {
+        match self {
+            Flavour::Ardupilot => [("WPNAV_SPEED", 0.01), ("WPNAV_ACCEL", 0.01)],
+            Flavour::Px4 => [("MPC_XY_VEL_MAX", 1.0), ("MPC_ACC_HOR", 1.0)],
+        }
+    }
+
     /// The flavour of a HEARTBEAT's `autopilot` field, if it is one we fly with.
     pub fn from_mav_autopilot(autopilot: u8) -> Option<Flavour> {
         match autopilot {

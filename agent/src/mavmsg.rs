@@ -114,6 +114,42 @@ pub fn statustext(severity: u8, text: &str) -> Msg {
     })
 }
 
+/// A 16-byte MAVLink parameter id from `name` (cut at 16 bytes).
+fn param_id(name: &str) -> [u8; 16] {
+    let mut id = [0u8; 16];
+    for (b, c) in id.iter_mut().zip(name.bytes()) {
+        *b = c;
+    }
+    id
+}
+
+/// The name in a parameter id.
+pub fn param_name(id: &[u8]) -> String {
+    let end = id.iter().position(|b| *b == 0).unwrap_or(id.len());
+    String::from_utf8_lossy(&id[..end]).into_owned()
+}
+
+/// PARAM_REQUEST_READ of the parameter `name`.
+pub fn param_request_read(target: (u8, u8), name: &str) -> Msg {
+    Msg::PARAM_REQUEST_READ(mav::PARAM_REQUEST_READ_DATA {
+        param_index: -1,
+        target_system: target.0,
+        target_component: target.1,
+        param_id: param_id(name).into(),
+    })
+}
+
+/// PARAM_VALUE: the parameter `name` (index `index` of `count`) is `value` (REAL32).
+pub fn param_value(name: &str, value: f32, index: u16, count: u16) -> Msg {
+    Msg::PARAM_VALUE(mav::PARAM_VALUE_DATA {
+        param_value: value,
+        param_count: count,
+        param_index: index,
+        param_id: param_id(name).into(),
+        param_type: mav::MavParamType::MAV_PARAM_TYPE_REAL32,
+    })
+}
+
 /// The text of a STATUSTEXT.
 pub fn statustext_str(s: &mav::STATUSTEXT_DATA) -> String {
     let bytes: &[u8] = s.text.as_ref();

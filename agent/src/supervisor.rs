@@ -63,6 +63,9 @@ pub struct SupervisorConfig {
     pub tx_power_max_dbm: f64,
     /// Consecutive bad planner outputs that abort the mission.
     pub max_bad_outputs: u32,
+    /// The airframe's own acceleration limit (its autopilot's parameters), if known and lower
+    /// than a_max: the fence never brakes by more, m/s².
+    pub airframe_a_max_mps2: Option<f64>,
 }
 
 /// Which limits changed a setpoint.
@@ -130,7 +133,11 @@ impl Supervisor {
             last_vel_enu_mps: Vector3::zeros(),
             bad_in_a_row: 0,
             stats: SupervisorStats::default(),
-            response: AchievedAccel::new(cfg.limits.a_max_mps2),
+            response: AchievedAccel::new(
+                cfg.airframe_a_max_mps2
+                    .filter(|a| a.is_finite() && *a > 0.0)
+                    .map_or(cfg.limits.a_max_mps2, |a| a.min(cfg.limits.a_max_mps2)),
+            ),
             last_measured_enu_mps: None,
         }
     }
@@ -311,6 +318,7 @@ mod tests {
             lag_s: 0.5,
             tx_power_min_dbm: 3.0,
             tx_power_max_dbm: 33.0,
+            airframe_a_max_mps2: None,
             max_bad_outputs: 3,
         }
     }

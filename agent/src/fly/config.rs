@@ -265,6 +265,7 @@ impl FlyConfig {
             tx_power_min_dbm: params.p_max_dbm - env.power_range_db,
             tx_power_max_dbm: params.p_max_dbm,
             max_bad_outputs: self.max_bad_outputs,
+            airframe_a_max_mps2: None,
         }
     }
 

@@ -70,6 +70,13 @@ pub enum FlightEvent {
         reason: String,
     },
     LandedAndDisarmed,
+    /// The autopilot's parameter `param` limits the airframe below what the scenario asks.
+    AirframeSlower {
+        param: String,
+        airframe: f64,
+        scenario: f64,
+        unit: String,
+    },
     /// The journal could not be written: no more journal for this flight.
     JournalFailed {
         why: String,
@@ -151,6 +158,15 @@ impl fmt::Display for FlightEvent {
             FlightEvent::SupervisorHold { reason } => write!(f, "supervisor hold: {reason}"),
             FlightEvent::SupervisorAbort { reason } => write!(f, "supervisor abort: {reason}"),
             FlightEvent::LandedAndDisarmed => f.write_str("landed and disarmed"),
+            FlightEvent::AirframeSlower {
+                param,
+                airframe,
+                scenario,
+                unit,
+            } => write!(
+                f,
+                "warning: {param} limits the airframe to {airframe:.1} {unit}, the scenario asks {scenario:.1} {unit}: the planner's setpoints will not be flown as planned (the fence brakes by the airframe's limit)"
+            ),
             FlightEvent::JournalFailed { why } => write!(f, "journal stopped: {why}"),
             FlightEvent::ResumedFromJournal { t_s, gus_done } => write!(
                 f,

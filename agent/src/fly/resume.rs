@@ -59,6 +59,7 @@ impl<L: VehicleLink> Flight<L> {
             )));
         }
         let mut sup_cfg = cfg.supervisor(p, env);
+        sup_cfg.airframe_a_max_mps2 = self.s().airframe_a_max_mps2;
         sup_cfg.lag_s += self.s().round_trip_s();
         let mut sup = Supervisor::new(sup_cfg);
         sup.reset_to(view.vel_enu_mps);

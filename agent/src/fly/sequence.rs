@@ -33,6 +33,8 @@ struct LandedRule {
 
 /// Period of the takeoff loop (and of the PX4 pre-stream), s.
 const CLIMB_STEP_S: f64 = 0.1;
+/// PARAM_REQUEST_READs per parameter before it counts as unanswered.
+const PARAM_ATTEMPTS: u32 = 2;
 /// A climb of this much shows a NAV_TAKEOFF was accepted (its ACK may be lost), m.
 const TAKEOFF_SEEN_M: f32 = 1.0;
 /// H_min counts as reached this far below it, m.
@@ -64,6 +66,7 @@ impl<L: VehicleLink> Flight<L> {
         self.show("connecting", 0.0, 0, Vector3::zeros(), 0.0);
         let fl = self.connect().await?;
         self.request_telemetry().await?;
+        self.airframe_limits(fl, &mission.params).await?;
         // (Only plain data of the mission is held across awaits: its planner and radio are not
         // `Sync`.)
         self.ekf_origin(mission.geo).await?;
@@ -161,6 +164,52 @@ impl<L: VehicleLink> Flight<L> {
                     what: format!("message {id} at {hz} Hz"),
                     why: e.to_string(),
                 }),
+            }
+        }
+        Ok(())
+    }
+
+    /// Stage 2b: The airframe's own limits (its autopilot's speed and acceleration parameters,
+    /// [`Flavour::limit_params`]), read with PARAM_REQUEST_READ: a warning where they are below
+    /// what the scenario asks, and the fence brakes by the lower acceleration from the start.
+    /// An autopilot that does not answer (or another name) leaves the scenario's limits.
+    async fn airframe_limits(&self, fl: Flavour, p: &MissionParams) -> Result<(), FlyError> {
+        let scenario = [p.limits.v_max_mps, p.limits.a_max_mps2];
+        let units = ["m/s", "m/s²"];
+        for (k, (name, factor)) in fl.limit_params().into_iter().enumerate() {
+            let mut value = None;
+            for _ in 0..PARAM_ATTEMPTS {
+                let target = self.s().target();
+                self.link
+                    .send(&mavmsg::param_request_read(target, name))
+                    .await?;
+                let mut got = None;
+                self.wait_until(self.cfg.command_timeout_s, |s| {
+                    got = s.params.iter().find(|(n, _)| n == name).map(|(_, v)| *v);
+                    got.is_some()
+                })
+                .await;
+                if got.is_some() {
+                    value = got;
+                    break;
+                }
+            }
+            let Some(v) = value
+                .map(|v| f64::from(v) * factor)
+                .filter(|v| v.is_finite() && *v > 0.0)
+            else {
+                continue;
+            };
+            if k == 1 {
+                self.s().airframe_a_max_mps2 = Some(v);
+            }
+            if v < scenario[k] {
+                self.event(FlightEvent::AirframeSlower {
+                    param: name.to_owned(),
+                    airframe: v,
+                    scenario: scenario[k],
+                    unit: units[k].to_owned(),
+                });
             }
         }
         Ok(())
@@ -267,6 +316,7 @@ impl<L: VehicleLink> Flight<L> {
     ) -> Result<Climbed, FlyError> {
         let cfg = self.cfg;
         let mut sup_cfg = cfg.supervisor(p, env);
+        sup_cfg.airframe_a_max_mps2 = self.s().airframe_a_max_mps2;
         let round_trip_s = self.s().round_trip_s();
         sup_cfg.lag_s += round_trip_s;
         self.event(FlightEvent::LookAhead {

@@ -32,6 +32,8 @@ const DEFAULT_AUTOPILOT: Identity = Identity {
 const MAX_ACKS: usize = 64;
 /// STATUSTEXTs kept to explain a refusal.
 const MAX_TEXTS: usize = 32;
+/// PARAM_VALUEs kept.
+const MAX_PARAMS: usize = 16;
 /// Command round trips kept for the link's delay.
 const MAX_ROUND_TRIPS: usize = 32;
 
@@ -45,6 +47,10 @@ pub(super) struct Shared {
     pub last_rx: Option<Instant>,
     /// Every system id whose heartbeat passed for an autopilot we could fly with.
     pub autopilots_seen: Vec<u8>,
+    /// PARAM_VALUEs the autopilot sent (the few the flight asks for), by name.
+    pub params: Vec<(String, f32)>,
+    /// The airframe's horizontal acceleration limit from its parameters, m/s².
+    pub airframe_a_max_mps2: Option<f64>,
     pub custom_mode: u32,
     pub armed: bool,
     /// We asked the autopilot to arm (it may be armed before its heartbeat shows it).
@@ -94,6 +100,8 @@ impl Shared {
             last_hb: None,
             last_rx: None,
             autopilots_seen: vec![],
+            params: vec![],
+            airframe_a_max_mps2: None,
             custom_mode: 0,
             armed: false,
             arm_sent: false,
@@ -230,6 +238,13 @@ impl Shared {
                 }
             }
             Msg::ATTITUDE(a) => self.yaw_ned_rad = f64::from(a.yaw),
+            Msg::PARAM_VALUE(p) => {
+                let name = mavmsg::param_name(p.param_id.as_ref());
+                self.params.retain(|(n, _)| *n != name);
+                if self.params.len() < MAX_PARAMS {
+                    self.params.push((name, p.param_value));
+                }
+            }
             Msg::GPS_GLOBAL_ORIGIN(o) => self.origin = Some(mavmsg::origin_of(&o)),
             Msg::COMMAND_ACK(a) => {
                 self.acks.push_back((a.command as u32, a.result));

@@ -380,6 +380,18 @@ impl<L: VehicleLink> Endpoint<L> {
                 // ArduPilot answers with the origin it now uses.
                 self.queue(mavmsg::gps_global_origin(&used));
             }
+            Msg::PARAM_REQUEST_READ(r) if for_me(r.target_system, r.target_component) => {
+                // The airframe's own speed and acceleration limits, as its autopilot names them.
+                let name = mavmsg::param_name(r.param_id.as_ref());
+                let l = self.cfg.vehicle.limits;
+                let params = self.cfg.vehicle.flavour.limit_params();
+                let values = [l.v_max_mps, l.a_max_mps2];
+                if let Some(k) = params.iter().position(|(n, _)| *n == name) {
+                    let (n, factor) = params[k];
+                    let value = (values[k] / factor) as f32;
+                    self.queue(mavmsg::param_value(n, value, k as u16, params.len() as u16));
+                }
+            }
             Msg::SET_POSITION_TARGET_LOCAL_NED(s) => {
                 if !for_me(s.target_system, s.target_component) {
                     self.log().not_for_us += 1;
