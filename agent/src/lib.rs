@@ -21,15 +21,17 @@
 //! - [`radio`]: the payload radio (transmit power in, acknowledged bits out).
 //!
 //! I/O edges:
-//! - [`link`]: the vehicle link — MAVLink 2 over UDP/TCP (signing checked, rejected frames
-//!   counted) and the in-process pair; [`mavmsg`]: every MAVLink frame the agent and the
-//!   simulator build.
+//! - [`link`]: the vehicle link — MAVLink 2 over UDP (our socket: one pinned peer, each datagram
+//!   scanned by [`link::wire`]) or TCP, signing checked, everything refused counted, and the
+//!   in-process pair; [`mavmsg`]: every MAVLink frame the agent and the simulator build.
 //! - [`fly`]: the flight over any [`link::VehicleLink`]: its tasks (reader, heartbeat, setpoint
 //!   streamer) in one `JoinSet`, commands with their COMMAND_ACK, the sequence connect → origin
 //!   → takeoff → mission → land, the mission loop, typed [`fly::FlightEvent`]s and the report;
-//!   `fly(link, mission, cfg, shutdown)`, every timeout a [`fly::FlyConfig`] field.
+//!   `fly(link, mission, cfg, shutdown)`, every timeout a [`fly::FlyConfig`] field; the
+//!   interrupt (shutdown → safe mode), the [`fly::journal`] and the resume.
 //! - [`sim`]: the simulated autopilot ([`sim::vehicle`]: the aircraft and its rules; fault
-//!   injection and its text forms in [`sim::Faults`] and friends).
+//!   injection and its text forms in [`sim::Faults`] and friends; [`sim::proxy`]: a hostile
+//!   relay for the fault harness).
 //! - [`ckm`], [`policy`]: the exported CKM and PPO policy (ONNX, run by tract), from the
 //!   `inference` crate.
 //!
@@ -38,7 +40,9 @@
 //!   a [`fly::Mission`] from a world, the simulator's settings, loopback pairs, the
 //!   virtual-clock runtime.
 //! - [`plan`]: the dry run behind `ckmpilot plan` (plan, fly against the truth, score, write).
-//! - [`bench`]: control-step latency and stream jitter (`ckmpilot bench`).
+//! - [`bench`]: control-step latency, stream jitter (also under a flood) and the decoder fuzz run
+//!   (`ckmpilot bench`).
+//! - [`drill`]: the fault matrix, each flight judged by the simulator's record (`ckmpilot drill`).
 //! - [`survey`]: the scenario survey (coverage and a single-hover plan).
 //! - [`plot`]: the mission picture (SVG).
 //!

@@ -5,6 +5,8 @@
 //! crates); `scripts/module-deps.py` checks there is no cycle.
 //! - [`plots`]: SVG pictures of plain series (the radar chart, the CKM and the PPO learning
 //!   curves) with a `thiserror` error; a leaf: callers convert their data to its series.
+//! - [`quality`]: fidelity of synthetic samples — KSComplement, CorrelationSimilarity and the
+//!   logistic detection score (SDMetrics' definitions), on plain columns.
 //! - [`dataset`]: site-specific channel datasets (uniform or measurement flights) with a split by
 //!   flight or region, as CSV.
 //! - [`baselines`]: A2G preset, A2G least-squares fit, kNN; the accuracy metrics.
@@ -31,5 +33,6 @@ pub mod kriging;
 pub mod onnx;
 pub mod plots;
 pub mod ppo;
+pub mod quality;
 pub mod report;
 pub mod seeded;

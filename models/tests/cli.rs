@@ -57,3 +57,56 @@ fn train_policy_help_shows_the_default_values() -> Result<()> {
     }
     Ok(())
 }
+
+#[test]
+fn quality_judges_one_dataset_against_another_and_names_a_missing_file() -> Result<()> {
+    let dir = tempfile::tempdir()?;
+    let bin = env!("CARGO_BIN_EXE_ckmpilot-train");
+    let draw = |seed: &str, name: &str| -> Result<std::path::PathBuf> {
+        let out = dir.path().join(name);
+        let run = Command::new(bin)
+            .args(["dataset", "--samples", "600", "--seed", seed, "--out"])
+            .arg(&out)
+            .output()
+            .context("running ckmpilot-train dataset")?;
+        anyhow::ensure!(
+            run.status.success(),
+            "{}",
+            String::from_utf8_lossy(&run.stderr)
+        );
+        Ok(out)
+    };
+    // Two draws with one seed are the same samples (other seeds fly other GUs and paths: a
+    // classifier then tells them apart, AUC 0.99, as it should).
+    let (a, b) = (draw("1", "a.csv")?, draw("1", "b.csv")?);
+    let run = Command::new(bin)
+        .args(["quality", "--json", "--real"])
+        .arg(&a)
+        .arg("--synthetic")
+        .arg(&b)
+        .output()
+        .context("running ckmpilot-train quality")?;
+    anyhow::ensure!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&run.stdout)?;
+    // Identical marginals, a classifier at chance, and gains the truth explains up to the
+    // measurement noise (σ_meas of a few dB).
+    let ks = v["ks_complement_mean"].as_f64().context("ks")?;
+    let auc = v["detection"]["auc"].as_f64().context("auc")?;
+    let rmse = v["truth_rmse_db"].as_f64().context("rmse")?;
+    anyhow::ensure!(ks == 1.0 && auc < 0.6 && rmse > 0.1 && rmse < 10.0, "{v}");
+    let run = Command::new(bin)
+        .args(["quality", "--real"])
+        .arg(&a)
+        .args(["--synthetic", "/nonexistent/synthetic.csv"])
+        .output()?;
+    let err = String::from_utf8_lossy(&run.stderr);
+    anyhow::ensure!(
+        !run.status.success() && err.contains("/nonexistent/synthetic.csv"),
+        "{err}"
+    );
+    Ok(())
+}

@@ -18,11 +18,15 @@
 //!   ask for → yield for good (never fight the pilot or a failsafe).
 //!
 //! # Sequence
-//! heartbeat → flavour → telemetry intervals → EKF origin (read it, or set it to the scenario's
+//! heartbeat (gathered 1.5 s: one autopilot only, unless its system id is given) → flavour →
+//! telemetry intervals (optional) → the airframe's speed/acceleration parameters → EKF origin
+//! (read it, or set it to the scenario's
 //! `[geo]` with SET_GPS_GLOBAL_ORIGIN) → ArduPilot: GUIDED, arm, NAV_TAKEOFF to H_min;
 //! PX4: stream a hold for 1.5 s, OFFBOARD, arm, climb by velocity → mission → back at the start →
 //! LAND or RTL → disarmed. A mode counts as entered only once the autopilot's HEARTBEAT shows it.
 //! Commands ([`command`]) retry until their COMMAND_ACK; every wait is a [`FlyConfig`] field.
+//! Every mission step is journaled ([`journal`]); `Mission::resume` replaces start position and
+//! take-off by taking over the airborne vehicle (`resume`) and goes on from the journal.
 //! The shutdown future (Ctrl-C, SIGTERM in the binary) ends the sequence wherever it is and
 //! [`interrupt`] makes the vehicle safe: a zero-velocity setpoint, then the
 //! [`OnInterrupt`] mode (LOITER/HOLD, RTL or LAND) if it is armed and ours, and the report.

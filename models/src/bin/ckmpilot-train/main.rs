@@ -21,6 +21,7 @@ mod bench;
 mod dataset;
 mod eval_policy;
 mod pretrain;
+mod quality;
 mod train_ckm;
 mod train_policy;
 mod world;
@@ -63,6 +64,10 @@ enum Command {
     /// Evaluate policies against the heuristic planner on held-out GU layouts of the scenario
     /// (never seen in training), scored under the ground truth; writes eval.json and eval.md.
     EvalPolicy(eval_policy::EvalPolicyArgs),
+    /// Judge one channel dataset against another (synthetic against real): KSComplement per
+    /// column, CorrelationSimilarity, a logistic detection score, and the RMSE of the synthetic
+    /// gains against the scenario's ground truth at their positions.
+    Quality(quality::QualityArgs),
     /// Print throughput figures: ground-truth link evaluations per second on a scenario's site,
     /// environment steps per second (one and many environments, A2G channel), and PPO training
     /// throughput (environment steps per second, A2G and CKM channels).
@@ -85,5 +90,6 @@ fn main() -> Result<()> {
         Command::TrainPolicy(args) => train_policy::run(args),
         Command::EvalPolicy(args) => eval_policy::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Quality(args) => quality::run(args),
     }
 }
