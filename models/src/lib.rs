@@ -10,6 +10,8 @@
 //! - [`dataset`]: site-specific channel datasets (uniform or measurement flights) with a split by
 //!   flight or region, as CSV.
 //! - [`baselines`]: A2G preset, A2G least-squares fit, kNN; the accuracy metrics.
+//! - [`augment`]: the augmentation baselines a generator must beat (gain jitter, samples of the
+//!   fitted A2G model).
 //! - [`kriging`]: the ordinary-Kriging baseline (exponential covariance, subsample).
 //! - [`ckm`]: the basic, KF and KD CKM networks (burn, flex backend) and their training.
 //! - [`onnx`]: a small ONNX writer over tract's prost types, and a tract runner.
@@ -24,6 +26,7 @@
 //! The binary `ckmpilot-train` (`src/bin/ckmpilot-train/`, one file per subcommand) holds the
 //! command line: clap appears only there, and its defaults come from the `Default` impls here.
 
+pub mod augment;
 pub mod baselines;
 pub mod bench;
 pub mod ckm;
