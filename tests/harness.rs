@@ -10,7 +10,7 @@ use anyhow::{Context, Result};
 use nalgebra::Vector3;
 
 use agent::flavour::{Flavour, Mode};
-use agent::fly::{FlightReport, FlyConfig, Outcome, fly};
+use agent::fly::{FlightReport, FlyConfig, Mission, Outcome, fly};
 use agent::link::{Identity, MavLink, PeerPolicy, Signing, VehicleLink};
 use agent::mavmsg;
 use agent::setup::{PlannerChoice, Topology, mission, sim_config};
@@ -105,15 +105,27 @@ pub struct Opts {
     pub airframe: Option<(f64, f64, f64)>,
 }
 
-/// Flies the paper mission against the simulated autopilot over UDP loopback.
-pub async fn run(flavour: Flavour, o: Opts) -> Result<Run> {
-    let world = world()?;
+/// The heuristic mission of `world`: planned with the A2G model, delivered by the ground truth.
+pub fn heuristic_mission(world: &World) -> Result<Mission> {
     let planning: Arc<dyn ChannelModel> = Arc::new(A2gChannel {
         params: world.a2g,
         carrier_hz: world.scenario.radio.carrier_hz,
     });
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
-    let mut m = mission(&world, &PlannerChoice::Heuristic, planning, truth).expect("mission");
+    Ok(mission(world, &PlannerChoice::Heuristic, planning, truth)?)
+}
+
+/// An agent's link from a fresh loopback socket sending to `to` (udpout).
+pub async fn agent_link_to(to: std::net::SocketAddr) -> Result<MavLink> {
+    let s = UdpSocket::bind("127.0.0.1:0")?;
+    s.connect(to)?;
+    Ok(MavLink::from_socket(s, None, AGENT, None).await?)
+}
+
+/// Flies the paper mission against the simulated autopilot over UDP loopback.
+pub async fn run(flavour: Flavour, o: Opts) -> Result<Run> {
+    let world = world()?;
+    let mut m = heuristic_mission(&world)?;
     if let Some(p) = o.planner {
         m.planner = p;
     }

@@ -6,43 +6,29 @@
 //! the simulator tracked it. (The setpoint jitter under the flood is a figure of
 //! `ckmpilot bench --flood-hz`, not a timed test.)
 
-use std::net::UdpSocket;
-use std::sync::{Arc, Mutex};
+use std::net::SocketAddr;
+use std::sync::Arc;
 
 use anyhow::Result;
 
 use agent::drill::{FENCE_TOLERANCE_M, judge};
 use agent::flavour::Flavour;
 use agent::fly::{FlyConfig, Outcome, fly};
-use agent::link::{MavLink, PeerPolicy};
-use agent::setup::{PlannerChoice, mission, sim_config};
-use agent::sim::SimRecord;
+use agent::setup::{sim_config, start_loopback_sim};
 use agent::sim::proxy::{Hostility, start};
-use ckmpilot_e2e::harness::{AGENT, SIM, world};
-use planner::channel::{A2gChannel, ChannelModel};
+use ckmpilot_e2e::harness::{AGENT, SIM, agent_link_to, heuristic_mission, world};
 
 async fn hostile_flight(flavour: Flavour, h: Hostility) -> Result<()> {
     let world = world()?;
-    let listener = UdpSocket::bind("127.0.0.1:0")?;
-    let vehicle = listener.local_addr()?;
-    let sim_link =
-        MavLink::from_socket(listener, Some(PeerPolicy::FollowLatest), SIM, None).await?;
-    let record = Arc::new(Mutex::new(SimRecord::default()));
-    let sim = tokio::spawn(agent::sim::run(
-        Arc::new(sim_link),
-        sim_config(&world, flavour, true),
-        record.clone(),
-    ));
+    let lb = start_loopback_sim(AGENT, sim_config(&world, flavour, true)).await?;
+    let (sim, record, vehicle) = (
+        lb.task,
+        lb.record,
+        SocketAddr::from(([127, 0, 0, 1], lb.port)),
+    );
     let proxy = start(vehicle, SIM, flavour, h).await?;
-    let sock = UdpSocket::bind("127.0.0.1:0")?;
-    sock.connect(proxy.agent_side)?;
-    let link = MavLink::from_socket(sock, None, AGENT, None).await?;
-    let planning: Arc<dyn ChannelModel> = Arc::new(A2gChannel {
-        params: world.a2g,
-        carrier_hz: world.scenario.radio.carrier_hz,
-    });
-    let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
-    let m = mission(&world, &PlannerChoice::Heuristic, planning, truth)?;
+    let link = agent_link_to(proxy.agent_side).await?;
+    let m = heuristic_mission(&world)?;
     let params = m.params.clone();
     // A hostile link carries another autopilot (system 79): the user names theirs.
     let cfg = FlyConfig {
@@ -121,32 +107,20 @@ async fn a_second_autopilot_on_the_link_is_refused_without_a_system_id() -> Resu
     // Without --autopilot-sysid the agent would take whichever heartbeat came first; with the
     // fake PX4 system 79 on the link it refuses to guess.
     let world = world()?;
-    let listener = UdpSocket::bind("127.0.0.1:0")?;
-    let vehicle = listener.local_addr()?;
-    let sim_link =
-        MavLink::from_socket(listener, Some(PeerPolicy::FollowLatest), SIM, None).await?;
-    let record = Arc::new(Mutex::new(SimRecord::default()));
-    let sim = tokio::spawn(agent::sim::run(
-        Arc::new(sim_link),
-        sim_config(&world, Flavour::Px4, true),
-        record.clone(),
-    ));
+    let lb = start_loopback_sim(AGENT, sim_config(&world, Flavour::Px4, true)).await?;
+    let (sim, record, vehicle) = (
+        lb.task,
+        lb.record,
+        SocketAddr::from(([127, 0, 0, 1], lb.port)),
+    );
     let h = Hostility {
         hostile_hz: 100.0,
         flood_hz: 0.0,
         seed: 4,
     };
     let proxy = start(vehicle, SIM, Flavour::Px4, h).await?;
-    let sock = UdpSocket::bind("127.0.0.1:0")?;
-    sock.connect(proxy.agent_side)?;
-    let link = MavLink::from_socket(sock, None, AGENT, None).await?;
-    let planning: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
-    let m = mission(
-        &world,
-        &PlannerChoice::Heuristic,
-        planning.clone(),
-        planning,
-    )?;
+    let link = agent_link_to(proxy.agent_side).await?;
+    let m = heuristic_mission(&world)?;
     let e = fly(
         Arc::new(link),
         m,

@@ -4,59 +4,36 @@
 //! journal, takes over the airborne vehicle and finishes the mission. Nothing already delivered
 //! is lost or counted twice, and finished GUs are not served again.
 
-use std::net::UdpSocket;
-use std::sync::{Arc, Mutex};
+use std::net::SocketAddr;
+use std::sync::Arc;
 
 use anyhow::{Context, Result};
 
 use agent::flavour::Flavour;
 use agent::fly::journal::read;
-use agent::fly::{FlightEvent, FlyConfig, Mission, Outcome, fly};
-use agent::link::{MavLink, PeerPolicy};
-use agent::setup::{PlannerChoice, mission, sim_config};
-use agent::sim::SimRecord;
-use ckmpilot_e2e::harness::{AGENT, SIM, world};
-use planner::channel::{A2gChannel, ChannelModel};
+use agent::fly::{FlightEvent, FlyConfig, Outcome, fly};
+use agent::setup::{sim_config, start_loopback_sim};
+use ckmpilot_e2e::harness::{AGENT, agent_link_to, heuristic_mission, world};
 use planner::mission::gu_finished;
-use planner::scenario::World;
-
-fn heuristic(world: &World) -> Result<Mission> {
-    let planning: Arc<dyn ChannelModel> = Arc::new(A2gChannel {
-        params: world.a2g,
-        carrier_hz: world.scenario.radio.carrier_hz,
-    });
-    let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
-    Ok(mission(world, &PlannerChoice::Heuristic, planning, truth)?)
-}
-
-async fn agent_link(port: u16) -> Result<MavLink> {
-    let s = UdpSocket::bind("127.0.0.1:0")?;
-    s.connect(("127.0.0.1", port))?;
-    Ok(MavLink::from_socket(s, None, AGENT, None).await?)
-}
 
 /// Returns how many GUs the journal had finished at the kill.
 async fn kill_and_resume(flavour: Flavour, kill_at_s: f64) -> Result<usize> {
     let world = world()?;
     let dir = tempfile::tempdir()?;
     let path = dir.path().join("journal.jsonl");
-    let listener = UdpSocket::bind("127.0.0.1:0")?;
-    let port = listener.local_addr()?.port();
-    let sim_link =
-        MavLink::from_socket(listener, Some(PeerPolicy::FollowLatest), SIM, None).await?;
-    let record = Arc::new(Mutex::new(SimRecord::default()));
-    let sim = tokio::spawn(agent::sim::run(
-        Arc::new(sim_link),
-        sim_config(&world, flavour, true),
-        record.clone(),
-    ));
+    let lb = start_loopback_sim(AGENT, sim_config(&world, flavour, true)).await?;
+    let (sim, record, vehicle) = (
+        lb.task,
+        lb.record,
+        SocketAddr::from(([127, 0, 0, 1], lb.port)),
+    );
     let cfg = FlyConfig {
         flavour: Some(flavour),
         ..FlyConfig::default()
     };
-    let mut first = heuristic(&world)?;
+    let mut first = heuristic_mission(&world)?;
     first.journal = Some(path.clone());
-    let link = agent_link(port).await?;
+    let link = agent_link_to(vehicle).await?;
     let flight = tokio::spawn(fly(
         Arc::new(link),
         first,
@@ -75,11 +52,11 @@ async fn kill_and_resume(flavour: Flavour, kill_at_s: f64) -> Result<usize> {
         .map_or(vec![0.0; world.gus_enu_m.len()], |s| {
             s.delivered_bits.clone()
         });
-    let mut second = heuristic(&world)?;
+    let mut second = heuristic_mission(&world)?;
     let payload = second.params.payload_bits;
     second.resume = Some(state.clone());
     let report = fly(
-        Arc::new(agent_link(port).await?),
+        Arc::new(agent_link_to(vehicle).await?),
         second,
         cfg,
         std::future::pending::<()>(),
@@ -173,22 +150,18 @@ async fn a_resume_against_a_vehicle_on_the_ground_is_refused() -> Result<()> {
     let world = world()?;
     let dir = tempfile::tempdir()?;
     let path = dir.path().join("journal.jsonl");
-    let listener = UdpSocket::bind("127.0.0.1:0")?;
-    let port = listener.local_addr()?.port();
-    let sim_link =
-        MavLink::from_socket(listener, Some(PeerPolicy::FollowLatest), SIM, None).await?;
-    let record = Arc::new(Mutex::new(SimRecord::default()));
-    let sim = tokio::spawn(agent::sim::run(
-        Arc::new(sim_link),
-        sim_config(&world, Flavour::Ardupilot, true),
-        record.clone(),
-    ));
-    let mut m = heuristic(&world)?;
+    let lb = start_loopback_sim(AGENT, sim_config(&world, Flavour::Ardupilot, true)).await?;
+    let (sim, record, vehicle) = (
+        lb.task,
+        lb.record,
+        SocketAddr::from(([127, 0, 0, 1], lb.port)),
+    );
+    let mut m = heuristic_mission(&world)?;
     let header = agent::fly::journal::JournalHeader::of(&m.params, &m.gus_enu_m, m.planner.name());
     agent::fly::journal::Journal::create(&path, &header)?;
     m.resume = Some(read(&path)?);
     let e = fly(
-        Arc::new(agent_link(port).await?),
+        Arc::new(agent_link_to(vehicle).await?),
         m,
         FlyConfig::default(),
         std::future::pending::<()>(),

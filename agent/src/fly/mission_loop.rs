@@ -56,9 +56,7 @@ impl<L: VehicleLink> Flight<L> {
             ctl.resume(delivered, *t_s);
             let gus_done = ctl.gus_done();
             let mut s = self.s();
-            s.record
-                .delivered_bits
-                .clone_from(&ctl.delivered_bits().to_vec());
+            s.record.delivered_bits = ctl.delivered_bits().to_vec();
             s.record.gus_done = gus_done;
             s.event(FlightEvent::ResumedFromJournal {
                 t_s: *t_s,
