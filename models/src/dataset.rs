@@ -190,29 +190,7 @@ pub fn generate(
         }
         SamplingMode::Flights => {
             // Flights are drawn first, then split, so the split does not depend on sample order.
-            let mut flights: Vec<Flight> = vec![];
-            let mut total = 0;
-            while total < cfg.samples {
-                let gus = (0..cfg.gus_per_flight.max(1))
-                    .map(|_| street(&mut rng))
-                    .collect::<Result<Vec<_>>>()?;
-                let legs = rng.random_range(3..=6);
-                let mut corners = vec![];
-                for _ in 0..=legs {
-                    corners.push(Vector3::new(
-                        rng.random_range(f.min_enu_m[0]..=f.max_enu_m[0]),
-                        rng.random_range(f.min_enu_m[1]..=f.max_enu_m[1]),
-                        rng.random_range(f.min_enu_m[2]..=f.max_enu_m[2]),
-                    ));
-                }
-                let mut path = vec![];
-                for w in corners.windows(2) {
-                    let n = ((w[1] - w[0]).norm() / cfg.step_m.max(0.1)).ceil().max(1.0) as usize;
-                    path.extend((0..n).map(|k| w[0] + (w[1] - w[0]) * (k as f64 / n as f64)));
-                }
-                total += path.len() * gus.len();
-                flights.push(Flight { gus, path });
-            }
+            let flights = draw_flights(world, cfg, cfg.samples, &mut rng)?;
             let splits = split_groups(flights.len(), cfg, &mut rng);
             'outer: for (id, Flight { gus, path }) in flights.iter().enumerate() {
                 for uav in path {
@@ -238,6 +216,70 @@ pub fn generate(
     }
     progress(samples.len());
     Ok(samples)
+}
+
+/// Measurement flights over `world` until they hold at least `links` GU–UAV links: each draws
+/// `cfg.gus_per_flight` GUs on streets and a polyline of 3–6 legs through the flight box,
+/// sampled every `cfg.step_m`.
+fn draw_flights(
+    world: &World,
+    cfg: &DatasetConfig,
+    links: usize,
+    rng: &mut StdRng,
+) -> Result<Vec<Flight>> {
+    let s = &world.scenario;
+    let f = world.fence;
+    let mut flights: Vec<Flight> = vec![];
+    let mut total = 0;
+    while total < links {
+        let gus = (0..cfg.gus_per_flight.max(1))
+            .map(|_| {
+                let p = world
+                    .site
+                    .random_street_point(rng, s.area.size_m, 10_000)
+                    .context("the site has no free street to place a GU")?;
+                Ok(Vector3::new(p[0], p[1], s.gus.height_m))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let legs = rng.random_range(3..=6);
+        let mut corners = vec![];
+        for _ in 0..=legs {
+            corners.push(Vector3::new(
+                rng.random_range(f.min_enu_m[0]..=f.max_enu_m[0]),
+                rng.random_range(f.min_enu_m[1]..=f.max_enu_m[1]),
+                rng.random_range(f.min_enu_m[2]..=f.max_enu_m[2]),
+            ));
+        }
+        let mut path = vec![];
+        for w in corners.windows(2) {
+            let n = ((w[1] - w[0]).norm() / cfg.step_m.max(0.1)).ceil().max(1.0) as usize;
+            path.extend((0..n).map(|k| w[0] + (w[1] - w[0]) * (k as f64 / n as f64)));
+        }
+        total += path.len() * gus.len();
+        flights.push(Flight { gus, path });
+    }
+    Ok(flights)
+}
+
+/// The geometry of `links` links on new measurement flights (as [`generate`] flies them, from
+/// `seed`), without measuring them: (GU, UAV) positions for a conditional generator to fill in.
+pub fn flight_links(
+    world: &World,
+    cfg: &DatasetConfig,
+    links: usize,
+    seed: u64,
+) -> Result<Vec<(Vector3<f64>, Vector3<f64>)>> {
+    let mut rng = StdRng::seed_from_u64(derive_seed(seed, "flight-geometry"));
+    let flights = draw_flights(world, cfg, links, &mut rng)?;
+    Ok(flights
+        .iter()
+        .flat_map(|fl| {
+            fl.path
+                .iter()
+                .flat_map(|uav| fl.gus.iter().map(move |gu| (*gu, *uav)))
+        })
+        .take(links)
+        .collect())
 }
 
 /// SHA-256 (hex) of the samples in order — positions, gain, group and split — recorded in every

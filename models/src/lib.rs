@@ -39,3 +39,4 @@ pub mod ppo;
 pub mod quality;
 pub mod report;
 pub mod seeded;
+pub mod wgan;
