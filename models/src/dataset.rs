@@ -282,6 +282,32 @@ pub fn flight_links(
         .collect())
 }
 
+/// A data budget: `n` links of `samples`' `split`, whole flights (groups) in a seeded order, the
+/// last one cut short. Refuses a budget larger than the split.
+pub fn budget(samples: &[Sample], split: Split, n: usize, seed: u64) -> Result<Vec<Sample>> {
+    let pool: Vec<&Sample> = samples.iter().filter(|s| s.split == split).collect();
+    ensure!(
+        n <= pool.len(),
+        "budget {n} is larger than the {} {} links in the data",
+        pool.len(),
+        split.as_str()
+    );
+    let mut groups: Vec<u32> = pool.iter().map(|s| s.group).collect();
+    groups.sort_unstable();
+    groups.dedup();
+    groups.shuffle(&mut StdRng::seed_from_u64(derive_seed(seed, "budget")));
+    let mut out = Vec::with_capacity(n);
+    for g in groups {
+        for s in pool.iter().filter(|s| s.group == g) {
+            if out.len() == n {
+                return Ok(out);
+            }
+            out.push((*s).clone());
+        }
+    }
+    Ok(out)
+}
+
 /// SHA-256 (hex) of the samples in order — positions, gain, group and split — recorded in every
 /// model card so a model can be traced to its exact training data.
 pub fn samples_hash(samples: &[Sample]) -> String {

@@ -17,6 +17,9 @@
 //! - [`onnx`]: a small ONNX writer over tract's prost types, and a tract runner.
 //! - [`ckm_export`]: a trained CKM as ONNX (normalisation inside, BatchNorm folded) + model card.
 //! - [`report`]: the CKM comparison report (JSON, markdown and its radar chart).
+//! - [`wgan`]: the paper's WGAN augmentation — codec, networks and Lipschitz constraints,
+//!   training, ONNX export and generation, the quality report (its own Layout lists them).
+//! - [`augment_study`]: real-only vs augmented CKMs over data budgets, seeds and augmenters.
 //! - [`ppo`]: PPO for the trajectory policy: settings, the training loop, checkpoints, the
 //!   training log, evaluation, export, the `train-policy` session and the `eval-policy`
 //!   comparison (its own Layout lists them). The planning channel comes from
@@ -27,6 +30,7 @@
 //! command line: clap appears only there, and its defaults come from the `Default` impls here.
 
 pub mod augment;
+pub mod augment_study;
 pub mod baselines;
 pub mod bench;
 pub mod ckm;

@@ -63,7 +63,7 @@ pub struct GraphBuilder {
     next: usize,
 }
 
-fn attr_int(name: &str, v: i64) -> pb::AttributeProto {
+pub fn attr_int(name: &str, v: i64) -> pb::AttributeProto {
     pb::AttributeProto {
         name: name.into(),
         r#type: pb::attribute_proto::AttributeType::Int as i32,

@@ -360,3 +360,95 @@ mod tests {
         );
     }
 }
+
+/// A named line of (x, y) points for [`lines_svg`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Line {
+    pub label: String,
+    pub points: Vec<(f64, f64)>,
+    /// Colour index into the palette (lines of one group share it).
+    pub colour: usize,
+    pub dashed: bool,
+}
+
+/// Lines over a logarithmic x axis (e.g. a metric against a data budget), SVG text.
+pub fn lines_svg(
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    lines: &[Line],
+) -> Result<String, PlotError> {
+    let mut svg = String::new();
+    draw_lines(title, x_label, y_label, lines, &mut svg).map_err(PlotError::draw("line chart"))?;
+    Ok(svg)
+}
+
+fn draw_lines(
+    title: &str,
+    x_label: &str,
+    y_label: &str,
+    lines: &[Line],
+    svg: &mut String,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let root = SVGBackend::with_string(svg, (1000, 560)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let pts = || lines.iter().flat_map(|l| l.points.iter());
+    let fold = |f: fn(&(f64, f64)) -> f64| {
+        pts()
+            .map(f)
+            .filter(|v| v.is_finite())
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
+                (a.min(v), b.max(v))
+            })
+    };
+    let (x0, x1) = fold(|p| p.0);
+    let (y0, y1) = fold(|p| p.1);
+    let (x0, x1) = if x0 > 0.0 && x1 > x0 {
+        (x0 / 1.2, x1 * 1.2)
+    } else {
+        (1.0, 10.0)
+    };
+    let (y0, y1) = if y1 > y0 {
+        (y0 - 0.05 * (y1 - y0), y1 + 0.05 * (y1 - y0))
+    } else {
+        (y0 - 1.0, y0 + 1.0)
+    };
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, ("sans-serif", 18))
+        .margin(15)
+        .x_label_area_size(35)
+        .y_label_area_size(65)
+        .build_cartesian_2d((x0..x1).log_scale(), y0..y1)?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .draw()?;
+    for l in lines {
+        let colour = PALETTE[l.colour % PALETTE.len()];
+        let series = if l.dashed {
+            chart.draw_series(DashedLineSeries::new(
+                l.points.iter().copied(),
+                6,
+                4,
+                colour.stroke_width(2),
+            ))?
+        } else {
+            chart.draw_series(LineSeries::new(
+                l.points.iter().copied(),
+                colour.stroke_width(2),
+            ))?
+        };
+        series
+            .label(l.label.clone())
+            .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
+        chart.draw_series(l.points.iter().map(|p| Circle::new(*p, 3, colour.filled())))?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    root.present()?;
+    Ok(())
+}

@@ -156,17 +156,7 @@ pub fn report(
         }
     }
     let mean = |v: &[f64]| v.iter().sum::<f64>() / v.len().max(1) as f64;
-    let truth_rmse_db = truth.filter(|_| !synthetic.is_empty()).map(|t| {
-        let mut loss = [0.0];
-        let se: f64 = synthetic
-            .iter()
-            .map(|x| {
-                t.loss_db_batch(&x.uav, std::slice::from_ref(&x.gu), &mut loss);
-                (x.gain_db + loss[0]).powi(2)
-            })
-            .sum();
-        (se / synthetic.len() as f64).sqrt()
-    });
+    let truth_rmse_db = truth.and_then(|t| truth_rmse_db(synthetic, t));
     QualityReport {
         ks_complement_mean: mean(&ks),
         ks_complement: ks,
@@ -174,6 +164,25 @@ pub fn report(
         detection: detection(&r, &s, seed),
         truth_rmse_db,
     }
+}
+
+/// RMSE of `samples`' gains against `truth` at their positions, dB (None when empty).
+pub fn truth_rmse_db(
+    samples: &[crate::dataset::Sample],
+    truth: &dyn planner::channel::ChannelModel,
+) -> Option<f64> {
+    if samples.is_empty() {
+        return None;
+    }
+    let mut loss = [0.0];
+    let se: f64 = samples
+        .iter()
+        .map(|x| {
+            truth.loss_db_batch(&x.uav, std::slice::from_ref(&x.gu), &mut loss);
+            (x.gain_db + loss[0]).powi(2)
+        })
+        .sum();
+    Some((se / samples.len() as f64).sqrt())
 }
 
 /// The detection result.

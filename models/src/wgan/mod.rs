@@ -8,14 +8,27 @@
 //! - [`nets`]: the generator and critic MLPs, weight clipping, spectral normalisation and the
 //!   closed-form input gradient of the gradient penalty.
 //! - [`train`]: the training loop, settings and sampling.
+//! - [`pictures`]: the report's SVGs (marginals, gain vs distance/elevation, curves).
+//! - [`report`]: the quality report (fidelity, physical check, train-on-synthetic).
+//! - [`export`]: the generator as ONNX (decoding inside) with its card, and generation through
+//!   tract.
 
 pub mod codec;
+pub mod export;
 pub mod nets;
+pub mod pictures;
+pub mod report;
 pub mod train;
 
 pub use codec::{Codec, Mode, Transform};
 pub use nets::Lipschitz;
 pub use train::{EpochLog, TrainedWgan, WganConfig, WganError};
+
+/// The settings of the shipped generator (`models/pretrained/augmentation/`), chosen by the
+/// comparison in its README.
+pub fn shipped_config() -> WganConfig {
+    WganConfig::default()
+}
 
 #[cfg(test)]
 mod tests;

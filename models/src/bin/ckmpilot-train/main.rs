@@ -10,12 +10,15 @@
 //! - [`baselines`]: the `baselines` subcommand.
 //! - [`train_policy`]: `train-policy` (the PPO settings).
 //! - [`eval_policy`]: `eval-policy`, the held-out comparison.
+//! - [`wgan`]: `wgan` (train, export and judge a generator) and `generate` (from its ONNX).
+//! - [`augment_study`]: the `augment-study` subcommand.
 //! - [`bench`]: the `bench` subcommand.
 //! - [`world`]: the scenario every subcommand runs on.
 
 use anyhow::Result;
 use clap::{Parser, Subcommand};
 
+mod augment_study;
 mod baselines;
 mod bench;
 mod dataset;
@@ -24,6 +27,7 @@ mod pretrain;
 mod quality;
 mod train_ckm;
 mod train_policy;
+mod wgan;
 mod world;
 
 #[derive(Debug, Parser)]
@@ -68,6 +72,14 @@ enum Command {
     /// column, CorrelationSimilarity, a logistic detection score, and the RMSE of the synthetic
     /// gains against the scenario's ground truth at their positions.
     Quality(quality::QualityArgs),
+    /// Train a WGAN on a dataset's train split (the paper's Algorithm 1 by default), export the
+    /// generator to ONNX with its card, and write samples and their quality report.
+    Wgan(wgan::WganArgs),
+    /// Write samples of an exported generator (through tract) as a dataset CSV.
+    Generate(wgan::GenerateArgs),
+    /// Does augmentation help the CKMs? Real-only vs real + WGAN / jitter / A2G links over data
+    /// budgets and seeds (test MSE mean ± std, relative reduction, a plot and a conclusion).
+    AugmentStudy(augment_study::AugmentStudyArgs),
     /// Print throughput figures: ground-truth link evaluations per second on a scenario's site,
     /// environment steps per second (one and many environments, A2G channel), and PPO training
     /// throughput (environment steps per second, A2G and CKM channels).
@@ -91,5 +103,8 @@ fn main() -> Result<()> {
         Command::EvalPolicy(args) => eval_policy::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Quality(args) => quality::run(args),
+        Command::Wgan(args) => wgan::run(args),
+        Command::Generate(args) => wgan::run_generate(args),
+        Command::AugmentStudy(args) => augment_study::run(args),
     }
 }
