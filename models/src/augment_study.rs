@@ -206,12 +206,89 @@ fn added(
     })
 }
 
-/// Runs the study; `tick(done, total, what)` after each CKM training.
+/// What every cell of the study reads.
+struct Shared<'a> {
+    world: &'a World,
+    cfg: &'a StudyConfig,
+    data: &'a [Sample],
+    val: &'a CkmData,
+    test: &'a CkmData,
+}
+
+/// The rows of one (budget, seed) cell.
+fn cell(
+    sh: &Shared<'_>,
+    b: usize,
+    seed: u64,
+    tick: &(dyn Fn(&str) + Sync),
+) -> Result<Vec<StudyRow>> {
+    let Shared {
+        world,
+        cfg,
+        data,
+        val,
+        test,
+    } = *sh;
+    let spec = feature_spec(world);
+    let fc = world.scenario.radio.carrier_hz;
+    let build = |s: &[Sample]| CkmData::build(&world.site, &spec, &world.a2g, fc, s);
+    let real = budget(data, Split::Train, b, seed)?;
+    let wgan = if cfg.augmenters.contains(&Augmenter::Wgan) {
+        let wcfg = WganConfig {
+            seed: derive_seed(seed, "study-wgan"),
+            ..cfg.wgan.clone()
+        };
+        Some(crate::wgan::train::train(world, &real, &wcfg, |_| {})?)
+    } else {
+        None
+    };
+    let mut sets = vec![(Augmenter::None, 0.0, real.clone())];
+    for &a in cfg.augmenters.iter().filter(|a| **a != Augmenter::None) {
+        for &r in &cfg.ratios {
+            let n = (r * b as f64).round() as usize;
+            let extra = added(world, cfg, a, &real, wgan.as_ref(), n, seed)?;
+            sets.push((a, r, real.iter().chain(&extra).cloned().collect()));
+        }
+    }
+    let mut rows = vec![];
+    for (augmenter, ratio, set) in &sets {
+        let tr = build(set);
+        for &variant in &cfg.variants {
+            let tcfg = TrainConfig {
+                seed: derive_seed(seed, "study-ckm"),
+                ..scaled_training(&cfg.ckm, tr.n, cfg.min_ckm_steps)
+            };
+            let model = train(variant, cfg.size, &tr, val, &tcfg, |_| {});
+            let m = metrics(&predict_db(&model, test), &test.gain_db);
+            rows.push(StudyRow {
+                budget: b,
+                seed,
+                variant,
+                augmenter: *augmenter,
+                ratio: *ratio,
+                n_train: tr.n,
+                test_mse_db2: m.mse_db2,
+                test_rmse_db: m.rmse_db,
+            });
+            tick(&format!(
+                "budget {b}, seed {seed}, {} + {}",
+                variant.name(),
+                augmenter.name()
+            ));
+        }
+    }
+    Ok(rows)
+}
+
+/// Runs the study, its (budget, seed) cells in parallel on rayon's threads (each cell is
+/// seeded on its own, so the rows do not depend on the thread count); `tick(done, total,
+/// what)` after each CKM training.
 pub fn run(
     world: &World,
     cfg: &StudyConfig,
-    mut tick: impl FnMut(usize, usize, &str),
+    tick: impl FnMut(usize, usize, &str) + Send,
 ) -> Result<Vec<StudyRow>> {
+    use rayon::prelude::*;
     cfg.validate()?;
     let data = crate::dataset::generate(world, &cfg.dataset, |_| {})?;
     let spec = feature_spec(world);
@@ -220,58 +297,34 @@ pub fn run(
     let of = |s: Split| -> Vec<Sample> { data.iter().filter(|x| x.split == s).cloned().collect() };
     let (val, test) = (build(&of(Split::Val)), build(&of(Split::Test)));
     let total = cfg.trainings();
-    let mut rows = vec![];
-    for &b in &cfg.budgets {
-        for &seed in &cfg.seeds {
-            let real = budget(&data, Split::Train, b, seed)?;
-            let wgan = if cfg.augmenters.contains(&Augmenter::Wgan) {
-                let wcfg = WganConfig {
-                    seed: derive_seed(seed, "study-wgan"),
-                    ..cfg.wgan.clone()
-                };
-                Some(crate::wgan::train::train(world, &real, &wcfg, |_| {})?)
-            } else {
-                None
+    let progress = std::sync::Mutex::new((0usize, tick));
+    let on_tick = |what: &str| {
+        let mut g = progress.lock().unwrap_or_else(|e| e.into_inner());
+        g.0 += 1;
+        let done = g.0;
+        (g.1)(done, total, what);
+    };
+    let cells: Vec<(usize, u64)> = cfg
+        .budgets
+        .iter()
+        .flat_map(|&b| cfg.seeds.iter().map(move |&s| (b, s)))
+        .collect();
+    let parts: Vec<Result<Vec<StudyRow>>> = cells
+        .par_iter()
+        .map(|&(b, seed)| {
+            let sh = Shared {
+                world,
+                cfg,
+                data: &data,
+                val: &val,
+                test: &test,
             };
-            let mut sets = vec![(Augmenter::None, 0.0, real.clone())];
-            for &a in cfg.augmenters.iter().filter(|a| **a != Augmenter::None) {
-                for &r in &cfg.ratios {
-                    let n = (r * b as f64).round() as usize;
-                    let extra = added(world, cfg, a, &real, wgan.as_ref(), n, seed)?;
-                    sets.push((a, r, real.iter().chain(&extra).cloned().collect()));
-                }
-            }
-            for (augmenter, ratio, set) in &sets {
-                let tr = build(set);
-                for &variant in &cfg.variants {
-                    let tcfg = TrainConfig {
-                        seed: derive_seed(seed, "study-ckm"),
-                        ..scaled_training(&cfg.ckm, tr.n, cfg.min_ckm_steps)
-                    };
-                    let model = train(variant, cfg.size, &tr, &val, &tcfg, |_| {});
-                    let m = metrics(&predict_db(&model, &test), &test.gain_db);
-                    rows.push(StudyRow {
-                        budget: b,
-                        seed,
-                        variant,
-                        augmenter: *augmenter,
-                        ratio: *ratio,
-                        n_train: tr.n,
-                        test_mse_db2: m.mse_db2,
-                        test_rmse_db: m.rmse_db,
-                    });
-                    tick(
-                        rows.len(),
-                        total,
-                        &format!(
-                            "budget {b}, seed {seed}, {} + {}",
-                            variant.name(),
-                            augmenter.name()
-                        ),
-                    );
-                }
-            }
-        }
+            cell(&sh, b, seed, &on_tick)
+        })
+        .collect();
+    let mut rows = vec![];
+    for p in parts {
+        rows.extend(p?);
     }
     Ok(rows)
 }

@@ -18,7 +18,7 @@ use planner::a2g::{A2gParams, elevation_deg, fspl_db};
 use crate::dataset::Sample;
 
 /// Accuracy of a predictor on a set of links (gains in dB).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, serde::Deserialize)]
 pub struct Metrics {
     pub n: usize,
     pub rmse_db: f64,

@@ -5,7 +5,7 @@
 use std::fmt::Write as _;
 use std::time::Instant;
 
-use serde::Serialize;
+use serde::{Deserialize, Serialize};
 
 use planner::scenario::World;
 
@@ -15,7 +15,7 @@ use crate::dataset::{Sample, Split};
 use crate::plots::{EpochPoint, LearningCurve, PlotError, RadarSeries};
 
 /// One model's row.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct ModelRow {
     pub name: String,
     /// `baseline`, `oracle` or `ckm`.
@@ -33,10 +33,28 @@ pub struct ModelRow {
     pub test: Metrics,
     /// Free-form details (fitted parameters, k, ...).
     pub details: serde_json::Value,
+    /// What WGAN augmentation did to this CKM in the augmentation study (CKM rows).
+    #[serde(default)]
+    pub augmentation: Option<AugmentationEffect>,
+}
+
+/// The augmentation study's result for one CKM variant, as the report's column shows it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct AugmentationEffect {
+    /// Real training links of the study's cell (its largest budget).
+    pub budget: usize,
+    /// Added WGAN links per real link (the best ratio of that budget).
+    pub ratio: f64,
+    /// `1 − MSE/MSE(real only)`, mean ± std over seeds, %.
+    pub reduction_percent: f64,
+    pub reduction_std_percent: f64,
+    pub seeds: usize,
+    /// Widths of the networks the study trained.
+    pub widths: String,
 }
 
 /// The report.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, Deserialize)]
 pub struct CkmReport {
     pub scenario: String,
     pub scenario_hash: String,
@@ -89,6 +107,7 @@ pub fn baselines(world: &World, samples: &[Sample], k: usize) -> CkmReport {
         tract_batch15_us: None,
         params: 0,
         test: metrics(&pred, &truth_gain),
+        augmentation: None,
         details: serde_json::json!({ "note": "the floor: only the i.i.d. measurement noise remains" }),
     });
 
@@ -111,6 +130,7 @@ pub fn baselines(world: &World, samples: &[Sample], k: usize) -> CkmReport {
         tract_batch15_us: None,
         params: 0,
         test: metrics(&pred, &truth_gain),
+        augmentation: None,
         details: serde_json::json!({ "note": "FSPL + η_LoS or diffraction; shadowing and noise remain" }),
     });
 
@@ -129,6 +149,7 @@ pub fn baselines(world: &World, samples: &[Sample], k: usize) -> CkmReport {
         tract_batch15_us: None,
         params: 0,
         test: metrics(&pred, &truth_gain),
+        augmentation: None,
         details: serde_json::to_value(preset).unwrap_or_default(),
     });
 
@@ -149,6 +170,7 @@ pub fn baselines(world: &World, samples: &[Sample], k: usize) -> CkmReport {
         tract_batch15_us: None,
         params: 4,
         test: metrics(&pred, &truth_gain),
+        augmentation: None,
         details: serde_json::to_value(fitted).unwrap_or_default(),
     });
 
@@ -163,6 +185,7 @@ pub fn baselines(world: &World, samples: &[Sample], k: usize) -> CkmReport {
         tract_batch15_us: None,
         params: fit_data.len() * 7,
         test: metrics(&pred, &truth_gain),
+        augmentation: None,
         details: serde_json::json!({ "k": k, "space": "GU and UAV positions, x,y / X and z / H_max" }),
     });
 
@@ -203,6 +226,7 @@ pub fn baselines(world: &World, samples: &[Sample], k: usize) -> CkmReport {
             tract_batch15_us: None,
             params: support * 6 + 3,
             test: metrics(&pred, &truth_gain),
+            augmentation: None,
             details: serde_json::json!({
                 "covariance": "exponential, nugget; range and nugget chosen on validation",
                 "selected": kr.params,
@@ -325,6 +349,7 @@ pub fn with_ckms(
             tract_batch15_us: Some(b15),
             params: model.params,
             test,
+            augmentation: None,
             details: serde_json::json!({
                 "best_epoch": model.best_epoch,
                 "epochs": model.curve.len(),
@@ -419,13 +444,13 @@ pub fn markdown(r: &CkmReport) -> String {
     );
     let _ = writeln!(
         s,
-        "| model | kind | test RMSE (dB) | MSE (dB²) | MAPE (%) | bias (dB) | train (s) | infer (µs/link) | tract 1 / 15 links (µs) | params |"
+        "| model | kind | test RMSE (dB) | MSE (dB²) | MAPE (%) | bias (dB) | train (s) | infer (µs/link) | tract 1 / 15 links (µs) | params | MSE reduction with augmentation (%) |"
     );
-    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|");
+    let _ = writeln!(s, "|---|---|---|---|---|---|---|---|---|---|---|");
     for m in &r.rows {
         let _ = writeln!(
             s,
-            "| {} | {} | {:.2} | {:.2} | {:.2} | {:+.2} | {:.2} | {:.2} | {} | {} |",
+            "| {} | {} | {:.2} | {:.2} | {:.2} | {:+.2} | {:.2} | {:.2} | {} | {} | {} |",
             m.name,
             m.kind,
             m.test.rmse_db,
@@ -438,8 +463,57 @@ pub fn markdown(r: &CkmReport) -> String {
                 (Some(a), Some(b)) => format!("{a:.1} / {b:.1}"),
                 _ => "–".into(),
             },
-            m.params
+            m.params,
+            match &m.augmentation {
+                Some(a) => format!(
+                    "{:+.1} ± {:.1} ({} links, WGAN {}×, {} widths, {} seeds)",
+                    a.reduction_percent,
+                    a.reduction_std_percent,
+                    a.budget,
+                    a.ratio,
+                    a.widths,
+                    a.seeds
+                ),
+                None if m.kind == "ckm" => "not measured".into(),
+                None => "–".into(),
+            }
         );
     }
     s
+}
+
+/// Fills each CKM row's augmentation column from the augmentation study's `cells`: the
+/// variant's largest budget, its best WGAN ratio.
+pub fn fill_augmentation(
+    report: &mut CkmReport,
+    cells: &[crate::augment_study::Cell],
+    widths: &str,
+) {
+    use crate::augment_study::Augmenter;
+    for row in report.rows.iter_mut().filter(|r| r.kind == "ckm") {
+        let name = row.name.to_lowercase();
+        let variant = crate::ckm::Variant::ALL
+            .into_iter()
+            .find(|v| name.starts_with(&format!("{}-ckm", v.name())));
+        let Some(v) = variant else { continue };
+        let largest = cells
+            .iter()
+            .filter(|c| c.variant == v && c.augmenter == Augmenter::Wgan)
+            .map(|c| c.budget)
+            .max();
+        row.augmentation = largest.and_then(|b| {
+            cells
+                .iter()
+                .filter(|c| c.variant == v && c.augmenter == Augmenter::Wgan && c.budget == b)
+                .max_by(|x, y| x.reduction_percent.total_cmp(&y.reduction_percent))
+                .map(|c| AugmentationEffect {
+                    budget: b,
+                    ratio: c.ratio,
+                    reduction_percent: c.reduction_percent,
+                    reduction_std_percent: c.reduction_std_percent,
+                    seeds: c.seeds,
+                    widths: widths.into(),
+                })
+        });
+    }
 }

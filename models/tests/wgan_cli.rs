@@ -140,11 +140,7 @@ fn bad_inputs_are_refused_naming_the_field() -> Result<()> {
     expect_err(&["wgan", "--budget", "100000"], &data, "budget 100000")?;
     // Settings.
     expect_err(&["wgan", "--batch", "0"], &data, "batch")?;
-    expect_err(
-        &["wgan", "--lipschitz", "clip", "--clip=-1"],
-        &data,
-        "clip",
-    )?;
+    expect_err(&["wgan", "--lipschitz", "clip", "--clip=-1"], &data, "clip")?;
     // A CSV with a missing column, and one with NaN.
     let missing = dir.path().join("missing.csv");
     std::fs::write(
@@ -172,11 +168,28 @@ fn bad_inputs_are_refused_naming_the_field() -> Result<()> {
 fn the_quick_augmentation_study_writes_its_table_plot_and_conclusion() -> Result<()> {
     let dir = tempfile::tempdir()?;
     let out = dir.path().join("study");
+    // The shipped CKM report, whose augmentation column the study fills.
+    let report = dir.path().join("ckm").join("report.json");
+    std::fs::create_dir_all(dir.path().join("ckm"))?;
+    std::fs::copy(
+        concat!(env!("CARGO_MANIFEST_DIR"), "/pretrained/report.json"),
+        &report,
+    )?;
     let r = Command::new(BIN)
         .args(["augment-study", "--quick", "--out"])
         .arg(&out)
+        .arg("--fill-report")
+        .arg(&report)
         .output()?;
     ok(&r)?;
+    let filled = std::fs::read_to_string(dir.path().join("ckm").join("report.md"))?;
+    ensure!(
+        filled.contains("MSE reduction with augmentation")
+            && filled.contains("(600 links, WGAN 1×, compact widths, 1 seeds)"),
+        "{filled}"
+    );
+    // The quick study has no KF row: its CKM says so rather than showing a number.
+    ensure!(filled.contains("not measured"), "{filled}");
     let md = std::fs::read_to_string(out.join("study.md"))?;
     for needle in [
         "| 600 | basic | none |",
@@ -196,5 +209,14 @@ fn the_quick_augmentation_study_writes_its_table_plot_and_conclusion() -> Result
         v["rows"]
     );
     ensure!(out.join("mse_vs_budget.svg").exists());
+    // Same binary + seed → the same rows, although the cells run in parallel.
+    let again = dir.path().join("again");
+    ok(&Command::new(BIN)
+        .args(["augment-study", "--quick", "--out"])
+        .arg(&again)
+        .output()?)?;
+    let w: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(again.join("study.json"))?)?;
+    ensure!(v["rows"] == w["rows"], "{} vs {}", v["rows"], w["rows"]);
     Ok(())
 }

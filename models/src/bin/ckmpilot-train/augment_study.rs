@@ -34,6 +34,10 @@ pub struct AugmentStudyArgs {
     /// settings.json, or a WganConfig); the shipped generator's settings if omitted.
     #[arg(long)]
     wgan_settings: Option<PathBuf>,
+    /// A CKM report (report.json of `train-ckm` or `pretrain`) whose "MSE reduction with
+    /// augmentation" column to fill from this study; its report.md is rewritten beside it.
+    #[arg(long)]
+    fill_report: Option<PathBuf>,
     /// Print the summary as JSON instead of words.
     #[arg(long)]
     json: bool,
@@ -41,6 +45,17 @@ pub struct AugmentStudyArgs {
 
 pub fn run(args: AugmentStudyArgs) -> Result<()> {
     let world = load_world(args.scenario.as_deref())?;
+    // Read the report to fill before the (long) study, so a bad path fails at once.
+    let report = match &args.fill_report {
+        Some(p) => {
+            let text =
+                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?;
+            let r: models::report::CkmReport = serde_json::from_str(&text)
+                .with_context(|| format!("{}: not a CKM report", p.display()))?;
+            Some((p.clone(), r))
+        }
+        None => None,
+    };
     let wgan: WganConfig = match &args.wgan_settings {
         Some(p) => {
             let text =
@@ -147,6 +162,12 @@ pub fn run(args: AugmentStudyArgs) -> Result<()> {
             &lines,
         )?,
     )?;
+    if let Some((path, mut r)) = report {
+        models::report::fill_augmentation(&mut r, &cells, cfg.size.name());
+        let dir = path.parent().unwrap_or(std::path::Path::new("."));
+        models::report::write(&r, dir)?;
+        tracing::info!("filled the augmentation column of {}", path.display());
+    }
     if args.json {
         println!("{}", serde_json::to_string_pretty(&cells)?);
     } else {
