@@ -10,7 +10,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use burn::nn::{BatchNorm, Linear};
-use burn::prelude::*;
 
 use planner::features::CKM_FEATURES;
 use planner::model_card::{
@@ -24,24 +23,7 @@ use crate::ckm::{CkmNet, ENV_FEATURES, POS_FEATURES, Size, TrainConfig, TrainedC
 use crate::dataset::{Sample, Split};
 use crate::onnx::{Dim, GraphBuilder, encode, value_info};
 
-fn values<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
-    let data = t.into_data();
-    Ok(data
-        .as_slice::<f32>()
-        .map_err(|e| anyhow::anyhow!("reading a weight tensor: {e:?}"))?
-        .to_vec())
-}
-
-/// Weight (`[d_in, d_out]` row-major) and bias of a Dense layer.
-fn dense_params(l: &Linear) -> Result<(Vec<f32>, Vec<f32>, usize, usize)> {
-    let [d_in, d_out] = l.weight.val().dims();
-    let w = values(l.weight.val())?;
-    let b = match &l.bias {
-        Some(b) => values(b.val())?,
-        None => vec![0.0; d_out],
-    };
-    Ok((w, b, d_in, d_out))
-}
+use crate::onnx::{linear_params as dense_params, tensor_values as values};
 
 /// A Dense followed by an inference-mode BatchNorm, folded into one Dense.
 fn folded(l: &Linear, bn: &BatchNorm) -> Result<(Vec<f32>, Vec<f32>, usize, usize)> {

@@ -55,6 +55,26 @@ pub fn value_info(name: &str, dims: &[Dim], doc: &str) -> pb::ValueInfoProto {
     }
 }
 
+/// The values of a float tensor (a trained weight), row-major.
+pub fn tensor_values<const D: usize>(t: burn::prelude::Tensor<D>) -> anyhow::Result<Vec<f32>> {
+    Ok(t.into_data()
+        .as_slice::<f32>()
+        .map_err(|e| anyhow::anyhow!("reading a weight tensor: {e:?}"))?
+        .to_vec())
+}
+
+/// Weight (`[d_in, d_out]` row-major, burn's layout), bias (zeros if none), `d_in`, `d_out` of a
+/// Dense layer.
+pub fn linear_params(l: &burn::nn::Linear) -> anyhow::Result<(Vec<f32>, Vec<f32>, usize, usize)> {
+    let [d_in, d_out] = l.weight.val().dims();
+    let w = tensor_values(l.weight.val())?;
+    let b = match &l.bias {
+        Some(b) => tensor_values(b.val())?,
+        None => vec![0.0; d_out],
+    };
+    Ok((w, b, d_in, d_out))
+}
+
 /// Builds a graph node by node; every helper returns the name of its output.
 #[derive(Debug, Default)]
 pub struct GraphBuilder {
@@ -138,6 +158,12 @@ impl GraphBuilder {
         let w = self.constant_f32("w", &[d_in as i64, d_out as i64], w);
         let b = self.constant_f32("b", &[d_out as i64], b);
         self.node("Gemm", &[x, &w, &b], vec![])
+    }
+
+    /// A burn Dense layer as Gemm.
+    pub fn linear(&mut self, x: &str, l: &burn::nn::Linear) -> anyhow::Result<String> {
+        let (w, b, d_in, d_out) = linear_params(l)?;
+        Ok(self.dense(x, &w, &b, d_in, d_out))
     }
 
     pub fn relu(&mut self, x: &str) -> String {

@@ -8,7 +8,6 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, ensure};
-use burn::prelude::*;
 
 use planner::env::EnvConfig;
 use planner::mission::{ACTION_DIM, MissionParams};
@@ -23,13 +22,6 @@ use super::config::PpoConfig;
 use super::net::ActorCritic;
 use super::normalize::{NORM_EPS, RunningMeanStd};
 use crate::onnx::{Dim, GraphBuilder, encode, value_info};
-
-fn values<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
-    Ok(t.into_data()
-        .as_slice::<f32>()
-        .map_err(|e| anyhow::anyhow!("reading a weight tensor: {e:?}"))?
-        .to_vec())
-}
 
 /// What the card records about a finished run besides the network.
 #[derive(Debug, Clone)]
@@ -98,13 +90,8 @@ pub fn to_onnx(net: &ActorCritic, card: &PolicyCard) -> Result<Vec<u8>> {
     let mut h = g.clip(&x, -clip, clip);
     let layers = &net.actor.layers;
     for (k, l) in layers.iter().enumerate() {
-        let [d_in, d_out] = l.weight.val().dims();
-        let w = values(l.weight.val())?;
-        let b = match &l.bias {
-            Some(b) => values(b.val())?,
-            None => vec![0.0; d_out],
-        };
-        let z = g.dense(&h, &w, &b, d_in, d_out);
+        let [_, d_out] = l.weight.val().dims();
+        let z = g.linear(&h, l)?;
         if k + 1 < layers.len() {
             h = g.tanh(&z);
         } else {
@@ -153,6 +140,7 @@ pub fn write(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use burn::prelude::*;
     use crate::onnx::TractRunner;
     use planner::scenario::Scenario;
     use rand::{Rng, SeedableRng, rngs::StdRng};

@@ -12,7 +12,6 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result, bail, ensure};
-use burn::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use planner::a2g::{MIN_LINK_DISTANCE_M, fspl_db};
@@ -118,13 +117,6 @@ pub fn card(model: &TrainedWgan, world: &World, real: &[crate::dataset::Sample])
     }
 }
 
-fn values<const D: usize>(t: Tensor<D>) -> Result<Vec<f32>> {
-    Ok(t.into_data()
-        .as_slice::<f32>()
-        .map_err(|e| anyhow::anyhow!("reading a weight tensor: {e:?}"))?
-        .to_vec())
-}
-
 /// `x·scale + offset` with scalar constants.
 fn scale_shift(g: &mut GraphBuilder, x: &str, scale: f64, offset: f64) -> String {
     let s = g.constant_f32("scale", &[1], &[scale as f32]);
@@ -160,13 +152,7 @@ pub fn to_onnx(model: &TrainedWgan, card: &WganCard) -> Result<Vec<u8>> {
     let layers = &model.generator.mlp.layers;
     let mut h = input;
     for (k, l) in layers.iter().enumerate() {
-        let [d_in, d_out] = l.weight.val().dims();
-        let w = values(l.weight.val())?;
-        let b = match &l.bias {
-            Some(b) => values(b.val())?,
-            None => vec![0.0; d_out],
-        };
-        h = g.dense(&h, &w, &b, d_in, d_out);
+        h = g.linear(&h, l)?;
         if k + 1 < layers.len() {
             h = g.relu(&h);
         }

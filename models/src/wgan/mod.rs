@@ -25,9 +25,21 @@ pub use nets::Lipschitz;
 pub use train::{EpochLog, TrainedWgan, WganConfig, WganError};
 
 /// The settings of the shipped generator (`models/pretrained/augmentation/`), chosen by the
-/// comparison in its README.
+/// comparison in its README: the gain for given positions (conditional, from the positions'
+/// CKM features), the physical transform, and the gradient penalty with WGAN-GP's optimiser
+/// (β = (0.5, 0.9), n_critic 5; lr 3e-4, the rate at which the toy test converges).
 pub fn shipped_config() -> WganConfig {
-    WganConfig::default()
+    WganConfig {
+        mode: Mode::Conditional,
+        transform: Transform::Physical,
+        lipschitz: Lipschitz::Gp { lambda: 10.0 },
+        lr: 3e-4,
+        beta1: 0.5,
+        beta2: 0.9,
+        n_critic: 5,
+        epochs: 150,
+        ..WganConfig::default()
+    }
 }
 
 #[cfg(test)]
