@@ -140,8 +140,8 @@ pub fn write(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use burn::prelude::*;
     use crate::onnx::TractRunner;
+    use burn::prelude::*;
     use planner::scenario::Scenario;
     use rand::{Rng, SeedableRng, rngs::StdRng};
 
