@@ -39,4 +39,6 @@ for seed in 1 2 3; do
 done
 "$bin" wgan --data "$work/dataset.csv" --budget 5000 --epochs 150 --seed 1 \
   --mode conditional --transform physical --lipschitz gp "${gp[@]}" --out "$dest/generator"
+# The samples are not shipped: `ckmpilot-train generate` writes them again from the ONNX.
+rm -f "$dest/generator/synthetic.csv"
 "$bin" augment-study --out "$dest/study" --fill-report models/pretrained/report.json

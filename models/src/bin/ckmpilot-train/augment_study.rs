@@ -27,6 +27,10 @@ pub struct AugmentStudyArgs {
     /// Added links per real link, comma-separated (default: 1,4).
     #[arg(long, value_delimiter = ',')]
     ratios: Option<Vec<f64>>,
+    /// Links of the real dataset the budgets, validation and test links come from (default
+    /// 60,000: 35,670 training links; a 50,000-link budget needs about 90,000).
+    #[arg(long)]
+    samples: Option<usize>,
     /// Seeds per cell (1..=N; default 3, or 1 with --quick).
     #[arg(long)]
     seeds: Option<u64>,
@@ -78,6 +82,9 @@ pub fn run(args: AugmentStudyArgs) -> Result<()> {
     }
     if let Some(r) = args.ratios {
         cfg.ratios = r;
+    }
+    if let Some(n) = args.samples {
+        cfg.dataset.samples = n;
     }
     if let Some(n) = args.seeds {
         anyhow::ensure!(n >= 1, "--seeds must be at least 1");
