@@ -1,12 +1,12 @@
 //! The exported WGAN generators pass `onnx.checker` (full check) and onnxruntime agrees with
-//! tract on them, for both modes and both transforms.
+//! tract on them, for every mode and transform.
 
 use anyhow::{Context, Result};
 
 use models::dataset::{DatasetConfig, generate};
 use models::onnx::TractRunner;
 use models::wgan::export::{card, io, write};
-use models::wgan::train::{noise_for, train};
+use models::wgan::train::{KINDS, noise_for, train};
 use models::wgan::{Mode, Transform, WganConfig};
 use planner::scenario::Scenario;
 
@@ -22,19 +22,8 @@ fn onnxruntime_accepts_every_generator_and_agrees_with_tract() -> Result<()> {
         |_| {},
     )?;
     let dir = tempfile::tempdir()?;
-    for (mode, transform) in [
-        (Mode::Joint, Transform::MinMax),
-        (Mode::Joint, Transform::Physical),
-        (Mode::Conditional, Transform::Physical),
-    ] {
-        let cfg = WganConfig {
-            mode,
-            transform,
-            epochs: 2,
-            generator_widths: vec![32, 32],
-            critic_widths: vec![32],
-            ..WganConfig::default()
-        };
+    for (mode, transform) in KINDS {
+        let cfg = WganConfig::smoke(mode, transform);
         let model = train(&world, &real, &cfg, |_| {})?;
         let c = card(&model, &world, &real);
         let sub = dir
@@ -49,7 +38,9 @@ fn onnxruntime_accepts_every_generator_and_agrees_with_tract() -> Result<()> {
         if mode == Mode::Conditional {
             let links: Vec<_> = real.iter().take(n).map(|s| (s.gu, s.uav)).collect();
             data.push(models::wgan::train::conditions(&world, &links));
-            data.push(links.iter().map(|(g, u)| (u - g).norm() as f32).collect());
+            if transform == Transform::Physical {
+                data.push(links.iter().map(|(g, u)| (u - g).norm() as f32).collect());
+            }
         }
         let cols: Vec<usize> = inputs.iter().map(|t| t.shape[1] as usize).collect();
         let refs: Vec<&[f32]> = data.iter().map(Vec::as_slice).collect();

@@ -413,21 +413,8 @@ mod tests {
             |_| {},
         )?;
         let dir = tempfile::tempdir()?;
-        for (mode, transform) in [
-            (Mode::Joint, Transform::MinMax),
-            (Mode::Joint, Transform::Physical),
-            (Mode::Conditional, Transform::MinMax),
-            (Mode::Conditional, Transform::Physical),
-        ] {
-            let cfg = WganConfig {
-                mode,
-                transform,
-                epochs: 2,
-                generator_widths: vec![32, 32],
-                critic_widths: vec![32],
-                ..WganConfig::default()
-            };
-            let model = train(&world, &real, &cfg, |_| {})?;
+        for (mode, transform) in crate::wgan::train::KINDS {
+            let model = train(&world, &real, &WganConfig::smoke(mode, transform), |_| {})?;
             let c = card(&model, &world, &real);
             let (onnx, _) = write(dir.path(), &model, &c)?;
             let g = OnnxGenerator::load(&onnx)?;

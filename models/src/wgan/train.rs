@@ -96,7 +96,28 @@ fn bad(field: &'static str, value: impl ToString, why: &'static str) -> WganErro
     }
 }
 
+/// Every generator kind: mode × transform.
+pub const KINDS: [(Mode, Transform); 4] = [
+    (Mode::Joint, Transform::MinMax),
+    (Mode::Joint, Transform::Physical),
+    (Mode::Conditional, Transform::MinMax),
+    (Mode::Conditional, Transform::Physical),
+];
+
 impl WganConfig {
+    /// Tiny settings for smoke runs and interface tests (2 epochs, 32-wide networks): a
+    /// generator of the right shape, not a good one.
+    pub fn smoke(mode: Mode, transform: Transform) -> Self {
+        WganConfig {
+            mode,
+            transform,
+            epochs: 2,
+            generator_widths: vec![32, 32],
+            critic_widths: vec![32],
+            ..WganConfig::default()
+        }
+    }
+
     /// Refuses settings that cannot train.
     pub fn validate(&self) -> Result<(), WganError> {
         let positive = |field, v: usize| {
