@@ -23,7 +23,7 @@ use super::codec::{Codec, Mode, POSITIONS, Transform};
 use super::train::{TrainedWgan, WganConfig};
 use crate::onnx::{Dim, GraphBuilder, encode, value_info};
 
-pub const WGAN_CARD_FORMAT: &str = "ckmpilot.wgan";
+pub const WGAN_CARD_FORMAT: &str = "ckmpilot-wgan";
 pub const WGAN_CARD_VERSION: u32 = 1;
 pub const INPUT_NOISE: &str = "noise";
 pub const INPUT_FEATURES: &str = "features";
@@ -36,7 +36,7 @@ pub const OUTPUT_GAIN: &str = "gain_db";
 #[serde(deny_unknown_fields)]
 pub struct WganCard {
     pub format: String,
-    pub version: u32,
+    pub card_version: u32,
     pub mode: Mode,
     pub noise_dim: usize,
     pub inputs: Vec<TensorSpec>,
@@ -98,7 +98,7 @@ pub fn card(model: &TrainedWgan, world: &World, real: &[crate::dataset::Sample])
     let (inputs, outputs) = io(&model.codec, model.cfg.noise_dim);
     WganCard {
         format: WGAN_CARD_FORMAT.into(),
-        version: WGAN_CARD_VERSION,
+        card_version: WGAN_CARD_VERSION,
         mode: model.codec.mode,
         noise_dim: model.cfg.noise_dim,
         inputs,
@@ -263,15 +263,22 @@ impl OnnxGenerator {
     /// Reads `path` and its card; refuses a card of another format or version, or a graph whose
     /// inputs differ from the card's.
     pub fn load(path: &Path) -> Result<Self> {
-        let (_, card): (_, WganCard) = inference::model_file::read(path)
+        let (_, value): (_, serde_json::Value) = inference::model_file::read(path)
             .with_context(|| format!("reading {}", path.display()))?;
+        let format = value
+            .get("format")
+            .and_then(|f| f.as_str())
+            .unwrap_or("none");
+        let version = value.get("card_version").and_then(serde_json::Value::as_u64);
+        let shown = version.map_or_else(|| "none".to_string(), |v| v.to_string());
         ensure!(
-            card.format == WGAN_CARD_FORMAT && card.version == WGAN_CARD_VERSION,
-            "{}: card format {} v{}, expected {WGAN_CARD_FORMAT} v{WGAN_CARD_VERSION}",
+            format == WGAN_CARD_FORMAT && version == Some(u64::from(WGAN_CARD_VERSION)),
+            "{}: its card is of format `{format}` (card version {shown}), not a WGAN generator's \
+             (`{WGAN_CARD_FORMAT}` card version {WGAN_CARD_VERSION})",
             path.display(),
-            card.format,
-            card.version
         );
+        let card: WganCard = serde_json::from_value(value)
+            .with_context(|| format!("{}: the generator's card", path.display()))?;
         let bytes = std::fs::read(path).with_context(|| format!("reading {}", path.display()))?;
         let cols: Vec<usize> = card.inputs.iter().map(|t| t.shape[1] as usize).collect();
         let runner = crate::onnx::TractRunner::new(&bytes, &cols, GENERATE_BATCH)
