@@ -269,7 +269,9 @@ impl OnnxGenerator {
             .get("format")
             .and_then(|f| f.as_str())
             .unwrap_or("none");
-        let version = value.get("card_version").and_then(serde_json::Value::as_u64);
+        let version = value
+            .get("card_version")
+            .and_then(serde_json::Value::as_u64);
         let shown = version.map_or_else(|| "none".to_string(), |v| v.to_string());
         ensure!(
             format == WGAN_CARD_FORMAT && version == Some(u64::from(WGAN_CARD_VERSION)),
