@@ -22,6 +22,7 @@ use burn::optim::decay::WeightDecayConfig;
 use burn::optim::{AdamConfig, GradientsParams};
 use burn::prelude::*;
 use burn::tensor::activation::relu;
+use nalgebra::Vector3;
 use rand::seq::SliceRandom;
 use rand::{SeedableRng, rngs::StdRng};
 use serde::{Deserialize, Serialize};
@@ -88,6 +89,19 @@ impl GainNorm {
     }
 }
 
+/// The shared CKM features of (GU, UAV) links, `n × CKM_FEATURES` row-major.
+pub fn link_features<'a>(
+    site: &Site,
+    spec: &FeatureSpec,
+    links: impl ExactSizeIterator<Item = (&'a Vector3<f64>, &'a Vector3<f64>)>,
+) -> Vec<f32> {
+    let mut x = vec![0.0f32; links.len() * CKM_FEATURES];
+    for ((gu, uav), row) in links.zip(x.chunks_mut(CKM_FEATURES)) {
+        ckm_features(site, spec, gu, uav, row);
+    }
+    x
+}
+
 /// Features, A2G prior and target of a set of links, ready for the network.
 #[derive(Debug, Clone)]
 pub struct CkmData {
@@ -109,13 +123,9 @@ impl CkmData {
         samples: &[Sample],
     ) -> Self {
         let n = samples.len();
-        let mut x = vec![0.0f32; n * CKM_FEATURES];
-        for (s, row) in samples.iter().zip(x.chunks_mut(CKM_FEATURES)) {
-            ckm_features(site, spec, &s.gu, &s.uav, row);
-        }
         CkmData {
             n,
-            x,
+            x: link_features(site, spec, samples.iter().map(|s| (&s.gu, &s.uav))),
             a2g_gain_db: samples
                 .iter()
                 .map(|s| -a2g.mean_loss_db(carrier_hz, &s.uav, &s.gu))

@@ -23,15 +23,15 @@ use crate::ckm::{CkmNet, ENV_FEATURES, POS_FEATURES, Size, TrainConfig, TrainedC
 use crate::dataset::{Sample, Split};
 use crate::onnx::{Dim, GraphBuilder, encode, value_info};
 
-use crate::onnx::{linear_params as dense_params, tensor_values as values};
+use crate::onnx::{linear_params, tensor_values};
 
 /// A Dense followed by an inference-mode BatchNorm, folded into one Dense.
 fn folded(l: &Linear, bn: &BatchNorm) -> Result<(Vec<f32>, Vec<f32>, usize, usize)> {
-    let (w, b, d_in, d_out) = dense_params(l)?;
-    let gamma = values(bn.gamma.val())?;
-    let beta = values(bn.beta.val())?;
-    let mean = values(bn.running_mean.value())?;
-    let var = values(bn.running_var.value())?;
+    let (w, b, d_in, d_out) = linear_params(l)?;
+    let gamma = tensor_values(bn.gamma.val())?;
+    let beta = tensor_values(bn.beta.val())?;
+    let mean = tensor_values(bn.running_mean.value())?;
+    let var = tensor_values(bn.running_var.value())?;
     let s: Vec<f64> = (0..d_out)
         .map(|j| f64::from(gamma[j]) / (f64::from(var[j]) + bn.epsilon).sqrt())
         .collect();
@@ -71,17 +71,17 @@ pub fn to_onnx(net: &CkmNet, card: &CkmCard) -> Result<Vec<u8>> {
     } else {
         g.concat_columns(&[&pos, &e])
     };
-    let h = dense(&mut g, &cat, &dense_params(&net.input)?);
+    let h = dense(&mut g, &cat, &linear_params(&net.input)?);
     let mut h = g.relu(&h);
     for b in &net.blocks {
-        let a = dense(&mut g, &h, &dense_params(&b.fc1)?);
+        let a = dense(&mut g, &h, &linear_params(&b.fc1)?);
         let a = g.relu(&a);
-        let a = dense(&mut g, &a, &dense_params(&b.fc2)?);
+        let a = dense(&mut g, &a, &linear_params(&b.fc2)?);
         let a = g.relu(&a);
-        let s = dense(&mut g, &h, &dense_params(&b.skip)?);
+        let s = dense(&mut g, &h, &linear_params(&b.skip)?);
         h = g.add(&a, &s);
     }
-    let mut out = dense(&mut g, &h, &dense_params(&net.head)?);
+    let mut out = dense(&mut g, &h, &linear_params(&net.head)?);
     if net.variant == 2 {
         out = g.add(&out, &prior);
     }

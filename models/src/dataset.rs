@@ -152,21 +152,13 @@ pub fn generate(
     let mut noise_rng = StdRng::seed_from_u64(derive_seed(cfg.seed, "measurement-noise"));
     let s = &world.scenario;
     let f = world.fence;
-    let z_gu = s.gus.height_m;
-    let street = |rng: &mut StdRng| -> Result<Vector3<f64>> {
-        let p = world
-            .site
-            .random_street_point(rng, s.area.size_m, 10_000)
-            .context("the site has no free street to place a GU")?;
-        Ok(Vector3::new(p[0], p[1], z_gu))
-    };
     let mut samples = Vec::with_capacity(cfg.samples);
     match cfg.mode {
         SamplingMode::Uniform => {
             let regions = 4usize;
             let splits = split_groups(regions * regions, cfg, &mut rng);
             while samples.len() < cfg.samples {
-                let gu = street(&mut rng)?;
+                let gu = street_gu(world, &mut rng)?;
                 let uav = Vector3::new(
                     rng.random_range(f.min_enu_m[0]..=f.max_enu_m[0]),
                     rng.random_range(f.min_enu_m[1]..=f.max_enu_m[1]),
@@ -218,6 +210,16 @@ pub fn generate(
     Ok(samples)
 }
 
+/// A GU on a random street point of `world`'s site, at the scenario's GU height.
+fn street_gu(world: &World, rng: &mut StdRng) -> Result<Vector3<f64>> {
+    let s = &world.scenario;
+    let p = world
+        .site
+        .random_street_point(rng, s.area.size_m, 10_000)
+        .context("the site has no free street to place a GU")?;
+    Ok(Vector3::new(p[0], p[1], s.gus.height_m))
+}
+
 /// Measurement flights over `world` until they hold at least `links` GU–UAV links: each draws
 /// `cfg.gus_per_flight` GUs on streets and a polyline of 3–6 legs through the flight box,
 /// sampled every `cfg.step_m`.
@@ -227,19 +229,12 @@ fn draw_flights(
     links: usize,
     rng: &mut StdRng,
 ) -> Result<Vec<Flight>> {
-    let s = &world.scenario;
     let f = world.fence;
     let mut flights: Vec<Flight> = vec![];
     let mut total = 0;
     while total < links {
         let gus = (0..cfg.gus_per_flight.max(1))
-            .map(|_| {
-                let p = world
-                    .site
-                    .random_street_point(rng, s.area.size_m, 10_000)
-                    .context("the site has no free street to place a GU")?;
-                Ok(Vector3::new(p[0], p[1], s.gus.height_m))
-            })
+            .map(|_| street_gu(world, rng))
             .collect::<Result<Vec<_>>>()?;
         let legs = rng.random_range(3..=6);
         let mut corners = vec![];

@@ -202,6 +202,14 @@ impl GraphBuilder {
         self.node("Mul", &[&d, &s], vec![])
     }
 
+    /// `x·scale + offset` with scalar constants.
+    pub fn scale_shift(&mut self, x: &str, scale: f64, offset: f64) -> String {
+        let s = self.constant_f32("scale", &[1], &[scale as f32]);
+        let o = self.constant_f32("offset", &[1], &[offset as f32]);
+        let m = self.node("Mul", &[x, &s], vec![]);
+        self.node("Add", &[&m, &o], vec![])
+    }
+
     /// `x·scale + offset` with scalar constants, into a named output.
     pub fn affine_out(&mut self, x: &str, scale: f32, offset: f32, output: &str) {
         let s = self.constant_f32("scale", &[1], &[scale]);

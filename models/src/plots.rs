@@ -27,12 +27,27 @@ pub enum PlotError {
 }
 
 impl PlotError {
-    fn draw(chart: &'static str) -> impl FnOnce(Box<dyn std::error::Error>) -> PlotError {
+    /// Maps a drawing failure of `chart` to [`PlotError::Draw`].
+    pub(crate) fn draw(
+        chart: &'static str,
+    ) -> impl FnOnce(Box<dyn std::error::Error>) -> PlotError {
         move |e| PlotError::Draw {
             chart,
             message: e.to_string(),
         }
     }
+}
+
+/// The legend of every chart here: the series labels on a translucent white box with a black
+/// border.
+pub(crate) fn draw_legend<'a, DB: DrawingBackend + 'a, CT: CoordTranslate>(
+    chart: &mut ChartContext<'a, DB, CT>,
+) -> Result<(), DrawingAreaErrorKind<DB::ErrorType>> {
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()
 }
 
 /// One model on the radar chart: its legend label and its raw values, one per axis (in the
@@ -215,11 +230,7 @@ fn draw_curves(
             colour.into(),
         ))?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
+    draw_legend(&mut chart)?;
     root.present()?;
     Ok(())
 }
@@ -444,11 +455,7 @@ fn draw_lines(
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
         chart.draw_series(l.points.iter().map(|p| Circle::new(*p, 3, colour.filled())))?;
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
+    draw_legend(&mut chart)?;
     root.present()?;
     Ok(())
 }

@@ -117,22 +117,13 @@ pub fn card(model: &TrainedWgan, world: &World, real: &[crate::dataset::Sample])
     }
 }
 
-/// `x·scale + offset` with scalar constants.
-fn scale_shift(g: &mut GraphBuilder, x: &str, scale: f64, offset: f64) -> String {
-    let s = g.constant_f32("scale", &[1], &[scale as f32]);
-    let o = g.constant_f32("offset", &[1], &[offset as f32]);
-    let m = g.node("Mul", &[x, &s], vec![]);
-    g.node("Add", &[&m, &o], vec![])
-}
-
 /// `−(e + FSPL(d))` for excess loss `e` and distance `d` (`[batch, 1]` each).
 fn gain_from_excess(g: &mut GraphBuilder, excess: &str, distance: &str, carrier_hz: f64) -> String {
     let floor = g.constant_f32("min_distance", &[1], &[MIN_LINK_DISTANCE_M as f32]);
     let d = g.node("Max", &[distance, &floor], vec![]);
     let ln = g.node("Log", &[&d], vec![]);
     // FSPL(d) = (20/ln 10)·ln d + FSPL(1 m).
-    let fspl = scale_shift(
-        g,
+    let fspl = g.scale_shift(
         &ln,
         20.0 / std::f64::consts::LN_10,
         fspl_db(carrier_hz, 1.0),
@@ -165,7 +156,7 @@ pub fn to_onnx(model: &TrainedWgan, card: &WganCard) -> Result<Vec<u8>> {
         })
         .collect();
     let value = out_cols.pop().context("the generator has no output")?;
-    let value = scale_shift(&mut g, &value, codec.value_scale, codec.value_offset);
+    let value = g.scale_shift(&value, codec.value_scale, codec.value_offset);
     let (inputs, outputs) = io(codec, model.cfg.noise_dim);
     let dims = |t: &TensorSpec| -> Vec<Dim> {
         t.shape
@@ -182,12 +173,12 @@ pub fn to_onnx(model: &TrainedWgan, card: &WganCard) -> Result<Vec<u8>> {
                     // A batch-shaped constant column: 0·(first output) + value.
                     Some(v) => {
                         let first = g.columns(&h, 0, 1);
-                        scale_shift(&mut g, &first, 0.0, v)
+                        g.scale_shift(&first, 0.0, v)
                     }
                     None => {
                         let m = free.next().context("fewer outputs than free columns")?;
                         let (lo, hi) = (codec.lo[k], codec.hi[k]);
-                        scale_shift(&mut g, &m, (hi - lo) / 2.0, (hi + lo) / 2.0)
+                        g.scale_shift(&m, (hi - lo) / 2.0, (hi + lo) / 2.0)
                     }
                 };
                 pos.push(col);

@@ -3,19 +3,12 @@
 
 use plotters::prelude::*;
 
-use crate::plots::PlotError;
+use crate::plots::{PlotError, draw_legend};
 
 const REAL: RGBColor = RGBColor(31, 119, 180);
 const SYNTH: RGBColor = RGBColor(214, 39, 40);
 /// Points per scatter panel (an even subsample beyond it).
 const SCATTER_POINTS: usize = 4000;
-
-fn draw_err(chart: &'static str) -> impl FnOnce(Box<dyn std::error::Error>) -> PlotError {
-    move |e| PlotError::Draw {
-        chart,
-        message: e.to_string(),
-    }
-}
 
 fn span(v: &[f64]) -> (f64, f64) {
     let (a, b) = v
@@ -51,7 +44,7 @@ pub fn marginals_svg(
     synthetic: &[Vec<f64>],
 ) -> Result<String, PlotError> {
     let mut svg = String::new();
-    draw_marginals(names, real, synthetic, &mut svg).map_err(draw_err("marginals"))?;
+    draw_marginals(names, real, synthetic, &mut svg).map_err(PlotError::draw("marginals"))?;
     Ok(svg)
 }
 
@@ -95,11 +88,7 @@ fn draw_marginals(
                 .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 16, y)], colour));
         }
         if k == 0 {
-            chart
-                .configure_series_labels()
-                .background_style(WHITE.mix(0.8))
-                .border_style(BLACK)
-                .draw()?;
+            draw_legend(&mut chart)?;
         }
     }
     root.present()?;
@@ -121,7 +110,7 @@ pub fn side_by_side_svg(
 ) -> Result<String, PlotError> {
     let mut svg = String::new();
     draw_side_by_side(title, x_label, y_label, real, synthetic, &mut svg)
-        .map_err(draw_err("scatter"))?;
+        .map_err(PlotError::draw("scatter"))?;
     Ok(svg)
 }
 
@@ -170,7 +159,7 @@ fn draw_side_by_side(
 /// The training curves: the critic's Wasserstein estimate and the generator's loss per epoch.
 pub fn curves_svg(epochs: &[(usize, f64, f64)]) -> Result<String, PlotError> {
     let mut svg = String::new();
-    draw_curves(epochs, &mut svg).map_err(draw_err("WGAN training curves"))?;
+    draw_curves(epochs, &mut svg).map_err(PlotError::draw("WGAN training curves"))?;
     Ok(svg)
 }
 
@@ -211,11 +200,7 @@ fn draw_curves(
             .label(label)
             .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour));
     }
-    chart
-        .configure_series_labels()
-        .background_style(WHITE.mix(0.8))
-        .border_style(BLACK)
-        .draw()?;
+    draw_legend(&mut chart)?;
     root.present()?;
     Ok(())
 }

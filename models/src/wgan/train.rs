@@ -15,7 +15,7 @@ use rand::{SeedableRng, rngs::StdRng};
 use rand_distr::{Distribution, StandardNormal};
 use serde::{Deserialize, Serialize};
 
-use planner::features::{CKM_FEATURES, ckm_features};
+use planner::features::CKM_FEATURES;
 use planner::scenario::World;
 use planner::seed::derive_seed;
 
@@ -257,6 +257,24 @@ pub fn train_rows(
             })
             .collect()
     };
+    // `b` generated rows as the critic sees them, [condition, G(z, condition)], for the `b`
+    // conditions `cond` (empty when unconditional); `detach` cuts the generator from the graph
+    // (the critic's steps).
+    let fake_rows =
+        |generator: &Generator, cond: Vec<f32>, b: usize, detach: bool, rng: &mut StdRng| {
+            let z = matrix(noise(rng, b, nz), b, nz, &device);
+            let cond = (dc > 0).then(|| matrix(cond, b, dc, &device));
+            let g_in = match &cond {
+                Some(c) => Tensor::cat(vec![z, c.clone()], 1),
+                None => z,
+            };
+            let out = generator.forward(g_in, tanh_out);
+            let out = if detach { out.detach() } else { out };
+            match cond {
+                Some(c) => Tensor::cat(vec![c, out], 1),
+                None => out,
+            }
+        };
     for epoch in 1..=cfg.epochs {
         idx.shuffle(&mut rng);
         let chunks: Vec<&[usize]> = idx.chunks(cfg.batch).collect();
@@ -267,19 +285,7 @@ pub fn train_rows(
                 let b = chunk.len();
                 let cond = gather(&rows.cond, dc, chunk);
                 let real = matrix(real_rows(chunk), b, dc + d, &device);
-                let z = matrix(noise(&mut rng, b, nz), b, nz, &device);
-                let cond_t = matrix(cond.clone(), b, dc, &device);
-                let g_in = if dc > 0 {
-                    Tensor::cat(vec![z, cond_t.clone()], 1)
-                } else {
-                    z
-                };
-                let out = generator.forward(g_in, tanh_out).detach();
-                let fake = if dc > 0 {
-                    Tensor::cat(vec![cond_t, out], 1)
-                } else {
-                    out
-                };
+                let fake = fake_rows(&generator, cond.clone(), b, true, &mut rng);
                 if let Some(s) = spectral.as_mut() {
                     s.iterate(&critic);
                 }
@@ -311,19 +317,7 @@ pub fn train_rows(
                 last_cond = cond;
             }
             let b = group[group.len() - 1].len();
-            let z = matrix(noise(&mut rng, b, nz), b, nz, &device);
-            let cond_t = matrix(last_cond, b, dc, &device);
-            let g_in = if dc > 0 {
-                Tensor::cat(vec![z, cond_t.clone()], 1)
-            } else {
-                z
-            };
-            let out = generator.forward(g_in, tanh_out);
-            let fake = if dc > 0 {
-                Tensor::cat(vec![cond_t, out], 1)
-            } else {
-                out
-            };
+            let fake = fake_rows(&generator, last_cond, b, false, &mut rng);
             let layers = critic.effective(spectral.as_ref());
             let loss_g = critic_forward(&layers, fake).mean().neg();
             sums[2] += scalar(loss_g.clone().detach());
@@ -378,12 +372,11 @@ pub fn conditions(
     world: &World,
     links: &[(nalgebra::Vector3<f64>, nalgebra::Vector3<f64>)],
 ) -> Vec<f32> {
-    let spec = feature_spec(world);
-    let mut x = vec![0.0f32; links.len() * CKM_FEATURES];
-    for ((gu, uav), row) in links.iter().zip(x.chunks_mut(CKM_FEATURES)) {
-        ckm_features(&world.site, &spec, gu, uav, row);
-    }
-    x
+    crate::ckm::link_features(
+        &world.site,
+        &feature_spec(world),
+        links.iter().map(|(gu, uav)| (gu, uav)),
+    )
 }
 
 /// Trains a WGAN of `cfg.mode` on `real`.
