@@ -14,7 +14,7 @@ use planner::export::summary::PlanSummary;
 use planner::export::{ExportError, csv, geo, waypoints};
 use planner::geodesy::LocalFrame;
 use planner::kinematics::heading_pitch_of;
-use planner::mission::gu_finished;
+use planner::mission::{Planner, gu_finished};
 use planner::rollout::{MissionLog, run_mission};
 use planner::scenario::World;
 use planner::trajectory::{Trajectory, TrajectoryPoint};
@@ -108,9 +108,20 @@ pub fn fly_in_process(
     planning: Arc<dyn ChannelModel>,
     flavour: Flavour,
 ) -> Result<(MissionLog, FlightReport), PlanError> {
+    let planner = choice.build(world, planning.as_ref())?;
+    fly_planner_in_process(world, planner, planning, flavour)
+}
+
+/// [`fly_in_process`] with a planner already built.
+pub fn fly_planner_in_process(
+    world: &World,
+    planner: Box<dyn Planner>,
+    planning: Arc<dyn ChannelModel>,
+    flavour: Flavour,
+) -> Result<(MissionLog, FlightReport), PlanError> {
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
     let delivery_channel = truth.name().to_owned();
-    let mission = crate::setup::mission(world, choice, planning, truth)?;
+    let mission = crate::setup::mission_with(world, planner, planning, truth);
     let cfg = FlyConfig {
         flavour: Some(flavour),
         ..FlyConfig::default()
@@ -168,15 +179,23 @@ pub fn run(
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
     let cfg = world.scenario.env;
     let params = planner::mission::MissionParams::from_world(world);
-    let log = match engine {
+    let started = std::time::Instant::now();
+    let mut planner = choice.build(world, planning.as_ref())?;
+    let plan_time_s = started.elapsed().as_secs_f64();
+    let (log, planner_report) = match engine {
         Engine::Mdp => {
             let mut env = MissionEnv::new(world, planning.clone(), cfg)
                 .map_err(PlanError::Env)?
                 .with_delivery_channel(truth.clone());
-            let mut planner = choice.build(world, planning.as_ref())?;
-            run_mission(&mut env, planner.as_mut()).map_err(PlanError::Mission)?
+            let log = run_mission(&mut env, planner.as_mut()).map_err(PlanError::Mission)?;
+            (log, planner.planning_report())
         }
-        Engine::Loop => fly_in_process(world, choice, planning.clone(), firmware)?.0,
+        Engine::Loop => {
+            // The report as planned (the loop consumes the planner).
+            let report = planner.planning_report();
+            let log = fly_planner_in_process(world, planner, planning.clone(), firmware)?.0;
+            (log, report)
+        }
     };
     let evaluation = evaluate(
         &log.trajectory,
@@ -192,7 +211,9 @@ pub fn run(
         cfg.return_radius_m,
         BoundConfig::default(),
     );
-    let summary = PlanSummary::new(&world.scenario, planning.name(), &evaluation, &lower_bound);
+    let mut summary = PlanSummary::new(&world.scenario, planning.name(), &evaluation, &lower_bound);
+    summary.plan_time_s = Some(plan_time_s);
+    summary.planner_report = planner_report;
 
     std::fs::create_dir_all(out).map_err(|source| PlanError::CreateDir {
         path: out.to_path_buf(),
@@ -245,6 +266,25 @@ pub fn run(
     })
 }
 
+/// The BCD optimiser's report in words (`None` for other planners' reports).
+fn bcd_line(r: &serde_json::Value) -> Option<String> {
+    let planned = r.get("planned_mission_s")?.as_f64()?;
+    let trials = r.get("trials")?.as_array()?.len();
+    let stats = r.get("stats")?;
+    let num = |v: &serde_json::Value, k: &str| v.get(k).and_then(serde_json::Value::as_f64);
+    Some(format!(
+        "{planned:.0} s planned under the A2G model; {} BCD iterations over {trials} mission times, \
+         {} conic solves ({:.2} s in the solver), {} solver failures, {} runs not converged, \
+         {} fallback steps",
+        num(r, "iterations")?,
+        num(stats, "solves")?,
+        num(stats, "solve_time_s")?,
+        num(stats, "solver_failures")?,
+        num(r, "runs_not_converged")?,
+        num(r, "fallback_steps").unwrap_or(0.0),
+    ))
+}
+
 /// The summary table printed after a plan.
 pub fn render(world: &World, o: &PlanOutcome) -> String {
     let s = &o.summary;
@@ -278,6 +318,12 @@ pub fn render(world: &World, o: &PlanOutcome) -> String {
         "mean throughput    {:.2} Mbit/s",
         s.mean_throughput_bps / 1e6
     );
+    if let Some(p) = s.plan_time_s {
+        let _ = writeln!(t, "plan time          {p:.2} s");
+    }
+    if let Some(line) = s.planner_report.as_ref().and_then(bcd_line) {
+        let _ = writeln!(t, "optimiser          {line}");
+    }
     let m = &o.evaluation.margins;
     let _ = writeln!(
         t,

@@ -9,6 +9,7 @@ use std::sync::Arc;
 use inference::channel::{ChannelChoice, ChannelError};
 use planner::channel::ChannelModel;
 use planner::mission::{MissionParams, Planner};
+use planner::planners::bcd::{BcdConfig, BcdVariant};
 use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::scenario::World;
 
@@ -34,6 +35,17 @@ pub enum SetupError {
     },
     #[error(transparent)]
     Channel(Box<ChannelError>),
+    #[error(
+        "--planner {planner} is the paper's los-BCD baseline: it plans with the A2G model, not with \
+         the planning channel {channel}; use --channel a2g"
+    )]
+    BcdChannel { planner: String, channel: String },
+    #[error("planning {planner}")]
+    Bcd {
+        planner: String,
+        #[source]
+        source: Box<planner::planners::bcd::search::BcdError>,
+    },
 }
 
 /// Which planner to run.
@@ -41,16 +53,27 @@ pub enum SetupError {
 pub enum PlannerKind {
     /// Hover-and-fly: greedy service points, NN + 2-opt tour, hover until served.
     Heuristic,
+    /// los-BCD: block coordinate descent (schedule LP + trajectory SOCP by SCA) with the A2G model.
+    Bcd,
+    /// los-BCD-loose: los-BCD with the first point of the trajectory free.
+    BcdLoose,
     /// A trained PPO policy (ONNX, run by tract; see `--policy`).
     Policy,
 }
 
 impl Named for PlannerKind {
     const WHAT: &'static str = "planner";
-    const ALL: &'static [PlannerKind] = &[PlannerKind::Heuristic, PlannerKind::Policy];
+    const ALL: &'static [PlannerKind] = &[
+        PlannerKind::Heuristic,
+        PlannerKind::Bcd,
+        PlannerKind::BcdLoose,
+        PlannerKind::Policy,
+    ];
     fn name(self) -> &'static str {
         match self {
             PlannerKind::Heuristic => "heuristic",
+            PlannerKind::Bcd => BcdVariant::Fixed.name(),
+            PlannerKind::BcdLoose => BcdVariant::Loose.name(),
             PlannerKind::Policy => "policy",
         }
     }
@@ -58,6 +81,12 @@ impl Named for PlannerKind {
         match self {
             PlannerKind::Heuristic => {
                 "Hover-and-fly: greedy service points, NN + 2-opt tour, hover until served"
+            }
+            PlannerKind::Bcd => {
+                "los-BCD: block coordinate descent (schedule LP + trajectory SOCP by SCA) with the A2G model, from and back to the start"
+            }
+            PlannerKind::BcdLoose => {
+                "los-BCD-loose: los-BCD with the trajectory's first point free (flown from the start, the way there counts)"
             }
             PlannerKind::Policy => "A trained PPO policy (ONNX, run by tract; see `--policy`)",
         }
@@ -68,6 +97,8 @@ impl Named for PlannerKind {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum PlannerChoice {
     Heuristic,
+    /// los-BCD or los-BCD-loose.
+    Bcd(BcdVariant),
     /// The exported policy in this file (card beside it or embedded).
     Policy(PathBuf),
 }
@@ -80,6 +111,8 @@ impl PlannerChoice {
             (_, Some(p)) => PlannerChoice::Policy(p.to_path_buf()),
             (PlannerKind::Policy, None) => PlannerChoice::Policy(PathBuf::from(DEFAULT_POLICY)),
             (PlannerKind::Heuristic, None) => PlannerChoice::Heuristic,
+            (PlannerKind::Bcd, None) => PlannerChoice::Bcd(BcdVariant::Fixed),
+            (PlannerKind::BcdLoose, None) => PlannerChoice::Bcd(BcdVariant::Loose),
         }
     }
 
@@ -97,6 +130,25 @@ impl PlannerChoice {
                 planning,
                 HeuristicConfig::default(),
             )),
+            PlannerChoice::Bcd(variant) => {
+                if planning.name() != world.a2g_channel().name() {
+                    return Err(SetupError::BcdChannel {
+                        planner: variant.name().into(),
+                        channel: planning.name().into(),
+                    });
+                }
+                let (follower, _) = planner::planners::bcd::plan_world(
+                    world,
+                    &world.gus_enu_m,
+                    *variant,
+                    &BcdConfig::default(),
+                )
+                .map_err(|source| SetupError::Bcd {
+                    planner: variant.name().into(),
+                    source: Box::new(source),
+                })?;
+                Box::new(follower)
+            }
             PlannerChoice::Policy(path) => {
                 let env = world.scenario.env;
                 let spec = planner::obs::ObsSpec::new(env.max_gus);
@@ -174,9 +226,19 @@ pub fn mission(
     planning: Arc<dyn ChannelModel>,
     delivery: Arc<dyn ChannelModel>,
 ) -> Result<Mission, SetupError> {
-    let params = MissionParams::from_world(world);
     let planner = choice.build(world, planning.as_ref())?;
-    Ok(Mission {
+    Ok(mission_with(world, planner, planning, delivery))
+}
+
+/// [`mission`] with a planner already built.
+pub fn mission_with(
+    world: &World,
+    planner: Box<dyn Planner>,
+    planning: Arc<dyn ChannelModel>,
+    delivery: Arc<dyn ChannelModel>,
+) -> Mission {
+    let params = MissionParams::from_world(world);
+    Mission {
         radio: Box::new(ChannelRadio::new(
             delivery,
             params.clone(),
@@ -190,7 +252,7 @@ pub fn mission(
         channel: planning,
         journal: None,
         resume: None,
-    })
+    }
 }
 
 /// The simulated aircraft for `world`: the scenario's V_max and a_max; it boots on the ground

@@ -96,6 +96,58 @@ fn plan_writes_every_output_and_reports_the_mission() -> Result<()> {
 }
 
 #[test]
+fn plan_with_the_bcd_baselines_flies_scores_and_reports_the_optimiser() -> Result<()> {
+    let dir = tempfile::tempdir()?;
+    for planner in ["bcd", "bcd-loose"] {
+        let out = dir.path().join(planner);
+        let out_s = out.to_str().context("utf-8 path")?;
+        let (ok, stdout, stderr) = ckmpilot(&["plan", "--planner", planner, "--out", out_s])?;
+        ensure!(ok, "{planner} failed: {stderr}");
+        ensure!(
+            stdout.contains("optimiser") && stdout.contains("BCD iterations"),
+            "{stdout}"
+        );
+        for f in [
+            "mission.waypoints",
+            "mission.plan",
+            "mission.svg",
+            "trajectory.csv",
+        ] {
+            ensure!(
+                out.join(f).metadata().map(|m| m.len() > 0).unwrap_or(false),
+                "{f}"
+            );
+        }
+        let summary: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
+        ensure!(
+            summary["success"] == true && summary["scored_by"] == "truth",
+            "{summary}"
+        );
+        let r = &summary["planner_report"];
+        ensure!(r["variant"] == planner, "{r}");
+        let planned = r["planned_mission_s"].as_f64().context("planned time")?;
+        ensure!(
+            planned > 0.0 && summary["plan_time_s"].as_f64().is_some(),
+            "{r}"
+        );
+        ensure!(
+            r["violations"]["speed_mps"]
+                .as_f64()
+                .is_some_and(|v| v < 1e-3),
+            "{r}"
+        );
+    }
+    // It plans with the A2G model only: another planning channel is refused, in words.
+    let (ok, _, stderr) = ckmpilot(&["plan", "--planner", "bcd", "--channel", "truth"])?;
+    ensure!(
+        !ok && stderr.contains("A2G model") && stderr.contains("--channel a2g"),
+        "{stderr}"
+    );
+    Ok(())
+}
+
+#[test]
 fn plan_into_an_unwritable_folder_names_it() -> Result<()> {
     let dir = tempfile::tempdir()?;
     let file = dir.path().join("not-a-folder");

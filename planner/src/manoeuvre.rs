@@ -1,6 +1,7 @@
 //! Fixed manoeuvres in the action space, shared by every planner, the policy driver and the
 //! onboard controller: fly to a point as fast as the limits allow and stop there
-//! ([`fly_towards`]), and hover ([`hover`]).
+//! ([`fly_towards`]), fly onto the next point of a planned trajectory in one step ([`step_to`]),
+//! and hover ([`hover`]).
 
 use nalgebra::Vector3;
 use std::f64::consts::PI;
@@ -27,6 +28,25 @@ pub fn fly_towards(
     action_from_physical(speed, heading, pitch, 1.0, v_max)
 }
 
+/// The action that moves the UAV from `state` onto `target_enu_m` in one step of `dt`: speed
+/// `‖target − pos‖/dt` (at most V_max) along the direction to it, full power. A trajectory that
+/// meets the speed and acceleration limits step by step is flown exactly by it; the environment
+/// clamps the rest, and aiming from the actual position each step corrects any deviation.
+pub fn step_to(
+    state: &UavState,
+    target_enu_m: &Vector3<f64>,
+    p: &MissionParams,
+) -> [f64; ACTION_DIM] {
+    let d = target_enu_m - state.pos_enu_m;
+    let dist = d.norm();
+    if dist <= 1e-9 {
+        return hover(state);
+    }
+    let v_max = p.limits.v_max_mps;
+    let (heading, pitch) = heading_pitch_of(&d);
+    action_from_physical((dist / p.dt_s).min(v_max), heading, pitch, 1.0, v_max)
+}
+
 /// The hover action: stop, keep heading, full power (the inverse mapping of speed 0 and pitch 0:
 /// `action_from_physical(0, ψ, 0, 1, V_max)`, without needing V_max).
 pub fn hover(state: &UavState) -> [f64; ACTION_DIM] {
@@ -37,6 +57,34 @@ pub fn hover(state: &UavState) -> [f64; ACTION_DIM] {
 mod tests {
     use super::*;
     use crate::mission::map_action;
+
+    #[test]
+    fn step_to_lands_on_a_reachable_point_in_one_step() {
+        let world = crate::scenario::Scenario::paper().build().expect("world");
+        let p = MissionParams::from_world(&world);
+        let state = UavState {
+            speed_mps: 30.0,
+            ..UavState::at_rest(Vector3::new(100.0, 100.0, 300.0))
+        };
+        let target = Vector3::new(120.0, 130.0, 310.0);
+        let m = map_action(&step_to(&state, &target, &p), 50.0, 33.0, 30.0);
+        let d = target - state.pos_enu_m;
+        assert!((m.speed_mps - d.norm()).abs() < 1e-9);
+        let v = UavState {
+            speed_mps: m.speed_mps,
+            pitch_rad: m.pitch_rad,
+            yaw_rad: m.heading_rad,
+            ..state
+        }
+        .vel_enu_mps();
+        assert!((state.pos_enu_m + v * p.dt_s - target).norm() < 1e-9);
+        // Out of reach in one step: V_max towards it.
+        let far = Vector3::new(900.0, 100.0, 300.0);
+        assert_eq!(
+            map_action(&step_to(&state, &far, &p), 50.0, 33.0, 30.0).speed_mps,
+            50.0
+        );
+    }
 
     #[test]
     fn hover_asks_for_a_stop_on_the_current_heading_at_full_power() {

@@ -207,6 +207,12 @@ pub trait Planner: Send {
     fn rescue_steps(&self) -> u64 {
         0
     }
+
+    /// The planner's own account of its planning (an optimiser's iterations, solve time,
+    /// failures), for `summary.json`; `None` for planners that have none.
+    fn planning_report(&self) -> Option<serde_json::Value> {
+        None
+    }
 }
 
 #[cfg(test)]

@@ -37,6 +37,12 @@ pub struct PlanSummary {
     /// time (s) constraints.
     pub margins: serde_json::Value,
     pub lower_bound: serde_json::Value,
+    /// Wall time to plan (build the planner), s.
+    #[serde(default)]
+    pub plan_time_s: Option<f64>,
+    /// The planner's own report ([`crate::mission::Planner::planning_report`]).
+    #[serde(default)]
+    pub planner_report: Option<serde_json::Value>,
 }
 
 impl PlanSummary {
@@ -62,6 +68,8 @@ impl PlanSummary {
             mean_throughput_bps: ev.mean_throughput_bps,
             margins: serde_json::to_value(ev.margins).unwrap_or_default(),
             lower_bound: serde_json::to_value(lb).unwrap_or_default(),
+            plan_time_s: None,
+            planner_report: None,
         }
     }
 }

@@ -107,6 +107,23 @@ impl HeuristicPlanner {
         }
     }
 
+    /// No tour: the first step starts the fallback pass (each unfinished GU visited from straight
+    /// above, nearest first, then the return). What a planner whose own plan has run out hands
+    /// over to.
+    pub fn fallback_only(n_gus: usize, name: String, cfg: HeuristicConfig) -> Self {
+        HeuristicPlanner {
+            cfg,
+            name,
+            stops: vec![],
+            next: 0,
+            phase: Phase::Tour,
+            arrived_at_s: None,
+            last_progress_s: 0.0,
+            last_delivered: vec![0.0; n_gus],
+            abandoned: vec![false; n_gus],
+        }
+    }
+
     /// The planned stops, in flight order.
     pub fn stops(&self) -> &[Stop] {
         &self.stops

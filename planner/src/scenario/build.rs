@@ -136,6 +136,16 @@ impl Scenario {
     }
 }
 
+impl World {
+    /// The planning A2G model of the world: its preset's S-curve at the scenario's carrier.
+    pub fn a2g_channel(&self) -> crate::channel::A2gChannel {
+        crate::channel::A2gChannel {
+            params: self.a2g,
+            carrier_hz: self.scenario.radio.carrier_hz,
+        }
+    }
+}
+
 impl MissionParams {
     /// The constants of the mission `world` describes.
     pub fn from_world(world: &World) -> Self {

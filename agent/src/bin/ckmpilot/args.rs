@@ -85,7 +85,8 @@ impl ChannelArgs {
 
 #[derive(Debug, Args)]
 pub struct PlannerArgs {
-    /// heuristic: hover-and-fly over a planned tour; policy: a trained PPO policy (`--policy`).
+    /// heuristic: hover-and-fly over a planned tour; bcd / bcd-loose: the paper's BCD/SCA
+    /// baselines (A2G model); policy: a trained PPO policy (`--policy`).
     /// Default: policy for `demo`, heuristic otherwise.
     #[arg(long, value_parser = named::<PlannerKind>())]
     planner: Option<PlannerKind>,
@@ -96,13 +97,16 @@ pub struct PlannerArgs {
 }
 
 impl PlannerArgs {
-    /// The planner asked for, `default` if none was. `--policy` with `--planner heuristic` is
+    /// The planner asked for, `default` if none was. `--policy` with another `--planner` is
     /// refused: one of the two would be silently ignored.
     pub fn choice(&self, default: PlannerKind) -> Result<PlannerChoice> {
-        if let (Some(PlannerKind::Heuristic), Some(p)) = (self.planner, &self.policy) {
+        if let (Some(k), Some(p)) = (self.planner, &self.policy)
+            && k != PlannerKind::Policy
+        {
             anyhow::bail!(
-                "--policy {} flies a policy, but --planner heuristic asks for the heuristic: give one of the two",
-                p.display()
+                "--policy {} flies a policy, but --planner {} asks for another planner: give one of the two",
+                p.display(),
+                agent::named::Named::name(k)
             );
         }
         Ok(PlannerChoice::new(
