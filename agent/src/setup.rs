@@ -53,6 +53,8 @@ pub enum SetupError {
 pub enum PlannerKind {
     /// Hover-and-fly: greedy service points, NN + 2-opt tour, hover until served.
     Heuristic,
+    /// The heuristic's tour as a closed tour: hover only for what the way home will not deliver.
+    ClosedTour,
     /// los-BCD: block coordinate descent (schedule LP + trajectory SOCP by SCA) with the A2G model.
     Bcd,
     /// los-BCD-loose: los-BCD with the first point of the trajectory free.
@@ -65,6 +67,7 @@ impl Named for PlannerKind {
     const WHAT: &'static str = "planner";
     const ALL: &'static [PlannerKind] = &[
         PlannerKind::Heuristic,
+        PlannerKind::ClosedTour,
         PlannerKind::Bcd,
         PlannerKind::BcdLoose,
         PlannerKind::Policy,
@@ -72,6 +75,7 @@ impl Named for PlannerKind {
     fn name(self) -> &'static str {
         match self {
             PlannerKind::Heuristic => "heuristic",
+            PlannerKind::ClosedTour => "closed-tour",
             PlannerKind::Bcd => BcdVariant::Fixed.name(),
             PlannerKind::BcdLoose => BcdVariant::Loose.name(),
             PlannerKind::Policy => "policy",
@@ -81,6 +85,9 @@ impl Named for PlannerKind {
         match self {
             PlannerKind::Heuristic => {
                 "Hover-and-fly: greedy service points, NN + 2-opt tour, hover until served"
+            }
+            PlannerKind::ClosedTour => {
+                "The heuristic's stops as a closed tour, both directions rehearsed, hovering only for what the way home will not deliver"
             }
             PlannerKind::Bcd => {
                 "los-BCD: block coordinate descent (schedule LP + trajectory SOCP by SCA) with the A2G model, from and back to the start"
@@ -97,6 +104,7 @@ impl Named for PlannerKind {
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum PlannerChoice {
     Heuristic,
+    ClosedTour,
     /// los-BCD or los-BCD-loose.
     Bcd(BcdVariant),
     /// The exported policy in this file (card beside it or embedded).
@@ -111,6 +119,7 @@ impl PlannerChoice {
             (_, Some(p)) => PlannerChoice::Policy(p.to_path_buf()),
             (PlannerKind::Policy, None) => PlannerChoice::Policy(PathBuf::from(DEFAULT_POLICY)),
             (PlannerKind::Heuristic, None) => PlannerChoice::Heuristic,
+            (PlannerKind::ClosedTour, None) => PlannerChoice::ClosedTour,
             (PlannerKind::Bcd, None) => PlannerChoice::Bcd(BcdVariant::Fixed),
             (PlannerKind::BcdLoose, None) => PlannerChoice::Bcd(BcdVariant::Loose),
         }
@@ -129,6 +138,12 @@ impl PlannerChoice {
                 &world.gus_enu_m,
                 planning,
                 HeuristicConfig::default(),
+            )),
+            PlannerChoice::ClosedTour => Box::new(planner::planners::closed_tour::plan(
+                &params,
+                &world.gus_enu_m,
+                planning,
+                planner::planners::closed_tour::ClosedTourConfig::default(),
             )),
             PlannerChoice::Bcd(variant) => {
                 if planning.name() != world.a2g_channel().name() {

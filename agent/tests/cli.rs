@@ -54,6 +54,14 @@ fn plan_writes_every_output_and_reports_the_mission() -> Result<()> {
     let out_s = out.to_str().context("utf-8 path")?;
     let (ok, stdout, stderr) = ckmpilot(&["plan", "--planner", "heuristic", "--out", out_s])?;
     ensure!(ok, "plan failed: {stderr}");
+    let closed = dir.path().join("closed");
+    let closed_s = closed.to_str().context("utf-8 path")?;
+    let (ok, closed_out, stderr) =
+        ckmpilot(&["plan", "--planner", "closed-tour", "--out", closed_s])?;
+    ensure!(
+        ok && closed_out.contains("closed-tour[a2g]"),
+        "closed-tour failed: {stderr}"
+    );
     ensure!(
         stdout.contains("mission time")
             && stdout.contains("lower bound")

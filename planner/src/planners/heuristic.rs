@@ -20,7 +20,9 @@ use crate::a2g::received_power_dbm;
 use crate::channel::ChannelModel;
 use crate::kinematics::min_travel_time_s;
 use crate::manoeuvre::{fly_towards, hover};
-use crate::mission::{ACTION_DIM, MissionParams, Planner, PlannerInput, gu_finished};
+use crate::mission::{
+    ACTION_DIM, MissionParams, Planner, PlannerInput, gu_finished, remaining_bits,
+};
 use crate::service::shared_service_time_s;
 
 /// Settings of the heuristic planner.
@@ -79,6 +81,11 @@ pub struct HeuristicPlanner {
     last_delivered: Vec<f64>,
     /// GUs the fallback pass gave up on.
     abandoned: Vec<bool>,
+    /// Closed-tour rule ([`crate::planners::closed_tour`]): per tour stop, the bits each GU is
+    /// predicted to receive on the rest of the way home; a stop's GU needs no more hovering once
+    /// its remaining payload is within `credit_share` of that.
+    way_home_bits: Option<Vec<Vec<f64>>>,
+    credit_share: f64,
 }
 
 impl HeuristicPlanner {
@@ -104,6 +111,27 @@ impl HeuristicPlanner {
             last_progress_s: 0.0,
             last_delivered: vec![0.0; gus.len()],
             abandoned: vec![false; gus.len()],
+            way_home_bits: None,
+            credit_share: 0.0,
+        }
+    }
+
+    /// A planner over the tour `stops` (in flight order) that leaves a stop as soon as every
+    /// unfinished GU of it is within `credit_share · way_home_bits[stop][gu]` of its payload:
+    /// the closed-tour rule of [`crate::planners::closed_tour`].
+    pub fn with_tour(
+        cfg: HeuristicConfig,
+        name: String,
+        stops: Vec<Stop>,
+        n_gus: usize,
+        way_home_bits: Vec<Vec<f64>>,
+        credit_share: f64,
+    ) -> Self {
+        HeuristicPlanner {
+            stops,
+            way_home_bits: Some(way_home_bits),
+            credit_share,
+            ..Self::fallback_only(n_gus, name, cfg)
         }
     }
 
@@ -121,6 +149,8 @@ impl HeuristicPlanner {
             last_progress_s: 0.0,
             last_delivered: vec![0.0; n_gus],
             abandoned: vec![false; n_gus],
+            way_home_bits: None,
+            credit_share: 0.0,
         }
     }
 
@@ -194,6 +224,18 @@ impl Planner for HeuristicPlanner {
                     if (i.state.pos_enu_m - stop.pos_enu_m).norm() > self.cfg.arrive_m {
                         return fly_towards(i.state, &stop.pos_enu_m, i.params);
                     }
+                    // Closed tour, at the stop: hover only for GUs the way home will not finish.
+                    if let (Some(w), Phase::Tour) = (&self.way_home_bits, self.phase)
+                        && let Some(credit) = w.get(self.next)
+                        && waiting.iter().all(|&g| {
+                            remaining_bits(i.delivered_bits[g], i.params.payload_bits)
+                                <= self.credit_share * credit[g]
+                        })
+                    {
+                        self.next += 1;
+                        self.arrived_at_s = None;
+                        continue;
+                    }
                     let arrived = *self.arrived_at_s.get_or_insert(i.t_s);
                     // Only data for this stop's own GUs counts as progress here.
                     if waiting.iter().any(|&g| progressed[g]) {
@@ -218,7 +260,7 @@ impl Planner for HeuristicPlanner {
 }
 
 /// Greedy set cover over the candidate service points.
-fn cover(
+pub(crate) fn cover(
     params: &MissionParams,
     gus: &[Vector3<f64>],
     channel: &dyn ChannelModel,
@@ -310,7 +352,11 @@ fn cover(
 
 /// Nearest neighbour from `from`, then 2-opt, on the path `from` → stops → start (the mission
 /// always ends at the start), with rest-to-rest flight time as the metric.
-fn order_stops(params: &MissionParams, from: &Vector3<f64>, stops: Vec<Stop>) -> Vec<Stop> {
+pub(crate) fn order_stops(
+    params: &MissionParams,
+    from: &Vector3<f64>,
+    stops: Vec<Stop>,
+) -> Vec<Stop> {
     let t = |a: &Vector3<f64>, b: &Vector3<f64>| {
         min_travel_time_s(
             (a - b).norm(),

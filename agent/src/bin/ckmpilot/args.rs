@@ -85,7 +85,8 @@ impl ChannelArgs {
 
 #[derive(Debug, Args)]
 pub struct PlannerArgs {
-    /// heuristic: hover-and-fly over a planned tour; bcd / bcd-loose: the paper's BCD/SCA
+    /// heuristic: hover-and-fly over a planned tour; closed-tour: the same stops, hovering only
+    /// for what the way home will not deliver; bcd / bcd-loose: the paper's BCD/SCA
     /// baselines (A2G model); policy: a trained PPO policy (`--policy`).
     /// Default: policy for `demo`, heuristic otherwise.
     #[arg(long, value_parser = named::<PlannerKind>())]
