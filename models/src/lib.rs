@@ -24,6 +24,8 @@
 //!   training log, evaluation, export, the `train-policy` session and the `eval-policy`
 //!   comparison (its own Layout lists them). The planning channel comes from
 //!   `inference::channel`.
+//! - [`reproduce`]: one-command reproduction of the paper's Table I (with the BCD baselines of
+//!   `planner`), Fig. 6 and the CKM table, as `report.md`/`report.json`.
 //! - [`bench`]: throughput benchmarks printed by `ckmpilot-train bench`.
 //!
 //! The binary `ckmpilot-train` (`src/bin/ckmpilot-train/`, one file per subcommand) holds the
@@ -42,5 +44,6 @@ pub mod plots;
 pub mod ppo;
 pub mod quality;
 pub mod report;
+pub mod reproduce;
 pub mod seeded;
 pub mod wgan;

@@ -1,5 +1,5 @@
-//! Report pictures (SVG, plotters): the paper's radar chart of the CKM comparison and the
-//! learning curves.
+//! Report pictures (SVG, plotters): the paper's radar chart of the CKM comparison, the
+//! learning curves, line charts and flown tracks (the paper's Fig. 6).
 //!
 //! A leaf: it draws plain series (the simple structs below) and knows nothing of the reports or
 //! the training that produce them; the callers convert their data.
@@ -327,6 +327,102 @@ fn draw_policy_curves(
             .iter()
             .map(|v| Circle::new((v.global_step, v.success_rate), 4, PALETTE[2].filled())),
     )?;
+    root.present()?;
+    Ok(())
+}
+
+/// A flown track for [`tracks_svg`]: `(t, x, y, z)` points, s and ENU m.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Track {
+    pub label: String,
+    pub points: Vec<[f64; 4]>,
+}
+
+/// The paper's Fig. 6 layout: the tracks seen from above over the `side_m` square (GUs as
+/// crosses, the start as a square) beside their altitude over time, SVG text.
+pub fn tracks_svg(
+    title: &str,
+    side_m: f64,
+    altitude_m: (f64, f64),
+    gus: &[(f64, f64)],
+    tracks: &[Track],
+) -> Result<String, PlotError> {
+    let mut svg = String::new();
+    draw_tracks(title, side_m, altitude_m, gus, tracks, &mut svg)
+        .map_err(PlotError::draw("track picture"))?;
+    Ok(svg)
+}
+
+fn draw_tracks(
+    title: &str,
+    side_m: f64,
+    (z0, z1): (f64, f64),
+    gus: &[(f64, f64)],
+    tracks: &[Track],
+    svg: &mut String,
+) -> Result<(), Box<dyn std::error::Error>> {
+    let root = SVGBackend::with_string(svg, (1300, 620)).into_drawing_area();
+    root.fill(&WHITE)?;
+    let root = root.titled(title, ("sans-serif", 20))?;
+    let (left, right) = root.split_horizontally(600);
+    let mut top = ChartBuilder::on(&left)
+        .caption("top view", ("sans-serif", 16))
+        .margin(15)
+        .x_label_area_size(35)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0.0..side_m, 0.0..side_m)?;
+    let whole = |v: &f64| format!("{v:.0}");
+    top.configure_mesh()
+        .x_desc("x east (m)")
+        .y_desc("y north (m)")
+        .x_label_formatter(&whole)
+        .y_label_formatter(&whole)
+        .draw()?;
+    top.draw_series(
+        gus.iter()
+            .map(|&(x, y)| Cross::new((x, y), 6, BLACK.stroke_width(2))),
+    )?
+    .label("GU")
+    .legend(|(x, y)| Cross::new((x + 10, y), 5, BLACK.stroke_width(2)));
+    let t_end = tracks
+        .iter()
+        .flat_map(|t| t.points.iter().map(|p| p[0]))
+        .fold(1.0, f64::max);
+    let mut alt = ChartBuilder::on(&right)
+        .caption("altitude over time", ("sans-serif", 16))
+        .margin(15)
+        .x_label_area_size(35)
+        .y_label_area_size(55)
+        .build_cartesian_2d(0.0..t_end * 1.02, z0..z1)?;
+    alt.configure_mesh()
+        .x_desc("time (s)")
+        .y_desc("altitude z (m)")
+        .x_label_formatter(&whole)
+        .y_label_formatter(&whole)
+        .draw()?;
+    for (k, t) in tracks.iter().enumerate() {
+        let colour = PALETTE[k % PALETTE.len()];
+        top.draw_series(LineSeries::new(
+            t.points.iter().map(|p| (p[1], p[2])),
+            colour.stroke_width(2),
+        ))?
+        .label(t.label.clone())
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
+        alt.draw_series(LineSeries::new(
+            t.points.iter().map(|p| (p[0], p[3])),
+            colour.stroke_width(2),
+        ))?
+        .label(t.label.clone())
+        .legend(move |(x, y)| PathElement::new(vec![(x, y), (x + 20, y)], colour.stroke_width(2)));
+    }
+    if let Some(p) = tracks.first().and_then(|t| t.points.first()) {
+        top.draw_series(std::iter::once(Rectangle::new(
+            [(p[1] - 12.0, p[2] - 12.0), (p[1] + 12.0, p[2] + 12.0)],
+            BLACK.filled(),
+        )))?;
+    }
+    draw_legend(&mut top)?;
+    draw_legend(&mut alt)?;
     root.present()?;
     Ok(())
 }

@@ -3,6 +3,7 @@
 //! while the ground truth decides delivery, and the trajectory is scored under the truth against
 //! the layout's lower bound ([`planner::bounds::mission_lower_bound`]).
 
+use std::path::Path;
 use std::sync::Arc;
 
 use anyhow::{Context, Result};
@@ -10,6 +11,7 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use inference::policy::PolicyModel;
 use planner::bounds::{BoundConfig, mission_lower_bound};
 use planner::channel::ChannelModel;
 use planner::env::MissionEnv;
@@ -21,6 +23,21 @@ use planner::scenario::World;
 
 /// Builds a method's planner for one layout.
 pub type MakePlanner = dyn Fn(&[Vector3<f64>]) -> Result<Box<dyn Planner>> + Sync;
+
+/// A method's planner: the exported policy in `path`, loaded once up front (so a bad file fails
+/// before any flying) and afresh for every layout.
+pub fn policy_maker(world: &World, path: &Path) -> Result<Box<MakePlanner>> {
+    let params = MissionParams::from_world(world);
+    let env = world.scenario.env;
+    let spec = planner::obs::ObsSpec::new(env.max_gus);
+    let mission = planner::policy_card::TrainedFor::of(&params, env.power_range_db);
+    PolicyModel::load(path, spec, &mission)
+        .with_context(|| format!("loading the policy {}", path.display()))?;
+    let path = path.to_path_buf();
+    Ok(Box::new(move |_gus: &[Vector3<f64>]| {
+        Ok(Box::new(PolicyModel::load(&path, spec, &mission)?) as Box<dyn Planner>)
+    }))
+}
 
 /// One contender.
 pub struct Method {
@@ -48,13 +65,24 @@ pub struct LayoutResult {
     /// Under the ground truth; `None` if the mission did not complete.
     pub mission_time_s: Option<f64>,
     pub payload_complete_s: Option<f64>,
+    /// Delivered bits over the mission time, under the truth (the paper's "throughput").
+    pub mean_throughput_bps: f64,
     pub lower_bound_s: f64,
     pub ratio_to_bound: Option<f64>,
-    /// Why it failed ([`planner::evaluate::Evaluation::failure`]).
+    /// Why it failed ([`planner::evaluate::Evaluation::failure`]), or why planning failed.
     pub failure: Option<String>,
+    /// The planner could not plan at all (an optimiser found no feasible mission).
+    pub planning_failed: bool,
+    /// Wall time to build the planner (plan), s.
+    pub plan_time_s: f64,
+    /// The planner's own report ([`Planner::planning_report`]), if it has one.
+    pub planner_report: Option<serde_json::Value>,
     /// Steps flown by the policy's stall guard rather than by the policy, and all steps.
     pub rescue_steps: u64,
     pub steps: usize,
+    /// The flown track `(t, x, y, z)` (s, ENU m), kept when asked for.
+    #[serde(skip_serializing_if = "Vec::is_empty")]
+    pub track: Vec<[f64; 4]>,
 }
 
 /// One method over all layouts.
@@ -66,10 +94,17 @@ pub struct MethodSummary {
     pub success_rate: f64,
     /// Mean mission time of the successful missions, s (NaN → null if none).
     pub mean_mission_time_s: Option<f64>,
+    /// Sample standard deviation of those, s (`None` below two).
+    pub std_mission_time_s: Option<f64>,
     /// Mean over all layouts with a failed mission counted as T_max, s.
     pub mean_time_failures_at_t_max_s: f64,
+    /// Mean and sample std of the throughput of the successful missions, bit/s.
+    pub mean_throughput_bps: Option<f64>,
+    pub std_throughput_bps: Option<f64>,
     /// Mean ratio of mission time to the layout's lower bound, successful missions.
     pub mean_ratio_to_bound: Option<f64>,
+    pub mean_plan_time_s: f64,
+    pub planning_failures: usize,
     /// Missions in which the stall guard flew at all, and its share of all steps flown.
     pub rescued_missions: usize,
     pub rescue_step_share: f64,
@@ -86,18 +121,28 @@ pub struct Comparison {
     pub rows: Vec<LayoutResult>,
 }
 
-fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
+pub(crate) fn mean(v: impl Iterator<Item = f64>) -> Option<f64> {
     let (s, n) = v.fold((0.0, 0usize), |(s, n), x| (s + x, n + 1));
     (n > 0).then(|| s / n as f64)
 }
 
+/// Sample standard deviation (`n − 1`), `None` below two values.
+pub(crate) fn std(v: &[f64]) -> Option<f64> {
+    let m = mean(v.iter().copied())?;
+    (v.len() >= 2)
+        .then(|| (v.iter().map(|x| (x - m).powi(2)).sum::<f64>() / (v.len() - 1) as f64).sqrt())
+}
+
 /// Flies every method on every layout (`layouts` from [`planner::layouts::held_out`] with
-/// `layout_seed`).
+/// `layout_seed`), layouts in parallel (the results do not depend on the thread count: each
+/// layout has its own environment and planner). A planner that fails to plan counts as a
+/// failed mission, with the reason; `keep_tracks` keeps every flown track.
 pub fn compare(
     world: &World,
     layouts: &[Vec<Vector3<f64>>],
     layout_seed: u64,
     methods: &[Method],
+    keep_tracks: bool,
 ) -> Result<Comparison> {
     let params = MissionParams::from_world(world);
     let env_cfg = world.scenario.env;
@@ -118,53 +163,86 @@ pub fn compare(
     let mut rows = vec![];
     let mut methods_out = vec![];
     for m in methods {
-        let mut env = MissionEnv::new(world, m.planning.clone(), env_cfg)
-            .context("the evaluation environment")?
-            .with_delivery_channel(truth.clone());
-        let mut mine = vec![];
-        for (k, gus) in layouts.iter().enumerate() {
-            env.reset(gus.clone())?;
-            let mut planner = (m.make)(gus).with_context(|| format!("{} on layout {k}", m.name))?;
-            let log = run_mission(&mut env, planner.as_mut())
-                .with_context(|| format!("{} on layout {k}", m.name))?;
-            let e = evaluate(
-                &log.trajectory,
-                &params,
-                gus,
-                truth.as_ref(),
-                env_cfg.return_radius_m,
-            );
-            let time = e.mission_time_s.filter(|_| e.success);
-            mine.push(LayoutResult {
-                layout: k,
-                method: m.name.clone(),
-                success: e.success,
-                mission_time_s: time,
-                payload_complete_s: e.payload_complete_s,
-                lower_bound_s: bounds[k],
-                ratio_to_bound: time.map(|t| t / bounds[k]),
-                failure: e.failure(params.payload_bits),
-                rescue_steps: planner.rescue_steps(),
-                steps: log.trajectory.points.len(),
-            });
-        }
-        let n = mine.len().max(1) as f64;
-        methods_out.push(MethodSummary {
-            method: m.name.clone(),
-            planning_channel: m.planning.name().to_owned(),
-            layouts: mine.len(),
-            success_rate: mine.iter().filter(|r| r.success).count() as f64 / n,
-            mean_mission_time_s: mean(mine.iter().filter_map(|r| r.mission_time_s)),
-            mean_time_failures_at_t_max_s: mine
-                .iter()
-                .map(|r| r.mission_time_s.unwrap_or(params.t_max_s))
-                .sum::<f64>()
-                / n,
-            mean_ratio_to_bound: mean(mine.iter().filter_map(|r| r.ratio_to_bound)),
-            rescued_missions: mine.iter().filter(|r| r.rescue_steps > 0).count(),
-            rescue_step_share: mine.iter().map(|r| r.rescue_steps).sum::<u64>() as f64
-                / mine.iter().map(|r| r.steps).sum::<usize>().max(1) as f64,
-        });
+        let mine: Vec<LayoutResult> = layouts
+            .par_iter()
+            .enumerate()
+            .map(|(k, gus)| -> Result<LayoutResult> {
+                let started = std::time::Instant::now();
+                let planner = (m.make)(gus);
+                let plan_time_s = started.elapsed().as_secs_f64();
+                let mut planner = match planner {
+                    Ok(p) => p,
+                    Err(e) => {
+                        return Ok(LayoutResult {
+                            layout: k,
+                            method: m.name.clone(),
+                            success: false,
+                            mission_time_s: None,
+                            payload_complete_s: None,
+                            mean_throughput_bps: 0.0,
+                            lower_bound_s: bounds[k],
+                            ratio_to_bound: None,
+                            failure: Some(format!("planning failed: {e:#}")),
+                            planning_failed: true,
+                            plan_time_s,
+                            planner_report: None,
+                            rescue_steps: 0,
+                            steps: 0,
+                            track: vec![],
+                        });
+                    }
+                };
+                let mut env = MissionEnv::new(world, m.planning.clone(), env_cfg)
+                    .context("the evaluation environment")?
+                    .with_delivery_channel(truth.clone());
+                env.reset(gus.clone())?;
+                let log = run_mission(&mut env, planner.as_mut())
+                    .with_context(|| format!("{} on layout {k}", m.name))?;
+                let e = evaluate(
+                    &log.trajectory,
+                    &params,
+                    gus,
+                    truth.as_ref(),
+                    env_cfg.return_radius_m,
+                );
+                let time = e.mission_time_s.filter(|_| e.success);
+                let start = std::iter::once([
+                    0.0,
+                    params.start_enu_m.x,
+                    params.start_enu_m.y,
+                    params.start_enu_m.z,
+                ]);
+                Ok(LayoutResult {
+                    layout: k,
+                    method: m.name.clone(),
+                    success: e.success,
+                    mission_time_s: time,
+                    payload_complete_s: e.payload_complete_s,
+                    mean_throughput_bps: e.mean_throughput_bps,
+                    lower_bound_s: bounds[k],
+                    ratio_to_bound: time.map(|t| t / bounds[k]),
+                    failure: e.failure(params.payload_bits),
+                    planning_failed: false,
+                    plan_time_s,
+                    planner_report: planner.planning_report(),
+                    rescue_steps: planner.rescue_steps(),
+                    steps: log.trajectory.points.len(),
+                    track: if keep_tracks {
+                        start
+                            .chain(
+                                log.trajectory
+                                    .points
+                                    .iter()
+                                    .map(|p| [p.t_s, p.pos_enu_m.x, p.pos_enu_m.y, p.pos_enu_m.z]),
+                            )
+                            .collect()
+                    } else {
+                        vec![]
+                    },
+                })
+            })
+            .collect::<Result<_>>()?;
+        methods_out.push(summarise(m, &mine, params.t_max_s));
         rows.extend(mine);
     }
     Ok(Comparison {
@@ -175,6 +253,34 @@ pub fn compare(
         methods: methods_out,
         rows,
     })
+}
+
+fn summarise(m: &Method, mine: &[LayoutResult], t_max_s: f64) -> MethodSummary {
+    let n = mine.len().max(1) as f64;
+    let ok: Vec<&LayoutResult> = mine.iter().filter(|r| r.success).collect();
+    let times: Vec<f64> = ok.iter().filter_map(|r| r.mission_time_s).collect();
+    let rates: Vec<f64> = ok.iter().map(|r| r.mean_throughput_bps).collect();
+    MethodSummary {
+        method: m.name.clone(),
+        planning_channel: m.planning.name().to_owned(),
+        layouts: mine.len(),
+        success_rate: ok.len() as f64 / n,
+        mean_mission_time_s: mean(times.iter().copied()),
+        std_mission_time_s: std(&times),
+        mean_time_failures_at_t_max_s: mine
+            .iter()
+            .map(|r| r.mission_time_s.unwrap_or(t_max_s))
+            .sum::<f64>()
+            / n,
+        mean_throughput_bps: mean(rates.iter().copied()),
+        std_throughput_bps: std(&rates),
+        mean_ratio_to_bound: mean(mine.iter().filter_map(|r| r.ratio_to_bound)),
+        mean_plan_time_s: mine.iter().map(|r| r.plan_time_s).sum::<f64>() / n,
+        planning_failures: mine.iter().filter(|r| r.planning_failed).count(),
+        rescued_missions: mine.iter().filter(|r| r.rescue_steps > 0).count(),
+        rescue_step_share: mine.iter().map(|r| r.rescue_steps).sum::<u64>() as f64
+            / mine.iter().map(|r| r.steps).sum::<usize>().max(1) as f64,
+    }
 }
 
 /// The summary table as markdown.

@@ -7,7 +7,6 @@ use std::sync::Arc;
 use anyhow::{Context, Result};
 use nalgebra::Vector3;
 
-use inference::policy::PolicyModel;
 use models::ppo::compare::{Comparison, MakePlanner, Method};
 use models::ppo::session::TrainChannel;
 use planner::channel::ChannelModel;
@@ -81,18 +80,7 @@ fn eval_policies(
     let a2g = TrainChannel::A2g.build(world, batch)?;
     let ckm_ch = TrainChannel::Ckm(ckm.to_path_buf()).build(world, batch)?;
     let params = planner::mission::MissionParams::from_world(world);
-    let env = world.scenario.env;
-    let spec = planner::obs::ObsSpec::new(env.max_gus);
-    let mission = planner::policy_card::TrainedFor::of(&params, env.power_range_db);
-    let policy = |path: &Path| -> Result<Box<MakePlanner>> {
-        // Loaded once up front so a bad file fails before any flying.
-        PolicyModel::load(path, spec, &mission)
-            .with_context(|| format!("loading the policy {}", path.display()))?;
-        let path = path.to_path_buf();
-        Ok(Box::new(move |_gus: &[Vector3<f64>]| {
-            Ok(Box::new(PolicyModel::load(&path, spec, &mission)?) as Box<dyn Planner>)
-        }))
-    };
+    let policy = |path: &Path| models::ppo::compare::policy_maker(world, path);
     let heuristic = |ch: Arc<dyn ChannelModel>| -> Box<MakePlanner> {
         let params = params.clone();
         Box::new(move |gus: &[Vector3<f64>]| {
@@ -126,5 +114,5 @@ fn eval_policies(
             make: heuristic(ckm_ch.clone()),
         },
     ];
-    models::ppo::compare::compare(world, &held, seed, &methods)
+    models::ppo::compare::compare(world, &held, seed, &methods, false)
 }

@@ -25,6 +25,7 @@ mod dataset;
 mod eval_policy;
 mod pretrain;
 mod quality;
+mod reproduce;
 mod train_ckm;
 mod train_policy;
 mod wgan;
@@ -80,6 +81,11 @@ enum Command {
     /// Does augmentation help the CKMs? Real-only vs real + WGAN / jitter / A2G links over data
     /// budgets and seeds (test MSE mean ± std, relative reduction, a plot and a conclusion).
     AugmentStudy(augment_study::AugmentStudyArgs),
+    /// Reproduce the paper's Table I (los-BCD, los-BCD-loose, los-PPO, KDCKM-PPO beside the
+    /// heuristics and the truth oracle, on the paper layout and as mean ± std over held-out
+    /// layouts, scored under the ground truth, with the paper's numbers beside), Fig. 6 and the
+    /// CKM table and radar chart; writes report.md and report.json into `--out`.
+    Reproduce(reproduce::ReproduceArgs),
     /// Print throughput figures: ground-truth link evaluations per second on a scenario's site,
     /// environment steps per second (one and many environments, A2G channel), and PPO training
     /// throughput (environment steps per second, A2G and CKM channels).
@@ -101,6 +107,7 @@ fn main() -> Result<()> {
         Command::Baselines(args) => baselines::run(args),
         Command::TrainPolicy(args) => train_policy::run(args),
         Command::EvalPolicy(args) => eval_policy::run(args),
+        Command::Reproduce(args) => reproduce::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Quality(args) => quality::run(args),
         Command::Wgan(args) => wgan::run(args),
