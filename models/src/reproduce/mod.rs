@@ -5,14 +5,15 @@
 //! delivery and is scored under the truth ([`crate::ppo::compare`]); no planner scores itself
 //! (the BCD optimiser's own, planning-model mission time is reported beside, as "planned").
 //!
+//! - [`record`]: the model files, the settings and the record (`report.json`).
 //! - [`table`]: the methods, the paper's numbers, the ordering verdict and the markdown.
 
+pub mod record;
 pub mod table;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 
 use anyhow::{Context, Result};
-use serde::Serialize;
 
 use planner::export::summary::scenario_hash;
 use planner::scenario::World;
@@ -20,56 +21,7 @@ use planner::scenario::World;
 use crate::plots::{Track, tracks_svg};
 use crate::ppo::compare::{Comparison, compare};
 use crate::report::CkmReport;
-
-/// The models a reproduction uses.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct ModelFiles {
-    /// The CKM the CKM-planning methods observe (ONNX, card beside it).
-    pub ckm: PathBuf,
-    /// ckm-PPO (KDCKM-PPO) and a2g-PPO (los-PPO).
-    pub ckm_policy: PathBuf,
-    pub a2g_policy: PathBuf,
-    /// The CKM comparison (`report.json` of `pretrain`).
-    pub ckm_report: PathBuf,
-}
-
-impl ModelFiles {
-    /// The files `pretrain` and `train-policy` write into `dir` (`models/pretrained` ships them).
-    pub fn in_dir(dir: &Path) -> Self {
-        ModelFiles {
-            ckm: dir.join("ckm_kd_compact.onnx"),
-            ckm_policy: dir.join("policy_ckm.onnx"),
-            a2g_policy: dir.join("policy_a2g.onnx"),
-            ckm_report: dir.join("report.json"),
-        }
-    }
-}
-
-/// Settings of a reproduction.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct ReproduceConfig {
-    /// Held-out layouts (20 for the record).
-    pub layouts: usize,
-    /// Seed of the held-out layouts (the evaluation's 2026).
-    pub seed: u64,
-}
-
-/// Everything a reproduction produced (`report.json`).
-#[derive(Debug, Clone, Serialize)]
-pub struct Reproduction {
-    pub scenario: String,
-    pub scenario_hash: String,
-    pub models: ModelFiles,
-    pub config: ReproduceConfig,
-    /// Table I on the paper's own layout (one layout).
-    pub paper_layout: Comparison,
-    /// Table I over the held-out layouts.
-    pub held_out: Comparison,
-    /// Where the paper's ordering (KDCKM-PPO < los-PPO < los-BCD-loose < los-BCD) holds.
-    pub ordering: Vec<table::OrderingCheck>,
-    /// Files written, relative to the output folder.
-    pub files: Vec<String>,
-}
+pub use record::{ModelFiles, OrderingCheck, ReproduceConfig, Reproduction};
 
 /// The paper's Fig. 6 from the paper-layout comparison: the four methods' tracks.
 pub fn figure6(world: &World, paper: &Comparison) -> Result<String> {

@@ -6,7 +6,6 @@ use std::sync::Arc;
 
 use anyhow::Result;
 use nalgebra::Vector3;
-use serde::Serialize;
 
 use planner::channel::ChannelModel;
 use planner::mission::{MissionParams, Planner};
@@ -15,7 +14,7 @@ use planner::planners::closed_tour::{self, ClosedTourConfig};
 use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::scenario::World;
 
-use super::{ModelFiles, Reproduction};
+use super::record::{ModelFiles, OrderingCheck, Reproduction};
 use crate::ppo::compare::{Comparison, MakePlanner, Method, MethodSummary, policy_maker};
 use crate::ppo::session::TrainChannel;
 use crate::report::CkmReport;
@@ -97,17 +96,6 @@ pub fn methods(world: &World, models: &ModelFiles) -> Result<Vec<Method>> {
         m("closed-tour (CKM)", &ckm, closed(ckm.clone())),
         m("oracle: closed-tour (truth)", &truth, closed(truth.clone())),
     ])
-}
-
-/// One step of the paper's ordering, checked on the held-out mean mission time (failures
-/// counted as T_max).
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct OrderingCheck {
-    pub faster: String,
-    pub slower: String,
-    pub faster_s: f64,
-    pub slower_s: f64,
-    pub holds: bool,
 }
 
 /// The paper's KDCKM-PPO < los-PPO < los-BCD-loose < los-BCD, step by step.

@@ -1,0 +1,69 @@
+//! What a reproduction is made of and what it records (`report.json`): the model files, the
+//! settings, the comparisons and the ordering check.
+
+use std::path::{Path, PathBuf};
+
+use serde::Serialize;
+
+use crate::ppo::compare::Comparison;
+
+/// The models a reproduction uses.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ModelFiles {
+    /// The CKM the CKM-planning methods observe (ONNX, card beside it).
+    pub ckm: PathBuf,
+    /// ckm-PPO (KDCKM-PPO) and a2g-PPO (los-PPO).
+    pub ckm_policy: PathBuf,
+    pub a2g_policy: PathBuf,
+    /// The CKM comparison (`report.json` of `pretrain`).
+    pub ckm_report: PathBuf,
+}
+
+impl ModelFiles {
+    /// The files `pretrain` and `train-policy` write into `dir` (`models/pretrained` ships them).
+    pub fn in_dir(dir: &Path) -> Self {
+        ModelFiles {
+            ckm: dir.join("ckm_kd_compact.onnx"),
+            ckm_policy: dir.join("policy_ckm.onnx"),
+            a2g_policy: dir.join("policy_a2g.onnx"),
+            ckm_report: dir.join("report.json"),
+        }
+    }
+}
+
+/// Settings of a reproduction.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
+pub struct ReproduceConfig {
+    /// Held-out layouts (20 for the record).
+    pub layouts: usize,
+    /// Seed of the held-out layouts (the evaluation's 2026).
+    pub seed: u64,
+}
+
+/// Everything a reproduction produced (`report.json`).
+#[derive(Debug, Clone, Serialize)]
+pub struct Reproduction {
+    pub scenario: String,
+    pub scenario_hash: String,
+    pub models: ModelFiles,
+    pub config: ReproduceConfig,
+    /// Table I on the paper's own layout (one layout).
+    pub paper_layout: Comparison,
+    /// Table I over the held-out layouts.
+    pub held_out: Comparison,
+    /// Where the paper's ordering (KDCKM-PPO < los-PPO < los-BCD-loose < los-BCD) holds.
+    pub ordering: Vec<OrderingCheck>,
+    /// Files written, relative to the output folder.
+    pub files: Vec<String>,
+}
+
+/// One step of the paper's ordering, checked on the held-out mean mission time (failures
+/// counted as T_max).
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct OrderingCheck {
+    pub faster: String,
+    pub slower: String,
+    pub faster_s: f64,
+    pub slower_s: f64,
+    pub holds: bool,
+}
