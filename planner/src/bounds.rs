@@ -489,27 +489,7 @@ mod tests {
 
     #[test]
     fn a_gu_under_the_start_needs_only_its_service_time() {
-        let mut s = Scenario::paper();
-        s.gus.count = None;
-        s.gus.positions_enu_m = Some(vec![[0.0, 0.0]]);
-        let world = s.build().expect("world");
-        let clear = GroundTruth::new(
-            Arc::new(Site::new(vec![])),
-            2e9,
-            GroundTruthParams {
-                los_shadow_sigma_db: 0.0,
-                ..GroundTruthParams::default()
-            },
-            1,
-        );
-        let env = MissionEnv::new(&world, clear.clone(), EnvConfig::default()).expect("env");
-        let lb = mission_lower_bound(
-            env.params(),
-            &world.gus_enu_m,
-            &clear,
-            25.0,
-            BoundConfig::default(),
-        );
+        let (_, _, lb) = clear_world(vec![[0.0, 0.0]], -70.0);
         // Best point: straight above at 250 m (248.5 m away): P_r = 33 − FSPL − 1 dB; + 3 dB slack.
         let rx = 33.0 - fspl_db(2e9, 248.5) - 1.0 + 3.0;
         let rate = 1e6 * (1.0 + 10f64.powf((rx + 107.0) / 10.0)).log2();
@@ -526,10 +506,14 @@ mod tests {
         assert!((lb.mission_s - lb.per_gu_s[0]).abs() < 1e-6, "{lb:?}");
     }
 
-    fn clear_world(gus: Vec<[f64; 2]>) -> (crate::scenario::World, GroundTruth) {
+    /// The paper scenario over an empty site without shadowing, with these GUs and `P_min`, and
+    /// its bound.
+    fn clear_world(
+        gus: Vec<[f64; 2]>,
+        p_min_dbm: f64,
+    ) -> (crate::scenario::World, GroundTruth, LowerBound) {
         let mut s = Scenario::paper();
-        // A GU associates only within about 300 m, so reaching it costs flight time.
-        s.radio.p_min_dbm = -56.0;
+        s.radio.p_min_dbm = p_min_dbm;
         s.gus.count = None;
         s.gus.positions_enu_m = Some(gus);
         let world = s.build().expect("world");
@@ -542,7 +526,15 @@ mod tests {
             },
             1,
         );
-        (world, clear)
+        let params = MissionParams::from_world(&world);
+        let lb = mission_lower_bound(
+            &params,
+            &world.gus_enu_m,
+            &clear,
+            25.0,
+            BoundConfig::default(),
+        );
+        (world, clear, lb)
     }
 
     /// The best mission time over "fly to each stop in turn, hover there until its GUs are
@@ -583,6 +575,9 @@ mod tests {
             .reduce(|| f64::INFINITY, f64::min)
     }
 
+    /// A GU associates only within about 300 m, so reaching it costs flight time.
+    const P_MIN_LOCAL_DBM: f64 = -56.0;
+
     fn stop(x: f64, y: f64, z: f64, gus: Vec<usize>) -> crate::planners::heuristic::Stop {
         crate::planners::heuristic::Stop {
             pos_enu_m: Vector3::new(x, y, z),
@@ -598,15 +593,7 @@ mod tests {
         // a 25 m grid at three altitudes for one GU; every pair of points near the two GUs and
         // every shared point for two).
         for gu in [[150.0, 100.0], [500.0, 400.0], [900.0, 700.0]] {
-            let (world, clear) = clear_world(vec![gu]);
-            let params = MissionParams::from_world(&world);
-            let lb = mission_lower_bound(
-                &params,
-                &world.gus_enu_m,
-                &clear,
-                25.0,
-                BoundConfig::default(),
-            );
+            let (world, clear, lb) = clear_world(vec![gu], P_MIN_LOCAL_DBM);
             let mut plans = vec![];
             for z in [250.0, 350.0, 500.0] {
                 for i in 0..=40 {
@@ -629,15 +616,7 @@ mod tests {
             );
         }
         let gus = [[200.0, 700.0], [800.0, 300.0]];
-        let (world, clear) = clear_world(gus.to_vec());
-        let params = MissionParams::from_world(&world);
-        let lb = mission_lower_bound(
-            &params,
-            &world.gus_enu_m,
-            &clear,
-            25.0,
-            BoundConfig::default(),
-        );
+        let (world, clear, lb) = clear_world(gus.to_vec(), P_MIN_LOCAL_DBM);
         let near = |g: [f64; 2]| -> Vec<(f64, f64)> {
             let mut v = vec![];
             for dx in [-200.0, -100.0, 0.0] {

@@ -18,11 +18,25 @@ use planner::env::MissionEnv;
 use planner::evaluate::evaluate;
 use planner::mission::MissionParams;
 use planner::mission::Planner;
+use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::rollout::run_mission;
 use planner::scenario::World;
 
 /// Builds a method's planner for one layout.
 pub type MakePlanner = dyn Fn(&[Vector3<f64>]) -> Result<Box<dyn Planner>> + Sync;
+
+/// A method's planner: the hover-and-fly heuristic planned with `channel`.
+pub fn heuristic_maker(world: &World, channel: Arc<dyn ChannelModel>) -> Box<MakePlanner> {
+    let params = MissionParams::from_world(world);
+    Box::new(move |gus: &[Vector3<f64>]| {
+        Ok(Box::new(HeuristicPlanner::plan(
+            &params,
+            gus,
+            channel.as_ref(),
+            HeuristicConfig::default(),
+        )) as Box<dyn Planner>)
+    })
+}
 
 /// A method's planner: the exported policy in `path`, loaded once up front (so a bad file fails
 /// before any flying) and afresh for every layout.

@@ -11,11 +11,12 @@ use planner::channel::ChannelModel;
 use planner::mission::{MissionParams, Planner};
 use planner::planners::bcd::{BcdConfig, BcdVariant, plan_world};
 use planner::planners::closed_tour::{self, ClosedTourConfig};
-use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::scenario::World;
 
 use super::record::{ModelFiles, OrderingCheck, Reproduction};
-use crate::ppo::compare::{Comparison, MakePlanner, Method, MethodSummary, policy_maker};
+use crate::ppo::compare::{
+    Comparison, MakePlanner, Method, MethodSummary, heuristic_maker, policy_maker,
+};
 use crate::ppo::session::TrainChannel;
 use crate::report::CkmReport;
 
@@ -58,17 +59,7 @@ pub fn methods(world: &World, models: &ModelFiles) -> Result<Vec<Method>> {
             Ok(Box::new(follower) as Box<dyn Planner>)
         })
     };
-    let heuristic = |ch: Arc<dyn ChannelModel>| {
-        let params = params.clone();
-        boxed(move |gus| {
-            Ok(Box::new(HeuristicPlanner::plan(
-                &params,
-                gus,
-                ch.as_ref(),
-                HeuristicConfig::default(),
-            )) as Box<dyn Planner>)
-        })
-    };
+    let heuristic = |ch: Arc<dyn ChannelModel>| heuristic_maker(world, ch);
     let closed = |ch: Arc<dyn ChannelModel>| {
         let params = params.clone();
         boxed(move |gus| {

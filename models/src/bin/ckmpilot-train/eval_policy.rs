@@ -5,13 +5,10 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use anyhow::{Context, Result};
-use nalgebra::Vector3;
 
-use models::ppo::compare::{Comparison, MakePlanner, Method};
+use models::ppo::compare::{Comparison, Method};
 use models::ppo::session::TrainChannel;
 use planner::channel::ChannelModel;
-use planner::mission::Planner;
-use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::scenario::World;
 
 use crate::world::load_world;
@@ -79,19 +76,8 @@ fn eval_policies(
     let batch = world.scenario.env.max_gus;
     let a2g = TrainChannel::A2g.build(world, batch)?;
     let ckm_ch = TrainChannel::Ckm(ckm.to_path_buf()).build(world, batch)?;
-    let params = planner::mission::MissionParams::from_world(world);
     let policy = |path: &Path| models::ppo::compare::policy_maker(world, path);
-    let heuristic = |ch: Arc<dyn ChannelModel>| -> Box<MakePlanner> {
-        let params = params.clone();
-        Box::new(move |gus: &[Vector3<f64>]| {
-            Ok(Box::new(HeuristicPlanner::plan(
-                &params,
-                gus,
-                ch.as_ref(),
-                HeuristicConfig::default(),
-            )) as Box<dyn Planner>)
-        })
-    };
+    let heuristic = |ch: Arc<dyn ChannelModel>| models::ppo::compare::heuristic_maker(world, ch);
     let methods = vec![
         Method {
             name: "ckm-PPO".into(),
