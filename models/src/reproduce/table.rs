@@ -246,7 +246,7 @@ pub fn markdown(r: &Reproduction, ckm: &CkmReport) -> String {
          paper reporting the optimiser's objective would print); \"flown\" is the same plan flown \
          and scored under the ground truth. Fallback steps are flown after the plan ran out with \
          GUs unfinished (the truth is not the A2G model).\n\n\
-         | method | layouts | count | planned (s), mean | flown (s) | BCD iterations, mean | conic solves, mean | solver time (s), mean | runs not converged | solver failures | no feasible plan | fallback steps (share) |\n\
+         | method | set | layouts | planned (s), mean | flown (s) | BCD iterations, mean | conic solves, mean | solver time (s), mean | runs not converged | solver failures | no feasible plan | fallback steps (share) |\n\
          |---|---|---|---|---|---|---|---|---|---|---|---|"
     );
     for (set, c) in [("paper", p), ("held-out", h)] {
