@@ -368,3 +368,64 @@ fn resuming_with_a_journal_of_another_mission_is_refused_before_connecting() -> 
     ensure!(!ok && stderr.contains("/nonexistent/j.jsonl"), "{stderr}");
     Ok(())
 }
+
+#[test]
+fn default_models_are_found_from_another_folder_and_a_miss_says_where_it_looked() -> Result<()> {
+    // Run from an empty folder: the relative default paths (models/pretrained/…) are not there.
+    let dir = tempfile::tempdir()?;
+    let run = |args: &[&str]| -> Result<(bool, String, String)> {
+        let out = Command::new(env!("CARGO_BIN_EXE_ckmpilot"))
+            .args(args)
+            .current_dir(dir.path())
+            .output()
+            .context("running ckmpilot")?;
+        Ok((
+            out.status.success(),
+            String::from_utf8_lossy(&out.stdout).into_owned(),
+            String::from_utf8_lossy(&out.stderr).into_owned(),
+        ))
+    };
+    let (ok, stdout, stderr) = run(&[
+        "plan",
+        "--channel",
+        "ckm",
+        "--planner",
+        "policy",
+        "--engine",
+        "mdp",
+        "--json",
+        "--out",
+        "p",
+    ])?;
+    ensure!(
+        ok,
+        "plan with the default CKM and policy from elsewhere failed: {stderr}"
+    );
+    let summary: serde_json::Value = serde_json::from_str(&stdout).context("--json on stdout")?;
+    ensure!(
+        summary["planner"]
+            .as_str()
+            .is_some_and(|p| p.starts_with("ppo")),
+        "{summary}"
+    );
+    ensure!(
+        stderr.contains("found at"),
+        "the log says which file was used: {stderr}"
+    );
+    // No ANSI escapes when stderr is not a terminal.
+    ensure!(
+        !stderr.contains('\u{1b}'),
+        "ANSI escapes in a piped log: {stderr:?}"
+    );
+    let (ok, _, stderr) = run(&["plan", "--channel", "ckm", "--ckm", "no/such/ckm.onnx"])?;
+    ensure!(
+        !ok && stderr.contains("no/such/ckm.onnx")
+            && stderr.contains("looked in")
+            && stderr.contains("CKMPILOT_DATA_DIR"),
+        "{stderr}"
+    );
+    // -q leaves only warnings and errors in the log.
+    let (ok, _, stderr) = run(&["-q", "plan", "--engine", "mdp", "--out", "q"])?;
+    ensure!(ok && !stderr.contains("INFO"), "{stderr}");
+    Ok(())
+}

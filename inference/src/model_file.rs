@@ -1,6 +1,11 @@
 //! Reading an exported model: the ONNX graph, its card (JSON beside the file and/or embedded as
 //! metadata `ckmpilot.card`; when both exist they must agree), and checks of the graph's declared
 //! inputs. Every error names the file.
+//!
+//! A relative model path that does not exist from the current folder is looked for where the
+//! shipped models live ([`locate`]): under `$CKMPILOT_DATA_DIR`, beside the executable and in its
+//! parent folders (a build tree, or an install prefix with `share/ckmpilot/`), and in the source
+//! checkout the binary was built from; a miss says every place it looked.
 
 use std::path::{Path, PathBuf};
 
@@ -13,6 +18,11 @@ use planner::model_card::CARD_METADATA_KEY;
 /// Why a model file could not be read or does not have the declared interface.
 #[derive(Debug, thiserror::Error)]
 pub enum ModelFileError {
+    #[error(
+        "model file {path} not found; looked in {looked} (set {DATA_DIR_ENV} to the folder that holds models/pretrained)",
+        looked = looked.iter().map(|p| p.display().to_string()).collect::<Vec<_>>().join(", ")
+    )]
+    NotFound { path: PathBuf, looked: Vec<PathBuf> },
     #[error("{path}: {source}")]
     Io {
         path: PathBuf,
@@ -44,6 +54,53 @@ pub(crate) fn onnx_err(path: &Path, e: impl std::fmt::Display) -> ModelFileError
     }
 }
 
+/// The environment variable naming a data folder that holds `models/pretrained/…`.
+pub const DATA_DIR_ENV: &str = "CKMPILOT_DATA_DIR";
+
+/// Where a relative `path` is looked for, in order (the current folder first).
+pub fn search_paths(path: &Path) -> Vec<PathBuf> {
+    let mut dirs: Vec<PathBuf> = vec![PathBuf::new()];
+    if let Some(d) = std::env::var_os(DATA_DIR_ENV) {
+        dirs.push(PathBuf::from(d));
+    }
+    if let Some(exe_dir) = std::env::current_exe()
+        .ok()
+        .and_then(|e| e.parent().map(Path::to_path_buf))
+    {
+        for a in exe_dir.ancestors().take(5) {
+            dirs.push(a.to_path_buf());
+            dirs.push(a.join("share").join("ckmpilot"));
+        }
+    }
+    dirs.push(Path::new(env!("CARGO_MANIFEST_DIR")).join(".."));
+    let mut out: Vec<PathBuf> = vec![];
+    for d in dirs {
+        let p = d.join(path);
+        if !out.contains(&p) {
+            out.push(p);
+        }
+    }
+    out
+}
+
+/// `path` itself if it exists or is absolute; else the first of [`search_paths`] that exists.
+pub fn locate(path: &Path) -> Result<PathBuf, ModelFileError> {
+    if path.is_absolute() || path.exists() {
+        return Ok(path.to_path_buf());
+    }
+    let looked = search_paths(path);
+    match looked.iter().find(|p| p.exists()) {
+        Some(p) => {
+            tracing::info!("model {} found at {}", path.display(), p.display());
+            Ok(p.clone())
+        }
+        None => Err(ModelFileError::NotFound {
+            path: path.to_path_buf(),
+            looked,
+        }),
+    }
+}
+
 /// The card next to `model.onnx`: `model.json`.
 pub fn card_path(onnx: &Path) -> PathBuf {
     onnx.with_extension("json")
@@ -53,6 +110,7 @@ pub fn card_path(onnx: &Path) -> PathBuf {
 pub fn read<T: DeserializeOwned + PartialEq>(
     onnx: &Path,
 ) -> Result<(InferenceModel, T), ModelFileError> {
+    let onnx = &locate(onnx)?;
     let bytes = std::fs::read(onnx).map_err(|source| ModelFileError::Io {
         path: onnx.to_path_buf(),
         source,

@@ -369,6 +369,8 @@ impl<L: VehicleLink> Flight<L> {
             }
             if let Some(v) = self.view(t0) {
                 reached = v.pos_enu_m.z;
+                let climbing_s = (Instant::now() - t0).as_secs_f64().max(0.0);
+                self.show("taking off", climbing_s, 0, v.pos_enu_m, p.p_max_dbm);
                 if reached >= target_z - CLIMB_REACHED_M {
                     break;
                 }
@@ -437,7 +439,10 @@ impl<L: VehicleLink> Flight<L> {
         self.s().fresh = None;
         self.s().authority.set(Authority::Idle);
         self.set_mode(mode).await?;
-        self.show("landing", 0.0, gus_done, Vector3::zeros(), 0.0);
+        let here = self
+            .view(Instant::now())
+            .map_or(Vector3::zeros(), |v| v.pos_enu_m);
+        self.show("landing", 0.0, gus_done, here, 0.0);
         // Until disarmed, LAND or RTL are the modes we asked for; any other is someone else's
         // (the pilot took over the landing): stop waiting and yield.
         let mut taken = None;

@@ -181,3 +181,54 @@ async fn a_heartbeat_gap_during_take_off_does_not_leave_the_agent_idle() -> anyh
     assert_eq!(r.gus_done, world.gus_enu_m.len());
     Ok(())
 }
+
+/// Issue 18: the progress shows the takeoff climb (it sat at "t 0.0 s at (0, 0, 0)") and where
+/// the landing starts, on both flavours.
+#[tokio::test(start_paused = true)]
+async fn progress_follows_the_takeoff_climb_and_the_landing_position() -> anyhow::Result<()> {
+    let world = Scenario::paper().build()?;
+    for flavour in [Flavour::Ardupilot, Flavour::Px4] {
+        let seen: Arc<Mutex<Vec<Progress>>> = Arc::new(Mutex::new(vec![]));
+        let s2 = seen.clone();
+        let progress: ProgressFn = Arc::new(move |p: &Progress| {
+            s2.lock().unwrap_or_else(|e| e.into_inner()).push(p.clone());
+        });
+        let mission = heuristic_mission(&world)?;
+        let cfg = FlyConfig::default();
+        let sc = crate::setup::sim_config(&world, flavour, true);
+        let (a, s) = ChannelLink::pair(cfg.identity, sc.identity);
+        let rec = Arc::new(Mutex::new(SimRecord::default()));
+        let sim = tokio::spawn(crate::sim::run(Arc::new(s), sc, rec));
+        let r = fly_with_progress(
+            Arc::new(a),
+            mission,
+            cfg,
+            Some(progress),
+            std::future::pending::<()>(),
+        )
+        .await;
+        sim.abort();
+        r?;
+        let seen = seen.lock().unwrap_or_else(|e| e.into_inner()).clone();
+        let climb: Vec<f64> = seen
+            .iter()
+            .filter(|p| p.stage == "taking off")
+            .map(|p| p.pos_enu_m.z)
+            .collect();
+        let top = climb.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        assert!(
+            climb.len() >= 3 && top > 200.0,
+            "{flavour}: takeoff progress {climb:?}"
+        );
+        let landing = seen
+            .iter()
+            .find(|p| p.stage == "landing")
+            .expect("landing shown");
+        assert!(
+            landing.pos_enu_m.z > 200.0,
+            "{flavour}: {:?}",
+            landing.pos_enu_m
+        );
+    }
+    Ok(())
+}

@@ -249,8 +249,19 @@ async fn interrupt_signal() -> &'static str {
     }
 }
 
+static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// `-q`: no progress bar (set once, from the command line).
+pub fn set_quiet(quiet: bool) {
+    QUIET.store(quiet, std::sync::atomic::Ordering::Relaxed);
+}
+
 fn progress_bar(gus: usize) -> (indicatif::ProgressBar, ProgressFn) {
-    let bar = indicatif::ProgressBar::new(gus as u64);
+    let bar = if QUIET.load(std::sync::atomic::Ordering::Relaxed) {
+        indicatif::ProgressBar::hidden()
+    } else {
+        indicatif::ProgressBar::new(gus as u64)
+    };
     bar.set_style(
         indicatif::ProgressStyle::with_template(
             "{spinner} {prefix:>10} [{bar:30}] {pos}/{len} GUs served  {msg}",
@@ -268,6 +279,45 @@ fn progress_bar(gus: usize) -> (indicatif::ProgressBar, ProgressFn) {
         b.tick();
     });
     (bar, f)
+}
+
+/// The flight's summary for machines (`--json`): what [`summary`] says in words, with the
+/// outcome in words and as its exit code, and the files written; the per-step record stays in
+/// the report file.
+pub fn summary_json(r: &FlightReport, files: &[&Path]) -> serde_json::Value {
+    let (p50_ms, jitter_p99_ms) = agent::stats::jitter_ms(&r.stream_intervals_s);
+    serde_json::json!({
+        "outcome": r.outcome.to_string(),
+        "exit_code": r.outcome.exit_code(),
+        "autopilot": r.flavour.map(|f| f.to_string()),
+        "planner": r.planner,
+        "planning_channel": r.planning_channel,
+        "radio": r.radio,
+        "mission_time_s": r.mission_time_s,
+        "payload_complete_s": r.payload_complete_s,
+        "gus_done": r.gus_done,
+        "gus": r.delivered_bits.len(),
+        "delivered_bits": r.delivered_bits,
+        "setpoints_sent": r.setpoints_sent,
+        "setpoint_interval_p50_ms": p50_ms,
+        "setpoint_jitter_p99_ms": jitter_p99_ms,
+        "supervisor": r.supervisor,
+        "link": r.link,
+        "implausible_positions": r.implausible_positions,
+        "files": files.iter().map(|f| f.display().to_string()).collect::<Vec<_>>(),
+    })
+}
+
+/// Prints the flight's summary: in words, or as JSON on stdout with `json`.
+pub fn print_summary(r: &FlightReport, files: &[&Path], json: bool) -> Result<()> {
+    if json {
+        println!("{}", serde_json::to_string_pretty(&summary_json(r, files))?);
+    } else {
+        print!("{}", summary(r));
+        let names: Vec<String> = files.iter().map(|f| f.display().to_string()).collect();
+        println!("\nwrote {}", names.join(" and "));
+    }
+    Ok(())
 }
 
 /// The flight's summary table.

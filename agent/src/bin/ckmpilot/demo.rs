@@ -13,7 +13,7 @@ use planner::channel::ChannelModel;
 
 use crate::args::{
     ChannelArgs, PlannerArgs, ScenarioArg, ensure_writable, flight_exit, fly_with_bar, named,
-    runtime, summary, write_json,
+    print_summary, runtime, write_json,
 };
 use crate::sim::FaultArgs;
 
@@ -35,6 +35,9 @@ pub struct DemoCmd {
     /// Output folder: flight.json, sim.json.
     #[arg(long, default_value = "out/demo")]
     out: PathBuf,
+    /// Print the summary as JSON on stdout instead of in words.
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn run(c: DemoCmd) -> Result<std::process::ExitCode> {
@@ -81,11 +84,10 @@ pub fn run(c: DemoCmd) -> Result<std::process::ExitCode> {
         )
     })?;
     write_json(&out.join("flight.json"), &report)?;
-    print!("{}", summary(&report));
-    println!(
-        "\nwrote {} and {}",
-        out.join("flight.json").display(),
-        out.join("sim.json").display()
-    );
+    print_summary(
+        &report,
+        &[&out.join("flight.json"), &out.join("sim.json")],
+        c.json,
+    )?;
     Ok(flight_exit(&report))
 }

@@ -14,7 +14,7 @@ use planner::channel::ChannelModel;
 
 use crate::args::{
     ChannelArgs, PlannerArgs, ScenarioArg, SigningArgs, ensure_writable, flight_exit, fly_with_bar,
-    named, runtime, summary, write_json,
+    named, print_summary, runtime, write_json,
 };
 
 #[derive(Debug, Args)]
@@ -48,6 +48,9 @@ pub struct FlyCmd {
     resume: Option<PathBuf>,
     #[command(flatten)]
     signing: SigningArgs,
+    /// Print the summary as JSON on stdout instead of in words.
+    #[arg(long)]
+    json: bool,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
@@ -188,7 +191,6 @@ pub fn run(c: FlyCmd) -> Result<std::process::ExitCode> {
         anyhow::Ok(fly_with_bar(Arc::new(link), mission, cfg).await?)
     })?;
     write_json(&c.fly.report, &report)?;
-    print!("{}", summary(&report));
-    println!("\nflight report: {}", c.fly.report.display());
+    print_summary(&report, &[&c.fly.report], c.json)?;
     Ok(flight_exit(&report))
 }

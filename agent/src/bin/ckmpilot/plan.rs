@@ -35,6 +35,9 @@ pub struct PlanCmd {
     /// Output folder (created if missing).
     #[arg(long, default_value = "out/plan")]
     out: PathBuf,
+    /// Print summary.json on stdout instead of the summary in words.
+    #[arg(long)]
+    json: bool,
 }
 
 pub fn run(c: PlanCmd) -> Result<std::process::ExitCode> {
@@ -49,12 +52,16 @@ pub fn run(c: PlanCmd) -> Result<std::process::ExitCode> {
         c.engine,
         out,
     )?;
-    print!("{}", agent::plan::render(&world, &outcome));
-    println!(
-        "\nwrote {} files into {}",
-        outcome.files.len(),
-        out.display()
-    );
+    if c.json {
+        println!("{}", serde_json::to_string_pretty(&outcome.summary)?);
+    } else {
+        print!("{}", agent::plan::render(&world, &outcome));
+        println!(
+            "\nwrote {} files into {}",
+            outcome.files.len(),
+            out.display()
+        );
+    }
     if !outcome.summary.success {
         bail!(
             "the mission did not succeed under the ground truth (see {})",
