@@ -1,5 +1,6 @@
-//! The mission picture (SVG): top view with buildings, GUs coloured by completion and the path
-//! coloured by altitude; altitude over time; each GU's delivered data over time.
+//! The mission picture (SVG): top view with buildings, GUs (numbered, coloured by completion)
+//! and the path coloured by altitude, with its colour bar; altitude over time; each GU's
+//! delivered data over time, with a legend. Whole-number ticks, few enough not to overlap.
 
 use plotters::prelude::*;
 
@@ -34,9 +35,10 @@ fn draw(
     log: &MissionLog,
     svg: &mut String,
 ) -> Result<(), Box<dyn std::error::Error>> {
-    let root = SVGBackend::with_string(svg, (1300, 720)).into_drawing_area();
+    let root = SVGBackend::with_string(svg, (1380, 720)).into_drawing_area();
     root.fill(&WHITE)?;
     let (left, right) = root.split_horizontally(720);
+    let (bar_area, right) = right.split_horizontally(80);
     let (alt_area, data_area) = right.split_vertically(360);
     let f = world.fence;
     let payload = world.scenario.mission.payload_bits;
@@ -58,9 +60,14 @@ fn draw(
             f.min_enu_m[0]..f.max_enu_m[0],
             f.min_enu_m[1]..f.max_enu_m[1],
         )?;
+    let whole = |v: &f64| format!("{v:.0}");
     top.configure_mesh()
         .x_desc("east (m)")
         .y_desc("north (m)")
+        .x_labels(6)
+        .y_labels(6)
+        .x_label_formatter(&whole)
+        .y_label_formatter(&whole)
         .draw()?;
     let h_max = world.site.max_height_m().max(1.0);
     for b in world.site.buildings() {
@@ -86,6 +93,13 @@ fn draw(
         let c = if done { GREEN.mix(0.9) } else { RED.mix(0.9) };
         Circle::new((g.x, g.y), 6, c.filled())
     }))?;
+    top.draw_series(world.gus_enu_m.iter().enumerate().map(|(i, g)| {
+        Text::new(
+            format!("{i}"),
+            (g.x + 12.0, g.y + 12.0),
+            ("sans-serif", 13).into_font().color(&BLACK),
+        )
+    }))?;
     top.draw_series(std::iter::once(TriangleMarker::new(
         (world.start_enu_m.x, world.start_enu_m.y),
         8,
@@ -109,6 +123,10 @@ fn draw(
     alt.configure_mesh()
         .x_desc("time (s)")
         .y_desc("z (m)")
+        .x_labels(8)
+        .y_labels(6)
+        .x_label_formatter(&whole)
+        .y_label_formatter(&whole)
         .draw()?;
     let mut series = vec![(0.0, world.start_enu_m.z)];
     series.extend(log.trajectory.points.iter().map(|p| (p.t_s, p.pos_enu_m.z)));
@@ -124,6 +142,10 @@ fn draw(
     data.configure_mesh()
         .x_desc("time (s)")
         .y_desc("Mbit")
+        .x_labels(8)
+        .y_labels(5)
+        .x_label_formatter(&whole)
+        .y_label_formatter(&whole)
         .draw()?;
     for i in 0..world.gus_enu_m.len() {
         let colour = Palette99::pick(i);
@@ -135,9 +157,55 @@ fn draw(
                 .zip(&log.delivered_bits)
                 .map(|(p, d)| (p.t_s, d[i] / 1e6)),
         );
-        data.draw_series(LineSeries::new(s, colour.stroke_width(1)))?;
+        data.draw_series(LineSeries::new(s, colour.stroke_width(1)))?
+            .label(format!("GU {i}"))
+            .legend(move |(x, y)| {
+                PathElement::new(vec![(x, y), (x + 14, y)], colour.stroke_width(2))
+            });
     }
+    data.configure_series_labels()
+        .position(SeriesLabelPosition::LowerRight)
+        .label_font(("sans-serif", 10))
+        .background_style(WHITE.mix(0.8))
+        .border_style(BLACK)
+        .draw()?;
+    colour_bar(&bar_area, h0, h1)?;
     root.present()?;
+    Ok(())
+}
+
+/// The altitude colour bar of the path: H_min (bottom) to H_max (top), ticks every 100 m.
+fn colour_bar<DB: DrawingBackend>(
+    area: &DrawingArea<DB, plotters::coord::Shift>,
+    h0: f64,
+    h1: f64,
+) -> Result<(), Box<dyn std::error::Error>>
+where
+    DB::ErrorType: 'static,
+{
+    let mut bar = ChartBuilder::on(area)
+        .caption("z (m)", ("sans-serif", 13))
+        .margin_top(40)
+        .margin_bottom(40)
+        .margin_left(8)
+        .y_label_area_size(40)
+        .build_cartesian_2d(0.0..1.0, h0..h1)?;
+    bar.configure_mesh()
+        .disable_x_mesh()
+        .disable_y_mesh()
+        .disable_x_axis()
+        .y_labels(((h1 - h0) / 100.0).round().max(1.0) as usize + 1)
+        .y_label_formatter(&|v| format!("{v:.0}"))
+        .y_label_style(("sans-serif", 12))
+        .draw()?;
+    let n = 50;
+    bar.draw_series((0..n).map(|k| {
+        let (a, b) = (k as f64 / n as f64, (k + 1) as f64 / n as f64);
+        Rectangle::new(
+            [(0.0, h0 + a * (h1 - h0)), (1.0, h0 + b * (h1 - h0))],
+            altitude_colour((a + b) / 2.0).filled(),
+        )
+    }))?;
     Ok(())
 }
 
@@ -178,5 +246,15 @@ mod tests {
             world.site.buildings().len() + 1
         );
         assert_eq!(svg.matches("<circle").count(), world.gus_enu_m.len());
+        // Every GU is labelled on the map and in the legend of the data panel; the colour bar
+        // has its caption; ticks are whole numbers.
+        // plotters writes each text on its own line: `<text …>\nTEXT\n</text>`.
+        let text = |t: &str| svg.contains(&format!(">\n{t}\n</text>"));
+        for i in 0..world.gus_enu_m.len() {
+            assert!(text(&format!("GU {i}")), "no legend entry for GU {i}");
+            assert!(text(&format!("{i}")), "no map label for GU {i}");
+        }
+        assert!(text("z (m)"), "no colour bar");
+        assert!(text("300") && !text("300.0"), "ticks not whole");
     }
 }
