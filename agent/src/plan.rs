@@ -136,7 +136,13 @@ pub fn fly_planner_in_process(
         sim.abort();
         r
     })?;
-    let steps = &report.steps;
+    let log = flight_log(world, &report, &delivery_channel);
+    Ok((log, report))
+}
+
+/// A flight as a mission log (what `plan` scores and draws): point `j` is the vehicle at
+/// planner step `j + 1` with the power chosen at step `j`.
+pub fn flight_log(world: &World, report: &FlightReport, delivery_channel: &str) -> MissionLog {
     let mut log = MissionLog {
         trajectory: Trajectory {
             planner: report.planner.clone(),
@@ -148,9 +154,9 @@ pub fn fly_planner_in_process(
         terminated: report.outcome == Outcome::Completed,
         truncated: report.outcome != Outcome::Completed,
         total_reward: 0.0,
-        delivery_channel,
+        delivery_channel: delivery_channel.to_owned(),
     };
-    for w in steps.windows(2) {
+    for w in report.steps.windows(2) {
         let (a, b) = (&w[0], &w[1]);
         let v = b.vel_enu_mps;
         log.trajectory.points.push(TrajectoryPoint {
@@ -164,7 +170,12 @@ pub fn fly_planner_in_process(
         log.associated.push(b.associated.clone());
         log.delivered_bits.push(b.delivered_bits.clone());
     }
-    Ok((log, report))
+    log
+}
+
+/// The picture of a flight (`plan`'s mission.svg style) as SVG text.
+pub fn flight_svg(world: &World, report: &FlightReport) -> Result<String, PlotError> {
+    crate::plot::mission_svg(world, &flight_log(world, report, &report.radio))
 }
 
 /// Runs the planner on the world, scores it and writes the outputs into `out`.

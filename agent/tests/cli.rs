@@ -429,3 +429,43 @@ fn default_models_are_found_from_another_folder_and_a_miss_says_where_it_looked(
     ensure!(ok && !stderr.contains("INFO"), "{stderr}");
     Ok(())
 }
+
+#[test]
+fn demo_writes_the_flight_its_picture_and_a_json_summary() -> Result<()> {
+    let dir = tempfile::tempdir()?;
+    let out = dir.path().join("demo");
+    let out_s = out.to_str().context("utf-8 path")?;
+    let (ok, stdout, stderr) = ckmpilot(&[
+        "demo",
+        "--virtual-time",
+        "--planner",
+        "heuristic",
+        "--json",
+        "--out",
+        out_s,
+    ])?;
+    ensure!(ok, "demo failed: {stderr}");
+    let s: serde_json::Value = serde_json::from_str(&stdout).context("--json on stdout")?;
+    ensure!(s["outcome"] == "completed" && s["exit_code"] == 0, "{s}");
+    ensure!(
+        s["gus_done"] == s["gus"] && s["supervisor"].is_object(),
+        "{s}"
+    );
+    let files: Vec<&str> = s["files"]
+        .as_array()
+        .context("files")?
+        .iter()
+        .filter_map(|f| f.as_str())
+        .collect();
+    ensure!(
+        files.iter().any(|f| f.ends_with("mission.svg")),
+        "{files:?}"
+    );
+    let svg = std::fs::read_to_string(out.join("mission.svg"))?;
+    ensure!(
+        svg.contains("<svg") && svg.contains("delivered data per GU"),
+        "not the mission picture"
+    );
+    ensure!(out.join("flight.json").exists() && out.join("sim.json").exists());
+    Ok(())
+}

@@ -32,7 +32,7 @@ pub struct DemoCmd {
     /// Run on a virtual clock (as fast as the CPU allows) instead of real time.
     #[arg(long)]
     virtual_time: bool,
-    /// Output folder: flight.json, sim.json.
+    /// Output folder: flight.json, sim.json, mission.svg (the flown mission).
     #[arg(long, default_value = "out/demo")]
     out: PathBuf,
     /// Print the summary as JSON on stdout instead of in words.
@@ -84,9 +84,12 @@ pub fn run(c: DemoCmd) -> Result<std::process::ExitCode> {
         )
     })?;
     write_json(&out.join("flight.json"), &report)?;
+    let svg = out.join("mission.svg");
+    std::fs::write(&svg, agent::plan::flight_svg(&world, &report)?)
+        .with_context(|| format!("writing {}", svg.display()))?;
     print_summary(
         &report,
-        &[&out.join("flight.json"), &out.join("sim.json")],
+        &[&out.join("flight.json"), &out.join("sim.json"), &svg],
         c.json,
     )?;
     Ok(flight_exit(&report))

@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use anyhow::Result;
+use anyhow::{Context, Result};
 use clap::Args;
 
 use agent::flavour::Flavour;
@@ -90,7 +90,8 @@ pub struct FlyArgs {
     /// Default: the first autopilot heard, then pinned.
     #[arg(long)]
     autopilot_sysid: Option<u8>,
-    /// Write the flight report (JSON) here.
+    /// Write the flight report (JSON) here; the picture of the flown mission goes beside it
+    /// (same name, .svg).
     #[arg(long, default_value = "out/fly/flight.json")]
     report: PathBuf,
 }
@@ -191,6 +192,9 @@ pub fn run(c: FlyCmd) -> Result<std::process::ExitCode> {
         anyhow::Ok(fly_with_bar(Arc::new(link), mission, cfg).await?)
     })?;
     write_json(&c.fly.report, &report)?;
-    print_summary(&report, &[&c.fly.report], c.json)?;
+    let svg = c.fly.report.with_extension("svg");
+    std::fs::write(&svg, agent::plan::flight_svg(&world, &report)?)
+        .with_context(|| format!("writing {}", svg.display()))?;
+    print_summary(&report, &[&c.fly.report, &svg], c.json)?;
     Ok(flight_exit(&report))
 }
