@@ -467,5 +467,8 @@ fn demo_writes_the_flight_its_picture_and_a_json_summary() -> Result<()> {
         "not the mission picture"
     );
     ensure!(out.join("flight.json").exists() && out.join("sim.json").exists());
+    // The telemetry log: records of an 8-byte time stamp then a MAVLink 2 frame (0xFD).
+    let tlog = std::fs::read(out.join("flight.tlog"))?;
+    ensure!(tlog.len() > 1000 && tlog[8] == 0xFD, "{} bytes", tlog.len());
     Ok(())
 }

@@ -32,7 +32,8 @@ pub struct DemoCmd {
     /// Run on a virtual clock (as fast as the CPU allows) instead of real time.
     #[arg(long)]
     virtual_time: bool,
-    /// Output folder: flight.json, sim.json, mission.svg (the flown mission).
+    /// Output folder: flight.json, sim.json, mission.svg (the flown mission), flight.tlog (every
+    /// MAVLink frame both ways, for pymavlink / MAVExplorer).
     #[arg(long, default_value = "out/demo")]
     out: PathBuf,
     /// Print the summary as JSON on stdout instead of in words.
@@ -58,6 +59,8 @@ pub fn run(c: DemoCmd) -> Result<std::process::ExitCode> {
         flavour: Some(flavour),
         ..FlyConfig::default()
     };
+    std::fs::create_dir_all(&c.out).with_context(|| format!("creating {}", c.out.display()))?;
+    let tlog = c.out.join("flight.tlog");
     let rt = runtime(c.virtual_time)?;
     let (report, rec) = rt.block_on(async {
         let lb = agent::setup::start_loopback_sim(cfg.identity, sc).await?;
@@ -65,7 +68,8 @@ pub fn run(c: DemoCmd) -> Result<std::process::ExitCode> {
             "simulated {flavour} on 127.0.0.1:{}; the agent connects with udpout",
             lb.port
         );
-        let r = fly_with_bar(Arc::new(lb.agent), mission, cfg).await;
+        let link = lb.agent.with_capture(&tlog)?;
+        let r = fly_with_bar(Arc::new(link), mission, cfg).await;
         lb.task.abort();
         anyhow::Ok((r, lb.record))
     })?;
@@ -89,7 +93,7 @@ pub fn run(c: DemoCmd) -> Result<std::process::ExitCode> {
         .with_context(|| format!("writing {}", svg.display()))?;
     print_summary(
         &report,
-        &[&out.join("flight.json"), &out.join("sim.json"), &svg],
+        &[&out.join("flight.json"), &out.join("sim.json"), &svg, &tlog],
         c.json,
     )?;
     Ok(flight_exit(&report))

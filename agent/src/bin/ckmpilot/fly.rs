@@ -90,8 +90,8 @@ pub struct FlyArgs {
     /// Default: the first autopilot heard, then pinned.
     #[arg(long)]
     autopilot_sysid: Option<u8>,
-    /// Write the flight report (JSON) here; the picture of the flown mission goes beside it
-    /// (same name, .svg).
+    /// Write the flight report (JSON) here; beside it (same name) the picture of the flown
+    /// mission (.svg) and the telemetry log of every MAVLink frame both ways (.tlog).
     #[arg(long, default_value = "out/fly/flight.json")]
     report: PathBuf,
 }
@@ -186,15 +186,18 @@ pub fn run(c: FlyCmd) -> Result<std::process::ExitCode> {
             mission.journal = Some(c.journal.clone());
         }
     }
+    let tlog = c.fly.report.with_extension("tlog");
     let rt = runtime(false)?;
     let report = rt.block_on(async {
-        let link = MavLink::connect(&c.connect, cfg.identity, signing, cfg.peer_policy()).await?;
+        let link = MavLink::connect(&c.connect, cfg.identity, signing, cfg.peer_policy())
+            .await?
+            .with_capture(&tlog)?;
         anyhow::Ok(fly_with_bar(Arc::new(link), mission, cfg).await?)
     })?;
     write_json(&c.fly.report, &report)?;
     let svg = c.fly.report.with_extension("svg");
     std::fs::write(&svg, agent::plan::flight_svg(&world, &report)?)
         .with_context(|| format!("writing {}", svg.display()))?;
-    print_summary(&report, &[&c.fly.report, &svg], c.json)?;
+    print_summary(&report, &[&c.fly.report, &svg, &tlog], c.json)?;
     Ok(flight_exit(&report))
 }
