@@ -12,6 +12,7 @@ use planner::geodesy::GeoPoint;
 use crate::link::Msg;
 
 pub const ID_SYS_STATUS: u32 = 1;
+pub const ID_GPS_RAW_INT: u32 = 24;
 pub const ID_ATTITUDE: u32 = 30;
 pub const ID_LOCAL_POSITION_NED: u32 = 32;
 pub const ID_GLOBAL_POSITION_INT: u32 = 33;
@@ -280,11 +281,46 @@ pub fn home_position(g: &GeoPoint, home_ned_m: Vector3<f64>) -> Msg {
     })
 }
 
-pub fn sys_status() -> Msg {
+/// SYS_STATUS with the pre-arm check reported (present, enabled, healthy iff `prearm_ok`), as
+/// ArduPilot reports it.
+pub fn sys_status(prearm_ok: bool) -> Msg {
+    let prearm = mav::MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
     Msg::SYS_STATUS(mav::SYS_STATUS_DATA {
+        onboard_control_sensors_present: prearm,
+        onboard_control_sensors_enabled: prearm,
+        onboard_control_sensors_health: if prearm_ok {
+            prearm
+        } else {
+            mav::MavSysStatusSensor::empty()
+        },
         voltage_battery: 16_800,
         current_battery: -1,
         battery_remaining: 90,
         ..Default::default()
+    })
+}
+
+/// Whether SYS_STATUS says the pre-arm checks pass; `None` when it does not report them (PX4).
+pub fn prearm_of(s: &mav::SYS_STATUS_DATA) -> Option<bool> {
+    let bit = mav::MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
+    (s.onboard_control_sensors_present.contains(bit)
+        && s.onboard_control_sensors_enabled.contains(bit))
+    .then(|| s.onboard_control_sensors_health.contains(bit))
+}
+
+/// GPS_RAW_INT with this fix type (0 no GPS, 1 no fix, 3 3-D) at `g`.
+pub fn gps_raw_int(time_us: u64, fix_type: u8, g: &GeoPoint) -> Msg {
+    use num_traits::FromPrimitive as _;
+    Msg::GPS_RAW_INT(mav::GPS_RAW_INT_DATA {
+        time_usec: time_us,
+        lat: (g.lat_deg * 1e7).round() as i32,
+        lon: (g.lon_deg * 1e7).round() as i32,
+        alt: (g.alt_m * 1e3).round() as i32,
+        eph: u16::MAX,
+        epv: u16::MAX,
+        vel: u16::MAX,
+        cog: u16::MAX,
+        fix_type: mav::GpsFixType::from_u8(fix_type).unwrap_or_default(),
+        satellites_visible: if fix_type >= 3 { 12 } else { 0 },
     })
 }

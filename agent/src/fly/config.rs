@@ -128,6 +128,10 @@ pub struct FlyConfig {
     pub mode_timeout_s: f64,
     /// Time for the first LOCAL_POSITION_NED once the frame is known, s.
     pub position_timeout_s: f64,
+    /// How long to wait for the autopilot to be ready (GPS 3-D fix if it has a GPS, pre-arm
+    /// checks passing if it reports them, a position estimate), s: an autopilot just booted
+    /// aligns its EKF and looks for GPS for 30–60 s.
+    pub ready_timeout_s: f64,
     /// LOCAL_POSITION_NED older than this is stale (no view of the vehicle), s.
     pub telemetry_stale_s: f64,
     /// LOCAL_POSITION_NED rate requested, Hz.
@@ -199,6 +203,7 @@ impl Default for FlyConfig {
             connect_timeout_s: 30.0,
             mode_timeout_s: 3.0,
             position_timeout_s: 5.0,
+            ready_timeout_s: 180.0,
             telemetry_stale_s: 1.0,
             telemetry_hz: 20.0,
             finish: Finish::Land,

@@ -41,6 +41,8 @@ pub enum FlyError {
     Origin(String),
     #[error("no LOCAL_POSITION_NED from the autopilot within {0:.0} s")]
     NoPosition(f64),
+    #[error("the autopilot was not ready within {waited_s:.0} s: still waiting for {missing}")]
+    NotReady { waited_s: f64, missing: String },
     #[error(
         "the vehicle is {distance_m:.0} m from the scenario's start (at most {tolerance_m:.0} m allowed)"
     )]

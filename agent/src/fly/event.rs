@@ -16,6 +16,10 @@ pub enum FlightEvent {
         system_id: u8,
         component_id: u8,
     },
+    /// The autopilot is ready to fly (after waiting this long for it).
+    Ready {
+        waited_s: f64,
+    },
     /// The autopilot has no EKF origin; the agent sets it to the scenario's `[geo]`.
     NoEkfOrigin,
     /// Where the EKF origin lies in the scenario's ENU frame.
@@ -119,6 +123,9 @@ impl fmt::Display for FlightEvent {
                 f,
                 "autopilot: {flavour} (system {system_id}, component {component_id})"
             ),
+            FlightEvent::Ready { waited_s } => {
+                write!(f, "autopilot ready (waited {waited_s:.1} s)")
+            }
             FlightEvent::NoEkfOrigin => {
                 f.write_str("the autopilot has no EKF origin: setting it to the scenario's [geo]")
             }

@@ -41,6 +41,7 @@ mod interrupt;
 pub mod journal;
 mod mission_loop;
 pub mod plausibility;
+mod ready;
 mod report;
 mod resume;
 mod sequence;

@@ -37,15 +37,19 @@ const CLIMB_STEP_S: f64 = 0.1;
 const PARAM_ATTEMPTS: u32 = 2;
 /// A climb of this much shows a NAV_TAKEOFF was accepted (its ACK may be lost), m.
 const TAKEOFF_SEEN_M: f32 = 1.0;
+/// How long the readiness wait listens for GPS_RAW_INT and SYS_STATUS before taking their
+/// absence as "not reported", s.
+const STATUS_GRACE_S: f64 = 3.0;
 /// H_min counts as reached this far below it, m.
 const CLIMB_REACHED_M: f64 = 0.5;
 
 /// Telemetry requested from the autopilot besides LOCAL_POSITION_NED: (message id, Hz).
-const TELEMETRY: [(u32, f64); 4] = [
+const TELEMETRY: [(u32, f64); 5] = [
     (mavmsg::ID_ATTITUDE, 10.0),
     (mavmsg::ID_GLOBAL_POSITION_INT, 5.0),
     (mavmsg::ID_HOME_POSITION, 0.5),
     (mavmsg::ID_SYS_STATUS, 1.0),
+    (mavmsg::ID_GPS_RAW_INT, 1.0),
 ];
 
 /// Where the takeoff left the flight.
@@ -66,6 +70,8 @@ impl<L: VehicleLink> Flight<L> {
         self.show("connecting", 0.0, 0, Vector3::zeros(), 0.0);
         let fl = self.connect().await?;
         self.request_telemetry().await?;
+        let waiting_since = Instant::now();
+        self.wait_ready(waiting_since, false).await?;
         self.airframe_limits(fl, &mission.params).await?;
         // (Only plain data of the mission is held across awaits: its planner and radio are not
         // `Sync`.)
@@ -279,11 +285,59 @@ impl<L: VehicleLink> Flight<L> {
         Ok(())
     }
 
+    /// Waits (up to the ready timeout from `since`) until the autopilot is ready by
+    /// [`super::ready::missing`] — a position estimate too with `position` — showing what it is
+    /// waiting for; an autopilot that never says anything about GPS or pre-arm is not waited on.
+    async fn wait_ready(&self, since: Instant, position: bool) -> Result<(), FlyError> {
+        let end = since + Duration::from_secs_f64(self.cfg.ready_timeout_s);
+        let mut shown = String::new();
+        loop {
+            let waited_s = (Instant::now() - since).as_secs_f64();
+            let (missing, heard) = {
+                let s = self.s();
+                (
+                    super::ready::missing(
+                        s.gps_fix,
+                        s.prearm_ok,
+                        position.then_some(s.local.is_some()),
+                    ),
+                    s.gps_fix.is_some() && s.status_seen,
+                )
+            };
+            // Until GPS_RAW_INT and SYS_STATUS have come (or a grace has passed: an autopilot
+            // may not send them), silence is not readiness.
+            if missing.is_empty() && (heard || waited_s >= STATUS_GRACE_S) {
+                if waited_s > 0.5 {
+                    self.event(FlightEvent::Ready { waited_s });
+                }
+                return Ok(());
+            }
+            let now = if missing.is_empty() {
+                "its GPS and health reports".to_string()
+            } else {
+                missing.join(", ")
+            };
+            if Instant::now() >= end {
+                return Err(FlyError::NotReady {
+                    waited_s,
+                    missing: now,
+                });
+            }
+            if now != shown {
+                tracing::info!("waiting for the autopilot: {now}");
+                shown = now;
+            }
+            self.show("waiting", waited_s, 0, Vector3::zeros(), 0.0);
+            self.sleep(0.5).await;
+        }
+    }
+
     /// The first position, which must be near the scenario's start, and when it was read.
     async fn start_position(
         &self,
         start_enu_m: Vector3<f64>,
     ) -> Result<(Vector3<f64>, Instant), FlyError> {
+        self.wait_ready(Instant::now(), true).await?;
         let wait_s = self.cfg.position_timeout_s;
         if !self.wait_until(wait_s, |s| s.local.is_some()).await {
             return Err(FlyError::NoPosition(wait_s));

@@ -57,6 +57,12 @@ pub(super) struct Shared {
     pub arm_sent: bool,
     /// Latest LOCAL_POSITION_NED: (received, NED position, NED velocity).
     pub local: Option<(Instant, [f32; 3], [f32; 3])>,
+    /// Latest GPS_RAW_INT fix type (0 no GPS, 1 no fix, 2 2-D, ≥ 3 3-D), if reported.
+    pub gps_fix: Option<u8>,
+    /// Whether SYS_STATUS says the pre-arm checks pass, if it reports them.
+    pub prearm_ok: Option<bool>,
+    /// A SYS_STATUS has come (so `prearm_ok == None` means "not reported", not "not yet").
+    pub status_seen: bool,
     pub yaw_ned_rad: f64,
     pub origin: Option<GeoPoint>,
     pub acks: VecDeque<(u32, MavResult)>,
@@ -106,6 +112,9 @@ impl Shared {
             armed: false,
             arm_sent: false,
             local: None,
+            gps_fix: None,
+            prearm_ok: None,
+            status_seen: false,
             yaw_ned_rad: 0.0,
             origin: None,
             acks: VecDeque::new(),
@@ -238,6 +247,11 @@ impl Shared {
                 }
             }
             Msg::ATTITUDE(a) => self.yaw_ned_rad = f64::from(a.yaw),
+            Msg::GPS_RAW_INT(g) => self.gps_fix = Some(g.fix_type as u8),
+            Msg::SYS_STATUS(st) => {
+                self.prearm_ok = mavmsg::prearm_of(&st);
+                self.status_seen = true;
+            }
             Msg::PARAM_VALUE(p) => {
                 let name = mavmsg::param_name(p.param_id.as_ref());
                 self.params.retain(|(n, _)| *n != name);

@@ -232,3 +232,69 @@ async fn progress_follows_the_takeoff_climb_and_the_landing_position() -> anyhow
     }
     Ok(())
 }
+
+/// Issue 18: started before the autopilot is ready (EKF aligning, no GPS fix, pre-arm failing
+/// for 45 s), `fly` waits — arming only after — and then flies; with a shorter ready timeout it
+/// gives up naming what it was still waiting for.
+#[tokio::test(start_paused = true)]
+async fn fly_waits_for_a_booting_autopilot_and_names_what_is_missing() -> anyhow::Result<()> {
+    let world = Scenario::paper().build()?;
+    for flavour in [Flavour::Ardupilot, Flavour::Px4] {
+        let mut sc = crate::setup::sim_config(&world, flavour, true);
+        sc.ready_after_s = 45.0;
+        let cfg = FlyConfig::default();
+        let (a, s) = ChannelLink::pair(cfg.identity, sc.identity);
+        let rec = Arc::new(Mutex::new(SimRecord::default()));
+        let sim = tokio::spawn(crate::sim::run(Arc::new(s), sc, rec.clone()));
+        let r = fly(
+            Arc::new(a),
+            heuristic_mission(&world)?,
+            cfg,
+            std::future::pending::<()>(),
+        )
+        .await;
+        sim.abort();
+        let r = r?;
+        assert_eq!(r.outcome, Outcome::Completed, "{flavour}");
+        let waited = r.events.iter().find_map(|(_, e)| match e {
+            FlightEvent::Ready { waited_s } => Some(*waited_s),
+            _ => None,
+        });
+        assert!(waited.is_some_and(|w| w > 40.0), "{flavour}: {waited:?}");
+        let first_armed = {
+            let rec = rec.lock().unwrap_or_else(|e| e.into_inner());
+            rec.track.iter().find(|p| p.armed).map(|p| p.t_s)
+        };
+        assert!(
+            first_armed.is_some_and(|t| t >= 45.0),
+            "{flavour}: armed at {first_armed:?}"
+        );
+
+        let cfg = FlyConfig {
+            ready_timeout_s: 10.0,
+            ..FlyConfig::default()
+        };
+        let (a, s) = ChannelLink::pair(cfg.identity, sc.identity);
+        let rec = Arc::new(Mutex::new(SimRecord::default()));
+        let sim = tokio::spawn(crate::sim::run(Arc::new(s), sc, rec));
+        let r = fly(
+            Arc::new(a),
+            heuristic_mission(&world)?,
+            cfg,
+            std::future::pending::<()>(),
+        )
+        .await;
+        sim.abort();
+        let e = match r {
+            Ok(r) => panic!("{flavour}: flew without being ready: {}", r.outcome),
+            Err(e) => e.to_string(),
+        };
+        assert!(
+            e.contains("not ready within 10 s")
+                && e.contains("GPS 3-D fix")
+                && e.contains("pre-arm"),
+            "{flavour}: {e}"
+        );
+    }
+    Ok(())
+}

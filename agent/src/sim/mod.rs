@@ -44,6 +44,10 @@ pub struct SimConfig {
     pub tick_s: f64,
     /// The geodetic frame the LOCAL_NED origin is placed in (for GLOBAL_POSITION_INT).
     pub geo_fallback: GeoPoint,
+    /// Seconds after boot before the vehicle is ready, as a real autopilot aligning its EKF and
+    /// acquiring GPS is not: until then no LOCAL_POSITION_NED, GPS without a fix (if it has
+    /// one) and SYS_STATUS with the pre-arm check failing. 0: ready at once.
+    pub ready_after_s: f64,
 }
 
 impl SimConfig {
@@ -57,6 +61,7 @@ impl SimConfig {
             faults: Faults::default(),
             tick_s: 0.02,
             geo_fallback,
+            ready_after_s: 0.0,
         }
     }
 }
@@ -171,6 +176,18 @@ pub async fn run<L: VehicleLink>(
         }
     }
 }
+
+/// The messages [`Endpoint::telemetry`] can stream (some only once there is something to say:
+/// no LOCAL_POSITION_NED before the vehicle is ready, no GPS_GLOBAL_ORIGIN without an origin).
+const TELEMETRY_IDS: [u32; 7] = [
+    mavmsg::ID_LOCAL_POSITION_NED,
+    mavmsg::ID_ATTITUDE,
+    mavmsg::ID_GLOBAL_POSITION_INT,
+    mavmsg::ID_HOME_POSITION,
+    mavmsg::ID_GPS_GLOBAL_ORIGIN,
+    mavmsg::ID_SYS_STATUS,
+    mavmsg::ID_GPS_RAW_INT,
+];
 
 impl<L: VehicleLink> Endpoint<L> {
     fn now_s(&self) -> f64 {
@@ -287,12 +304,29 @@ impl<L: VehicleLink> Endpoint<L> {
         (self.now_s() * 1000.0) as u32
     }
 
+    fn ready(&self) -> bool {
+        self.now_s() >= self.cfg.ready_after_s
+    }
+
     fn telemetry(&self, id: u32) -> Option<Msg> {
         let p = self.v.pos_ned_m();
         let vel = self.v.vel_ned_mps();
         let ms = self.time_boot_ms();
+        let ready = self.ready();
         match id {
-            mavmsg::ID_LOCAL_POSITION_NED => Some(mavmsg::local_position_ned(ms, p, vel)),
+            mavmsg::ID_LOCAL_POSITION_NED => ready.then(|| mavmsg::local_position_ned(ms, p, vel)),
+            mavmsg::ID_GPS_RAW_INT => {
+                let fix = match (self.cfg.vehicle.origin.is_some(), ready) {
+                    (false, _) => 0,
+                    (true, false) => 1,
+                    (true, true) => 3,
+                };
+                Some(mavmsg::gps_raw_int(
+                    u64::from(ms) * 1000,
+                    fix,
+                    &self.geo_origin(),
+                ))
+            }
             mavmsg::ID_ATTITUDE => Some(mavmsg::attitude(ms, self.v.yaw_rad())),
             mavmsg::ID_GLOBAL_POSITION_INT => {
                 let frame = LocalFrame::new(self.geo_origin());
@@ -315,7 +349,7 @@ impl<L: VehicleLink> Endpoint<L> {
                 Some(mavmsg::home_position(&g, h))
             }
             mavmsg::ID_GPS_GLOBAL_ORIGIN => self.v.origin().map(|o| mavmsg::gps_global_origin(&o)),
-            mavmsg::ID_SYS_STATUS => Some(mavmsg::sys_status()),
+            mavmsg::ID_SYS_STATUS => Some(mavmsg::sys_status(ready)),
             _ => None,
         }
     }
@@ -427,6 +461,9 @@ impl<L: VehicleLink> Endpoint<L> {
             mavmsg::CMD_COMPONENT_ARM_DISARM if p[0] > 0.5 && self.cfg.faults.refuse_arm => {
                 no(2, "PreArm: Battery below minimum arming voltage")
             }
+            mavmsg::CMD_COMPONENT_ARM_DISARM if p[0] > 0.5 && !self.ready() => {
+                no(1, "PreArm: EKF not ready, waiting for GPS")
+            }
             mavmsg::CMD_COMPONENT_ARM_DISARM => {
                 self.v.arm(p[0] > 0.5, (p[1] - 21196.0).abs() < 0.5)
             }
@@ -438,7 +475,7 @@ impl<L: VehicleLink> Endpoint<L> {
                 if f == Flavour::Ardupilot && p[2] != 0.0 {
                     return no(4, "SET_MESSAGE_INTERVAL: param3 must be 0");
                 }
-                if self.telemetry(id).is_none() && id != mavmsg::ID_GPS_GLOBAL_ORIGIN {
+                if !TELEMETRY_IDS.contains(&id) {
                     return no(3, "SET_MESSAGE_INTERVAL: message not supported");
                 }
                 let us = p[1];
@@ -459,8 +496,11 @@ impl<L: VehicleLink> Endpoint<L> {
                 if id == mavmsg::ID_GPS_GLOBAL_ORIGIN && self.v.origin().is_none() {
                     return no(4, "GPS_GLOBAL_ORIGIN: EKF origin not set");
                 }
-                if self.telemetry(id).is_none() {
+                if !TELEMETRY_IDS.contains(&id) {
                     return no(3, "REQUEST_MESSAGE: message not supported");
+                }
+                if self.telemetry(id).is_none() {
+                    return no(4, "REQUEST_MESSAGE: nothing to report yet");
                 }
                 vehicle::CommandOutcome {
                     result: 0,

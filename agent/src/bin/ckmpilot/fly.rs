@@ -80,6 +80,10 @@ pub struct FlyArgs {
     /// Stop commanding when the autopilot's heartbeat is missing for this long, s.
     #[arg(long, default_value_t = FlyConfig::default().heartbeat_timeout_s)]
     heartbeat_timeout_s: f64,
+    /// Wait this long for the autopilot to be ready (GPS 3-D fix, pre-arm checks, a position
+    /// estimate), showing what it waits for, s.
+    #[arg(long, default_value_t = FlyConfig::default().ready_timeout_s)]
+    ready_timeout: f64,
     /// Our MAVLink system id.
     #[arg(long, default_value_t = FlyConfig::default().identity.system_id)]
     system_id: u8,
@@ -115,6 +119,11 @@ impl FlyArgs {
             "--stall-timeout-s and --heartbeat-timeout-s must be positive"
         );
         anyhow::ensure!(
+            self.ready_timeout.is_finite() && self.ready_timeout > 0.0,
+            "--ready-timeout must be a positive number of seconds, got {}",
+            self.ready_timeout
+        );
+        anyhow::ensure!(
             self.component_id != 1,
             "--component-id 1 is the autopilot's"
         );
@@ -131,6 +140,7 @@ impl FlyArgs {
             stream_hz: self.stream_hz,
             stall_timeout_s: self.stall_timeout_s,
             heartbeat_timeout_s: self.heartbeat_timeout_s,
+            ready_timeout_s: self.ready_timeout,
             finish: self.finish,
             on_interrupt: self.on_interrupt,
             autopilot_system_id: self.autopilot_sysid,

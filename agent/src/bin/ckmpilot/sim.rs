@@ -24,6 +24,10 @@ pub struct SimCmd {
     /// Boot without an EKF origin (no GPS): the agent must set one.
     #[arg(long)]
     no_gps: bool,
+    /// Not ready for this long after boot, as a real autopilot aligning its EKF and acquiring
+    /// GPS: no position, GPS without a fix, pre-arm failing, arming refused, s.
+    #[arg(long, default_value_t = 0.0)]
+    ready_after: f64,
     #[command(flatten)]
     faults: FaultArgs,
     #[command(flatten)]
@@ -71,7 +75,13 @@ impl FaultArgs {
 pub fn run(c: SimCmd) -> Result<std::process::ExitCode> {
     let signing = c.signing.signing()?;
     let world = c.scenario.world()?;
+    anyhow::ensure!(
+        c.ready_after.is_finite() && c.ready_after >= 0.0,
+        "--ready-after must be a number of seconds ≥ 0, got {}",
+        c.ready_after
+    );
     let mut sc = agent::setup::sim_config(&world, c.flavour, !c.no_gps);
+    sc.ready_after_s = c.ready_after;
     sc.faults = c.faults.faults();
     let rt = runtime(false)?;
     let rec = Arc::new(Mutex::new(SimRecord::default()));
