@@ -5,8 +5,14 @@ use std::process::Command;
 use anyhow::{Context, Result, ensure};
 
 fn ckmpilot(args: &[&str]) -> Result<(bool, String, String)> {
+    ckmpilot_in(std::path::Path::new("."), args)
+}
+
+/// `ckmpilot args` run from the folder `dir`: (success, stdout, stderr).
+fn ckmpilot_in(dir: &std::path::Path, args: &[&str]) -> Result<(bool, String, String)> {
     let out = Command::new(env!("CARGO_BIN_EXE_ckmpilot"))
         .args(args)
+        .current_dir(dir)
         .output()
         .context("running ckmpilot")?;
     Ok((
@@ -373,18 +379,7 @@ fn resuming_with_a_journal_of_another_mission_is_refused_before_connecting() -> 
 fn default_models_are_found_from_another_folder_and_a_miss_says_where_it_looked() -> Result<()> {
     // Run from an empty folder: the relative default paths (models/pretrained/…) are not there.
     let dir = tempfile::tempdir()?;
-    let run = |args: &[&str]| -> Result<(bool, String, String)> {
-        let out = Command::new(env!("CARGO_BIN_EXE_ckmpilot"))
-            .args(args)
-            .current_dir(dir.path())
-            .output()
-            .context("running ckmpilot")?;
-        Ok((
-            out.status.success(),
-            String::from_utf8_lossy(&out.stdout).into_owned(),
-            String::from_utf8_lossy(&out.stderr).into_owned(),
-        ))
-    };
+    let run = |args: &[&str]| ckmpilot_in(dir.path(), args);
     let (ok, stdout, stderr) = run(&[
         "plan",
         "--channel",

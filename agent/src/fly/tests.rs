@@ -119,22 +119,41 @@ async fn shutdown_ends_the_flight_and_its_tasks() -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Flies `world`'s heuristic mission in process against the simulator `sc` with `cfg` (and a
+/// progress callback); returns the flight's result and what the simulator recorded.
+async fn fly_against(
+    world: &World,
+    sc: crate::sim::SimConfig,
+    cfg: FlyConfig,
+    progress: Option<ProgressFn>,
+) -> anyhow::Result<(Result<FlightReport, FlyError>, Arc<Mutex<SimRecord>>)> {
+    let mission = heuristic_mission(world)?;
+    let (a, s) = ChannelLink::pair(cfg.identity, sc.identity);
+    let rec = Arc::new(Mutex::new(SimRecord::default()));
+    let sim = tokio::spawn(crate::sim::run(Arc::new(s), sc, rec.clone()));
+    let r = fly_with_progress(
+        Arc::new(a),
+        mission,
+        cfg,
+        progress,
+        std::future::pending::<()>(),
+    )
+    .await;
+    sim.abort();
+    Ok((r, rec))
+}
+
 /// Flies `world`'s heuristic mission in process on `flavour` with the simulator's `faults`.
 async fn fly_in_process(
     world: &World,
     flavour: Flavour,
     faults: crate::sim::Faults,
 ) -> anyhow::Result<FlightReport> {
-    let mission = heuristic_mission(world)?;
-    let cfg = FlyConfig::default();
     let mut sc = crate::setup::sim_config(world, flavour, false);
     sc.faults = faults;
-    let (a, s) = ChannelLink::pair(cfg.identity, sc.identity);
-    let rec = Arc::new(Mutex::new(SimRecord::default()));
-    let sim = tokio::spawn(crate::sim::run(Arc::new(s), sc, rec));
-    let r = fly(Arc::new(a), mission, cfg, std::future::pending::<()>()).await;
-    sim.abort();
-    Ok(r?)
+    Ok(fly_against(world, sc, FlyConfig::default(), None)
+        .await?
+        .0?)
 }
 
 /// Issue 14, defect 2: T_max running out with GUs unserved is not a completed mission, even
@@ -193,22 +212,10 @@ async fn progress_follows_the_takeoff_climb_and_the_landing_position() -> anyhow
         let progress: ProgressFn = Arc::new(move |p: &Progress| {
             s2.lock().unwrap_or_else(|e| e.into_inner()).push(p.clone());
         });
-        let mission = heuristic_mission(&world)?;
-        let cfg = FlyConfig::default();
         let sc = crate::setup::sim_config(&world, flavour, true);
-        let (a, s) = ChannelLink::pair(cfg.identity, sc.identity);
-        let rec = Arc::new(Mutex::new(SimRecord::default()));
-        let sim = tokio::spawn(crate::sim::run(Arc::new(s), sc, rec));
-        let r = fly_with_progress(
-            Arc::new(a),
-            mission,
-            cfg,
-            Some(progress),
-            std::future::pending::<()>(),
-        )
-        .await;
-        sim.abort();
-        r?;
+        fly_against(&world, sc, FlyConfig::default(), Some(progress))
+            .await?
+            .0?;
         let seen = seen.lock().unwrap_or_else(|e| e.into_inner()).clone();
         let climb: Vec<f64> = seen
             .iter()
@@ -242,18 +249,7 @@ async fn fly_waits_for_a_booting_autopilot_and_names_what_is_missing() -> anyhow
     for flavour in [Flavour::Ardupilot, Flavour::Px4] {
         let mut sc = crate::setup::sim_config(&world, flavour, true);
         sc.ready_after_s = 45.0;
-        let cfg = FlyConfig::default();
-        let (a, s) = ChannelLink::pair(cfg.identity, sc.identity);
-        let rec = Arc::new(Mutex::new(SimRecord::default()));
-        let sim = tokio::spawn(crate::sim::run(Arc::new(s), sc, rec.clone()));
-        let r = fly(
-            Arc::new(a),
-            heuristic_mission(&world)?,
-            cfg,
-            std::future::pending::<()>(),
-        )
-        .await;
-        sim.abort();
+        let (r, rec) = fly_against(&world, sc, FlyConfig::default(), None).await?;
         let r = r?;
         assert_eq!(r.outcome, Outcome::Completed, "{flavour}");
         let waited = r.events.iter().find_map(|(_, e)| match e {
@@ -274,17 +270,7 @@ async fn fly_waits_for_a_booting_autopilot_and_names_what_is_missing() -> anyhow
             ready_timeout_s: 10.0,
             ..FlyConfig::default()
         };
-        let (a, s) = ChannelLink::pair(cfg.identity, sc.identity);
-        let rec = Arc::new(Mutex::new(SimRecord::default()));
-        let sim = tokio::spawn(crate::sim::run(Arc::new(s), sc, rec));
-        let r = fly(
-            Arc::new(a),
-            heuristic_mission(&world)?,
-            cfg,
-            std::future::pending::<()>(),
-        )
-        .await;
-        sim.abort();
+        let (r, _) = fly_against(&world, sc, cfg, None).await?;
         let e = match r {
             Ok(r) => panic!("{flavour}: flew without being ready: {}", r.outcome),
             Err(e) => e.to_string(),
