@@ -324,3 +324,51 @@ pub fn gps_raw_int(time_us: u64, fix_type: u8, g: &GeoPoint) -> Msg {
         satellites_visible: if fix_type >= 3 { 12 } else { 0 },
     })
 }
+
+pub const ID_AUTOPILOT_VERSION: u32 = 148;
+/// MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES.
+pub const CMD_REQUEST_AUTOPILOT_CAPABILITIES: u32 = 520;
+
+/// AUTOPILOT_VERSION as a simulated vehicle reports itself: MAVLink 2, the command and message
+/// protocols it speaks, the local-NED velocity setpoints; `sw_version` packed as MAVLink wants
+/// (major.minor.patch.type in bytes).
+pub fn autopilot_version(sw_version: u32, uid: u64) -> Msg {
+    use mav::MavProtocolCapability as C;
+    Msg::AUTOPILOT_VERSION(mav::AUTOPILOT_VERSION_DATA {
+        capabilities: C::MAV_PROTOCOL_CAPABILITY_MAVLINK2
+            | C::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
+            | C::MAV_PROTOCOL_CAPABILITY_MISSION_INT,
+        uid,
+        flight_sw_version: sw_version,
+        middleware_sw_version: 0,
+        os_sw_version: 0,
+        board_version: 0,
+        vendor_id: 0,
+        product_id: 0,
+        flight_custom_version: [0; 8],
+        middleware_custom_version: [0; 8],
+        os_custom_version: [0; 8],
+    })
+}
+
+/// The answer to a PING request (`target_system == 0`) from `from`: the same time and sequence,
+/// addressed back. (PING is deprecated in favour of TIMESYNC but ground software still sends it
+/// and both autopilots answer it.)
+#[allow(deprecated)]
+pub fn ping_reply(req: &mav::PING_DATA, from_system: u8, from_component: u8) -> Msg {
+    Msg::PING(mav::PING_DATA {
+        time_usec: req.time_usec,
+        seq: req.seq,
+        target_system: from_system,
+        target_component: from_component,
+    })
+}
+
+/// The answer to a TIMESYNC request (`tc1 == 0`): our clock in `tc1`, the request's `ts1`.
+pub fn timesync_reply(req: &mav::TIMESYNC_DATA, now_ns: i64) -> Msg {
+    Msg::TIMESYNC(mav::TIMESYNC_DATA {
+        tc1: now_ns,
+        ts1: req.ts1,
+    })
+}

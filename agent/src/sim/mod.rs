@@ -396,6 +396,15 @@ impl<L: VehicleLink> Endpoint<L> {
                     self.after_command(id, c.param1);
                 }
             }
+            // A ping request (target 0) and a timesync request (tc1 0) are answered, as both
+            // autopilots do; answers to our own requests are not.
+            Msg::PING(p) if p.target_system == 0 => {
+                self.queue(mavmsg::ping_reply(&p, h.system_id as u8, h.component_id));
+            }
+            Msg::TIMESYNC(ts) if ts.tc1 == 0 => {
+                let now_ns = (self.now_s() * 1e9) as i64;
+                self.queue(mavmsg::timesync_reply(&ts, now_ns));
+            }
             Msg::SET_MODE(m) if m.target_system == me.system_id => {
                 let out = self.v.set_mode(m.custom_mode);
                 if let Some(text) = out.text {
@@ -491,6 +500,16 @@ impl<L: VehicleLink> Endpoint<L> {
                     text: None,
                 }
             }
+            mavmsg::CMD_REQUEST_AUTOPILOT_CAPABILITIES => vehicle::CommandOutcome {
+                result: 0,
+                text: None,
+            },
+            mavmsg::CMD_REQUEST_MESSAGE if p[0] as u32 == mavmsg::ID_AUTOPILOT_VERSION => {
+                vehicle::CommandOutcome {
+                    result: 0,
+                    text: None,
+                }
+            }
             mavmsg::CMD_REQUEST_MESSAGE => {
                 let id = p[0] as u32;
                 if id == mavmsg::ID_GPS_GLOBAL_ORIGIN && self.v.origin().is_none() {
@@ -516,6 +535,18 @@ impl<L: VehicleLink> Endpoint<L> {
 
     /// Work a command does after its ACK (REQUEST_MESSAGE's reply follows the ACK).
     fn after_command(&mut self, id: u32, p1: f32) {
+        let version = (id == mavmsg::CMD_REQUEST_MESSAGE
+            && p1 as u32 == mavmsg::ID_AUTOPILOT_VERSION)
+            || id == mavmsg::CMD_REQUEST_AUTOPILOT_CAPABILITIES;
+        if version {
+            // "4.5.0 official" (ArduPilot numbering), uid from our system id.
+            let sw = (4 << 24) | (5 << 16) | 255;
+            self.queue(mavmsg::autopilot_version(
+                sw,
+                u64::from(self.cfg.identity.system_id),
+            ));
+            return;
+        }
         if id == mavmsg::CMD_REQUEST_MESSAGE
             && let Some(m) = self.telemetry(p1 as u32)
         {
@@ -523,3 +554,6 @@ impl<L: VehicleLink> Endpoint<L> {
         }
     }
 }
+
+#[cfg(test)]
+mod tests;
