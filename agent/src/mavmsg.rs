@@ -329,16 +329,14 @@ pub const ID_AUTOPILOT_VERSION: u32 = 148;
 /// MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES.
 pub const CMD_REQUEST_AUTOPILOT_CAPABILITIES: u32 = 520;
 
-/// AUTOPILOT_VERSION as a simulated vehicle reports itself: MAVLink 2, the command and message
-/// protocols it speaks, the local-NED velocity setpoints; `sw_version` packed as MAVLink wants
-/// (major.minor.patch.type in bytes).
+/// AUTOPILOT_VERSION as the simulated vehicle reports itself: only what it implements (MAVLink 2
+/// and local-NED setpoints; not COMMAND_INT or the mission protocol, yet); `sw_version` packed
+/// as MAVLink wants (major.minor.patch.type in bytes).
 pub fn autopilot_version(sw_version: u32, uid: u64) -> Msg {
     use mav::MavProtocolCapability as C;
     Msg::AUTOPILOT_VERSION(mav::AUTOPILOT_VERSION_DATA {
         capabilities: C::MAV_PROTOCOL_CAPABILITY_MAVLINK2
-            | C::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
-            | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED
-            | C::MAV_PROTOCOL_CAPABILITY_MISSION_INT,
+            | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED,
         uid,
         flight_sw_version: sw_version,
         middleware_sw_version: 0,
