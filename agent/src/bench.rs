@@ -13,7 +13,7 @@ use std::time::Instant;
 
 use serde::Serialize;
 
-use planner::channel::{A2gChannel, ChannelModel};
+use planner::channel::ChannelModel;
 use planner::env::{EnvError, MissionEnv};
 use planner::mission::MissionParams;
 use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
@@ -73,10 +73,7 @@ pub fn control_step(
     steps: usize,
 ) -> Result<(Percentiles, Percentiles, String), BenchError> {
     // Realistic views: the heuristic's flight through the ideal environment.
-    let a2g = A2gChannel {
-        params: world.a2g,
-        carrier_hz: world.scenario.radio.carrier_hz,
-    };
+    let a2g = world.a2g_channel();
     let mut env = MissionEnv::new(world, a2g, world.scenario.env).map_err(BenchError::Env)?;
     let params = MissionParams::from_world(world);
     let mut h = HeuristicPlanner::plan(&params, &world.gus_enu_m, &a2g, HeuristicConfig::default());

@@ -4,7 +4,7 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use planner::channel::{A2gChannel, ChannelModel};
+use planner::channel::ChannelModel;
 use planner::features::FeatureSpec;
 use planner::scenario::World;
 
@@ -40,10 +40,7 @@ pub fn planning_channel(
     batch: usize,
 ) -> Result<Arc<dyn ChannelModel>, ChannelError> {
     Ok(match choice {
-        ChannelChoice::A2g => Arc::new(A2gChannel {
-            params: world.a2g,
-            carrier_hz: world.scenario.radio.carrier_hz,
-        }),
+        ChannelChoice::A2g => Arc::new(world.a2g_channel()),
         ChannelChoice::Truth => Arc::new(world.truth.clone()),
         ChannelChoice::Ckm(path) => {
             let a = &world.scenario.area;

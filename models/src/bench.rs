@@ -79,15 +79,11 @@ pub fn ground_truth(world: &World, links: usize, seed: u64) {
 /// Environment steps per second with the A2G planning channel: one environment, then `n_envs`
 /// stepped together, with uniformly random actions drawn up front.
 pub fn environment(world: &World, n_envs: usize, steps: usize, seed: u64) -> anyhow::Result<()> {
-    use planner::channel::A2gChannel;
     use planner::env::{EnvConfig, MissionEnv};
     use planner::mission::ACTION_DIM;
     use planner::vec_env::{LayoutSampler, VecEnv, VecStep};
 
-    let ch = A2gChannel {
-        params: world.a2g,
-        carrier_hz: world.scenario.radio.carrier_hz,
-    };
+    let ch = world.a2g_channel();
     let mut rng = StdRng::seed_from_u64(seed);
     let n_gus = world.gus_enu_m.len();
     let actions: Vec<f64> = (0..steps.max(1) * ACTION_DIM)

@@ -204,15 +204,25 @@ pub fn mission_lower_bound(
     let mut rx_buf = vec![0.0; n];
     // Horizontal footprint of each GU's served region (with the slack), cell j·n_xy + i.
     let mut footprint = vec![vec![false; n_xy * n_xy]; n];
+    // The grid's horizontal points, cell j·n_xy + i (the fence's far edge included).
+    let cells: Vec<(f64, f64)> = (0..n_xy * n_xy)
+        .map(|c| {
+            let (i, j) = (c % n_xy, c / n_xy);
+            (
+                (f.min_enu_m[0] + i as f64 * h).min(f.max_enu_m[0]),
+                (f.min_enu_m[1] + j as f64 * h).min(f.max_enu_m[1]),
+            )
+        })
+        .collect();
+    // A GU's rate alone on the whole band at received power `rx_dbm`.
+    let rate_alone =
+        |rx_dbm: f64| equal_share_rate_bps(rx_dbm, 1, params.bandwidth_hz, params.noise_figure_db);
     for l in 0..levels {
         let z = f.min_enu_m[2] + dz * l as f64;
         for j in 0..n_xy {
             for i in 0..n_xy {
-                let p = Vector3::new(
-                    (f.min_enu_m[0] + i as f64 * h).min(f.max_enu_m[0]),
-                    (f.min_enu_m[1] + j as f64 * h).min(f.max_enu_m[1]),
-                    z,
-                );
+                let (x, y) = cells[j * n_xy + i];
+                let p = Vector3::new(x, y, z);
                 channel.loss_db_batch(&p, gus, &mut loss);
                 let d = (p - params.start_enu_m).norm();
                 let e = (d - half_diag).max(0.0);
@@ -225,13 +235,7 @@ pub fn mission_lower_bound(
                     rx_buf[g] = rx + slack;
                     if rx_buf[g] >= params.p_min_dbm {
                         footprint[g][j * n_xy + i] = true;
-                        let rate = equal_share_rate_bps(
-                            rx_buf[g],
-                            1,
-                            params.bandwidth_hz,
-                            params.noise_figure_db,
-                        );
-                        per_gu_pts[g].push((e, rate));
+                        per_gu_pts[g].push((e, rate_alone(rx_buf[g])));
                     }
                 }
                 let total = best_sum_rate_bps(&mut rx_buf, params);
@@ -243,6 +247,13 @@ pub fn mission_lower_bound(
         }
     }
     let (v, a) = (params.limits.v_max_mps, params.limits.a_max_mps2);
+    // Per GU: the distance to its served region and its service time alone at its best rate
+    // (∞ where it is never served).
+    let start_gap: Vec<f64> = d_min.iter().map(|d| (d - half_diag).max(0.0)).collect();
+    let service: Vec<f64> = rx_max
+        .iter()
+        .map(|rx| params.payload_bits / rate_alone(rx + slack))
+        .collect();
     let legs = |d: f64| {
         let d = (d - half_diag).max(0.0);
         reach_time_s(d, v, a) + (d - return_radius_m).max(0.0) / v
@@ -250,13 +261,7 @@ pub fn mission_lower_bound(
     let per_gu_s: Vec<f64> = (0..n)
         .map(|g| {
             if d_min[g].is_finite() {
-                let rate = equal_share_rate_bps(
-                    rx_max[g] + cfg.rx_slack_db,
-                    1,
-                    params.bandwidth_hz,
-                    params.noise_figure_db,
-                );
-                legs(d_min[g]) + params.payload_bits / rate
+                legs(d_min[g]) + service[g]
             } else {
                 f64::INFINITY
             }
@@ -292,15 +297,8 @@ pub fn mission_lower_bound(
     let far_trip_s = (0..n)
         .filter(|&g| d_min[g].is_finite() && h0 > 0.0)
         .map(|g| {
-            let d_f = (d_min[g] - half_diag).max(0.0);
-            let service = params.payload_bits
-                / equal_share_rate_bps(
-                    rx_max[g] + slack,
-                    1,
-                    params.bandwidth_hz,
-                    params.noise_figure_db,
-                );
-            let tau = |y: f64| (d_f - y) / v + (d_f - y.max(r)).max(0.0) / v + service;
+            let d_f = start_gap[g];
+            let tau = |y: f64| (d_f - y) / v + (d_f - y.max(r)).max(0.0) / v + service[g];
             // Drops of H at the thresholds below d_F: H(y_j) − H(y_j⁺).
             let drops: f64 = (0..far_pts.len())
                 .filter(|&j| far_pts[j].0 < d_f)
@@ -309,21 +307,6 @@ pub fn mission_lower_bound(
             (n as f64 * params.payload_bits + drops) / h0
         })
         .fold(0.0, f64::max);
-    let cells: Vec<(f64, f64)> = (0..n_xy * n_xy)
-        .map(|c| ((c % n_xy) as f64 * h, (c / n_xy) as f64 * h))
-        .collect();
-    let start_gap: Vec<f64> = d_min.iter().map(|d| (d - half_diag).max(0.0)).collect();
-    let service: Vec<f64> = (0..n)
-        .map(|g| {
-            let rate = equal_share_rate_bps(
-                rx_max[g] + slack,
-                1,
-                params.bandwidth_hz,
-                params.noise_figure_db,
-            );
-            params.payload_bits / rate
-        })
-        .collect();
     let tour_s = disjoint_tour_s(
         &footprint,
         &cells,

@@ -9,6 +9,25 @@ use std::f64::consts::PI;
 use crate::kinematics::{UavState, heading_pitch_of, max_approach_speed_mps};
 use crate::mission::{ACTION_DIM, MissionParams, action_from_physical};
 
+/// The full-power action along the direction from `state` to `target_enu_m` at the speed
+/// `speed_of(distance)`: the one aiming rule of the manoeuvres below (on the target itself the
+/// heading is kept and the pitch level).
+fn aim(
+    state: &UavState,
+    target_enu_m: &Vector3<f64>,
+    v_max_mps: f64,
+    speed_of: impl FnOnce(f64) -> f64,
+) -> [f64; ACTION_DIM] {
+    let d = target_enu_m - state.pos_enu_m;
+    let dist = d.norm();
+    let (heading, pitch) = if dist > 1e-9 {
+        heading_pitch_of(&d)
+    } else {
+        (state.yaw_rad, 0.0)
+    };
+    action_from_physical(speed_of(dist), heading, pitch, 1.0, v_max_mps)
+}
+
 /// The action that flies from `state` towards `target_enu_m` as fast as the limits allow while
 /// still being able to stop exactly there ([`max_approach_speed_mps`]). Full power.
 pub fn fly_towards(
@@ -16,35 +35,30 @@ pub fn fly_towards(
     target_enu_m: &Vector3<f64>,
     p: &MissionParams,
 ) -> [f64; ACTION_DIM] {
-    let d = target_enu_m - state.pos_enu_m;
-    let dist = d.norm();
     let (a, dt, v_max) = (p.limits.a_max_mps2, p.dt_s, p.limits.v_max_mps);
-    let speed = max_approach_speed_mps(dist, a, dt, v_max);
-    let (heading, pitch) = if dist > 1e-9 {
-        heading_pitch_of(&d)
-    } else {
-        (state.yaw_rad, 0.0)
-    };
-    action_from_physical(speed, heading, pitch, 1.0, v_max)
+    aim(state, target_enu_m, v_max, |dist| {
+        max_approach_speed_mps(dist, a, dt, v_max)
+    })
 }
 
 /// The action that moves the UAV from `state` onto `target_enu_m` in one step of `dt`: speed
-/// `‖target − pos‖/dt` (at most V_max) along the direction to it, full power. A trajectory that
-/// meets the speed and acceleration limits step by step is flown exactly by it; the environment
-/// clamps the rest, and aiming from the actual position each step corrects any deviation.
+/// `‖target − pos‖/dt` (at most V_max) along the direction to it, full power; on the target,
+/// [`hover`]. A trajectory that meets the speed and acceleration limits step by step is flown
+/// exactly by it; the environment clamps the rest, and aiming from the actual position each step
+/// corrects any deviation.
 pub fn step_to(
     state: &UavState,
     target_enu_m: &Vector3<f64>,
     p: &MissionParams,
 ) -> [f64; ACTION_DIM] {
-    let d = target_enu_m - state.pos_enu_m;
-    let dist = d.norm();
-    if dist <= 1e-9 {
-        return hover(state);
-    }
-    let v_max = p.limits.v_max_mps;
-    let (heading, pitch) = heading_pitch_of(&d);
-    action_from_physical((dist / p.dt_s).min(v_max), heading, pitch, 1.0, v_max)
+    let (dt, v_max) = (p.dt_s, p.limits.v_max_mps);
+    aim(state, target_enu_m, v_max, |dist| {
+        if dist > 1e-9 {
+            (dist / dt).min(v_max)
+        } else {
+            0.0
+        }
+    })
 }
 
 /// The hover action: stop, keep heading, full power (the inverse mapping of speed 0 and pitch 0:
@@ -78,6 +92,8 @@ mod tests {
         }
         .vel_enu_mps();
         assert!((state.pos_enu_m + v * p.dt_s - target).norm() < 1e-9);
+        // On the target: the hover action, exactly.
+        assert_eq!(step_to(&state, &state.pos_enu_m, &p), hover(&state));
         // Out of reach in one step: V_max towards it.
         let far = Vector3::new(900.0, 100.0, 300.0);
         assert_eq!(

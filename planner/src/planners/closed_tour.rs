@@ -47,6 +47,20 @@ impl Default for ClosedTourConfig {
     }
 }
 
+/// The mission `params` with `gus` under `channel` deciding delivery too: where the planner
+/// rehearses (a slot for every GU).
+fn rehearsal_env<'a>(
+    params: MissionParams,
+    gus: &[Vector3<f64>],
+    channel: &'a dyn ChannelModel,
+) -> Option<MissionEnv<&'a dyn ChannelModel>> {
+    let cfg = EnvConfig {
+        max_gus: gus.len().max(1),
+        ..EnvConfig::default()
+    };
+    MissionEnv::with_params(params, gus.to_vec(), channel, cfg).ok()
+}
+
 /// Bits each GU receives, under `channel` and the mission's delivery rule, while the UAV flies
 /// from `from` (at rest) through `via` and home without hovering: a fresh mission whose payload
 /// counters start at 0, so every GU in range shares the band.
@@ -63,11 +77,7 @@ pub fn path_delivery_bits(
         start_enu_m: *from,
         ..params.clone()
     };
-    let cfg = EnvConfig {
-        max_gus: gus.len().max(1),
-        ..EnvConfig::default()
-    };
-    let Ok(mut env) = MissionEnv::with_params(p, gus.to_vec(), channel, cfg) else {
+    let Some(mut env) = rehearsal_env(p, gus, channel) else {
         return vec![0.0; gus.len()];
     };
     let max_steps = (params.t_max_s / params.dt_s).ceil() as usize;
@@ -117,13 +127,8 @@ pub fn plan(
     let mut reversed = tour.clone();
     reversed.reverse();
     let candidates = [build(tour), build(reversed)];
-    let env_cfg = EnvConfig {
-        max_gus: gus.len().max(1),
-        ..EnvConfig::default()
-    };
     let rehearsed = |p: &HeuristicPlanner| -> f64 {
-        let Ok(mut env) = MissionEnv::with_params(params.clone(), gus.to_vec(), channel, env_cfg)
-        else {
+        let Some(mut env) = rehearsal_env(params.clone(), gus, channel) else {
             return f64::INFINITY;
         };
         let mut p = p.clone();

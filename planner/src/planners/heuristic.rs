@@ -180,7 +180,12 @@ impl HeuristicPlanner {
     }
 }
 
-fn overhead(gu: &Vector3<f64>, h_m: f64, fence: &crate::kinematics::FlightBox) -> Vector3<f64> {
+/// The point straight above `gu` at altitude `h_m`, inside the fence.
+pub(crate) fn overhead(
+    gu: &Vector3<f64>,
+    h_m: f64,
+    fence: &crate::kinematics::FlightBox,
+) -> Vector3<f64> {
     fence.clamp(&Vector3::new(gu.x, gu.y, h_m))
 }
 

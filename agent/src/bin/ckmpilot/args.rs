@@ -189,6 +189,12 @@ pub fn write_json(path: &Path, value: &impl serde::Serialize) -> Result<()> {
         .with_context(|| format!("writing {}", path.display()))
 }
 
+/// Writes the picture of the flown mission (`plan`'s mission.svg style) to `path`.
+pub fn write_flight_svg(path: &Path, world: &World, report: &FlightReport) -> Result<()> {
+    std::fs::write(path, agent::plan::flight_svg(world, report)?)
+        .with_context(|| format!("writing {}", path.display()))
+}
+
 /// Exit code of a flight: 0 completed (by the mission's success rule), 3 yielded to the pilot,
 /// 4 aborted/stalled/land timeout, 5 flown and landed but not completed.
 pub fn flight_exit(r: &FlightReport) -> std::process::ExitCode {

@@ -13,7 +13,7 @@ use planner::channel::ChannelModel;
 
 use crate::args::{
     ChannelArgs, PlannerArgs, ScenarioArg, ensure_writable, flight_exit, fly_with_bar, named,
-    print_summary, runtime, write_json,
+    print_summary, runtime, write_flight_svg, write_json,
 };
 use crate::sim::FaultArgs;
 
@@ -89,8 +89,7 @@ pub fn run(c: DemoCmd) -> Result<std::process::ExitCode> {
     })?;
     write_json(&out.join("flight.json"), &report)?;
     let svg = out.join("mission.svg");
-    std::fs::write(&svg, agent::plan::flight_svg(&world, &report)?)
-        .with_context(|| format!("writing {}", svg.display()))?;
+    write_flight_svg(&svg, &world, &report)?;
     print_summary(
         &report,
         &[&out.join("flight.json"), &out.join("sim.json"), &svg, &tlog],

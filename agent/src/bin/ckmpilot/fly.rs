@@ -3,7 +3,7 @@
 use std::path::PathBuf;
 use std::sync::Arc;
 
-use anyhow::{Context, Result};
+use anyhow::Result;
 use clap::Args;
 
 use agent::flavour::Flavour;
@@ -14,7 +14,7 @@ use planner::channel::ChannelModel;
 
 use crate::args::{
     ChannelArgs, PlannerArgs, ScenarioArg, SigningArgs, ensure_writable, flight_exit, fly_with_bar,
-    named, print_summary, runtime, write_json,
+    named, print_summary, runtime, write_flight_svg, write_json,
 };
 
 #[derive(Debug, Args)]
@@ -206,8 +206,7 @@ pub fn run(c: FlyCmd) -> Result<std::process::ExitCode> {
     })?;
     write_json(&c.fly.report, &report)?;
     let svg = c.fly.report.with_extension("svg");
-    std::fs::write(&svg, agent::plan::flight_svg(&world, &report)?)
-        .with_context(|| format!("writing {}", svg.display()))?;
+    write_flight_svg(&svg, &world, &report)?;
     print_summary(&report, &[&c.fly.report, &svg, &tlog], c.json)?;
     Ok(flight_exit(&report))
 }

@@ -44,6 +44,22 @@ impl Affine {
         self
     }
 
+    /// `e(x) + other(x)`.
+    pub fn plus_affine(mut self, other: Affine) -> Self {
+        self.constant += other.constant;
+        self.terms.extend(other.terms);
+        self
+    }
+
+    /// `f·e(x)`.
+    pub fn scaled(mut self, f: f64) -> Self {
+        self.constant *= f;
+        for t in &mut self.terms {
+            t.1 *= f;
+        }
+        self
+    }
+
     /// Value at `x`.
     pub fn eval(&self, x: &[f64]) -> f64 {
         self.constant + self.terms.iter().map(|(j, g)| g * x[*j]).sum::<f64>()
@@ -138,13 +154,7 @@ impl ConicProgram {
 
     /// `‖y‖² ≤ u` with `y` and `u` affine, as the SOC `‖(2y, u − 1)‖ ≤ u + 1`.
     pub fn squared_norm_le(&mut self, y: Vec<Affine>, u: Affine) {
-        let mut tail: Vec<Affine> = y
-            .into_iter()
-            .map(|e| Affine {
-                constant: 2.0 * e.constant,
-                terms: e.terms.into_iter().map(|(j, g)| (j, 2.0 * g)).collect(),
-            })
-            .collect();
+        let mut tail: Vec<Affine> = y.into_iter().map(|e| e.scaled(2.0)).collect();
         tail.push(u.clone().plus_constant(-1.0));
         self.soc(u.plus_constant(1.0), tail);
     }

@@ -82,13 +82,9 @@ impl Discretised {
 
     /// `Σ_j w_j·q[n_j][axis]` in km.
     fn combo(&self, parts: &[(usize, f64)], axis: usize) -> Affine {
-        let mut e = Affine::default();
-        for &(n, w) in parts {
-            let c = self.coord(n, axis);
-            e.constant += w * c.constant;
-            e.terms.extend(c.terms.into_iter().map(|(j, g)| (j, w * g)));
-        }
-        e
+        parts.iter().fold(Affine::default(), |e, &(n, w)| {
+            e.plus_affine(self.coord(n, axis).scaled(w))
+        })
     }
 
     /// Adds the speed, acceleration, end and box constraints (the box tightened to
@@ -136,7 +132,7 @@ impl Discretised {
                 }
                 let x = self.coord(n, k);
                 p.nonneg(x.clone().plus_constant(-km(lo)));
-                p.nonneg(Affine::constant(km(hi)).plus(x.terms[0].0, -1.0));
+                p.nonneg(x.scaled(-1.0).plus_constant(km(hi)));
             }
         }
     }

@@ -128,20 +128,14 @@ impl RateModel {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
-    use crate::a2g::A2gEnvironment;
     use crate::scenario::Scenario;
 
-    fn model() -> RateModel {
+    /// The paper scenario's planning model (its Urban preset at 2 GHz).
+    pub(crate) fn model() -> RateModel {
         let world = Scenario::paper().build().expect("world");
-        RateModel::new(
-            &MissionParams::from_world(&world),
-            A2gChannel {
-                params: A2gEnvironment::Urban.params(),
-                carrier_hz: 2e9,
-            },
-        )
+        RateModel::new(&MissionParams::from_world(&world), world.a2g_channel())
     }
 
     fn unassociated_rate(m: &RateModel, q: &Vector3<f64>, w: &Vector3<f64>) -> f64 {

@@ -15,6 +15,7 @@ use super::kinematic::{Discretised, Violations};
 use super::rate::{BITS_PER_MBIT, RateModel};
 use crate::channel::A2gChannel;
 use crate::mission::MissionParams;
+use crate::planners::heuristic::overhead;
 
 /// One mission time the search tried.
 #[derive(Debug, Clone, PartialEq, Serialize)]
@@ -170,9 +171,7 @@ pub fn plan(
     let r_max = gus
         .iter()
         .map(|w| {
-            let above = params
-                .fence
-                .clamp(&Vector3::new(w.x, w.y, params.fence.min_enu_m[2]));
+            let above = overhead(w, params.fence.min_enu_m[2], &params.fence);
             model.rate_mbps(&above, w)
         })
         .fold(0.0, f64::max);

@@ -49,19 +49,8 @@ pub fn trajectory_step(
             let root = (weight * term.beta).sqrt();
             for k in 0..3 {
                 let x = pb.coord(n, k);
-                u.constant += weight * term.gamma[k] * x.constant;
-                u.terms.extend(
-                    x.terms
-                        .iter()
-                        .map(|&(j, g)| (j, weight * term.gamma[k] * g)),
-                );
-                let mut e = x;
-                e.constant -= w_km[k];
-                e.constant *= root;
-                for tm in &mut e.terms {
-                    tm.1 *= root;
-                }
-                y.push(e);
+                u = u.plus_affine(x.clone().scaled(weight * term.gamma[k]));
+                y.push(x.plus_constant(-w_km[k]).scaled(root));
             }
         }
         if y.is_empty() {
@@ -78,23 +67,12 @@ pub fn trajectory_step(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::a2g::A2gEnvironment;
-    use crate::channel::A2gChannel;
-    use crate::mission::MissionParams;
     use crate::planners::bcd::kinematic::tests::paper_problem;
     use crate::planners::bcd::schedule::{min_payload_mbit, rates_mbps, schedule};
-    use crate::scenario::Scenario;
 
     #[test]
     fn one_gu_pulls_the_trajectory_towards_it_and_the_model_is_exact_at_the_start_point() {
-        let world = Scenario::paper().build().expect("world");
-        let model = RateModel::new(
-            &MissionParams::from_world(&world),
-            A2gChannel {
-                params: A2gEnvironment::Urban.params(),
-                carrier_hz: 2e9,
-            },
-        );
+        let model = crate::planners::bcd::rate::tests::model();
         let pb = paper_problem(10, true);
         let gus = [Vector3::new(150.0, 0.0, 1.5)];
         let q_r = vec![pb.start_m; 11];
