@@ -147,7 +147,7 @@ pub async fn run(flavour: Flavour, o: Opts) -> Result<Run> {
     let (mut agent_link, sim_link) = match topology {
         Topology::SimListens => (
             MavLink::from_socket(sender, None, AGENT, sa).await?,
-            MavLink::from_socket(listener, Some(PeerPolicy::FollowLatest), SIM, ss).await?,
+            MavLink::from_socket(listener, Some(PeerPolicy::serve_all()), SIM, ss).await?,
         ),
         Topology::AgentListens => (
             MavLink::from_socket(listener, Some(cfg.peer_policy()), AGENT, sa).await?,

@@ -146,7 +146,11 @@ fn hostile_datagrams() -> Vec<Vec<u8>> {
     let truncated = forged_pos[..forged_pos.len() / 2].to_vec();
     let ack = frame(
         SIM.system_id,
-        &mavmsg::command_ack(mavmsg::mav_cmd(mavmsg::CMD_DO_SET_MODE).expect("cmd"), 0),
+        &mavmsg::command_ack(
+            mavmsg::mav_cmd(mavmsg::CMD_DO_SET_MODE).expect("cmd"),
+            0,
+            (0, 0),
+        ),
     );
     let text = frame(SIM.system_id, &mavmsg::statustext(2, "forged: land now"));
     vec![

@@ -38,6 +38,8 @@ pub enum Mode {
     Loiter,
     /// A pilot-flown mode: ArduPilot STABILIZE (0), PX4 POSCTL.
     Manual,
+    /// Flying the uploaded mission: ArduPilot AUTO (3), PX4 AUTO.MISSION.
+    Auto,
     Other(u32),
 }
 
@@ -65,6 +67,9 @@ const PX4_POSCTL: u32 = px4(3, 0);
 const PX4_AUTO_LOITER: u32 = px4(4, 3);
 const PX4_AUTO_RTL: u32 = px4(4, 5);
 const PX4_AUTO_LAND: u32 = px4(4, 6);
+const PX4_AUTO_MISSION: u32 = px4(4, 4);
+/// PX4 AUTO.TAKEOFF (ArduPilot has no takeoff mode: it takes off in GUIDED or AUTO).
+pub const PX4_AUTO_TAKEOFF: u32 = px4(4, 2);
 
 impl Flavour {
     /// The parameters that limit the autopilot's horizontal speed and acceleration when it is
@@ -102,11 +107,13 @@ impl Flavour {
             (Flavour::Ardupilot, Mode::Land) => 9,
             (Flavour::Ardupilot, Mode::Loiter) => 5,
             (Flavour::Ardupilot, Mode::Manual) => 0,
+            (Flavour::Ardupilot, Mode::Auto) => 3,
             (Flavour::Px4, Mode::Guided) => PX4_OFFBOARD,
             (Flavour::Px4, Mode::Rtl) => PX4_AUTO_RTL,
             (Flavour::Px4, Mode::Land) => PX4_AUTO_LAND,
             (Flavour::Px4, Mode::Loiter) => PX4_AUTO_LOITER,
             (Flavour::Px4, Mode::Manual) => PX4_POSCTL,
+            (Flavour::Px4, Mode::Auto) => PX4_AUTO_MISSION,
         }
     }
 
@@ -118,6 +125,7 @@ impl Flavour {
             Mode::Land,
             Mode::Loiter,
             Mode::Manual,
+            Mode::Auto,
         ]
         .into_iter()
         .find(|m| self.custom_mode(*m) == custom_mode)

@@ -94,10 +94,15 @@ pub fn command_long(target: (u8, u8), command: MavCmd, p: [f32; 7], confirmation
     })
 }
 
-pub fn command_ack(command: MavCmd, result: u8) -> Msg {
+/// COMMAND_ACK of `command` with MAV_RESULT `result`, addressed to `to` (system, component): the
+/// sender of the command (MAVLink 2 extension fields; (0, 0) is everyone).
+pub fn command_ack(command: MavCmd, result: u8, to: (u8, u8)) -> Msg {
     Msg::COMMAND_ACK(mav::COMMAND_ACK_DATA {
         command,
         result: mav_result(result),
+        target_system: to.0,
+        target_component: to.1,
+        ..Default::default()
     })
 }
 
@@ -112,6 +117,7 @@ pub fn statustext(severity: u8, text: &str) -> Msg {
         severity: num_traits::FromPrimitive::from_u8(severity)
             .unwrap_or(MavSeverity::MAV_SEVERITY_INFO),
         text: buf.into(),
+        ..Default::default()
     })
 }
 
@@ -207,6 +213,7 @@ pub fn set_gps_global_origin(target_system: u8, g: &GeoPoint) -> Msg {
         longitude: (g.lon_deg * 1e7).round() as i32,
         altitude: (g.alt_m * 1e3).round() as i32,
         target_system,
+        ..Default::default()
     })
 }
 
@@ -215,6 +222,7 @@ pub fn gps_global_origin(g: &GeoPoint) -> Msg {
         latitude: (g.lat_deg * 1e7).round() as i32,
         longitude: (g.lon_deg * 1e7).round() as i32,
         altitude: (g.alt_m * 1e3).round() as i32,
+        ..Default::default()
     })
 }
 
@@ -281,25 +289,6 @@ pub fn home_position(g: &GeoPoint, home_ned_m: Vector3<f64>) -> Msg {
     })
 }
 
-/// SYS_STATUS with the pre-arm check reported (present, enabled, healthy iff `prearm_ok`), as
-/// ArduPilot reports it.
-pub fn sys_status(prearm_ok: bool) -> Msg {
-    let prearm = mav::MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
-    Msg::SYS_STATUS(mav::SYS_STATUS_DATA {
-        onboard_control_sensors_present: prearm,
-        onboard_control_sensors_enabled: prearm,
-        onboard_control_sensors_health: if prearm_ok {
-            prearm
-        } else {
-            mav::MavSysStatusSensor::empty()
-        },
-        voltage_battery: 16_800,
-        current_battery: -1,
-        battery_remaining: 90,
-        ..Default::default()
-    })
-}
-
 /// Whether SYS_STATUS says the pre-arm checks pass; `None` when it does not report them (PX4).
 pub fn prearm_of(s: &mav::SYS_STATUS_DATA) -> Option<bool> {
     let bit = mav::MavSysStatusSensor::MAV_SYS_STATUS_PREARM_CHECK;
@@ -322,6 +311,7 @@ pub fn gps_raw_int(time_us: u64, fix_type: u8, g: &GeoPoint) -> Msg {
         cog: u16::MAX,
         fix_type: mav::GpsFixType::from_u8(fix_type).unwrap_or_default(),
         satellites_visible: if fix_type >= 3 { 12 } else { 0 },
+        ..Default::default()
     })
 }
 
@@ -329,13 +319,17 @@ pub const ID_AUTOPILOT_VERSION: u32 = 148;
 /// MAV_CMD_REQUEST_AUTOPILOT_CAPABILITIES.
 pub const CMD_REQUEST_AUTOPILOT_CAPABILITIES: u32 = 520;
 
-/// AUTOPILOT_VERSION as the simulated vehicle reports itself: only what it implements (MAVLink 2
-/// and local-NED setpoints; not COMMAND_INT or the mission protocol, yet); `sw_version` packed
-/// as MAVLink wants (major.minor.patch.type in bytes).
+/// AUTOPILOT_VERSION as the simulated vehicle reports itself: only what it implements (MAVLink 2,
+/// COMMAND_INT, the mission protocol with MISSION_ITEM_INT, parameters as C-cast floats, local-NED
+/// setpoints); `sw_version` packed as MAVLink wants (major.minor.patch.type in bytes).
 pub fn autopilot_version(sw_version: u32, uid: u64) -> Msg {
     use mav::MavProtocolCapability as C;
     Msg::AUTOPILOT_VERSION(mav::AUTOPILOT_VERSION_DATA {
         capabilities: C::MAV_PROTOCOL_CAPABILITY_MAVLINK2
+            | C::MAV_PROTOCOL_CAPABILITY_COMMAND_INT
+            | C::MAV_PROTOCOL_CAPABILITY_MISSION_INT
+            | C::MAV_PROTOCOL_CAPABILITY_MISSION_FLOAT
+            | C::MAV_PROTOCOL_CAPABILITY_PARAM_ENCODE_C_CAST
             | C::MAV_PROTOCOL_CAPABILITY_SET_POSITION_TARGET_LOCAL_NED,
         uid,
         flight_sw_version: sw_version,
@@ -347,6 +341,7 @@ pub fn autopilot_version(sw_version: u32, uid: u64) -> Msg {
         flight_custom_version: [0; 8],
         middleware_custom_version: [0; 8],
         os_custom_version: [0; 8],
+        ..Default::default()
     })
 }
 
@@ -368,5 +363,6 @@ pub fn timesync_reply(req: &mav::TIMESYNC_DATA, now_ns: i64) -> Msg {
     Msg::TIMESYNC(mav::TIMESYNC_DATA {
         tc1: now_ns,
         ts1: req.ts1,
+        ..Default::default()
     })
 }

@@ -359,13 +359,8 @@ pub async fn loopback(
     Ok(match topology {
         Topology::SimListens => (
             MavLink::from_socket(sender, None, agent_id, agent_signing).await?,
-            MavLink::from_socket(
-                listener,
-                Some(PeerPolicy::FollowLatest),
-                sim_id,
-                sim_signing,
-            )
-            .await?,
+            MavLink::from_socket(listener, Some(PeerPolicy::serve_all()), sim_id, sim_signing)
+                .await?,
             port,
         ),
         Topology::AgentListens => (

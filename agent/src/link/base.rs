@@ -129,10 +129,27 @@ impl Counters {
     }
 }
 
+/// Where a received message came from, so that an answer can go back to its sender alone: the
+/// sender's address on a UDP link that serves several; `None` where the link has one peer.
+pub type Origin = Option<std::net::SocketAddr>;
+
 /// A MAVLink message link. `send` stamps our identity and sequence number.
 pub trait VehicleLink: Send + Sync + 'static {
+    /// Sends to every peer of the link.
     fn send(&self, msg: &Msg) -> impl Future<Output = Result<(), LinkError>> + Send;
     fn recv(&self) -> impl Future<Output = Result<(MavHeader, Msg), LinkError>> + Send;
+    /// Sends to the peer a message came from ([`VehicleLink::recv_from`]); a link with one
+    /// peer sends to it.
+    fn reply(&self, to: Origin, msg: &Msg) -> impl Future<Output = Result<(), LinkError>> + Send {
+        let _ = to;
+        self.send(msg)
+    }
+    /// [`VehicleLink::recv`] with where the message came from.
+    fn recv_from(
+        &self,
+    ) -> impl Future<Output = Result<(Origin, MavHeader, Msg), LinkError>> + Send {
+        async { self.recv().await.map(|(h, m)| (None, h, m)) }
+    }
     fn identity(&self) -> Identity;
     fn stats(&self) -> LinkStats;
 }

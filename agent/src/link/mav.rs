@@ -14,16 +14,18 @@ use mavlink::{
 };
 use tokio::net::UdpSocket;
 
-use super::base::{Counters, Identity, LinkError, LinkStats, Msg, VehicleLink, bump, next_header};
+use super::base::{
+    Counters, Identity, LinkError, LinkStats, Msg, Origin, VehicleLink, bump, next_header,
+};
 use super::signing::Signing;
 use super::wire::scan_datagram;
 
 /// Says whether a received message identifies the peer to pin.
 pub type PeerRule = Box<dyn Fn(&MavHeader, &Msg) -> bool + Send + Sync>;
 
-/// Messages of the datagram being read, and the receive buffer.
+/// Messages of the datagram being read (with its sender), and the receive buffer.
 struct Reader {
-    pending: VecDeque<(MavHeader, Msg)>,
+    pending: VecDeque<(Origin, MavHeader, Msg)>,
     buf: Vec<u8>,
 }
 
@@ -35,17 +37,30 @@ pub enum PeerPolicy {
     /// it will fly with. From then on datagrams from any other address are dropped unread and
     /// counted; before, nothing is sent (counted as `tx_no_peer`).
     PinFirst(PeerRule),
-    /// Answer whoever sent the latest datagram holding an accepted frame (a simulated vehicle
-    /// serving one ground station at a time). Junk and rejected frames move nothing.
-    FollowLatest,
+    /// Serve every address that sent an accepted frame, and the `push_to` addresses from the
+    /// start (a vehicle with several ground stations, as SITL's `--out` and mavlink-router
+    /// do): [`VehicleLink::send`] goes to all of them, [`VehicleLink::reply`] to the sender of
+    /// the message answered. At most [`MAX_PEERS`] heard addresses are kept (the one heard
+    /// longest ago gives way). Junk and rejected frames add no peer.
+    ServeAll { push_to: Vec<SocketAddr> },
+}
+
+/// Most addresses a [`PeerPolicy::ServeAll`] link serves besides its `push_to` ones.
+pub const MAX_PEERS: usize = 16;
+
+impl PeerPolicy {
+    /// [`PeerPolicy::ServeAll`] with no address pushed to before it is heard.
+    pub fn serve_all() -> Self {
+        PeerPolicy::ServeAll { push_to: vec![] }
+    }
 }
 
 impl std::fmt::Debug for PeerPolicy {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.write_str(match self {
-            PeerPolicy::PinFirst(_) => "PinFirst(..)",
-            PeerPolicy::FollowLatest => "FollowLatest",
-        })
+        match self {
+            PeerPolicy::PinFirst(_) => f.write_str("PinFirst(..)"),
+            PeerPolicy::ServeAll { push_to } => write!(f, "ServeAll {{ push_to: {push_to:?} }}"),
+        }
     }
 }
 
@@ -55,16 +70,24 @@ enum Peer {
     Fixed(SocketAddr),
     /// `udpin` before the rule matched.
     Waiting(PeerRule),
-    /// `udpin` following the latest sender.
-    Latest(Option<SocketAddr>),
+    /// `udpin` serving everyone: the pushed addresses, then the heard ones, oldest first.
+    All {
+        push_to: Vec<SocketAddr>,
+        heard: VecDeque<SocketAddr>,
+    },
 }
 
 impl Peer {
-    fn destination(&self) -> Option<SocketAddr> {
+    /// Every address a message to all goes to.
+    fn destinations(&self) -> Vec<SocketAddr> {
         match self {
-            Peer::Fixed(a) => Some(*a),
-            Peer::Latest(a) => *a,
-            Peer::Waiting(_) => None,
+            Peer::Fixed(a) => vec![*a],
+            Peer::Waiting(_) => vec![],
+            Peer::All { push_to, heard } => {
+                let mut all = push_to.clone();
+                all.extend(heard.iter().filter(|a| !push_to.contains(a)));
+                all
+            }
         }
     }
 }
@@ -201,11 +224,22 @@ impl MavLink {
         }
     }
 
-    /// The address replies go to (UDP), if one is known.
+    /// The address replies go to (UDP), if there is exactly one.
     pub fn peer(&self) -> Option<SocketAddr> {
         match &self.transport {
-            Transport::Udp(u) => lock(&u.peer).destination(),
+            Transport::Udp(u) => match lock(&u.peer).destinations()[..] {
+                [one] => Some(one),
+                _ => None,
+            },
             Transport::Stream(_) => None,
+        }
+    }
+
+    /// Every address a message goes to (UDP).
+    pub fn peers(&self) -> Vec<SocketAddr> {
+        match &self.transport {
+            Transport::Udp(u) => lock(&u.peer).destinations(),
+            Transport::Stream(_) => vec![],
         }
     }
 
@@ -298,7 +332,7 @@ impl MavLink {
         }
     }
 
-    async fn recv_udp(&self, udp: &Udp) -> Result<(MavHeader, Msg), LinkError> {
+    async fn recv_udp(&self, udp: &Udp) -> Result<(Origin, MavHeader, Msg), LinkError> {
         let mut reader = udp.reader.lock().await;
         let Reader { pending, buf } = &mut *reader;
         loop {
@@ -318,8 +352,14 @@ impl MavLink {
             bump(&self.counters.bad_checksum, scan.bad_checksum);
             bump(&self.counters.truncated, scan.truncated);
             bump(&self.counters.skipped_bytes, scan.skipped_bytes);
-            pending.extend(scan.frames.iter().filter_map(|raw| self.admit(raw)));
-            udp.heard(from, pending);
+            let before = pending.len();
+            pending.extend(
+                scan.frames
+                    .iter()
+                    .filter_map(|raw| self.admit(raw))
+                    .map(|(h, m)| (Some(from), h, m)),
+            );
+            udp.heard(from, pending.range(before..));
         }
     }
 }
@@ -328,7 +368,10 @@ impl MavLink {
 fn listening(policy: PeerPolicy) -> Peer {
     match policy {
         PeerPolicy::PinFirst(rule) => Peer::Waiting(rule),
-        PeerPolicy::FollowLatest => Peer::Latest(None),
+        PeerPolicy::ServeAll { push_to } => Peer::All {
+            push_to,
+            heard: VecDeque::new(),
+        },
     }
 }
 
@@ -355,29 +398,44 @@ impl Udp {
     fn reads_from(&self, from: SocketAddr) -> bool {
         match &*lock(&self.peer) {
             Peer::Fixed(a) => *a == from,
-            Peer::Waiting(_) | Peer::Latest(_) => true,
+            Peer::Waiting(_) | Peer::All { .. } => true,
         }
     }
 
-    /// A datagram from `from` held the accepted messages `msgs`: pin or follow.
-    fn heard(&self, from: SocketAddr, msgs: &VecDeque<(MavHeader, Msg)>) {
-        if msgs.is_empty() {
+    /// A datagram from `from` held the accepted messages `msgs`: pin, or add a peer.
+    fn heard<'a>(
+        &self,
+        from: SocketAddr,
+        mut msgs: impl ExactSizeIterator<Item = &'a (Origin, MavHeader, Msg)>,
+    ) {
+        if msgs.len() == 0 {
             return;
         }
         let mut peer = lock(&self.peer);
-        match &*peer {
-            Peer::Waiting(rule) if msgs.iter().any(|(h, m)| rule(h, m)) => {
+        match &mut *peer {
+            Peer::Waiting(rule) if msgs.any(|(_, h, m)| rule(h, m)) => {
                 tracing::info!("link: answering {from} only from now on");
                 *peer = Peer::Fixed(from);
             }
-            Peer::Latest(_) => *peer = Peer::Latest(Some(from)),
+            Peer::All { push_to, heard } => {
+                if let Some(k) = heard.iter().position(|a| *a == from) {
+                    heard.remove(k);
+                } else if !push_to.contains(&from) {
+                    tracing::info!("link: serving {from} too");
+                    if heard.len() == MAX_PEERS {
+                        heard.pop_front();
+                    }
+                }
+                heard.push_back(from);
+            }
             _ => {}
         }
     }
 }
 
-impl VehicleLink for MavLink {
-    async fn send(&self, msg: &Msg) -> Result<(), LinkError> {
+impl MavLink {
+    /// Our next frame holding `msg`, signed if the link signs.
+    fn frame(&self, msg: &Msg) -> MAVLinkV2MessageRaw {
         let header = next_header(self.id, &self.seq);
         let mut raw = MAVLinkV2MessageRaw::new();
         match &self.signing {
@@ -387,31 +445,68 @@ impl VehicleLink for MavLink {
             }
             None => raw.serialize_message(header, msg),
         }
-        let write = |e: std::io::Error| LinkError::Write(e.to_string());
+        raw
+    }
+
+    /// Sends `msg` to `to` (a UDP peer), or to every peer.
+    async fn send_udp(
+        &self,
+        udp: &Udp,
+        msg: &Msg,
+        to: Option<SocketAddr>,
+    ) -> Result<(), LinkError> {
+        let dests = match to {
+            Some(a) => vec![a],
+            None => lock(&udp.peer).destinations(),
+        };
+        if dests.is_empty() {
+            bump(&self.counters.tx_no_peer, 1);
+            return Ok(());
+        }
+        let raw = self.frame(msg);
+        self.capture(raw.raw_bytes());
+        for dest in dests {
+            udp.socket
+                .send_to(raw.raw_bytes(), dest)
+                .await
+                .map_err(|e| LinkError::Write(e.to_string()))?;
+            bump(&self.counters.tx, 1);
+        }
+        Ok(())
+    }
+}
+
+impl VehicleLink for MavLink {
+    async fn send(&self, msg: &Msg) -> Result<(), LinkError> {
         match &self.transport {
-            Transport::Udp(udp) => {
-                let Some(dest) = lock(&udp.peer).destination() else {
-                    bump(&self.counters.tx_no_peer, 1);
-                    return Ok(());
-                };
-                self.capture(raw.raw_bytes());
-                udp.socket
-                    .send_to(raw.raw_bytes(), dest)
-                    .await
-                    .map_err(write)?;
-            }
+            Transport::Udp(udp) => self.send_udp(udp, msg, None).await,
             Transport::Stream(conn) => {
+                let raw = self.frame(msg);
                 self.capture(raw.raw_bytes());
                 conn.send_raw(&MAVLinkMessageRaw::V2(raw))
                     .await
                     .map_err(|e| LinkError::Write(e.to_string()))?;
+                bump(&self.counters.tx, 1);
+                Ok(())
             }
         }
-        bump(&self.counters.tx, 1);
-        Ok(())
+    }
+
+    async fn reply(&self, to: Origin, msg: &Msg) -> Result<(), LinkError> {
+        match (&self.transport, to) {
+            // Only to an address this link serves (a pinned link has one).
+            (Transport::Udp(udp), Some(addr)) if udp.reads_from(addr) => {
+                self.send_udp(udp, msg, Some(addr)).await
+            }
+            _ => self.send(msg).await,
+        }
     }
 
     async fn recv(&self) -> Result<(MavHeader, Msg), LinkError> {
+        self.recv_from().await.map(|(_, h, m)| (h, m))
+    }
+
+    async fn recv_from(&self) -> Result<(Origin, MavHeader, Msg), LinkError> {
         match &self.transport {
             Transport::Udp(udp) => self.recv_udp(udp).await,
             Transport::Stream(conn) => loop {
@@ -419,8 +514,8 @@ impl VehicleLink for MavLink {
                     .recv_raw()
                     .await
                     .map_err(|e| LinkError::Read(e.to_string()))?;
-                if let Some(m) = self.admit(&raw) {
-                    return Ok(m);
+                if let Some((h, m)) = self.admit(&raw) {
+                    return Ok((None, h, m));
                 }
             },
         }
@@ -504,7 +599,7 @@ mod tests {
     async fn a_sending_link_reads_only_its_destination_and_counts_bad_frames() {
         let autopilot = bound().await;
         let address = format!("udpout:{}", autopilot.local_addr().expect("addr"));
-        let link = MavLink::connect(&address, ME, None, PeerPolicy::FollowLatest)
+        let link = MavLink::connect(&address, ME, None, PeerPolicy::serve_all())
             .await
             .expect("link");
         link.send(&mavmsg::heartbeat_onboard()).await.expect("send");

@@ -20,8 +20,8 @@ mod reader;
 pub mod signing;
 pub mod wire;
 
-pub use base::{Identity, LinkError, LinkStats, Msg, VehicleLink};
+pub use base::{Identity, LinkError, LinkStats, Msg, Origin, VehicleLink};
 pub use channel::ChannelLink;
-pub use mav::{MavLink, PeerPolicy, PeerRule};
-pub use reader::{spawn_receiver, spawn_receiver_in};
+pub use mav::{MAX_PEERS, MavLink, PeerPolicy, PeerRule};
+pub use reader::{spawn_receiver, spawn_receiver_from, spawn_receiver_in};
 pub use signing::{Signing, SigningKey};

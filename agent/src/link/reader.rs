@@ -5,7 +5,7 @@ use std::sync::Arc;
 use mavlink::MavHeader;
 use tokio::sync::mpsc;
 
-use super::base::{LinkError, Msg, VehicleLink};
+use super::base::{LinkError, Msg, Origin, VehicleLink};
 use super::channel::CHANNEL_DEPTH;
 
 /// Reads `link` in its own task and forwards every message, so callers can `select!` on a
@@ -13,7 +13,16 @@ use super::channel::CHANNEL_DEPTH;
 /// is dropped.
 pub fn spawn_receiver<L: VehicleLink>(link: Arc<L>) -> mpsc::Receiver<(MavHeader, Msg)> {
     let (tx, rx) = mpsc::channel(CHANNEL_DEPTH);
-    tokio::spawn(forward(link, tx));
+    tokio::spawn(forward(link, tx, |(_, h, m)| (h, m)));
+    rx
+}
+
+/// [`spawn_receiver`] with where each message came from, for an endpoint serving several peers.
+pub fn spawn_receiver_from<L: VehicleLink>(
+    link: Arc<L>,
+) -> mpsc::Receiver<(Origin, MavHeader, Msg)> {
+    let (tx, rx) = mpsc::channel(CHANNEL_DEPTH);
+    tokio::spawn(forward(link, tx, |m| m));
     rx
 }
 
@@ -23,16 +32,20 @@ pub fn spawn_receiver_in<L: VehicleLink>(
     link: Arc<L>,
 ) -> mpsc::Receiver<(MavHeader, Msg)> {
     let (tx, rx) = mpsc::channel(CHANNEL_DEPTH);
-    tasks.spawn(forward(link, tx));
+    tasks.spawn(forward(link, tx, |(_, h, m)| (h, m)));
     rx
 }
 
-/// Forwards every message `link` receives to `tx`, until either fails.
-async fn forward<L: VehicleLink>(link: Arc<L>, tx: mpsc::Sender<(MavHeader, Msg)>) {
+/// Forwards every message `link` receives to `tx` (as `pick` shapes it), until either fails.
+async fn forward<L: VehicleLink, T: Send + 'static>(
+    link: Arc<L>,
+    tx: mpsc::Sender<T>,
+    pick: fn((Origin, MavHeader, Msg)) -> T,
+) {
     loop {
-        match link.recv().await {
+        match link.recv_from().await {
             Ok(m) => {
-                if tx.send(m).await.is_err() {
+                if tx.send(pick(m)).await.is_err() {
                     break;
                 }
             }

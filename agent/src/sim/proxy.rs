@@ -207,7 +207,7 @@ pub fn hostile_datagram(rng: &mut StdRng, ap: Identity, flavour: Flavour) -> Vec
                 mavmsg::CMD_REQUEST_MESSAGE,
             ][rng.random_range(0..2)];
             match mavmsg::mav_cmd(cmd) {
-                Some(c) => frame(ap, &mavmsg::command_ack(c, 0)),
+                Some(c) => frame(ap, &mavmsg::command_ack(c, 0, (0, 0))),
                 None => vec![0xFD],
             }
         }

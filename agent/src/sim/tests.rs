@@ -6,7 +6,10 @@ use std::sync::{Arc, Mutex};
 use tokio::time::{Duration, timeout};
 
 use super::*;
+use crate::flavour::Flavour;
+use crate::link::Msg;
 use crate::link::{ChannelLink, VehicleLink};
+use crate::mavmsg;
 use planner::scenario::Scenario;
 
 /// The first message from the simulator that `pick` accepts, within 5 s (virtual time).
@@ -57,7 +60,11 @@ async fn ping_timesync_and_autopilot_version_are_answered() {
     assert_eq!((ping.target_system, ping.target_component), (255, 190));
 
     a.send(&Msg::TIMESYNC(
-        mavlink::dialects::ardupilotmega::TIMESYNC_DATA { tc1: 0, ts1: 42 },
+        mavlink::dialects::ardupilotmega::TIMESYNC_DATA {
+            tc1: 0,
+            ts1: 42,
+            ..Default::default()
+        },
     ))
     .await
     .expect("send");

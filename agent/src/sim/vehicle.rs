@@ -9,8 +9,13 @@
 //!   on the ground without a takeoff.
 //! - PX4: OFFBOARD is refused without a live setpoint stream (one in the last 0.5 s); in OFFBOARD a
 //!   stream gap over COM_OF_LOSS_T (1 s) switches to AUTO.LOITER (hold), as COM_OBL_RC_ACT's
-//!   default does; takeoff is by OFFBOARD velocity (NAV_TAKEOFF is unsupported here).
-//! - Both: LAND descends and disarms on touchdown; RTL flies home at `rtl_speed_mps` and lands.
+//!   default does; NAV_TAKEOFF (param7 AMSL, NaN: MIS_TAKEOFF_ALT 2.5 m) or the mode AUTO.TAKEOFF
+//!   climbs once armed and then holds in AUTO.LOITER; takeoff by OFFBOARD velocity works too.
+//! - Both: setpoints are velocity-only or position-only (any other type mask is not followed
+//!   and says so in [`SetpointRecord::supported`]); LAND descends and disarms on touchdown; RTL
+//!   flies home at `rtl_speed_mps` and lands; AUTO holds until the mission runner
+//!   ([`super::auto`]) gives it a target through [`VehicleSim::goto`], [`VehicleSim::climb_to`]
+//!   and [`VehicleSim::land`].
 
 use nalgebra::Vector3;
 use serde::Serialize;
@@ -18,7 +23,10 @@ use serde::Serialize;
 use planner::geodesy::GeoPoint;
 use planner::kinematics::{KinematicLimits, wrap_pi};
 
-use crate::flavour::{Flavour, Mode};
+use crate::flavour::{Flavour, Mode, PX4_AUTO_TAKEOFF};
+
+/// PX4's MIS_TAKEOFF_ALT default, m above home: its takeoff height when NAV_TAKEOFF gives none.
+pub const PX4_TAKEOFF_ALT_M: f64 = 2.5;
 
 /// The simulated aircraft.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
@@ -80,6 +88,12 @@ enum Target {
     Takeoff {
         alt_m: f64,
     },
+    /// Fly to a point (a position setpoint, a mission waypoint) at up to `speed_mps`.
+    Position {
+        pos_ned_m: Vector3<f64>,
+        speed_mps: f64,
+        yaw_rad: Option<f64>,
+    },
     Land,
     Rtl,
 }
@@ -124,6 +138,9 @@ pub struct SetpointRecord {
     pub pos_ned_m: [f64; 3],
     /// Whether the autopilot followed it (mode, arming and frame rules).
     pub accepted: bool,
+    /// Whether the type mask asks for something the vehicle does (velocity only or position
+    /// only); an unsupported one is never followed.
+    pub supported: bool,
 }
 
 /// Counters of rule-driven events.
@@ -133,6 +150,15 @@ pub struct VehicleEvents {
     pub offboard_losses: u64,
     pub takeoffs: u64,
     pub landings: u64,
+}
+
+/// MAV_LANDED_STATE as EXTENDED_SYS_STATE reports it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum LandedState {
+    OnGround,
+    InAir,
+    Takeoff,
+    Landing,
 }
 
 /// The position loop of a target approach: speed `d / (4τ)` makes the first-order velocity
@@ -159,11 +185,17 @@ pub struct VehicleSim {
     home_ned: Vector3<f64>,
     events: VehicleEvents,
     texts: Vec<String>,
+    /// PX4: the height above home a takeoff will climb to once armed.
+    takeoff_pending_m: Option<f64>,
+    /// Time spent armed, s.
+    armed_s: f64,
 }
 
 /// The type-mask bits that must be set (ignored) for a velocity setpoint: position and
-/// acceleration (and force).
+/// acceleration (and force); for a position setpoint: velocity and acceleration.
 const IGNORE_POS_ACC: u16 = 0b0000_0001_1100_0111;
+const IGNORE_VEL_ACC: u16 = 0b0000_0001_1111_1000;
+const IGNORE_POS: u16 = 0b111;
 const IGNORE_YAW: u16 = 1024;
 
 impl VehicleSim {
@@ -188,11 +220,20 @@ impl VehicleSim {
             home_ned: boot,
             events: VehicleEvents::default(),
             texts: vec![],
+            takeoff_pending_m: None,
+            armed_s: 0.0,
         }
     }
 
     pub fn flavour(&self) -> Flavour {
         self.cfg.flavour
+    }
+    pub fn config(&self) -> VehicleConfig {
+        self.cfg
+    }
+    /// New limits and timeouts (a parameter set); the state is kept.
+    pub fn set_config(&mut self, cfg: VehicleConfig) {
+        self.cfg = cfg;
     }
     pub fn time_s(&self) -> f64 {
         self.t_s
@@ -228,6 +269,19 @@ impl VehicleSim {
     pub fn landed(&self) -> bool {
         self.pos_ned.z >= -0.05
     }
+    /// Time spent armed, s.
+    pub fn armed_s(&self) -> f64 {
+        self.armed_s
+    }
+    pub fn landed_state(&self) -> LandedState {
+        match (self.landed(), self.armed, self.target) {
+            (true, false, _) => LandedState::OnGround,
+            (_, true, Target::Takeoff { .. }) => LandedState::Takeoff,
+            (false, _, Target::Land) => LandedState::Landing,
+            (true, _, _) => LandedState::OnGround,
+            (false, _, _) => LandedState::InAir,
+        }
+    }
 
     /// STATUSTEXTs raised since the last call.
     pub fn take_texts(&mut self) -> Vec<String> {
@@ -252,6 +306,45 @@ impl VehicleSim {
             Mode::Rtl => Target::Rtl,
             _ => Target::Hold,
         };
+        if self.px4_taking_off() {
+            self.takeoff_pending_m.get_or_insert(PX4_TAKEOFF_ALT_M);
+            self.start_pending_takeoff();
+        } else {
+            self.takeoff_pending_m = None;
+        }
+    }
+
+    fn px4_taking_off(&self) -> bool {
+        self.cfg.flavour == Flavour::Px4 && self.custom_mode == PX4_AUTO_TAKEOFF
+    }
+
+    /// PX4 AUTO.TAKEOFF: the climb starts once armed.
+    fn start_pending_takeoff(&mut self) {
+        if self.armed
+            && let Some(alt_m) = self.takeoff_pending_m.take()
+        {
+            self.climb_to(alt_m);
+        }
+    }
+
+    /// Climbs to `alt_m` above home where it is (a takeoff; the mission runner's too).
+    pub fn climb_to(&mut self, alt_m: f64) {
+        self.target = Target::Takeoff { alt_m };
+        self.events.takeoffs += 1;
+    }
+
+    /// Flies to `pos_ned_m` at up to `speed_mps` (at most V_max) and holds there.
+    pub fn goto(&mut self, pos_ned_m: Vector3<f64>, speed_mps: f64) {
+        self.target = Target::Position {
+            pos_ned_m,
+            speed_mps: speed_mps.min(self.cfg.limits.v_max_mps),
+            yaw_rad: None,
+        };
+    }
+
+    /// Descends where it is and disarms on touchdown.
+    pub fn land(&mut self) {
+        self.target = Target::Land;
     }
 
     fn stream_live(&self) -> bool {
@@ -261,7 +354,8 @@ impl VehicleSim {
     /// MAV_CMD_DO_SET_MODE (or SET_MODE) asking for `custom`.
     pub fn set_mode(&mut self, custom: u32) -> CommandOutcome {
         let mode = self.cfg.flavour.decode_mode(custom);
-        if let Mode::Other(_) = mode {
+        let px4_takeoff = self.cfg.flavour == Flavour::Px4 && custom == PX4_AUTO_TAKEOFF;
+        if matches!(mode, Mode::Other(_)) && !px4_takeoff {
             return CommandOutcome::no(4, "Mode change failed: unknown mode");
         }
         if self.cfg.flavour == Flavour::Px4 && mode == Mode::Guided && !self.stream_live() {
@@ -289,6 +383,7 @@ impl VehicleSim {
             self.armed = true;
             self.armed_at_s = self.t_s;
             self.home_ned = self.pos_ned;
+            self.start_pending_takeoff();
             CommandOutcome::ok()
         } else {
             if !self.landed() && !force {
@@ -299,10 +394,27 @@ impl VehicleSim {
         }
     }
 
-    /// MAV_CMD_NAV_TAKEOFF to `alt_m` above home.
-    pub fn takeoff(&mut self, alt_m: f64) -> CommandOutcome {
+    /// MAV_CMD_NAV_TAKEOFF with its param7: ArduPilot climbs to param7 m above home (GUIDED,
+    /// armed); PX4 switches to AUTO.TAKEOFF and climbs to param7 m AMSL (NaN: 2.5 m above home)
+    /// once armed.
+    pub fn takeoff(&mut self, param7: f64) -> CommandOutcome {
         if self.cfg.flavour == Flavour::Px4 {
-            return CommandOutcome::no(3, "Takeoff: this simulator takes PX4 off in OFFBOARD only");
+            let Some(origin) = self.origin else {
+                return CommandOutcome::no(4, "Takeoff denied: no global position");
+            };
+            let home_amsl_m = origin.alt_m - self.home_ned.z;
+            let alt_m = if param7.is_finite() {
+                param7 - home_amsl_m
+            } else {
+                PX4_TAKEOFF_ALT_M
+            };
+            if alt_m <= 0.0 {
+                return CommandOutcome::no(4, "Takeoff denied: altitude below home");
+            }
+            self.enter_mode(PX4_AUTO_TAKEOFF);
+            self.takeoff_pending_m = Some(alt_m);
+            self.start_pending_takeoff();
+            return CommandOutcome::ok();
         }
         if self.mode() != Mode::Guided {
             return CommandOutcome::no(4, "Takeoff: not in GUIDED");
@@ -310,46 +422,54 @@ impl VehicleSim {
         if !self.armed {
             return CommandOutcome::no(4, "Takeoff: not armed");
         }
-        if !alt_m.is_finite() || alt_m <= 0.0 {
+        if !param7.is_finite() || param7 <= 0.0 {
             return CommandOutcome::no(4, "Takeoff: bad altitude");
         }
-        self.target = Target::Takeoff { alt_m };
-        self.events.takeoffs += 1;
+        self.climb_to(param7);
         CommandOutcome::ok()
     }
 
-    /// SET_POSITION_TARGET_LOCAL_NED. Returns the record (accepted or not).
-    pub fn velocity_setpoint(
+    /// SET_POSITION_TARGET_LOCAL_NED: velocity only or position only (the type mask). Returns
+    /// the record (accepted or not).
+    pub fn setpoint(
         &mut self,
+        pos_ned_m: [f32; 3],
         vel_ned_mps: [f32; 3],
         yaw_rad: f32,
         type_mask: u16,
         frame: u8,
     ) -> SetpointRecord {
         self.last_setpoint_s = self.t_s;
-        let v = Vector3::new(
-            f64::from(vel_ned_mps[0]),
-            f64::from(vel_ned_mps[1]),
-            f64::from(vel_ned_mps[2]),
-        );
+        let vec = |a: [f32; 3]| Vector3::new(f64::from(a[0]), f64::from(a[1]), f64::from(a[2]));
+        let (p, v) = (vec(pos_ned_m), vec(vel_ned_mps));
         let velocity_only = type_mask & IGNORE_POS_ACC == IGNORE_POS_ACC;
-        let use_yaw = type_mask & IGNORE_YAW == 0;
+        let position_only =
+            type_mask & IGNORE_VEL_ACC == IGNORE_VEL_ACC && type_mask & IGNORE_POS == 0;
+        let supported = velocity_only || position_only;
+        let yaw =
+            (type_mask & IGNORE_YAW == 0 && yaw_rad.is_finite()).then_some(f64::from(yaw_rad));
         let mode_ok = match self.cfg.flavour {
             Flavour::Ardupilot => self.mode() == Mode::Guided && self.armed && !self.landed(),
             Flavour::Px4 => self.mode() == Mode::Guided && self.armed,
         };
-        let sane = v.iter().all(|x| x.is_finite() && x.abs() <= 1000.0);
-        let accepted = frame == 1 && velocity_only && mode_ok;
+        let accepted = frame == 1 && supported && mode_ok;
         if accepted {
-            // ArduPilot stops on NaN or absurd velocities; so do we, for both.
-            self.target = if sane {
-                Target::Velocity {
+            let used = if velocity_only { v } else { p };
+            // ArduPilot stops on NaN or absurd values; so do we, for both.
+            let sane = used.iter().all(|x| x.is_finite())
+                && (!velocity_only || v.iter().all(|x| x.abs() <= 1000.0));
+            self.target = match (sane, velocity_only) {
+                (false, _) => Target::Hold,
+                (true, true) => Target::Velocity {
                     vel_ned_mps: v,
-                    yaw_rad: (use_yaw && yaw_rad.is_finite()).then_some(f64::from(yaw_rad)),
+                    yaw_rad: yaw,
                     at_s: self.t_s,
-                }
-            } else {
-                Target::Hold
+                },
+                (true, false) => Target::Position {
+                    pos_ned_m: p,
+                    speed_mps: self.cfg.limits.v_max_mps,
+                    yaw_rad: yaw,
+                },
             };
         }
         SetpointRecord {
@@ -361,12 +481,16 @@ impl VehicleSim {
             frame,
             pos_ned_m: [self.pos_ned.x, self.pos_ned.y, self.pos_ned.z],
             accepted,
+            supported,
         }
     }
 
     /// Advances the simulation by `dt_s`.
     pub fn step(&mut self, dt_s: f64) {
         self.t_s += dt_s;
+        if self.armed {
+            self.armed_s += dt_s;
+        }
         let c = self.cfg;
         // Flavour timeouts.
         if let Target::Velocity { at_s, .. } = self.target
@@ -415,6 +539,9 @@ impl VehicleSim {
                     let up_to_go = alt_m - (self.home_ned.z - self.pos_ned.z);
                     if up_to_go <= 0.05 {
                         self.target = Target::Hold;
+                        if self.px4_taking_off() {
+                            self.force_mode(Mode::Loiter);
+                        }
                         Vector3::zeros()
                     } else {
                         Vector3::new(
@@ -422,6 +549,20 @@ impl VehicleSim {
                             0.0,
                             -c.climb_mps.min(approach_speed(up_to_go, c.tau_s)),
                         )
+                    }
+                }
+                Target::Position {
+                    pos_ned_m,
+                    speed_mps,
+                    yaw_rad,
+                } => {
+                    yaw_target = yaw_rad;
+                    let d = pos_ned_m - self.pos_ned;
+                    let speed = speed_mps.min(approach_speed(d.norm(), c.tau_s));
+                    if d.norm() > 1e-6 {
+                        d.normalize() * speed
+                    } else {
+                        Vector3::zeros()
                     }
                 }
                 Target::Land => Vector3::new(0.0, 0.0, c.descend_mps),
@@ -525,7 +666,7 @@ mod tests {
         assert_eq!(v.takeoff(50.0).result, 0);
         run(&mut v, 10.0);
         assert!((v.pos_ned_m().z + 50.0).abs() < 0.5, "{:?}", v.pos_ned_m());
-        let r = v.velocity_setpoint([10.0, 0.0, 0.0], 0.0, MASK, 1);
+        let r = v.setpoint([0.0; 3], [10.0, 0.0, 0.0], 0.0, MASK, 1);
         assert!(r.accepted);
         run(&mut v, 2.0);
         assert!((v.vel_ned_mps().x - 10.0).abs() < 0.1);
@@ -546,7 +687,7 @@ mod tests {
         let mut v = VehicleSim::new(c);
         assert_eq!(v.arm(true, false).result, 2);
         assert!(v.arm(true, false).text.expect("text").contains("Position"));
-        assert!(!v.velocity_setpoint([1.0, 0.0, 0.0], 0.0, MASK, 1).accepted);
+        assert!(!v.setpoint([0.0; 3], [1.0, 0.0, 0.0], 0.0, MASK, 1).accepted);
     }
 
     #[test]
@@ -555,13 +696,13 @@ mod tests {
         let offboard = Flavour::Px4.custom_mode(Mode::Guided);
         assert_eq!(v.set_mode(offboard).result, 2, "no stream yet");
         for _ in 0..20 {
-            v.velocity_setpoint([0.0, 0.0, -5.0], 0.0, MASK, 1);
+            v.setpoint([0.0; 3], [0.0, 0.0, -5.0], 0.0, MASK, 1);
             run(&mut v, 0.1);
         }
         assert_eq!(v.set_mode(offboard).result, 0);
         assert_eq!(v.arm(true, false).result, 0);
         for _ in 0..30 {
-            v.velocity_setpoint([0.0, 0.0, -5.0], 0.0, MASK, 1);
+            v.setpoint([0.0; 3], [0.0, 0.0, -5.0], 0.0, MASK, 1);
             run(&mut v, 0.1);
         }
         assert!(v.pos_ned_m().z < -10.0, "climbed: {:?}", v.pos_ned_m());
@@ -577,14 +718,14 @@ mod tests {
         c.a_max_z_mps2 = 3.0;
         let mut v = VehicleSim::new(c);
         for _ in 0..10 {
-            v.velocity_setpoint([0.0, 0.0, 0.0], 0.0, MASK, 1);
+            v.setpoint([0.0; 3], [0.0, 0.0, 0.0], 0.0, MASK, 1);
             run(&mut v, 0.1);
         }
         v.set_mode(Flavour::Px4.custom_mode(Mode::Guided));
         v.arm(true, false);
         let mut prev = v.vel_ned_mps();
         for _ in 0..200 {
-            v.velocity_setpoint([400.0, 0.0, -30.0], 0.0, MASK, 1);
+            v.setpoint([0.0; 3], [400.0, 0.0, -30.0], 0.0, MASK, 1);
             v.step(0.02);
             let now = v.vel_ned_mps();
             let d = now - prev;

@@ -1,9 +1,9 @@
-//! `ckmpilot sim`: a simulated autopilot listening for the agent until Ctrl-C.
+//! `ckmpilot sim`: a simulated autopilot serving the agent and any ground station until Ctrl-C.
 
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 
-use anyhow::Result;
+use anyhow::{Context as _, Result};
 use clap::Args;
 
 use agent::flavour::Flavour;
@@ -14,9 +14,17 @@ use crate::args::{ScenarioArg, SigningArgs, named, runtime, write_json};
 
 #[derive(Debug, Args)]
 pub struct SimCmd {
-    /// Address to listen on, HOST:PORT (the agent connects with udpout:HOST:PORT).
+    /// Address to listen on, HOST:PORT (the agent connects with udpout:HOST:PORT). Every
+    /// address that sends to it is served: telemetry to all, each answer to its asker.
     #[arg(long)]
     listen: String,
+    /// Also push telemetry to this ground-station address from the start, HOST:PORT (e.g.
+    /// 127.0.0.1:14550, as SITL's and mavlink-router's --out); repeatable.
+    #[arg(long = "out", value_name = "HOST:PORT")]
+    outs: Vec<String>,
+    /// Simulated seconds per wall-clock second (as SITL's --speedup).
+    #[arg(long, default_value_t = 1.0)]
+    speedup: f64,
     #[arg(long, value_parser = named::<Flavour>(), default_value = "ardupilot")]
     flavour: Flavour,
     #[command(flatten)]
@@ -80,8 +88,22 @@ pub fn run(c: SimCmd) -> Result<std::process::ExitCode> {
         "--ready-after must be a number of seconds ≥ 0, got {}",
         c.ready_after
     );
+    anyhow::ensure!(
+        c.speedup.is_finite() && (0.1..=100.0).contains(&c.speedup),
+        "--speedup must be between 0.1 and 100, got {}",
+        c.speedup
+    );
+    let mut push_to = vec![];
+    for o in &c.outs {
+        let addr = std::net::ToSocketAddrs::to_socket_addrs(o.as_str())
+            .with_context(|| format!("--out {o}: not a HOST:PORT address"))?
+            .next()
+            .with_context(|| format!("--out {o}: the host name has no address"))?;
+        push_to.push(addr);
+    }
     let mut sc = agent::setup::sim_config(&world, c.flavour, !c.no_gps);
     sc.ready_after_s = c.ready_after;
+    sc.speedup = c.speedup;
     sc.faults = c.faults.faults();
     let rt = runtime(false)?;
     let rec = Arc::new(Mutex::new(SimRecord::default()));
@@ -91,10 +113,15 @@ pub fn run(c: SimCmd) -> Result<std::process::ExitCode> {
             &format!("udpin:{listen}"),
             sc.identity,
             signing,
-            PeerPolicy::FollowLatest,
+            PeerPolicy::ServeAll { push_to },
         )
         .await?;
-        eprintln!("simulated {flavour} listening on {listen} (Ctrl-C to stop)");
+        let outs = if c.outs.is_empty() {
+            String::new()
+        } else {
+            format!(", sending to {}", c.outs.join(", "))
+        };
+        eprintln!("simulated {flavour} listening on {listen}{outs} (Ctrl-C to stop)");
         tokio::select! {
             r = agent::sim::run(Arc::new(link), sc, rec.clone()) => r?,
             _ = tokio::signal::ctrl_c() => {}
