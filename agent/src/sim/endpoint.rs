@@ -16,9 +16,9 @@ use planner::geodesy::GeoPoint;
 use super::auto::{AutoEvent, AutoRunner};
 use super::mission::{self, Change, Missions, Partner};
 use super::params::{Effect, ParamTable};
+use super::record::{SimConfig, SimRecord, TrackPoint};
 use super::telemetry::{Streams, TELEMETRY_IDS, TelemetryView};
 use super::vehicle::{self, CommandOutcome, VehicleSim};
-use super::{SimConfig, SimRecord, TrackPoint};
 use crate::flavour::{BASE_MODE_ARMED, BASE_MODE_CUSTOM, Flavour, Mode};
 use crate::link::{LinkError, Msg, Origin, VehicleLink};
 use crate::mavmsg;
@@ -54,17 +54,11 @@ pub(super) struct Endpoint<L> {
 }
 
 fn ok() -> CommandOutcome {
-    CommandOutcome {
-        result: 0,
-        text: None,
-    }
+    CommandOutcome::ok()
 }
 
 fn no(result: u8, text: &str) -> CommandOutcome {
-    CommandOutcome {
-        result,
-        text: Some(text.to_owned()),
-    }
+    CommandOutcome::no(result, text)
 }
 
 impl<L: VehicleLink> Endpoint<L> {

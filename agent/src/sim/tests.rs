@@ -7,7 +7,7 @@ use tokio::time::{Duration, timeout};
 
 use super::*;
 use crate::flavour::Flavour;
-use crate::link::Msg;
+use crate::link::{Identity, Msg};
 use crate::link::{ChannelLink, VehicleLink};
 use crate::mavmsg;
 use planner::scenario::Scenario;
