@@ -235,6 +235,14 @@ impl MavLink {
         }
     }
 
+    /// The local address of a UDP link (a listening one bound to port 0 learns its port here).
+    pub fn local_addr(&self) -> Option<SocketAddr> {
+        match &self.transport {
+            Transport::Udp(u) => u.socket.local_addr().ok(),
+            Transport::Stream(_) => None,
+        }
+    }
+
     /// Every address a message goes to (UDP).
     pub fn peers(&self) -> Vec<SocketAddr> {
         match &self.transport {

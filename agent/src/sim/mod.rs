@@ -62,7 +62,8 @@ pub async fn run<L: VehicleLink>(
 ) -> Result<(), LinkError> {
     let mut rx = spawn_receiver_from(link.clone());
     let mut ep = Endpoint::new(link, cfg, record);
-    let mut tick = tokio::time::interval(Duration::from_secs_f64(cfg.tick_s));
+    // The physics step stays `tick_s` of simulated time; a speed-up ticks faster.
+    let mut tick = tokio::time::interval(Duration::from_secs_f64(cfg.tick_s / cfg.speedup));
     tick.set_missed_tick_behavior(MissedTickBehavior::Delay);
     let mut last = Instant::now();
     loop {

@@ -7,8 +7,8 @@ use tokio::time::{Duration, timeout};
 
 use super::*;
 use crate::flavour::Flavour;
-use crate::link::{Identity, Msg};
 use crate::link::{ChannelLink, VehicleLink};
+use crate::link::{Identity, Msg};
 use crate::mavmsg;
 use planner::scenario::Scenario;
 

@@ -250,6 +250,10 @@ impl VehicleSim {
         if matches!(mode, Mode::Other(_)) && !px4_takeoff {
             return CommandOutcome::no(4, "Mode change failed: unknown mode");
         }
+        if custom == self.custom_mode {
+            // Already there: both autopilots accept and change nothing.
+            return CommandOutcome::ok();
+        }
         if self.cfg.flavour == Flavour::Px4 && mode == Mode::Guided && !self.stream_live() {
             return CommandOutcome::no(2, "Switching to Offboard rejected: no offboard signal");
         }

@@ -14,8 +14,9 @@ use crate::args::{ScenarioArg, SigningArgs, named, runtime, write_json};
 
 #[derive(Debug, Args)]
 pub struct SimCmd {
-    /// Address to listen on, HOST:PORT (the agent connects with udpout:HOST:PORT). Every
-    /// address that sends to it is served: telemetry to all, each answer to its asker.
+    /// Address to listen on, HOST:PORT (the agent connects with udpout:HOST:PORT; port 0 takes
+    /// a free one, printed at the start). Every address that sends to it is served: telemetry
+    /// to all, each answer to its asker.
     #[arg(long)]
     listen: String,
     /// Also push telemetry to this ground-station address from the start, HOST:PORT (e.g.
@@ -121,7 +122,9 @@ pub fn run(c: SimCmd) -> Result<std::process::ExitCode> {
         } else {
             format!(", sending to {}", c.outs.join(", "))
         };
-        eprintln!("simulated {flavour} listening on {listen}{outs} (Ctrl-C to stop)");
+        // The bound address: `--listen HOST:0` takes a free port and says which.
+        let at = link.local_addr().map_or(listen.clone(), |a| a.to_string());
+        eprintln!("simulated {flavour} listening on {at}{outs} (Ctrl-C to stop)");
         tokio::select! {
             r = agent::sim::run(Arc::new(link), sc, rec.clone()) => r?,
             _ = tokio::signal::ctrl_c() => {}
