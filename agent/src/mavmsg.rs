@@ -204,6 +204,15 @@ pub fn velocity_setpoint(
     })
 }
 
+/// Whether a COMMAND_ACK is for `me`: addressed to our system and component, or to nobody in
+/// particular (target 0, as MAVLink 1 frames and older autopilots send it). On a link shared with
+/// ground stations (a router, a vehicle with several outputs) the ACKs of their commands must
+/// not pass for ours.
+pub fn ack_is_for(ack: &mav::COMMAND_ACK_DATA, me: crate::link::Identity) -> bool {
+    (ack.target_system == 0 || ack.target_system == me.system_id)
+        && (ack.target_component == 0 || ack.target_component == me.component_id)
+}
+
 /// SET_GPS_GLOBAL_ORIGIN: MAVLink marks it superseded by MAV_CMD_DO_SET_GLOBAL_ORIGIN (2025-04),
 /// but it is what ArduPilot and PX4 releases in the field act on.
 #[allow(deprecated)]
@@ -365,4 +374,28 @@ pub fn timesync_reply(req: &mav::TIMESYNC_DATA, now_ns: i64) -> Msg {
         ts1: req.ts1,
         ..Default::default()
     })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::link::Identity;
+
+    #[test]
+    fn an_ack_addressed_to_another_station_is_not_ours() {
+        let me = Identity {
+            system_id: 1,
+            component_id: 191,
+        };
+        let cmd = mav_cmd(CMD_DO_SET_MODE).expect("cmd");
+        let ack = |to| match command_ack(cmd, 0, to) {
+            Msg::COMMAND_ACK(a) => a,
+            _ => unreachable!(),
+        };
+        assert!(ack_is_for(&ack((1, 191)), me));
+        assert!(ack_is_for(&ack((0, 0)), me), "unaddressed (MAVLink 1)");
+        assert!(ack_is_for(&ack((1, 0)), me));
+        assert!(!ack_is_for(&ack((255, 190)), me), "the ground station's");
+        assert!(!ack_is_for(&ack((1, 190)), me), "another component of ours");
+    }
 }

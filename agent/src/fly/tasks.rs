@@ -7,7 +7,7 @@ use std::sync::{Arc, Mutex};
 use tokio::task::JoinSet;
 use tokio::time::{Duration, Instant, MissedTickBehavior};
 
-use crate::link::{Identity, VehicleLink, spawn_receiver_in};
+use crate::link::{Identity, Msg, VehicleLink, spawn_receiver_in};
 use crate::mavmsg;
 
 use super::config::FlyConfig;
@@ -26,8 +26,14 @@ pub(super) fn spawn_io<L: VehicleLink>(
     // Receiver.
     let mut rx = spawn_receiver_in(tasks, link.clone());
     let s = shared.clone();
+    let me = link.identity();
     tasks.spawn(async move {
         while let Some((h, msg)) = rx.recv().await {
+            if let Msg::COMMAND_ACK(a) = &msg
+                && !mavmsg::ack_is_for(a, me)
+            {
+                continue;
+            }
             // A 32-bit system id (MAVLink's IFLAG_SYSID32) is nobody we fly with; truncated, 257
             // would pass for system 1.
             let Ok(system_id) = u8::try_from(h.system_id) else {

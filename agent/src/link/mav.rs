@@ -502,8 +502,8 @@ impl VehicleLink for MavLink {
 
     async fn reply(&self, to: Origin, msg: &Msg) -> Result<(), LinkError> {
         match (&self.transport, to) {
-            // Only to an address this link serves (a pinned link has one).
-            (Transport::Udp(udp), Some(addr)) if udp.reads_from(addr) => {
+            // Only to an address this link serves (a pinned link has one); else to all.
+            (Transport::Udp(udp), Some(addr)) if lock(&udp.peer).destinations().contains(&addr) => {
                 self.send_udp(udp, msg, Some(addr)).await
             }
             _ => self.send(msg).await,
@@ -628,5 +628,66 @@ mod tests {
             (s.rx_foreign_datagrams, s.rx_bad_checksum, s.rx_frames),
             (1, 1, 1)
         );
+    }
+
+    #[tokio::test]
+    async fn a_serving_link_sends_to_every_peer_and_replies_to_one() {
+        let watcher = bound().await;
+        let link = MavLink::connect(
+            "udpin:127.0.0.1:0",
+            ME,
+            None,
+            PeerPolicy::ServeAll {
+                push_to: vec![watcher.local_addr().expect("addr")],
+            },
+        )
+        .await
+        .expect("link");
+        let at = link.local_addr().expect("bound");
+        let mut buf = [0u8; 300];
+        // Before anyone spoke, the pushed address is served.
+        link.send(&mavmsg::heartbeat_onboard()).await.expect("send");
+        assert!(watcher.recv(&mut buf).await.expect("pushed") > 10);
+        let (gcs_a, gcs_b) = (bound().await, bound().await);
+        for g in [&gcs_a, &gcs_b] {
+            g.send_to(&frame(&mavmsg::heartbeat_onboard()), at)
+                .await
+                .expect("tx");
+        }
+        let (from_a, _, _) = link.recv_from().await.expect("rx");
+        let (from_b, _, _) = link.recv_from().await.expect("rx");
+        assert_eq!(link.peers().len(), 3);
+        // To all: each of the three gets it.
+        link.send(&mavmsg::heartbeat_onboard()).await.expect("send");
+        for s in [&watcher, &gcs_a, &gcs_b] {
+            assert!(s.recv(&mut buf).await.expect("broadcast") > 10);
+        }
+        // A reply goes to its asker alone.
+        let asker = if from_a == Some(gcs_a.local_addr().expect("addr")) {
+            from_a
+        } else {
+            from_b
+        };
+        link.reply(asker, &mavmsg::heartbeat_onboard())
+            .await
+            .expect("reply");
+        assert!(gcs_a.recv(&mut buf).await.expect("reply") > 10);
+        assert!(
+            gcs_b.try_recv(&mut buf).is_err(),
+            "the other station got the reply"
+        );
+        assert!(
+            watcher.try_recv(&mut buf).is_err(),
+            "the watcher got the reply"
+        );
+        // A reply to an address the link does not serve goes to everyone instead of a stranger.
+        let stranger = bound().await;
+        link.reply(
+            Some(stranger.local_addr().expect("addr")),
+            &mavmsg::heartbeat_onboard(),
+        )
+        .await
+        .expect("reply");
+        assert!(stranger.try_recv(&mut buf).is_err());
     }
 }

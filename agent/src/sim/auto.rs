@@ -278,3 +278,85 @@ pub fn target_ned(item: &Item, v: &VehicleSim, origin: GeoPoint) -> Vector3<f64>
         _ => here,
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::sim::vehicle::VehicleConfig;
+    use planner::kinematics::KinematicLimits;
+
+    const ORIGIN: GeoPoint = GeoPoint {
+        lat_deg: -35.36,
+        lon_deg: 149.16,
+        alt_m: 584.0,
+    };
+
+    fn item(seq: u16, command: MavCmd, p1: f32, north_m: f64, alt_m: f32) -> Item {
+        let g = LocalFrame::new(ORIGIN).to_geodetic(&Vector3::new(0.0, north_m, 0.0));
+        Item {
+            seq,
+            command,
+            param1: p1,
+            frame: MavFrame::MAV_FRAME_GLOBAL_RELATIVE_ALT,
+            x: (g.lat_deg * 1e7).round() as i32,
+            y: (g.lon_deg * 1e7).round() as i32,
+            z: alt_m,
+            ..Default::default()
+        }
+    }
+
+    #[test]
+    fn ardupilot_flies_takeoff_waypoint_hold_and_land_after_mission_start() {
+        let limits = KinematicLimits {
+            v_max_mps: 20.0,
+            a_max_mps2: 10.0,
+        };
+        let mut v = VehicleSim::new(VehicleConfig::new(Flavour::Ardupilot, limits, Some(ORIGIN)));
+        let items = vec![
+            item(0, MavCmd::MAV_CMD_NAV_WAYPOINT, 0.0, 0.0, 0.0),
+            item(1, MavCmd::MAV_CMD_NAV_TAKEOFF, 0.0, 0.0, 20.0),
+            item(2, MavCmd::MAV_CMD_NAV_WAYPOINT, 3.0, 100.0, 30.0),
+            item(3, MavCmd::MAV_CMD_NAV_LAND, 0.0, 0.0, 0.0),
+        ];
+        let mut r = AutoRunner::new(Flavour::Ardupilot);
+        v.arm(true, false);
+        v.set_mode(Flavour::Ardupilot.custom_mode(Mode::Auto));
+        let (mut t, mut reached, mut texts) = (0.0, vec![], vec![]);
+        let (mut at_waypoint, mut started) = (None, false);
+        while t < 120.0 {
+            v.step(0.02);
+            t += 0.02;
+            for e in r.step(&mut v, &items, 1, ORIGIN, t) {
+                match e {
+                    AutoEvent::Reached(s) => {
+                        if s == 2 {
+                            at_waypoint = Some(t);
+                        }
+                        if s == 3 {
+                            assert!(t - at_waypoint.unwrap_or(t) > 3.0, "held param1 s");
+                        }
+                        reached.push(s);
+                    }
+                    AutoEvent::Text(x) => texts.push(x),
+                    AutoEvent::Current(_) => {}
+                }
+            }
+            if t > 5.0 && !started {
+                // On the ground it waits for MISSION_START.
+                assert!(v.landed() && reached.is_empty());
+                r.start();
+                started = true;
+            }
+        }
+        assert_eq!(reached, [1, 2, 3]);
+        assert_eq!(texts, ["Mission complete"]);
+        assert!(v.landed() && !v.armed());
+        assert!(
+            v.pos_ned_m().xy().norm() < ACCEPT_RADIUS_M + 0.5,
+            "{}",
+            v.pos_ned_m()
+        );
+        let wp = target_ned(&items[2], &v, ORIGIN);
+        assert!((wp - Vector3::new(100.0, 0.0, -30.0)).norm() < 0.5, "{wp}");
+    }
+}

@@ -632,4 +632,69 @@ mod tests {
             prev = now;
         }
     }
+
+    #[test]
+    fn px4_takeoff_climbs_once_armed_then_holds() {
+        let origin = GeoPoint {
+            lat_deg: 47.0,
+            lon_deg: 8.0,
+            alt_m: 500.0,
+        };
+        let mut c = cfg(Flavour::Px4);
+        c.origin = Some(origin);
+        let mut v = VehicleSim::new(c);
+        // NAV_TAKEOFF to 520 m AMSL (20 m above home) before arming: AUTO.TAKEOFF, on the ground.
+        assert_eq!(v.takeoff(520.0).result, 0);
+        assert_eq!(v.custom_mode(), PX4_AUTO_TAKEOFF);
+        run(&mut v, 2.0);
+        assert!(v.landed());
+        assert_eq!(v.arm(true, false).result, 0);
+        run(&mut v, 10.0);
+        assert!((v.pos_ned_m().z + 20.0).abs() < 0.2, "{}", v.pos_ned_m().z);
+        assert_eq!(v.mode(), Mode::Loiter, "holds after the climb");
+        // The mode alone takes off to MIS_TAKEOFF_ALT; below home is refused.
+        let mut w = VehicleSim::new(c);
+        w.arm(true, false);
+        assert_eq!(w.set_mode(PX4_AUTO_TAKEOFF).result, 0);
+        run(&mut w, 5.0);
+        assert!((w.pos_ned_m().z + PX4_TAKEOFF_ALT_M).abs() < 0.2);
+        assert_eq!(VehicleSim::new(c).takeoff(400.0).result, 4);
+        // NaN: the default height.
+        let mut n = VehicleSim::new(c);
+        n.arm(true, false);
+        assert_eq!(n.takeoff(f64::NAN).result, 0);
+        run(&mut n, 5.0);
+        assert!((n.pos_ned_m().z + PX4_TAKEOFF_ALT_M).abs() < 0.2);
+    }
+
+    #[test]
+    fn position_setpoints_are_flown_and_other_masks_are_not() {
+        let mut v = VehicleSim::new(cfg(Flavour::Ardupilot));
+        v.set_mode(Flavour::Ardupilot.custom_mode(Mode::Guided));
+        v.arm(true, true);
+        v.takeoff(10.0);
+        run(&mut v, 5.0);
+        let pos_only = 0x0DF8;
+        let r = v.setpoint([30.0, -20.0, -10.0], [0.0; 3], 0.0, pos_only, 1);
+        assert!(r.accepted && r.supported);
+        run(&mut v, 15.0);
+        assert!(
+            (v.pos_ned_m() - Vector3::new(30.0, -20.0, -10.0)).norm() < 0.5,
+            "{}",
+            v.pos_ned_m()
+        );
+        let accel_only = 0x0C3F;
+        let r = v.setpoint([0.0; 3], [0.0; 3], 0.0, accel_only, 1);
+        assert!(!r.accepted && !r.supported);
+        // Re-entering the mode in force keeps the target.
+        let here = v.pos_ned_m();
+        v.setpoint([0.0, 0.0, -10.0], [0.0; 3], 0.0, pos_only, 1);
+        assert_eq!(
+            v.set_mode(Flavour::Ardupilot.custom_mode(Mode::Guided))
+                .result,
+            0
+        );
+        run(&mut v, 10.0);
+        assert!((v.pos_ned_m() - here).norm() > 20.0);
+    }
 }
