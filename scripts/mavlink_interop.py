@@ -1,13 +1,14 @@
 #!/usr/bin/env python3
 """Decode the agent's MAVLink stream with pymavlink (an independent implementation) and check it.
 
-Usage: mavlink_interop.py FLIGHT.tlog KEY_HEX SYSID COMPID
+Usage: mavlink_interop.py FLIGHT.tlog KEY_HEX SYSID COMPID   (KEY_HEX "-": an unsigned log)
 
 Reads the telemetry log the agent wrote (`--tlog`, both directions), verifies every frame's
 MAVLink 2 signature with the key, and checks the agent's own frames (source SYSID/COMPID):
 HEARTBEAT as an onboard controller, SET_POSITION_TARGET_LOCAL_NED with the velocity + yaw type
 mask 0x09C7 in MAV_FRAME_LOCAL_NED, COMMAND_LONG and NAMED_VALUE_FLOAT. Then decodes the log again
-with a wrong key, which must verify nothing. Prints one JSON object; exits 1 if a check fails.
+with a wrong key, which must verify nothing (a signed log only). Prints one JSON object; exits 1
+if a check fails.
 """
 
 import json
@@ -21,7 +22,8 @@ from pymavlink import mavutil  # noqa: E402
 
 def decode(path, key, sysid, compid):
     conn = mavutil.mavlink_connection(path, dialect="ardupilotmega", robust_parsing=True)
-    conn.setup_signing(key, sign_outgoing=False, allow_unsigned_callback=None)
+    if key is not None:
+        conn.setup_signing(key, sign_outgoing=False, allow_unsigned_callback=None)
     counts, unsigned, bad = {}, 0, 0
     setpoints, heartbeats, commands, named = [], [], [], set()
     while True:
@@ -35,7 +37,7 @@ def decode(path, key, sysid, compid):
         if (m.get_srcSystem(), m.get_srcComponent()) != (sysid, compid):
             continue
         counts[t] = counts.get(t, 0) + 1
-        if not m.get_signed():
+        if key is not None and not m.get_signed():
             unsigned += 1
         if t == "SET_POSITION_TARGET_LOCAL_NED":
             setpoints.append(m)
@@ -46,6 +48,8 @@ def decode(path, key, sysid, compid):
         elif t == "NAMED_VALUE_FLOAT":
             named.add(m.name)
     sig = conn.mav.signing
+    if key is None:
+        sig.goodsig_count = sig.badsig_count = 0
     return {
         "counts": counts,
         "unsigned_from_agent": unsigned,
@@ -61,9 +65,9 @@ def decode(path, key, sysid, compid):
 
 def main():
     path, key_hex, sysid, compid = sys.argv[1], sys.argv[2], int(sys.argv[3]), int(sys.argv[4])
-    key = bytes.fromhex(key_hex)
+    key = None if key_hex == "-" else bytes.fromhex(key_hex)
     r = decode(path, key, sysid, compid)
-    wrong = decode(path, bytes(b ^ 0xFF for b in key), sysid, compid)
+    wrong = decode(path, bytes(b ^ 0xFF for b in key), sysid, compid) if key else None
     problems = []
     sp, hb = r["setpoints"], r["heartbeats"]
     if not sp:
@@ -87,7 +91,7 @@ def main():
     for need in ("COMMAND_LONG", "NAMED_VALUE_FLOAT"):
         if need not in r["counts"]:
             problems.append(f"no {need} from the agent")
-    if wrong["good_signatures"] or wrong["counts"]:
+    if wrong and (wrong["good_signatures"] or wrong["counts"]):
         problems.append("frames verified with a wrong key: the signature check is not real")
     out = {
         "agent_messages": r["counts"],
@@ -96,8 +100,8 @@ def main():
         "frames": frames,
         "commands": r["commands"],
         "named_values": r["named"],
-        "wrong_key_verified": wrong["good_signatures"],
-        "wrong_key_rejected_frames": wrong["bad_data"],
+        "wrong_key_verified": wrong["good_signatures"] if wrong else None,
+        "wrong_key_rejected_frames": wrong["bad_data"] if wrong else None,
         "problems": problems,
     }
     print(json.dumps(out))

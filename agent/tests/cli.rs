@@ -465,5 +465,24 @@ fn demo_writes_the_flight_its_picture_and_a_json_summary() -> Result<()> {
     // The telemetry log: records of an 8-byte time stamp then a MAVLink 2 frame (0xFD).
     let tlog = std::fs::read(out.join("flight.tlog"))?;
     ensure!(tlog.len() > 1000 && tlog[8] == 0xFD, "{} bytes", tlog.len());
+    // pymavlink reads it back: every setpoint the agent sent is in it.
+    let root = std::path::PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("..");
+    let python = std::env::var_os("CKMPILOT_PYTHON")
+        .map(std::path::PathBuf::from)
+        .unwrap_or_else(|| root.join(".venv/bin/python"));
+    let check = Command::new(&python)
+        .arg(root.join("scripts/mavlink_interop.py"))
+        .arg(out.join("flight.tlog"))
+        .args(["-", "1", "191"])
+        .output()
+        .with_context(|| format!("running {} (scripts/check.sh makes it)", python.display()))?;
+    let report = String::from_utf8_lossy(&check.stdout);
+    ensure!(check.status.success(), "pymavlink: {report}");
+    let r: serde_json::Value = serde_json::from_str(report.trim())?;
+    let sent = s["setpoints_sent"].as_u64().context("setpoints_sent in the summary")?;
+    ensure!(
+        r["agent_messages"]["SET_POSITION_TARGET_LOCAL_NED"].as_u64() == Some(sent) && sent > 100,
+        "{r} vs {sent} sent"
+    );
     Ok(())
 }
