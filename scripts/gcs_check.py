@@ -12,8 +12,9 @@ and talks to it as two ground stations (system 255 and 254) plus a silent watche
 - COMMAND_ACK going to the station that sent the command, addressed to it, and not the other;
 - the parameter list against PARAMS_JSON (the table; every value of the `sitl-configs` file it
   names must be in it), PARAM_SET / PARAM_REQUEST_READ;
-- the mission WAYPOINTS (`QGC WPL 110`, e.g. `ckmpilot plan`'s mission.waypoints) uploaded with
-  MISSION_ITEM_INT, downloaded back identical, an empty fence list;
+- the mission WAYPOINTS (`QGC WPL 110`, e.g. `ckmpilot plan`'s mission.waypoints) and the
+  `mission.plan` beside it (as QGroundControl uploads it) uploaded with MISSION_ITEM_INT and
+  downloaded back identical, an empty fence list;
 - GUIDED: arm, takeoff, a velocity setpoint, a position setpoint, DO_REPOSITION by COMMAND_INT,
   an unsupported type mask answered in a STATUSTEXT;
 - AUTO with MISSION_START: the uploaded mission flown to its last item, landed and disarmed.
@@ -23,6 +24,7 @@ fails.
 """
 
 import json
+import math
 import os
 import re
 import signal
@@ -116,16 +118,38 @@ def read_wpl(path):
     return items
 
 
+def read_plan(path):
+    """A QGroundControl `.plan`'s mission as QGC uploads it to ArduPilot: the planned home as
+    item 0, then its items (null parameters as NaN)."""
+    m = json.load(open(path))["mission"]
+    home = m["plannedHomePosition"]
+    rows = [dict(command=16, frame=0, params=[0, 0, 0, 0] + home, autoContinue=True)]
+    rows += [i for i in m["items"] if i.get("type") == "SimpleItem"]
+    items = []
+    for seq, r in enumerate(rows):
+        p = [float("nan") if v is None else float(v) for v in r["params"]]
+        items.append(dict(
+            seq=seq, current=1 if seq == 0 else 0, frame=r["frame"], command=r["command"],
+            param1=p[0], param2=p[1], param3=p[2], param4=p[3],
+            x=int(round(p[4] * 1e7)), y=int(round(p[5] * 1e7)), z=p[6],
+            autocontinue=int(r["autoContinue"])))
+    return items
+
+
 def f32(x):
     import struct
     return struct.unpack("f", struct.pack("f", x))[0]
 
 
+def same_f32(a, b):
+    return (math.isnan(a) and math.isnan(b)) or a == f32(b)
+
+
 def same_item(want, got):
     return (got.seq == want["seq"] and got.frame == want["frame"]
             and got.command == want["command"] and got.autocontinue == want["autocontinue"]
-            and got.x == want["x"] and got.y == want["y"] and got.z == f32(want["z"])
-            and all(getattr(got, f"param{k}") == f32(want[f"param{k}"]) for k in range(1, 5)))
+            and got.x == want["x"] and got.y == want["y"] and same_f32(got.z, want["z"])
+            and all(same_f32(getattr(got, f"param{k}"), want[f"param{k}"]) for k in range(1, 5)))
 
 
 def upload(conn, items):
@@ -275,6 +299,12 @@ def run(watch, port, expected, waypoints):
           and no.result == mav.MAV_RESULT_UNSUPPORTED, (ok, no))
 
     params_check(a, b, expected)
+    plan = read_plan(os.path.join(os.path.dirname(waypoints), "mission.plan"))
+    ok, detail = upload(a, plan)
+    got = download(a) or []
+    diff = [i["seq"] for i, m in zip(plan, got) if not same_item(i, m)]
+    check("qgc_plan_upload_download", ok and len(got) == len(plan) and not diff,
+          f"{detail}; {len(got)} of {len(plan)} items, differing: {diff}")
     items = read_wpl(waypoints)
     ok, detail = upload(a, items)
     check("mission_upload", ok, detail)

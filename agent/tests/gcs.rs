@@ -118,7 +118,7 @@ fn run_check(
 fn pymavlink_flies_the_simulated_vehicle_as_a_ground_station() -> Result<()> {
     let dir = tempfile::tempdir()?;
     let (waypoints, params) = plan_and_params(dir.path(), Flavour::Ardupilot)?;
-    run_check("gcs_check.py", &waypoints, &params, 26)
+    run_check("gcs_check.py", &waypoints, &params, 27)
 }
 
 #[test]
