@@ -479,7 +479,9 @@ fn demo_writes_the_flight_its_picture_and_a_json_summary() -> Result<()> {
     let report = String::from_utf8_lossy(&check.stdout);
     ensure!(check.status.success(), "pymavlink: {report}");
     let r: serde_json::Value = serde_json::from_str(report.trim())?;
-    let sent = s["setpoints_sent"].as_u64().context("setpoints_sent in the summary")?;
+    let sent = s["setpoints_sent"]
+        .as_u64()
+        .context("setpoints_sent in the summary")?;
     ensure!(
         r["agent_messages"]["SET_POSITION_TARGET_LOCAL_NED"].as_u64() == Some(sent) && sent > 100,
         "{r} vs {sent} sent"
