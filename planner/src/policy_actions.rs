@@ -4,6 +4,8 @@
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
+#[cfg(test)]
+use std::f64::consts::FRAC_PI_4;
 use std::f64::consts::PI;
 
 use crate::kinematics::{UavState, heading_pitch_of, max_approach_speed_mps, wrap_pi};
@@ -78,6 +80,25 @@ impl PolicyActions {
             out = brake_for_fence(&out, state, p);
         }
         out
+    }
+}
+
+impl PolicyActions {
+    /// The raw policy action that [`PolicyActions::to_planner_action`] reads as the planner
+    /// action `a` from `state` (fence braking aside), and whether it is exact: a heading change
+    /// beyond one step's turn is cut to the turn. The inverse demonstrations are built with.
+    pub fn raw_for_planner_action(
+        &self,
+        a: &[f64; ACTION_DIM],
+        state: &UavState,
+    ) -> ([f64; ACTION_DIM], bool) {
+        let mut raw = *a;
+        let Some(turn) = self.max_turn_rad else {
+            return (raw, true);
+        };
+        let want = wrap_pi(a[1] * PI - state.yaw_rad) / turn;
+        raw[1] = want.clamp(-1.0, 1.0);
+        (raw, want.abs() <= 1.0)
     }
 }
 
@@ -291,5 +312,43 @@ impl StallGuard {
         let g = input.gus_enu_m[i];
         let above = Vector3::new(g.x, g.y, p.fence.min_enu_m[2]);
         Some(fly_towards(input.state, &above, p))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn params() -> &'static MissionParams {
+        static P: std::sync::OnceLock<MissionParams> = std::sync::OnceLock::new();
+        P.get_or_init(|| {
+            MissionParams::from_world(&crate::scenario::Scenario::paper().build().expect("paper"))
+        })
+    }
+
+    proptest! {
+        /// Within one step's turn, the raw action demonstrations use reads back as the planner
+        /// action; beyond it, the turn is cut at the limit, towards the wanted heading.
+        #[test]
+        fn raw_for_planner_action_inverts_the_reading(
+            a0 in -1.0f64..1.0, a1 in -1.0f64..1.0, a2 in -1.0f64..1.0, a3 in -1.0f64..1.0,
+            yaw in -PI..PI,
+        ) {
+            let pa = PolicyActions { fence_braking: false, ..PolicyActions::default() };
+            let state = UavState { yaw_rad: yaw, ..UavState::at_rest(Vector3::new(500.0, 500.0, 300.0)) };
+            let a = [a0, a1, a2, a3];
+            let (raw, exact) = pa.raw_for_planner_action(&a, &state);
+            prop_assert!(raw.iter().all(|x| (-1.0..=1.0).contains(x)));
+            let back = pa.to_planner_action(&raw, &state, params());
+            let turn = wrap_pi(a1 * PI - yaw);
+            if exact {
+                prop_assert!(wrap_pi((back[1] - a1) * PI).abs() < 1e-9);
+            } else {
+                let got = wrap_pi(back[1] * PI - yaw);
+                prop_assert!((got.abs() - FRAC_PI_4).abs() < 1e-9 && got.signum() == turn.signum());
+            }
+            prop_assert_eq!((back[0], back[2], back[3]), (a0, a2, a3));
+        }
     }
 }

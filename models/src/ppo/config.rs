@@ -70,6 +70,63 @@ pub struct PpoConfig {
     pub model_error_db: f64,
     /// The error field's decorrelation distances over the GU and the UAV position, m.
     pub model_error_decorrelation_m: [f64; 2],
+    /// Behaviour cloning from an expert planner before and beside PPO (off by default).
+    pub bc: BcConfig,
+}
+
+/// The planner demonstrations come from ([`super::demos`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Expert {
+    ClosedTour,
+    Heuristic,
+}
+
+impl std::str::FromStr for Expert {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "closed-tour" => Ok(Expert::ClosedTour),
+            "heuristic" => Ok(Expert::Heuristic),
+            _ => Err(format!(
+                "{s:?} is not an expert: use closed-tour or heuristic"
+            )),
+        }
+    }
+}
+
+/// Behaviour cloning: the expert flies `demo_layouts` training layouts through the policy's
+/// actions ([`super::demos`]); the actor's mean is fitted to the demonstrated actions (MSE) for
+/// `epochs` passes, log σ is set to `log_std`, and PPO then runs with the same MSE on a
+/// demonstration minibatch added to its loss, weighted `coef` at the first update and decaying
+/// linearly to 0 over `decay_updates` (the critic learns from PPO's own rollouts).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct BcConfig {
+    /// 0: no behaviour cloning.
+    pub demo_layouts: usize,
+    pub expert: Expert,
+    pub epochs: usize,
+    pub lr: f64,
+    pub minibatch: usize,
+    pub coef: f32,
+    pub decay_updates: usize,
+    pub log_std: f32,
+}
+
+impl Default for BcConfig {
+    fn default() -> Self {
+        BcConfig {
+            demo_layouts: 0,
+            expert: Expert::ClosedTour,
+            epochs: 30,
+            lr: 1e-3,
+            minibatch: 256,
+            coef: 1.0,
+            decay_updates: 200,
+            log_std: -1.0,
+        }
+    }
 }
 
 impl Default for PpoConfig {
@@ -104,6 +161,7 @@ impl Default for PpoConfig {
             actions: PolicyActions::default(),
             model_error_db: 6.0,
             model_error_decorrelation_m: [40.0, 120.0],
+            bc: BcConfig::default(),
         }
     }
 }

@@ -9,16 +9,21 @@
 //! - [`config`]: PPO's settings ([`config::PpoConfig`], CleanRL's defaults).
 //! - [`checkpoint`]: weights, Adam state and statistics saved and restored.
 //! - [`log`]: the figures of each update, as `train_log.csv` rows, and the rows read back.
+//! - [`demos`]: demonstrations for behaviour cloning (an expert planner flown through the
+//!   policy's actions).
 //! - [`train`]: the loop: rollouts over random GU layouts, GAE, the clipped-surrogate update and
 //!   the logged figures.
+//! - [`bc`]: behaviour cloning on the trainer (before PPO, and as a decaying loss term).
 //! - [`eval`]: the trained policy as a planner, and whole-mission outcomes.
 //! - [`export`]: the deterministic policy as ONNX with its card.
 //! - [`session`]: a whole `train-policy` run (logs, validation, checkpoints, export).
 //! - [`compare`]: the held-out comparison behind `eval-policy`.
 
+pub mod bc;
 pub mod checkpoint;
 pub mod compare;
 pub mod config;
+pub mod demos;
 pub mod eval;
 pub mod export;
 pub mod gae;

@@ -158,6 +158,59 @@ pub struct SessionOutcome {
     pub last: Option<UpdateLog>,
     pub validation: Option<Validation>,
     pub train_time_s: f64,
+    /// Behaviour cloning before PPO, if configured.
+    pub bc: Option<BcOutcome>,
+}
+
+/// What behaviour cloning did (`bc.json` in the run's folder).
+#[derive(Debug, Clone, Serialize)]
+pub struct BcOutcome {
+    pub demonstrations: super::demos::DemoReport,
+    /// Mean MSE of each pass over the demonstrations.
+    pub losses: Vec<f64>,
+    /// The cloned policy on the validation layouts, before any PPO update.
+    pub validation: Validation,
+    pub time_s: f64,
+}
+
+/// Collects the expert's demonstrations, clones them into `t` and validates the result; writes
+/// `bc.json` into `out`.
+#[allow(clippy::too_many_arguments)]
+fn clone_expert<C: ChannelModel>(
+    world: &World,
+    env_cfg: EnvConfig,
+    channel: &TrainChannel,
+    t: &mut Trainer<C>,
+    val_channel: Arc<dyn ChannelModel>,
+    val_layouts: &[Vec<nalgebra::Vector3<f64>>],
+    out: &Path,
+) -> Result<BcOutcome> {
+    let t0 = Instant::now();
+    let cfg = t.config().clone();
+    let build = || channel.build(world, env_cfg.max_gus);
+    let demos = super::demos::collect(
+        world,
+        env_cfg,
+        &cfg,
+        &build,
+        cfg.bc.expert,
+        cfg.bc.demo_layouts,
+        derive_seed(cfg.seed, "demo-layouts"),
+    )
+    .context("collecting demonstrations")?;
+    let demonstrations = demos.report.clone();
+    let losses = t.clone_behaviour(demos)?;
+    let validation = validate(world, env_cfg, t, val_channel, val_layouts)?;
+    let o = BcOutcome {
+        demonstrations,
+        losses,
+        validation,
+        time_s: t0.elapsed().as_secs_f64(),
+    };
+    let path = out.join("bc.json");
+    std::fs::write(&path, serde_json::to_string_pretty(&o)?)
+        .with_context(|| format!("writing {}", path.display()))?;
+    Ok(o)
 }
 
 /// Trains (or resumes from `resume`) and writes everything into `out`. `progress(log)` runs after
@@ -208,6 +261,19 @@ pub fn train_policy(
     )
     .context("drawing validation layouts")?;
     let val_channel = channel.build(world, batch)?;
+    let bc = if ppo.bc.demo_layouts > 0 && resume.is_none() {
+        Some(clone_expert(
+            world,
+            env_cfg,
+            channel,
+            &mut t,
+            val_channel.clone(),
+            &val_layouts,
+            out,
+        )?)
+    } else {
+        None
+    };
     let log_path = out.join("train_log.csv");
     let append = resume.is_some() && log_path.exists();
     let file = std::fs::OpenOptions::new()
@@ -279,6 +345,7 @@ pub fn train_policy(
         last,
         validation: vals.last().copied(),
         train_time_s,
+        bc,
     })
 }
 

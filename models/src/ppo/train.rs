@@ -45,11 +45,11 @@ use super::tensors::{clip_global_norm, host, host2, tensor1, tensor2};
 
 /// A PPO run in progress over the planning channel `C`.
 pub struct Trainer<C> {
-    cfg: PpoConfig,
-    device: Device,
-    net: ActorCritic,
+    pub(super) cfg: PpoConfig,
+    pub(super) device: Device,
+    pub(super) net: ActorCritic,
     optim: ModuleOptimizer,
-    obs_rms: RunningMeanStd,
+    pub(super) obs_rms: RunningMeanStd,
     ret_rms: RunningMeanStd,
     venv: VecEnv<C>,
     /// Raw observations of the current states.
@@ -58,8 +58,10 @@ pub struct Trainer<C> {
     disc_return: Vec<f64>,
     ep_return: Vec<f64>,
     ep_len: Vec<usize>,
-    update: usize,
+    pub(super) update: usize,
     global_step: usize,
+    /// Demonstrations for the behaviour-cloning term ([`super::bc`]).
+    pub(super) demos: Option<super::demos::Demos>,
 }
 
 impl<C> std::fmt::Debug for Trainer<C> {
@@ -144,6 +146,7 @@ impl<C: ChannelModel> Trainer<C> {
             cfg,
             update: 0,
             global_step: 0,
+            demos: None,
         })
     }
 
@@ -178,7 +181,7 @@ impl<C: ChannelModel> Trainer<C> {
         &self.obs_rms
     }
 
-    fn normalized(&self, raw: &[f32]) -> Vec<f32> {
+    pub(super) fn normalized(&self, raw: &[f32]) -> Vec<f32> {
         let d = self.obs_dim();
         let mut o = raw.to_vec();
         for row in o.chunks_mut(d) {
@@ -397,8 +400,11 @@ impl<C: ChannelModel> Trainer<C> {
                     (ev.value - ret_t).square().mean().mul_scalar(0.5)
                 };
                 let ent = ev.entropy.mean();
-                let loss = pg_loss.clone() - ent.clone().mul_scalar(cfg.ent_coef)
+                let mut loss = pg_loss.clone() - ent.clone().mul_scalar(cfg.ent_coef)
                     + v_loss.clone().mul_scalar(cfg.vf_coef);
+                if let Some(bc) = self.bc_term(rng) {
+                    loss = loss + bc;
+                }
                 // Diagnostics (no gradient).
                 let lr_host = host(log_ratio.detach());
                 let ratio_host: Vec<f32> = lr_host.iter().map(|x| x.exp()).collect();

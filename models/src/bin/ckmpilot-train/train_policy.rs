@@ -6,7 +6,7 @@ use std::sync::LazyLock;
 
 use anyhow::{Result, bail};
 
-use models::ppo::config::PpoConfig;
+use models::ppo::config::{BcConfig, Expert, PpoConfig};
 use models::ppo::session::{SessionConfig, TrainChannel};
 use planner::layouts::LayoutConfig;
 use planner::policy_actions::PolicyActions;
@@ -104,6 +104,28 @@ struct PpoArgs {
     checkpoint_every: usize,
     #[arg(long, default_value_t = PpoConfig::default().seed)]
     seed: u64,
+    /// Behaviour cloning first: the expert flies this many training layouts through the
+    /// policy's actions and the policy is fitted to its actions (0: none).
+    #[arg(long, default_value_t = BcConfig::default().demo_layouts)]
+    demos: usize,
+    /// The planner demonstrations come from: closed-tour or heuristic.
+    #[arg(long, default_value = "closed-tour")]
+    expert: Expert,
+    /// Passes over the demonstrations before PPO.
+    #[arg(long, default_value_t = BcConfig::default().epochs)]
+    bc_epochs: usize,
+    /// Adam learning rate of the cloning passes.
+    #[arg(long, default_value_t = BcConfig::default().lr)]
+    bc_lr: f64,
+    /// Weight of the cloning term in PPO's loss at the first update (0: PPO alone after cloning).
+    #[arg(long, default_value_t = BcConfig::default().coef)]
+    bc_coef: f32,
+    /// Updates over which that weight decays linearly to 0.
+    #[arg(long, default_value_t = BcConfig::default().decay_updates)]
+    bc_decay_updates: usize,
+    /// log σ of the policy after cloning (σ in action units; −1: σ ≈ 0.37).
+    #[arg(long, allow_negative_numbers = true, default_value_t = BcConfig::default().log_std)]
+    bc_log_std: f32,
 }
 
 impl PpoArgs {
@@ -119,6 +141,15 @@ impl PpoArgs {
             bail!(
                 "--stall-rescue-s {} is out of range: use 0 (off) or more seconds",
                 self.stall_rescue_s
+            );
+        }
+        let rate_ok = self.bc_lr > 0.0 && self.bc_lr.is_finite();
+        let coef_ok = self.bc_coef >= 0.0 && self.bc_coef.is_finite();
+        if !(rate_ok && coef_ok) {
+            bail!(
+                "--bc-lr {} and --bc-coef {} must be a positive rate and a weight ≥ 0",
+                self.bc_lr,
+                self.bc_coef
             );
         }
         if !(0.0..=180.0).contains(&self.max_turn_deg) {
@@ -153,6 +184,16 @@ impl PpoArgs {
                 stall_rescue_s: (self.stall_rescue_s > 0.0).then_some(self.stall_rescue_s),
             },
             model_error_db: self.model_error_db,
+            bc: BcConfig {
+                demo_layouts: self.demos,
+                expert: self.expert,
+                epochs: self.bc_epochs,
+                lr: self.bc_lr,
+                coef: self.bc_coef,
+                decay_updates: self.bc_decay_updates,
+                log_std: self.bc_log_std,
+                ..BcConfig::default()
+            },
             ..Default::default()
         }
     }
@@ -212,6 +253,25 @@ pub fn run(args: TrainPolicyArgs) -> Result<()> {
         },
     )?;
     bar.finish_and_clear();
+    if let Some(bc) = &r.bc {
+        let d = &bc.demonstrations;
+        println!(
+            "behaviour cloning: {} of {} demonstrated steps kept from {} layouts ({} successes, \
+             mean {}); loss {:.4} → {:.4}; the cloned policy before PPO: success {:.0} %, mean \
+             time {}",
+            d.steps_kept,
+            d.steps_flown,
+            d.layouts,
+            d.successes,
+            d.mean_time_s.map_or("–".into(), |t| format!("{t:.1} s")),
+            bc.losses.first().copied().unwrap_or(f64::NAN),
+            bc.losses.last().copied().unwrap_or(f64::NAN),
+            100.0 * bc.validation.success_rate,
+            bc.validation
+                .mean_mission_time_s
+                .map_or("–".into(), |t| format!("{t:.1} s"))
+        );
+    }
     println!(
         "trained in {:.0} s; wrote {} and {} (validation: {})",
         r.train_time_s,
