@@ -38,7 +38,6 @@ impl<C: ChannelModel> Trainer<C> {
     /// minibatch MSE with a fresh Adam), sets log σ, and keeps the demonstrations for PPO's
     /// behaviour-cloning term. Returns the mean loss of each pass.
     pub fn clone_behaviour(&mut self, demos: Demos) -> anyhow::Result<Vec<f64>> {
-        let bc = self.cfg.bc.clone();
         anyhow::ensure!(
             demos.obs_dim == self.obs_dim() && !demos.is_empty(),
             "demonstrations of {} observations × {} do not fit this policy ({} observations)",
@@ -46,10 +45,26 @@ impl<C: ChannelModel> Trainer<C> {
             demos.obs_dim,
             self.obs_dim()
         );
-        anyhow::ensure!(bc.minibatch > 0, "the BC minibatch must be > 0");
+        anyhow::ensure!(self.cfg.bc.minibatch > 0, "the BC minibatch must be > 0");
         self.obs_rms.update(&demos.obs);
+        match &mut self.demos {
+            Some(d) => d.extend(demos),
+            None => self.demos = Some(demos),
+        }
+        let losses = self.fit_demos();
+        let log_std = self.cfg.bc.log_std;
+        self.net.log_std = Param::from_tensor(Tensor::full([ACTION_DIM], log_std, &self.device));
+        Ok(losses)
+    }
+
+    /// `epochs` passes over every demonstration kept.
+    fn fit_demos(&mut self) -> Vec<f64> {
+        let bc = self.cfg.bc.clone();
+        let Some(demos) = self.demos.take() else {
+            return vec![];
+        };
         let mut optim = AdamConfig::new().with_epsilon(1e-5).init();
-        let mut rng = StdRng::seed_from_u64(derive_seed(self.cfg.seed, "bc"));
+        let mut rng = StdRng::seed_from_u64(derive_seed(self.cfg.seed ^ demos.len() as u64, "bc"));
         let mut idx: Vec<usize> = (0..demos.len()).collect();
         let mut losses = vec![];
         for _ in 0..bc.epochs {
@@ -65,9 +80,26 @@ impl<C: ChannelModel> Trainer<C> {
             }
             losses.push(sum / n.max(1) as f64);
         }
-        self.net.log_std = Param::from_tensor(Tensor::full([ACTION_DIM], bc.log_std, &self.device));
         self.demos = Some(demos);
-        Ok(losses)
+        losses
+    }
+
+    /// The current deterministic policy's raw action for a raw observation (for DAgger).
+    pub fn learner(&self) -> impl Fn(&[f32]) -> [f64; ACTION_DIM] + Sync + use<'_, C> {
+        let net = self.policy();
+        let (rms, clip) = (self.obs_rms(), self.cfg.obs_clip);
+        move |obs: &[f32]| {
+            let mut o = obs.to_vec();
+            rms.normalize(&mut o, clip);
+            let d = o.len();
+            let x = Tensor::<2>::from_data(TensorData::new(o, [1, d]), &Device::flex());
+            let m = net.mean(x).into_data();
+            let mut a = [0.0; ACTION_DIM];
+            for (a, v) in a.iter_mut().zip(m.as_slice::<f32>().unwrap_or(&[])) {
+                *a = f64::from(*v);
+            }
+            a
+        }
     }
 
     /// PPO's behaviour-cloning term this update: the MSE on one demonstration minibatch the
@@ -83,5 +115,64 @@ impl<C: ChannelModel> Trainer<C> {
         let mb = (self.cfg.batch() / self.cfg.minibatches).min(demos.len());
         let rows: Vec<usize> = (0..mb).map(|_| rng.random_range(0..demos.len())).collect();
         Some(self.bc_mse(demos, &rows).mul_scalar(coef))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use super::*;
+    use crate::ppo::config::{BcConfig, Expert, PpoConfig};
+    use crate::ppo::demos::collect;
+
+    #[test]
+    fn cloning_fits_the_demonstrations_and_keeps_them_for_ppo() -> anyhow::Result<()> {
+        let world = planner::scenario::Scenario::paper().build()?;
+        let env_cfg = world.scenario.env;
+        let cfg = PpoConfig {
+            n_envs: 2,
+            n_steps: 16,
+            minibatches: 2,
+            total_steps: 64,
+            model_error_db: 0.0,
+            bc: BcConfig {
+                epochs: 15,
+                minibatch: 64,
+                ..BcConfig::default()
+            },
+            ..PpoConfig::default()
+        };
+        let ch: Arc<dyn ChannelModel> = Arc::new(world.a2g_channel());
+        let build = || Ok(ch.clone());
+        let demos = collect(&world, env_cfg, &cfg, &build, Expert::Heuristic, 3, 7, None)?;
+        assert!(
+            demos.len() > 50 && demos.report.successes == 3,
+            "{:?}",
+            demos.report
+        );
+        let mut t = Trainer::new(&world, env_cfg, cfg, |_| ch.clone())?;
+        let n = demos.len();
+        let losses = t.clone_behaviour(demos)?;
+        assert_eq!(losses.len(), 15);
+        assert!(losses[14] < 0.5 * losses[0], "{losses:?}");
+        let sigma = t.policy().log_std.val().into_data();
+        assert!(
+            sigma
+                .as_slice::<f32>()
+                .unwrap_or(&[])
+                .iter()
+                .all(|s| (*s + 1.0).abs() < 1e-6)
+        );
+        // The term PPO adds, and its decay to nothing.
+        let mut rng = StdRng::seed_from_u64(1);
+        assert!(t.bc_term(&mut rng).is_some());
+        t.update = t.config().bc.decay_updates;
+        assert!(t.bc_term(&mut rng).is_none());
+        assert_eq!(t.demos.as_ref().map(Demos::len), Some(n));
+        // PPO runs on with the term.
+        t.update = 0;
+        t.step()?;
+        Ok(())
     }
 }

@@ -96,7 +96,7 @@ impl std::str::FromStr for Expert {
 }
 
 /// Behaviour cloning: the expert flies `demo_layouts` training layouts through the policy's
-/// actions ([`super::demos`]); the actor's mean is fitted to the demonstrated actions (MSE) for
+/// actions ([`super::demos`]) (then `dagger_rounds` of DAgger); the actor's mean is fitted to the demonstrated actions (MSE) for
 /// `epochs` passes, log σ is set to `log_std`, and PPO then runs with the same MSE on a
 /// demonstration minibatch added to its loss, weighted `coef` at the first update and decaying
 /// linearly to 0 over `decay_updates` (the critic learns from PPO's own rollouts).
@@ -112,6 +112,9 @@ pub struct BcConfig {
     pub coef: f32,
     pub decay_updates: usize,
     pub log_std: f32,
+    /// DAgger rounds after the first fit: the cloned policy flies `demo_layouts` new layouts,
+    /// the expert labels every state it reaches, and the policy is fitted again to all.
+    pub dagger_rounds: usize,
 }
 
 impl Default for BcConfig {
@@ -125,6 +128,7 @@ impl Default for BcConfig {
             coef: 1.0,
             decay_updates: 200,
             log_std: -1.0,
+            dagger_rounds: 0,
         }
     }
 }

@@ -2,9 +2,9 @@
 //! training layouts in the environment the policy trains in — the same policy actions (relative
 //! heading, fence braking, stall guard, automatic return) and the same model error — with its
 //! planner actions turned into the policy's raw actions by
-//! [`PolicyActions::raw_for_planner_action`]. A step enters the set only when the environment
-//! flew exactly that raw action's reading: not the automatic return, not the stall guard, not a
-//! turn cut at the per-step limit. The expert plans with the planning channel, as the policy
+//! [`PolicyActions::raw_for_planner_action`] (a turn beyond the per-step limit becomes the
+//! full turn towards the wanted heading). A step enters the set only when the environment flew
+//! exactly that raw action's reading: not the automatic return, not the stall guard. The expert plans with the planning channel, as the policy
 //! observes with it; delivery is under the perturbed channel, as in training.
 
 use std::sync::Arc;
@@ -49,7 +49,7 @@ pub struct DemoReport {
     pub steps_flown: usize,
     /// Steps in the set.
     pub steps_kept: usize,
-    /// Steps whose turn was cut at the per-step limit.
+    /// Steps whose turn was cut at the per-step limit (kept, as the full turn).
     pub cut_turns: usize,
     /// Steps the environment flew otherwise (automatic return, stall guard, fence braking).
     pub overridden: usize,
@@ -69,6 +69,22 @@ pub struct Demos {
 }
 
 impl Demos {
+    /// Adds `more` (same observation size) to the set; the report adds up.
+    pub fn extend(&mut self, more: Demos) {
+        self.obs.extend(more.obs);
+        self.act.extend(more.act);
+        let (r, m) = (&mut self.report, more.report);
+        let t = |r: &DemoReport| r.mean_time_s.map_or(0.0, |t| t * r.successes as f64);
+        let total = t(r) + t(&m);
+        r.layouts += m.layouts;
+        r.steps_flown += m.steps_flown;
+        r.steps_kept += m.steps_kept;
+        r.cut_turns += m.cut_turns;
+        r.overridden += m.overridden;
+        r.successes += m.successes;
+        r.mean_time_s = (r.successes > 0).then(|| total / r.successes as f64);
+    }
+
     pub fn len(&self) -> usize {
         self.act.len() / ACTION_DIM
     }
@@ -113,34 +129,43 @@ pub fn training_env(
     })
 }
 
-/// The expert flying `env` (already reset to its layout) to the end.
+/// A policy's raw action for a raw observation (the learner DAgger rolls out).
+pub type Learner<'a> = dyn Fn(&[f32]) -> [f64; ACTION_DIM] + Sync + 'a;
+
+/// Flies `env` (already reset to its layout) to the end, each step labelled with the expert's raw
+/// action: flown by the expert itself, or with `learner` by the learner (DAgger: the expert
+/// labels the states the learner reaches). A step is kept when the environment flew the flown
+/// raw action's own reading (not the automatic return or the stall guard).
 pub fn fly(
     env: &mut MissionEnv<Arc<dyn ChannelModel>>,
     expert: &mut dyn Planner,
     cfg: &PpoConfig,
+    learner: Option<&Learner<'_>>,
 ) -> Result<Flight> {
     let mut f = Flight::default();
     let mut obs = vec![0.0f32; env.spec().dim()];
     let power_range = env.config().power_range_db;
     while !env.is_done() {
         env.observe(&mut obs);
-        let (raw, exact, expected) = {
+        let (raw, exact, flown, expected) = {
             let input = env.planner_input(&obs);
             let a = expert.act(&input);
             let (raw, exact) = cfg.actions.raw_for_planner_action(&a, input.state);
+            let flown = learner.map_or(raw, |l| l(&obs));
             let read = cfg
                 .actions
-                .to_planner_action(&raw, input.state, input.params);
+                .to_planner_action(&flown, input.state, input.params);
             let p = input.params;
             (
                 raw,
                 exact,
+                flown,
                 map_action(&read, p.limits.v_max_mps, p.p_max_dbm, power_range),
             )
         };
-        let tr = env.step(&raw).context("a demonstration step")?;
+        let tr = env.step(&flown).context("a demonstration step")?;
         f.cut += usize::from(!exact);
-        f.kept.push(exact && tr.info.action == expected);
+        f.kept.push(tr.info.action == expected);
         f.obs.push(obs.clone());
         f.raw.push(raw);
         f.track_enu_m.push(env.state().pos_enu_m);
@@ -153,7 +178,9 @@ pub fn fly(
 }
 
 /// `layouts` demonstrations on training layouts drawn with `seed`, each with a planning channel
-/// from `channel()`, in parallel.
+/// from `channel()`, in parallel; flown by the expert, or by `learner` and labelled by the
+/// expert ([`fly`]).
+#[allow(clippy::too_many_arguments)]
 pub fn collect(
     world: &World,
     env_cfg: EnvConfig,
@@ -162,6 +189,7 @@ pub fn collect(
     expert: Expert,
     layouts: usize,
     seed: u64,
+    learner: Option<&Learner<'_>>,
 ) -> Result<Demos> {
     let flights = (0..layouts)
         .into_par_iter()
@@ -173,7 +201,7 @@ pub fn collect(
             let mut env = training_env(world, env_cfg, cfg, ch.clone(), k)?;
             env.reset(gus).context("a demonstration layout")?;
             let mut planner = expert.plan(&env, ch.as_ref());
-            fly(&mut env, &mut planner, cfg)
+            fly(&mut env, &mut planner, cfg, learner)
         })
         .collect::<Result<Vec<_>>>()?;
     let obs_dim = env_cfg_dim(env_cfg);
@@ -198,7 +226,7 @@ pub fn collect(
     }
     d.report.layouts = layouts;
     d.report.steps_kept = d.len();
-    d.report.overridden = d.report.steps_flown - d.report.steps_kept - d.report.cut_turns;
+    d.report.overridden = d.report.steps_flown - d.report.steps_kept;
     d.report.mean_time_s =
         (!times.is_empty()).then(|| times.iter().sum::<f64>() / times.len() as f64);
     Ok(d)
@@ -227,7 +255,7 @@ mod tests {
         let mut env = training_env(&world, env_cfg, &cfg, ch.clone(), 0)?;
         env.reset(world.gus_enu_m.clone())?;
         let mut expert = Expert::ClosedTour.plan(&env, ch.as_ref());
-        let demo = fly(&mut env, &mut expert, &cfg)?;
+        let demo = fly(&mut env, &mut expert, &cfg, None)?;
         // Replaying the recorded raw actions in a fresh environment flies the same track.
         let mut again = training_env(&world, env_cfg, &cfg, ch.clone(), 0)?;
         again.reset(world.gus_enu_m.clone())?;
@@ -260,6 +288,38 @@ mod tests {
             kept * 2 > demo.kept.len(),
             "{kept} of {} steps kept",
             demo.kept.len()
+        );
+        Ok(())
+    }
+
+    /// DAgger: the learner flies, the expert labels; the labels are the expert's, not the
+    /// learner's actions.
+    #[test]
+    fn the_expert_labels_the_states_a_learner_reaches() -> Result<()> {
+        let world = planner::scenario::Scenario::paper().build()?;
+        let cfg = PpoConfig {
+            model_error_db: 0.0,
+            ..PpoConfig::default()
+        };
+        let ch: Arc<dyn ChannelModel> = Arc::new(world.a2g_channel());
+        let mut env = training_env(&world, world.scenario.env, &cfg, ch.clone(), 0)?;
+        env.reset(world.gus_enu_m.clone())?;
+        let mut expert = Expert::ClosedTour.plan(&env, ch.as_ref());
+        // A learner that only climbs straight up, slowly.
+        let climb = |_: &[f32]| [-0.8, 0.0, -1.0, 1.0];
+        let start = env.state().pos_enu_m;
+        let f = fly(&mut env, &mut expert, &cfg, Some(&climb))?;
+        // The first steps are the learner's climb (later the stall guard takes over).
+        for p in &f.track_enu_m[..3] {
+            assert!((p.xy() - start.xy()).norm() < 1.0 && p.z > start.z, "{p}");
+        }
+        let labels: Vec<_> = f.raw.iter().zip(&f.kept).filter(|(_, k)| **k).collect();
+        assert!(labels.len() >= 3 && f.kept[..3].iter().all(|k| *k));
+        // The expert wants to go somewhere else: its labels are not the learner's action.
+        assert!(
+            labels
+                .iter()
+                .any(|(a, _)| a[0] > -0.8 + 1e-6 || a[2] > -1.0 + 1e-6)
         );
         Ok(())
     }

@@ -166,7 +166,9 @@ pub struct SessionOutcome {
 #[derive(Debug, Clone, Serialize)]
 pub struct BcOutcome {
     pub demonstrations: super::demos::DemoReport,
-    /// Mean MSE of each pass over the demonstrations.
+    /// Each DAgger round's flights by the policy (labelled by the expert).
+    pub dagger: Vec<super::demos::DemoReport>,
+    /// Mean MSE of each pass over the demonstrations (the last fit).
     pub losses: Vec<f64>,
     /// The cloned policy on the validation layouts, before any PPO update.
     pub validation: Validation,
@@ -196,13 +198,36 @@ fn clone_expert<C: ChannelModel>(
         cfg.bc.expert,
         cfg.bc.demo_layouts,
         derive_seed(cfg.seed, "demo-layouts"),
+        None,
     )
     .context("collecting demonstrations")?;
-    let demonstrations = demos.report.clone();
-    let losses = t.clone_behaviour(demos)?;
+    let mut demonstrations = demos.report.clone();
+    let mut losses = t.clone_behaviour(demos)?;
+    let mut dagger = vec![];
+    for round in 0..cfg.bc.dagger_rounds {
+        let more = {
+            let learner = t.learner();
+            super::demos::collect(
+                world,
+                env_cfg,
+                &cfg,
+                &build,
+                cfg.bc.expert,
+                cfg.bc.demo_layouts,
+                derive_seed(cfg.seed ^ (round as u64 + 1), "dagger-layouts"),
+                Some(&learner),
+            )
+            .context("DAgger: the expert labelling the policy's flights")?
+        };
+        // The learner's own flights: how the policy did before this round's fit.
+        dagger.push(more.report.clone());
+        demonstrations.steps_kept += more.report.steps_kept;
+        losses = t.clone_behaviour(more)?;
+    }
     let validation = validate(world, env_cfg, t, val_channel, val_layouts)?;
     let o = BcOutcome {
         demonstrations,
+        dagger,
         losses,
         validation,
         time_s: t0.elapsed().as_secs_f64(),

@@ -123,6 +123,10 @@ struct PpoArgs {
     /// Updates over which that weight decays linearly to 0.
     #[arg(long, default_value_t = BcConfig::default().decay_updates)]
     bc_decay_updates: usize,
+    /// DAgger rounds after cloning: the policy flies --demos new layouts, the expert labels
+    /// them, the policy is fitted again.
+    #[arg(long, default_value_t = BcConfig::default().dagger_rounds)]
+    dagger_rounds: usize,
     /// log σ of the policy after cloning (σ in action units; −1: σ ≈ 0.37).
     #[arg(long, allow_negative_numbers = true, default_value_t = BcConfig::default().log_std)]
     bc_log_std: f32,
@@ -192,6 +196,7 @@ impl PpoArgs {
                 coef: self.bc_coef,
                 decay_updates: self.bc_decay_updates,
                 log_std: self.bc_log_std,
+                dagger_rounds: self.dagger_rounds,
                 ..BcConfig::default()
             },
             ..Default::default()
