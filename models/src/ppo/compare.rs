@@ -18,6 +18,7 @@ use planner::env::MissionEnv;
 use planner::evaluate::evaluate;
 use planner::mission::MissionParams;
 use planner::mission::Planner;
+use planner::planners::closed_tour::{self, ClosedTourConfig};
 use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::rollout::run_mission;
 use planner::scenario::World;
@@ -34,6 +35,19 @@ pub fn heuristic_maker(world: &World, channel: Arc<dyn ChannelModel>) -> Box<Mak
             gus,
             channel.as_ref(),
             HeuristicConfig::default(),
+        )) as Box<dyn Planner>)
+    })
+}
+
+/// A method's planner: the closed-tour heuristic planned with `channel`.
+pub fn closed_tour_maker(world: &World, channel: Arc<dyn ChannelModel>) -> Box<MakePlanner> {
+    let params = MissionParams::from_world(world);
+    Box::new(move |gus: &[Vector3<f64>]| {
+        Ok(Box::new(closed_tour::plan(
+            &params,
+            gus,
+            channel.as_ref(),
+            ClosedTourConfig::default(),
         )) as Box<dyn Planner>)
     })
 }
@@ -320,5 +334,124 @@ pub fn render(c: &Comparison) -> String {
             100.0 * m.rescue_step_share,
         ));
     }
+    let groups = seed_groups(c);
+    if !groups.is_empty() {
+        s.push_str(
+            "\n## Across training seeds\n\nEach seed's mean over the layouts, then the mean ± sample \
+             std over the seeds.\n\n| method | seeds | success | mean mission time (s) | mean time, \
+             failures at T_max (s) |\n|---|---|---|---|---|\n",
+        );
+        for g in &groups {
+            s.push_str(&format!(
+                "| {} | {} | {:.0} % | {} ± {} | {:.1} ± {} |\n",
+                g.method,
+                g.seeds,
+                100.0 * g.success_rate,
+                f(g.mean_mission_time_s, 1),
+                f(g.std_mission_time_s, 1),
+                g.mean_time_failures_at_t_max_s,
+                f(g.std_time_failures_at_t_max_s, 1),
+            ));
+        }
+    }
     s
+}
+
+/// Methods named `NAME #k` (one per training seed) summarised over their seeds.
+#[derive(Debug, Clone, Serialize)]
+pub struct SeedGroup {
+    pub method: String,
+    pub seeds: usize,
+    /// Mean over the seeds of the success rate.
+    pub success_rate: f64,
+    /// Mean and sample std over the seeds of each seed's mean mission time (successes).
+    pub mean_mission_time_s: Option<f64>,
+    pub std_mission_time_s: Option<f64>,
+    pub mean_time_failures_at_t_max_s: f64,
+    pub std_time_failures_at_t_max_s: Option<f64>,
+}
+
+/// The `NAME #k` methods of `c` grouped by `NAME`, for groups of two or more.
+pub fn seed_groups(c: &Comparison) -> Vec<SeedGroup> {
+    let mut names: Vec<&str> = vec![];
+    for m in &c.methods {
+        if let Some((name, _)) = m.method.rsplit_once(" #")
+            && !names.contains(&name)
+        {
+            names.push(name);
+        }
+    }
+    names
+        .into_iter()
+        .filter_map(|name| {
+            let ms: Vec<&MethodSummary> = c
+                .methods
+                .iter()
+                .filter(|m| m.method.rsplit_once(" #").is_some_and(|(n, _)| n == name))
+                .collect();
+            let times: Vec<f64> = ms.iter().filter_map(|m| m.mean_mission_time_s).collect();
+            let at_max: Vec<f64> = ms.iter().map(|m| m.mean_time_failures_at_t_max_s).collect();
+            (ms.len() >= 2).then(|| SeedGroup {
+                method: name.to_string(),
+                seeds: ms.len(),
+                success_rate: mean(ms.iter().map(|m| m.success_rate)).unwrap_or(0.0),
+                mean_mission_time_s: (times.len() == ms.len())
+                    .then(|| mean(times.iter().copied()))
+                    .flatten(),
+                std_mission_time_s: (times.len() == ms.len()).then(|| std(&times)).flatten(),
+                mean_time_failures_at_t_max_s: mean(at_max.iter().copied()).unwrap_or(0.0),
+                std_time_failures_at_t_max_s: std(&at_max),
+            })
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod seed_tests {
+    use super::*;
+
+    fn summary(method: &str, success_rate: f64, time: Option<f64>, at_max: f64) -> MethodSummary {
+        MethodSummary {
+            method: method.into(),
+            planning_channel: "a2g".into(),
+            layouts: 20,
+            success_rate,
+            mean_mission_time_s: time,
+            std_mission_time_s: None,
+            mean_time_failures_at_t_max_s: at_max,
+            mean_throughput_bps: None,
+            std_throughput_bps: None,
+            mean_ratio_to_bound: None,
+            mean_plan_time_s: 0.0,
+            planning_failures: 0,
+            rescued_missions: 0,
+            rescue_step_share: 0.0,
+        }
+    }
+
+    #[test]
+    fn seeds_are_summarised_as_mean_and_std_of_their_means() {
+        let c = Comparison {
+            layouts: 20,
+            layout_seed: 1,
+            t_max_s: 300.0,
+            mean_lower_bound_s: 30.0,
+            methods: vec![
+                summary("ckm-PPO #1", 1.0, Some(70.0), 70.0),
+                summary("ckm-PPO #2", 1.0, Some(80.0), 80.0),
+                summary("ckm-PPO #3", 0.9, Some(90.0), 111.0),
+                summary("heuristic (CKM)", 1.0, Some(63.0), 63.0),
+                summary("a2g-PPO", 1.0, Some(81.0), 81.0),
+            ],
+            rows: vec![],
+        };
+        let g = seed_groups(&c);
+        assert_eq!(g.len(), 1);
+        assert_eq!((g[0].method.as_str(), g[0].seeds), ("ckm-PPO", 3));
+        assert!((g[0].mean_mission_time_s.expect("mean") - 80.0).abs() < 1e-9);
+        assert!((g[0].std_mission_time_s.expect("std") - 10.0).abs() < 1e-9);
+        assert!((g[0].success_rate - 29.0 / 30.0).abs() < 1e-9);
+        assert!((g[0].mean_time_failures_at_t_max_s - 87.0).abs() < 1e-9);
+        assert!(render(&c).contains("| ckm-PPO | 3 | 97 % | 80.0 ± 10.0 | 87.0 ±"));
+    }
 }

@@ -8,14 +8,14 @@ use anyhow::Result;
 use nalgebra::Vector3;
 
 use planner::channel::ChannelModel;
-use planner::mission::{MissionParams, Planner};
+use planner::mission::Planner;
 use planner::planners::bcd::{BcdConfig, BcdVariant, plan_world};
-use planner::planners::closed_tour::{self, ClosedTourConfig};
 use planner::scenario::World;
 
 use super::record::{ModelFiles, OrderingCheck, Reproduction};
 use crate::ppo::compare::{
-    Comparison, MakePlanner, Method, MethodSummary, heuristic_maker, policy_maker,
+    Comparison, MakePlanner, Method, MethodSummary, closed_tour_maker, heuristic_maker,
+    policy_maker,
 };
 use crate::ppo::session::TrainChannel;
 use crate::report::CkmReport;
@@ -51,7 +51,6 @@ pub fn methods(world: &World, models: &ModelFiles) -> Result<Vec<Method>> {
     let a2g = TrainChannel::A2g.build(world, batch)?;
     let ckm = TrainChannel::Ckm(models.ckm.clone()).build(world, batch)?;
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
-    let params = MissionParams::from_world(world);
     let bcd = |variant: BcdVariant| {
         let world = world.clone();
         boxed(move |gus| {
@@ -60,17 +59,7 @@ pub fn methods(world: &World, models: &ModelFiles) -> Result<Vec<Method>> {
         })
     };
     let heuristic = |ch: Arc<dyn ChannelModel>| heuristic_maker(world, ch);
-    let closed = |ch: Arc<dyn ChannelModel>| {
-        let params = params.clone();
-        boxed(move |gus| {
-            Ok(Box::new(closed_tour::plan(
-                &params,
-                gus,
-                ch.as_ref(),
-                ClosedTourConfig::default(),
-            )) as Box<dyn Planner>)
-        })
-    };
+    let closed = |ch: Arc<dyn ChannelModel>| closed_tour_maker(world, ch);
     let m = |name: &str, planning: &Arc<dyn ChannelModel>, make: Box<MakePlanner>| Method {
         name: name.into(),
         planning: planning.clone(),

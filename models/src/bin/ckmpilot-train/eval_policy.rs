@@ -1,5 +1,5 @@
-//! `ckmpilot-train eval-policy`: the held-out comparison of the shipped policies with the
-//! heuristic planner.
+//! `ckmpilot-train eval-policy`: the held-out comparison of policies (the shipped ones, or
+//! several per channel, one per training seed) with the heuristic and closed-tour planners.
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -18,12 +18,13 @@ pub struct EvalPolicyArgs {
     /// Scenario TOML; the built-in paper scenario if omitted.
     #[arg(long)]
     scenario: Option<PathBuf>,
-    /// The policy trained with the CKM channel.
-    #[arg(long, default_value = inference::policy::DEFAULT_POLICY)]
-    ckm_policy: PathBuf,
-    /// The policy trained with the A2G channel.
-    #[arg(long, default_value = inference::policy::DEFAULT_A2G_POLICY)]
-    a2g_policy: PathBuf,
+    /// The policy (or policies, comma-separated or repeated: one per training seed) trained
+    /// with the CKM channel; several are also summarised as mean ± std over the seeds.
+    #[arg(long, value_delimiter = ',', default_value = inference::policy::DEFAULT_POLICY)]
+    ckm_policy: Vec<PathBuf>,
+    /// The policy (or policies) trained with the A2G channel.
+    #[arg(long, value_delimiter = ',', default_value = inference::policy::DEFAULT_A2G_POLICY)]
+    a2g_policy: Vec<PathBuf>,
     /// The CKM the ckm-PPO policy and the CKM heuristic observe.
     #[arg(long, default_value = models::ppo::session::DEFAULT_CKM)]
     ckm: PathBuf,
@@ -60,12 +61,12 @@ pub fn run(args: EvalPolicyArgs) -> Result<()> {
     Ok(())
 }
 
-/// The held-out comparison: ckm-PPO, a2g-PPO and the heuristic planner (with the A2G model and
-/// with the CKM).
+/// The held-out comparison: ckm-PPO, a2g-PPO (one row per policy given, `NAME #k` when
+/// several), and the heuristic and closed-tour planners with the A2G model and with the CKM.
 fn eval_policies(
     world: &World,
-    ckm_policy: &Path,
-    a2g_policy: &Path,
+    ckm_policy: &[PathBuf],
+    a2g_policy: &[PathBuf],
     ckm: &Path,
     layouts: usize,
     seed: u64,
@@ -76,29 +77,36 @@ fn eval_policies(
     let batch = world.scenario.env.max_gus;
     let a2g = TrainChannel::A2g.build(world, batch)?;
     let ckm_ch = TrainChannel::Ckm(ckm.to_path_buf()).build(world, batch)?;
-    let policy = |path: &Path| models::ppo::compare::policy_maker(world, path);
     let heuristic = |ch: Arc<dyn ChannelModel>| models::ppo::compare::heuristic_maker(world, ch);
-    let methods = vec![
-        Method {
-            name: "ckm-PPO".into(),
-            planning: ckm_ch.clone(),
-            make: policy(ckm_policy)?,
-        },
-        Method {
-            name: "a2g-PPO".into(),
-            planning: a2g.clone(),
-            make: policy(a2g_policy)?,
-        },
-        Method {
-            name: "heuristic (A2G)".into(),
-            planning: a2g.clone(),
-            make: heuristic(a2g.clone()),
-        },
-        Method {
-            name: "heuristic (CKM)".into(),
-            planning: ckm_ch.clone(),
-            make: heuristic(ckm_ch.clone()),
-        },
-    ];
+    let closed = |ch: Arc<dyn ChannelModel>| models::ppo::compare::closed_tour_maker(world, ch);
+    let mut methods = vec![];
+    for (name, paths, ch) in [
+        ("ckm-PPO", ckm_policy, &ckm_ch),
+        ("a2g-PPO", a2g_policy, &a2g),
+    ] {
+        for (k, path) in paths.iter().enumerate() {
+            methods.push(Method {
+                name: if paths.len() > 1 {
+                    format!("{name} #{}", k + 1)
+                } else {
+                    name.into()
+                },
+                planning: ch.clone(),
+                make: models::ppo::compare::policy_maker(world, path)?,
+            });
+        }
+    }
+    for (name, ch) in [("A2G", &a2g), ("CKM", &ckm_ch)] {
+        methods.push(Method {
+            name: format!("heuristic ({name})"),
+            planning: ch.clone(),
+            make: heuristic(ch.clone()),
+        });
+        methods.push(Method {
+            name: format!("closed tour ({name})"),
+            planning: ch.clone(),
+            make: closed(ch.clone()),
+        });
+    }
     models::ppo::compare::compare(world, &held, seed, &methods, false)
 }
