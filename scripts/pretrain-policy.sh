@@ -1,11 +1,15 @@
 #!/usr/bin/env bash
 # The one command behind the shipped PPO policies in models/pretrained/:
-#   scripts/pretrain-policy.sh            (about 15 minutes on 2 cores)
-# Trains ckm-PPO (the shipped compact KD-CKM as planning channel) and a2g-PPO (the A2G model)
-# with the same seed and settings into out/pretrain-policy/{ckm,a2g}, copies each policy and
-# its card to models/pretrained/policy_{ckm,a2g}.{onnx,json} (with train logs, validation and
-# learning curves), then evaluates both against the heuristic planner on 20 held-out layouts into
-# models/pretrained/eval.{json,md}. Extra arguments go to both train-policy runs.
+#   scripts/pretrain-policy.sh            (about 35 minutes on 2 cores)
+# Trains ckm-PPO (the shipped compact KD-CKM as planning channel) and a2g-PPO (the A2G model),
+# each with seeds 1, 2 and 3, starting from behaviour cloning of the closed-tour planner
+# (200 demonstration layouts, then PPO with the decaying cloning term), into
+# out/pretrain-policy/{ckm,a2g}-s{1,2,3}. Seed 1 of each channel is shipped (a fixed rule, not a
+# pick on the evaluation layouts): its policy and card go to models/pretrained/policy_{ckm,a2g}.*
+# with its train log, validation, learning curve, settings and bc.json. Then all six policies
+# are evaluated against the heuristic and closed-tour planners on 20 held-out layouts into
+# models/pretrained/eval.{json,md}, each seed on its own row and mean ± std over the seeds.
+# Extra arguments go to every train-policy run.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 cargo build --release -p models --bin ckmpilot-train
@@ -13,13 +17,19 @@ bin=target/release/ckmpilot-train
 work=out/pretrain-policy
 dest=models/pretrained
 for ch in ckm a2g; do
-  "$bin" train-policy --channel "$ch" --seed 1 --out "$work/$ch" "$@"
-  cp "$work/$ch/policy.onnx" "$dest/policy_$ch.onnx"
-  cp "$work/$ch/policy.json" "$dest/policy_$ch.json"
-  cp "$work/$ch/train_log.csv" "$dest/policy_${ch}_train_log.csv"
-  cp "$work/$ch/validation.json" "$dest/policy_${ch}_validation.json"
-  cp "$work/$ch/learning_curve.svg" "$dest/policy_${ch}_learning_curve.svg"
-  cp "$work/$ch/settings.json" "$dest/policy_${ch}_settings.json"
+  for seed in 1 2 3; do
+    "$bin" train-policy --channel "$ch" --demos 200 --seed "$seed" --out "$work/$ch-s$seed" "$@"
+  done
+  run="$work/$ch-s1"
+  cp "$run/policy.onnx" "$dest/policy_$ch.onnx"
+  cp "$run/policy.json" "$dest/policy_$ch.json"
+  cp "$run/train_log.csv" "$dest/policy_${ch}_train_log.csv"
+  cp "$run/validation.json" "$dest/policy_${ch}_validation.json"
+  cp "$run/learning_curve.svg" "$dest/policy_${ch}_learning_curve.svg"
+  cp "$run/settings.json" "$dest/policy_${ch}_settings.json"
+  cp "$run/bc.json" "$dest/policy_${ch}_bc.json"
 done
-"$bin" eval-policy --ckm-policy "$dest/policy_ckm.onnx" --a2g-policy "$dest/policy_a2g.onnx" \
+"$bin" eval-policy \
+  --ckm-policy "$work/ckm-s1/policy.onnx,$work/ckm-s2/policy.onnx,$work/ckm-s3/policy.onnx" \
+  --a2g-policy "$work/a2g-s1/policy.onnx,$work/a2g-s2/policy.onnx,$work/a2g-s3/policy.onnx" \
   --layouts 20 --seed 2026 --out "$dest"

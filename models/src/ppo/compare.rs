@@ -146,6 +146,8 @@ pub struct Comparison {
     pub t_max_s: f64,
     pub mean_lower_bound_s: f64,
     pub methods: Vec<MethodSummary>,
+    /// Methods given once per training seed (`NAME #k`), over their seeds.
+    pub seed_groups: Vec<SeedGroup>,
     pub rows: Vec<LayoutResult>,
 }
 
@@ -273,14 +275,17 @@ pub fn compare(
         methods_out.push(summarise(m, &mine, params.t_max_s));
         rows.extend(mine);
     }
-    Ok(Comparison {
+    let mut c = Comparison {
         layouts: layouts.len(),
         layout_seed,
         t_max_s: params.t_max_s,
         mean_lower_bound_s: mean(bounds.iter().copied()).unwrap_or(f64::NAN),
         methods: methods_out,
+        seed_groups: vec![],
         rows,
-    })
+    };
+    c.seed_groups = seed_groups(&c);
+    Ok(c)
 }
 
 fn summarise(m: &Method, mine: &[LayoutResult], t_max_s: f64) -> MethodSummary {
@@ -334,14 +339,14 @@ pub fn render(c: &Comparison) -> String {
             100.0 * m.rescue_step_share,
         ));
     }
-    let groups = seed_groups(c);
+    let groups = &c.seed_groups;
     if !groups.is_empty() {
         s.push_str(
             "\n## Across training seeds\n\nEach seed's mean over the layouts, then the mean ± sample \
              std over the seeds.\n\n| method | seeds | success | mean mission time (s) | mean time, \
              failures at T_max (s) |\n|---|---|---|---|---|\n",
         );
-        for g in &groups {
+        for g in groups {
             s.push_str(&format!(
                 "| {} | {} | {:.0} % | {} ± {} | {:.1} ± {} |\n",
                 g.method,
@@ -443,6 +448,7 @@ mod seed_tests {
                 summary("heuristic (CKM)", 1.0, Some(63.0), 63.0),
                 summary("a2g-PPO", 1.0, Some(81.0), 81.0),
             ],
+            seed_groups: vec![],
             rows: vec![],
         };
         let g = seed_groups(&c);
@@ -452,6 +458,10 @@ mod seed_tests {
         assert!((g[0].std_mission_time_s.expect("std") - 10.0).abs() < 1e-9);
         assert!((g[0].success_rate - 29.0 / 30.0).abs() < 1e-9);
         assert!((g[0].mean_time_failures_at_t_max_s - 87.0).abs() < 1e-9);
+        let c = Comparison {
+            seed_groups: g,
+            ..c
+        };
         assert!(render(&c).contains("| ckm-PPO | 3 | 97 % | 80.0 ± 10.0 | 87.0 ±"));
     }
 }
