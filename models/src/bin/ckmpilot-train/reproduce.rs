@@ -1,7 +1,7 @@
 //! `ckmpilot-train reproduce`: the paper's Table I, Fig. 6 and CKM comparison in one command,
 //! from the shipped models or (`--retrain`) from models rebuilt from scratch with the
-//! documented seeds (`pretrain` for the dataset and the CKMs, `train-policy --seed 1` for both
-//! policies, exactly as `scripts/pretrain-policy.sh` runs them).
+//! documented seeds (`pretrain` for the dataset and the CKMs, `train-policy --demos 200 --seed 1`
+//! for both policies, exactly as `scripts/pretrain-policy.sh` runs the shipped seed).
 
 use std::path::{Path, PathBuf};
 
@@ -24,7 +24,8 @@ pub struct ReproduceArgs {
     #[arg(long, default_value = "out/reproduce")]
     out: PathBuf,
     /// A check of the pipeline, not the paper's numbers: 2 held-out layouts, and with
-    /// `--retrain` tiny training budgets (4,000 links, 3 epochs, 4,096 PPO steps).
+    /// `--retrain` tiny training budgets (4,000 links, 3 epochs, 4 demonstration layouts, 4,096
+    /// PPO steps).
     #[arg(long)]
     quick: bool,
     /// Rebuild every model first (dataset → CKMs → both policies) with the documented seeds,
@@ -91,6 +92,8 @@ fn retrain(scenario: Option<&Path>, out: &Path, quick: bool) -> Result<PathBuf> 
             channel,
             "--seed".into(),
             "1".into(),
+            "--demos".into(),
+            if quick { "4" } else { "200" }.into(),
             "--out".into(),
             path_str(&dir)?,
         ];
@@ -98,7 +101,7 @@ fn retrain(scenario: Option<&Path>, out: &Path, quick: bool) -> Result<PathBuf> 
             args.extend(["--scenario".into(), path_str(s)?]);
         }
         if quick {
-            args.extend(["--total-steps", "4096"].map(String::from));
+            args.extend(["--total-steps", "4096", "--bc-epochs", "2"].map(String::from));
         }
         tracing::info!("retraining: the {name} policy into {}", dir.display());
         crate::train_policy::run(TrainPolicyCli::try_parse_from(&args)?.a)?;
