@@ -42,6 +42,8 @@ pub struct LinkStats {
     /// Frames not sent because no peer was known yet (a listening link before the autopilot
     /// was heard).
     pub tx_no_peer: u64,
+    /// Sends that failed (with several peers, one peer's failure leaves the others served).
+    pub tx_errors: u64,
     /// Frames received with a valid checksum.
     pub rx_frames: u64,
     /// Frames rejected because signing is required and they were unsigned (or MAVLink 1).
@@ -97,6 +99,7 @@ impl std::fmt::Display for LinkStats {
 pub(super) struct Counters {
     pub(super) tx: AtomicU64,
     pub(super) tx_no_peer: AtomicU64,
+    pub(super) tx_errors: AtomicU64,
     pub(super) rx: AtomicU64,
     pub(super) unsigned: AtomicU64,
     pub(super) bad_sig: AtomicU64,
@@ -117,6 +120,7 @@ impl Counters {
         LinkStats {
             tx_frames: get(&self.tx),
             tx_no_peer: get(&self.tx_no_peer),
+            tx_errors: get(&self.tx_errors),
             rx_frames: get(&self.rx),
             rx_rejected_unsigned: get(&self.unsigned),
             rx_rejected_bad_signature: get(&self.bad_sig),

@@ -473,14 +473,27 @@ impl MavLink {
         }
         let raw = self.frame(msg);
         self.capture(raw.raw_bytes());
+        // With several peers one unreachable address (a vanished ground station, a broadcast
+        // `--out` without permission) must not silence the others: its failures are counted and
+        // a send to one peer fails as before.
+        let mut last_err = None;
+        let several = dests.len() > 1;
         for dest in dests {
-            udp.socket
-                .send_to(raw.raw_bytes(), dest)
-                .await
-                .map_err(|e| LinkError::Write(e.to_string()))?;
-            bump(&self.counters.tx, 1);
+            match udp.socket.send_to(raw.raw_bytes(), dest).await {
+                Ok(_) => bump(&self.counters.tx, 1),
+                Err(e) => {
+                    bump(&self.counters.tx_errors, 1);
+                    if several {
+                        tracing::debug!("link: sending to {dest}: {e}");
+                    }
+                    last_err = Some(e);
+                }
+            }
         }
-        Ok(())
+        match last_err {
+            Some(e) if !several => Err(LinkError::Write(e.to_string())),
+            _ => Ok(()),
+        }
     }
 }
 

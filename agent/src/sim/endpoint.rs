@@ -103,8 +103,14 @@ impl<L: VehicleLink> Endpoint<L> {
             self.v.force_mode(mode);
         }
         let origin = self.geo_origin();
-        let (items, version) = (self.missions.items().to_vec(), self.missions.version);
-        for e in self.auto.step(&mut self.v, &items, version, origin, t) {
+        let events = self.auto.step(
+            &mut self.v,
+            self.missions.items(),
+            self.missions.version,
+            origin,
+            t,
+        );
+        for e in events {
             self.auto_event(e);
         }
         for (p, m) in self.missions.tick(t) {
@@ -183,9 +189,19 @@ impl<L: VehicleLink> Endpoint<L> {
                 self.log().dropped_out += 1;
                 continue;
             }
-            match dest {
-                Dest::All => self.link.send(&msg).await?,
-                Dest::To(o) => self.link.reply(o, &msg).await?,
+            let sent = match dest {
+                Dest::All => self.link.send(&msg).await,
+                Dest::To(o) => self.link.reply(o, &msg).await,
+            };
+            // A closed link ends the simulator; a peer that cannot be reached (gone, or a
+            // reply to a station that vanished) must not end it for everyone else.
+            match sent {
+                Err(LinkError::Closed) => return Err(LinkError::Closed),
+                Err(e) => {
+                    tracing::debug!("sim: {e}");
+                    self.log().send_errors += 1;
+                }
+                Ok(()) => {}
             }
         }
         Ok(())
@@ -327,7 +343,7 @@ impl<L: VehicleLink> Endpoint<L> {
                         Effect::StreamGroup(g, hz) => {
                             self.streams.set_group(g, hz, t);
                         }
-                        Effect::None => {}
+                        Effect::None | Effect::Refused => {}
                     }
                     // Every peer learns the new value, as from the autopilots.
                     self.queue(Dest::All, m);

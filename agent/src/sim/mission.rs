@@ -16,6 +16,8 @@ use crate::link::{Msg, Origin};
 
 pub const ITEM_TIMEOUT_S: f64 = 1.5;
 pub const ITEM_RETRIES: u32 = 5;
+/// Most items a mission may hold (ArduPilot's storage holds a few hundred to a few thousand).
+pub const MAX_ITEMS: u16 = 1000;
 
 /// One stored mission item.
 pub type Item = mav::MISSION_ITEM_INT_DATA;
@@ -43,6 +45,9 @@ struct Upload {
 pub struct Missions {
     items: Vec<Item>,
     upload: Option<Upload>,
+    /// The last finished upload's sender and item count: a repeat of its last item (the final
+    /// ACK was lost) is acknowledged again.
+    finished: Option<(Partner, u16)>,
     /// Bumped on every accepted upload or clear, so the runner restarts.
     pub version: u64,
 }
@@ -161,6 +166,22 @@ impl Missions {
             };
             return (vec![ack(&from, ty, result)], Change::None);
         }
+        if let Some(up) = &self.upload
+            && (up.partner.system, up.partner.component) != (from.system, from.component)
+        {
+            // Another station is uploading: it keeps the transaction.
+            return (
+                vec![ack(&from, MISSION, MavMissionResult::MAV_MISSION_DENIED)],
+                Change::None,
+            );
+        }
+        if count > MAX_ITEMS {
+            return (
+                vec![ack(&from, MISSION, MavMissionResult::MAV_MISSION_NO_SPACE)],
+                Change::None,
+            );
+        }
+        self.finished = None;
         if count == 0 {
             self.upload = None;
             return (
@@ -196,11 +217,17 @@ impl Missions {
                 Change::None,
             );
         }
-        let Some(up) = &mut self.upload else {
-            return (
-                vec![ack(&from, MISSION, MavMissionResult::MAV_MISSION_DENIED)],
-                Change::None,
-            );
+        let same = |p: &Partner| (p.system, p.component) == (from.system, from.component);
+        let Some(up) = self.upload.as_mut().filter(|u| same(&u.partner)) else {
+            let repeat = self
+                .finished
+                .is_some_and(|(p, n)| same(&p) && u32::from(item.seq) + 1 == u32::from(n));
+            let result = if repeat {
+                MavMissionResult::MAV_MISSION_ACCEPTED
+            } else {
+                MavMissionResult::MAV_MISSION_DENIED
+            };
+            return (vec![ack(&from, MISSION, result)], Change::None);
         };
         let expected = up.items.len() as u16;
         if item.seq != expected {
@@ -221,6 +248,7 @@ impl Missions {
             MISSION,
             MavMissionResult::MAV_MISSION_ACCEPTED,
         );
+        self.finished = Some((done.partner, done.count));
         (vec![reply], self.replace(done.items))
     }
 
@@ -414,5 +442,33 @@ mod tests {
         assert!(
             matches!(&r[..], [Msg::MISSION_ACK(a)] if a.mavtype == MavMissionResult::MAV_MISSION_DENIED)
         );
+    }
+
+    #[test]
+    fn another_station_cannot_take_over_an_upload_and_a_lost_final_ack_is_repeated() {
+        let other = Partner { system: 254, ..GCS };
+        let denied = |r: &[Msg]| matches!(r, [Msg::MISSION_ACK(a)] if a.mavtype == MavMissionResult::MAV_MISSION_DENIED);
+        let mut m = Missions::default();
+        let (r, _) = m.count(GCS, MAX_ITEMS + 1, MISSION, 0.0);
+        assert!(
+            matches!(&r[..], [Msg::MISSION_ACK(a)] if a.mavtype == MavMissionResult::MAV_MISSION_NO_SPACE)
+        );
+        m.count(GCS, 2, MISSION, 0.0);
+        m.item(GCS, item(0), 0.1);
+        let (r, _) = m.count(other, 1, MISSION, 0.2);
+        assert!(denied(&r));
+        let (r, _) = m.item(other, item(1), 0.2);
+        assert!(denied(&r));
+        let (_, change) = m.item(GCS, item(1), 0.3);
+        assert_eq!(change, Change::Replaced);
+        assert_eq!(m.items().len(), 2);
+        // The ACK was lost: the station sends its last item again and hears ACCEPTED again.
+        let (r, change) = m.item(GCS, item(1), 1.9);
+        assert!(
+            matches!(&r[..], [Msg::MISSION_ACK(a)] if a.mavtype == MavMissionResult::MAV_MISSION_ACCEPTED)
+        );
+        assert_eq!(change, Change::None);
+        let (r, _) = m.item(other, item(1), 2.0);
+        assert!(denied(&r), "only its sender hears the repeat");
     }
 }

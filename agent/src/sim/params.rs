@@ -67,6 +67,8 @@ pub enum Effect {
     Vehicle,
     /// An ArduPilot stream group's rate changed: (MAV_DATA_STREAM id, Hz).
     StreamGroup(u8, f64),
+    /// The vehicle does not take the value (a limit or timeout of 0 or less).
+    Refused,
 }
 
 impl ParamTable {
@@ -154,9 +156,14 @@ impl ParamTable {
         if !value.is_finite() {
             return None;
         }
-        self.entries[k].1 = value;
-        let effect = apply(cfg, name, f64::from(value));
-        Some((self.value_msg(k), effect))
+        // A value the vehicle refuses (a limit of 0) is not taken: the reply keeps the old one.
+        match apply(cfg, name, f64::from(value)) {
+            Effect::Refused => Some((self.value_msg(k), Effect::None)),
+            effect => {
+                self.entries[k].1 = value;
+                Some((self.value_msg(k), effect))
+            }
+        }
     }
 }
 
@@ -189,21 +196,25 @@ fn own_values(cfg: &VehicleConfig, system_id: u8) -> Vec<(&'static str, f32)> {
 /// What setting `name` to `value` does to the vehicle.
 fn apply(cfg: &mut VehicleConfig, name: &str, value: f64) -> Effect {
     let [(speed, ks), (accel, ka)] = cfg.flavour.limit_params();
-    if name == speed && value > 0.0 {
+    let own = [speed, accel, "GUID_TIMEOUT", "COM_OF_LOSS_T"];
+    if own.contains(&name) && value <= 0.0 {
+        return Effect::Refused;
+    }
+    if name == speed {
         cfg.limits.v_max_mps = value * ks;
         return Effect::Vehicle;
     }
-    if name == accel && value > 0.0 {
+    if name == accel {
         cfg.limits.a_max_mps2 = value * ka;
         cfg.a_max_z_mps2 = cfg.a_max_z_mps2.min(cfg.limits.a_max_mps2);
         return Effect::Vehicle;
     }
     match (cfg.flavour, name) {
-        (Flavour::Ardupilot, "GUID_TIMEOUT") if value > 0.0 => {
+        (Flavour::Ardupilot, "GUID_TIMEOUT") => {
             cfg.guided_timeout_s = value;
             Effect::Vehicle
         }
-        (Flavour::Px4, "COM_OF_LOSS_T") if value > 0.0 => {
+        (Flavour::Px4, "COM_OF_LOSS_T") => {
             cfg.offboard_loss_s = value;
             Effect::Vehicle
         }
@@ -284,6 +295,10 @@ mod tests {
         };
         assert_eq!(p.param_value, 12.0);
         assert!(t.set("NO_SUCH", 1.0, &mut c).is_none());
+        // A limit of 0 is not taken: the reply keeps 12.
+        let (m, e) = t.set("MPC_XY_VEL_MAX", 0.0, &mut c).expect("known");
+        assert_eq!((e, c.limits.v_max_mps), (Effect::None, 12.0));
+        assert!(matches!(m, Msg::PARAM_VALUE(p) if p.param_value == 12.0));
         assert!(t.set("MPC_XY_VEL_MAX", f32::NAN, &mut c).is_none());
         assert!(t.read(-1, "NO_SUCH").is_none());
         assert!(t.read(t.len() as i16, "").is_none());

@@ -70,6 +70,8 @@ pub struct SimRecord {
     pub dropped_out: u64,
     /// Messages the simulator ignored because they were addressed to another system.
     pub not_for_us: u64,
+    /// Sends that failed (a peer that could not be reached).
+    pub send_errors: u64,
     /// Missions stored (uploads and clears).
     pub missions_stored: u64,
     /// MISSION_ITEM_REACHED sequence numbers, in order.

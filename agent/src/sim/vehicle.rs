@@ -81,6 +81,8 @@ pub struct VehicleSim {
     takeoff_pending_m: Option<f64>,
     /// Time spent armed, s.
     armed_s: f64,
+    /// `events.takeoffs` when last armed (auto-disarm: no takeoff since arming).
+    takeoffs_at_arm: u64,
 }
 
 /// The type-mask bits that must be set (ignored) for a velocity setpoint: position and
@@ -114,6 +116,7 @@ impl VehicleSim {
             texts: vec![],
             takeoff_pending_m: None,
             armed_s: 0.0,
+            takeoffs_at_arm: 0,
         }
     }
 
@@ -278,6 +281,7 @@ impl VehicleSim {
             }
             self.armed = true;
             self.armed_at_s = self.t_s;
+            self.takeoffs_at_arm = self.events.takeoffs;
             self.home_ned = self.pos_ned;
             self.start_pending_takeoff();
             CommandOutcome::ok()
@@ -307,9 +311,13 @@ impl VehicleSim {
             if alt_m <= 0.0 {
                 return CommandOutcome::no(4, "Takeoff denied: altitude below home");
             }
-            self.enter_mode(PX4_AUTO_TAKEOFF);
+            // The height first: entering the mode starts the climb when armed.
             self.takeoff_pending_m = Some(alt_m);
-            self.start_pending_takeoff();
+            if self.custom_mode == PX4_AUTO_TAKEOFF {
+                self.start_pending_takeoff();
+            } else {
+                self.enter_mode(PX4_AUTO_TAKEOFF);
+            }
             return CommandOutcome::ok();
         }
         if self.mode() != Mode::Guided {
@@ -409,7 +417,7 @@ impl VehicleSim {
         if c.flavour == Flavour::Ardupilot
             && self.armed
             && self.landed()
-            && self.events.takeoffs == 0
+            && self.events.takeoffs == self.takeoffs_at_arm
             && self.t_s - self.armed_at_s > 10.0
         {
             self.armed = false;
@@ -652,6 +660,7 @@ mod tests {
         run(&mut v, 10.0);
         assert!((v.pos_ned_m().z + 20.0).abs() < 0.2, "{}", v.pos_ned_m().z);
         assert_eq!(v.mode(), Mode::Loiter, "holds after the climb");
+        assert_eq!(v.events().takeoffs, 1);
         // The mode alone takes off to MIS_TAKEOFF_ALT; below home is refused.
         let mut w = VehicleSim::new(c);
         w.arm(true, false);
