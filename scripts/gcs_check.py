@@ -24,28 +24,17 @@ fails.
 """
 
 import json
-import math
 import os
-import re
-import signal
-import subprocess
 import sys
-import threading
 import time
 
 os.environ["MAVLINK20"] = "1"
 from pymavlink import mavutil  # noqa: E402
 
+from mavcheck_common import check, f32, read_wpl, report, same_item, start_sim, stop_sim  # noqa: E402
+
 mav = mavutil.mavlink
 SPEEDUP = 20
-checks = {}
-
-
-def check(name, ok, detail=""):
-    checks[name] = {"ok": bool(ok), "detail": str(detail)}
-    return ok
-
-
 def wait(conn, types, timeout=3.0, cond=lambda m: True):
     """The first message of `types` satisfying `cond` within `timeout` wall seconds, or None."""
     end = time.time() + timeout
@@ -66,56 +55,11 @@ def drain(conn, seconds):
     return out
 
 
-def start_sim(ckmpilot, out_port, record):
-    p = subprocess.Popen(
-        [ckmpilot, "sim", "--listen", "127.0.0.1:0", "--out", f"127.0.0.1:{out_port}",
-         "--speedup", str(SPEEDUP), "--record", record],
-        stderr=subprocess.PIPE, stdout=subprocess.DEVNULL, text=True)
-    end = time.time() + 60
-    port = None
-    lines = []
-    while time.time() < end and port is None:
-        line = p.stderr.readline()
-        if not line:
-            break
-        lines.append(line)
-        m = re.search(r"listening on 127\.0\.0\.1:(\d+)", line)
-        if m:
-            port = int(m.group(1))
-    if port is None:
-        p.kill()
-        raise SystemExit("ckmpilot sim did not say where it listens: " + "".join(lines))
-    # Keep reading its log so the pipe never fills.
-    threading.Thread(target=lambda: [None for _ in p.stderr], daemon=True).start()
-    return p, port
-
-
 def command(conn, cmd, params, timeout=3.0):
     """COMMAND_LONG; the COMMAND_ACK for it (or None)."""
     p = list(params) + [0.0] * (7 - len(params))
     conn.mav.command_long_send(1, 1, cmd, 0, *p)
     return wait(conn, "COMMAND_ACK", timeout, lambda m: m.command == cmd)
-
-
-def read_wpl(path):
-    """QGC WPL 110 lines as MISSION_ITEM_INT field tuples."""
-    items = []
-    with open(path) as f:
-        head = f.readline().strip()
-        assert head == "QGC WPL 110", head
-        for line in f:
-            a = line.split()
-            if len(a) != 12:
-                continue
-            frame = int(a[2])
-            glob = frame in (0, 3, 5, 6, 10, 11)
-            scale = 1e7 if glob else 1e4
-            items.append(dict(
-                seq=int(a[0]), current=int(a[1]), frame=frame, command=int(a[3]),
-                param1=float(a[4]), param2=float(a[5]), param3=float(a[6]), param4=float(a[7]),
-                x=int(round(float(a[8]) * scale)), y=int(round(float(a[9]) * scale)),
-                z=float(a[10]), autocontinue=int(a[11])))
-    return items
 
 
 def read_plan(path):
@@ -134,22 +78,6 @@ def read_plan(path):
             x=int(round(p[4] * 1e7)), y=int(round(p[5] * 1e7)), z=p[6],
             autocontinue=int(r["autoContinue"])))
     return items
-
-
-def f32(x):
-    import struct
-    return struct.unpack("f", struct.pack("f", x))[0]
-
-
-def same_f32(a, b):
-    return (math.isnan(a) and math.isnan(b)) or a == f32(b)
-
-
-def same_item(want, got):
-    return (got.seq == want["seq"] and got.frame == want["frame"]
-            and got.command == want["command"] and got.autocontinue == want["autocontinue"]
-            and got.x == want["x"] and got.y == want["y"] and same_f32(got.z, want["z"])
-            and all(same_f32(getattr(got, f"param{k}"), want[f"param{k}"]) for k in range(1, 5)))
 
 
 def upload(conn, items):
@@ -209,18 +137,13 @@ def main():
     watch = mavutil.mavlink_connection("udpin:127.0.0.1:0", source_system=250)
     out_port = watch.port.getsockname()[1]
     record = os.path.join(os.path.dirname(os.path.abspath(params_json)), "sim-record.json")
-    sim, port = start_sim(ckmpilot, out_port, record)
+    sim, port = start_sim(ckmpilot, ["--out", f"127.0.0.1:{out_port}", "--speedup", str(SPEEDUP),
+                                     "--record", record])
     try:
         run(watch, port, expected, waypoints)
     finally:
-        sim.send_signal(signal.SIGINT)
-        try:
-            sim.wait(10)
-        except subprocess.TimeoutExpired:
-            sim.kill()
-    failed = [k for k, v in checks.items() if not v["ok"]]
-    print(json.dumps({"checks": checks, "failed": failed}))
-    sys.exit(1 if failed else 0)
+        stop_sim(sim)
+    sys.exit(report())
 
 
 def run(watch, port, expected, waypoints):

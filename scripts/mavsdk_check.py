@@ -14,12 +14,7 @@ take off, fly an offboard velocity, stop offboard, land. Prints one JSON object
 
 import json
 import os
-import re
-import signal
-import subprocess
 import sys
-import threading
-import time
 
 from mavsdk import ComponentType, Configuration, Mavsdk
 from mavsdk.plugins.action import Action
@@ -28,68 +23,17 @@ from mavsdk.plugins.offboard import Offboard, VelocityNedYaw
 from mavsdk.plugins.param import Param
 from mavsdk.plugins.telemetry import Telemetry
 
-checks = {}
+from mavcheck_common import (ITEM_FIELDS, ITEM_FLOATS, check, read_wpl, report, same_item,
+                             start_sim, stop_sim, until)
 
-
-def check(name, ok, detail=""):
-    checks[name] = {"ok": bool(ok), "detail": str(detail)}
-    return ok
-
-
-def until(pred, timeout, step=0.05):
-    end = time.time() + timeout
-    while time.time() < end:
-        v = pred()
-        if v:
-            return v
-        time.sleep(step)
-    return None
-
-
-def start_sim(ckmpilot):
-    p = subprocess.Popen([ckmpilot, "sim", "--flavour", "px4", "--listen", "127.0.0.1:0",
-                          "--record", os.devnull], stderr=subprocess.PIPE,
-                         stdout=subprocess.DEVNULL, text=True)
-    port = None
-    for line in p.stderr:
-        m = re.search(r"listening on 127\.0\.0\.1:(\d+)", line)
-        if m:
-            port = int(m.group(1))
-            break
-    if port is None:
-        p.kill()
-        raise SystemExit("ckmpilot sim did not say where it listens")
-    threading.Thread(target=lambda: [None for _ in p.stderr], daemon=True).start()
-    return p, port
-
-
-def read_wpl(path):
-    """The WPL items after the home line, numbered from 0 (PX4's numbering)."""
-    items = []
-    with open(path) as f:
-        f.readline()
-        for line in f:
-            a = line.split()
-            if len(a) != 12 or int(a[0]) == 0:
-                continue
-            frame = int(a[2])
-            scale = 1e7 if frame in (0, 3, 5, 6) else 1e4
-            items.append(MissionItem(
-                seq=len(items), frame=frame, command=int(a[3]), current=1 if not items else 0,
-                autocontinue=int(a[11]), param1=float(a[4]), param2=float(a[5]),
-                param3=float(a[6]), param4=float(a[7]), x=int(round(float(a[8]) * scale)),
-                y=int(round(float(a[9]) * scale)), z=float(a[10]), mission_type=0))
-    return items
-
-
-def same(a, b):
-    keys = ("seq", "frame", "command", "autocontinue", "param1", "param2", "param3", "param4",
-            "x", "y", "z")
-    import struct
-
-    def f32(v):
-        return struct.unpack("f", struct.pack("f", v))[0] if isinstance(v, float) else v
-    return all(f32(getattr(a, k)) == f32(getattr(b, k)) for k in keys)
+def mission_items(path):
+    """The WPL items after the home line, numbered from 0 (PX4's numbering), as MAVSDK's."""
+    rows = [r for r in read_wpl(path) if r["seq"] != 0]
+    return [MissionItem(seq=k, frame=r["frame"], command=r["command"], current=1 if k == 0 else 0,
+                        autocontinue=r["autocontinue"], param1=r["param1"], param2=r["param2"],
+                        param3=r["param3"], param4=r["param4"], x=r["x"], y=r["y"], z=r["z"],
+                        mission_type=0)
+            for k, r in enumerate(rows)]
 
 
 def run(port, waypoints, expected):
@@ -114,10 +58,11 @@ def run(port, waypoints, expected):
           f"{len(names)} of {len(table)}; missing {missing[:5]}; different {wrong[:5]}")
 
     mission = MissionRaw(system)
-    items = read_wpl(waypoints)
+    items = mission_items(waypoints)
+    want = [dict((k, getattr(i, k)) for k in ITEM_FIELDS + ITEM_FLOATS) for i in items]
     mission.upload_mission(items)
     back = mission.download_mission()
-    bad = [a.seq for a, b in zip(items, back) if not same(a, b)]
+    bad = [w["seq"] for w, b in zip(want, back) if not same_item(w, b)]
     check("mission_upload_download", len(back) == len(items) and not bad,
           f"{len(back)} of {len(items)}, differing {bad}")
 
@@ -143,21 +88,14 @@ def run(port, waypoints, expected):
 def main():
     ckmpilot, waypoints, params_json = sys.argv[1:4]
     expected = json.load(open(params_json))
-    sim, port = start_sim(ckmpilot)
+    sim, port = start_sim(ckmpilot, ["--flavour", "px4", "--record", os.devnull])
     try:
         run(port, waypoints, expected)
     except Exception as e:  # a MAVSDK error is a failed check, reported with the rest
         check("no_mavsdk_error", False, repr(e))
     finally:
-        sim.send_signal(signal.SIGINT)
-        try:
-            sim.wait(10)
-        except subprocess.TimeoutExpired:
-            sim.kill()
-    failed = [k for k, v in checks.items() if not v["ok"]]
-    print(json.dumps({"checks": checks, "failed": failed}))
-    sys.stdout.flush()
-    os._exit(1 if failed else 0)
+        stop_sim(sim)
+    os._exit(report())
 
 
 if __name__ == "__main__":

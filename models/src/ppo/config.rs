@@ -2,8 +2,12 @@
 
 use serde::{Deserialize, Serialize};
 
+use planner::channel::ChannelModel;
+use planner::env::{EnvConfig, EnvError, MissionEnv, ModelError};
 use planner::layouts::LayoutConfig;
 use planner::policy_actions::PolicyActions;
+use planner::scenario::World;
+use planner::seed::derive_seed;
 
 /// PPO settings; defaults are CleanRL's continuous-action ones where they exist.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -179,5 +183,29 @@ impl PpoConfig {
     /// Updates in the whole run.
     pub fn updates(&self) -> usize {
         self.total_steps.div_ceil(self.batch().max(1))
+    }
+
+    /// Environment `k` as these settings train in it: the policy's action reading and, when
+    /// set, the model error on `channel`, its field drawn from the seed labelled `error_label`
+    /// (the trainer's and the demonstrations' environments draw different fields).
+    pub fn training_env<C: ChannelModel>(
+        &self,
+        world: &World,
+        env_cfg: EnvConfig,
+        channel: C,
+        error_label: &str,
+        k: usize,
+    ) -> Result<MissionEnv<C>, EnvError> {
+        let e = MissionEnv::new(world, channel, env_cfg)?.with_policy_actions(self.actions);
+        Ok(if self.model_error_db > 0.0 {
+            e.with_model_error(ModelError {
+                sigma_db: self.model_error_db,
+                decorrelation_gu_m: self.model_error_decorrelation_m[0],
+                decorrelation_uav_m: self.model_error_decorrelation_m[1],
+                seed: derive_seed(self.seed, error_label) ^ k as u64,
+            })
+        } else {
+            e
+        })
     }
 }

@@ -16,7 +16,7 @@ use rayon::prelude::*;
 use serde::Serialize;
 
 use planner::channel::ChannelModel;
-use planner::env::{EnvConfig, MissionEnv, ModelError};
+use planner::env::{EnvConfig, MissionEnv};
 use planner::layouts::random_layout;
 use planner::mission::{ACTION_DIM, Planner, map_action};
 use planner::planners::closed_tour::{self, ClosedTourConfig};
@@ -107,27 +107,8 @@ pub struct Flight {
     pub track_enu_m: Vec<nalgebra::Vector3<f64>>,
 }
 
-/// The training environment of layout `k` (policy actions and model error as [`super::train`]
-/// builds them, with the demonstrations' own error seed).
-pub fn training_env(
-    world: &World,
-    env_cfg: EnvConfig,
-    cfg: &PpoConfig,
-    channel: Arc<dyn ChannelModel>,
-    k: usize,
-) -> Result<MissionEnv<Arc<dyn ChannelModel>>> {
-    let e = MissionEnv::new(world, channel, env_cfg)?.with_policy_actions(cfg.actions);
-    Ok(if cfg.model_error_db > 0.0 {
-        e.with_model_error(ModelError {
-            sigma_db: cfg.model_error_db,
-            decorrelation_gu_m: cfg.model_error_decorrelation_m[0],
-            decorrelation_uav_m: cfg.model_error_decorrelation_m[1],
-            seed: derive_seed(cfg.seed, "demo-model-error") ^ k as u64,
-        })
-    } else {
-        e
-    })
-}
+/// The label of the demonstrations' model-error seed ([`PpoConfig::training_env`]).
+pub const DEMO_ERROR_LABEL: &str = "demo-model-error";
 
 /// A policy's raw action for a raw observation (the learner DAgger rolls out).
 pub type Learner<'a> = dyn Fn(&[f32]) -> [f64; ACTION_DIM] + Sync + 'a;
@@ -198,7 +179,7 @@ pub fn collect(
             let gus = random_layout(world, &cfg.layouts, &mut rng)
                 .unwrap_or_else(|| world.gus_enu_m.clone());
             let ch = channel()?;
-            let mut env = training_env(world, env_cfg, cfg, ch.clone(), k)?;
+            let mut env = cfg.training_env(world, env_cfg, ch.clone(), DEMO_ERROR_LABEL, k)?;
             env.reset(gus).context("a demonstration layout")?;
             let mut planner = expert.plan(&env, ch.as_ref());
             fly(&mut env, &mut planner, cfg, learner)
@@ -252,12 +233,12 @@ mod tests {
             ..PpoConfig::default()
         };
         let ch: Arc<dyn ChannelModel> = Arc::new(world.a2g_channel());
-        let mut env = training_env(&world, env_cfg, &cfg, ch.clone(), 0)?;
+        let mut env = cfg.training_env(&world, env_cfg, ch.clone(), DEMO_ERROR_LABEL, 0)?;
         env.reset(world.gus_enu_m.clone())?;
         let mut expert = Expert::ClosedTour.plan(&env, ch.as_ref());
         let demo = fly(&mut env, &mut expert, &cfg, None)?;
         // Replaying the recorded raw actions in a fresh environment flies the same track.
-        let mut again = training_env(&world, env_cfg, &cfg, ch.clone(), 0)?;
+        let mut again = cfg.training_env(&world, env_cfg, ch.clone(), DEMO_ERROR_LABEL, 0)?;
         again.reset(world.gus_enu_m.clone())?;
         for (k, a) in demo.raw.iter().enumerate() {
             again.step(a)?;
@@ -302,7 +283,8 @@ mod tests {
             ..PpoConfig::default()
         };
         let ch: Arc<dyn ChannelModel> = Arc::new(world.a2g_channel());
-        let mut env = training_env(&world, world.scenario.env, &cfg, ch.clone(), 0)?;
+        let mut env =
+            cfg.training_env(&world, world.scenario.env, ch.clone(), DEMO_ERROR_LABEL, 0)?;
         env.reset(world.gus_enu_m.clone())?;
         let mut expert = Expert::ClosedTour.plan(&env, ch.as_ref());
         // A learner that only climbs straight up, slowly.

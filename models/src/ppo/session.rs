@@ -190,23 +190,16 @@ fn clone_expert<C: ChannelModel>(
     let t0 = Instant::now();
     let cfg = t.config().clone();
     let build = || channel.build(world, env_cfg.max_gus);
-    let demos = super::demos::collect(
-        world,
-        env_cfg,
-        &cfg,
-        &build,
-        cfg.bc.expert,
-        cfg.bc.demo_layouts,
-        derive_seed(cfg.seed, "demo-layouts"),
-        None,
-    )
-    .context("collecting demonstrations")?;
-    let mut demonstrations = demos.report.clone();
-    let mut losses = t.clone_behaviour(demos)?;
-    let mut dagger = vec![];
-    for round in 0..cfg.bc.dagger_rounds {
+    // Round 0: the expert flies; round r > 0 (DAgger): the policy flies, the expert labels.
+    let (mut demonstrations, mut dagger, mut losses) =
+        (None::<super::demos::DemoReport>, vec![], vec![]);
+    for round in 0..=cfg.bc.dagger_rounds {
         let more = {
-            let learner = t.learner();
+            let learner = (round > 0).then(|| t.learner());
+            let seed = match round {
+                0 => derive_seed(cfg.seed, "demo-layouts"),
+                r => derive_seed(cfg.seed ^ r as u64, "dagger-layouts"),
+            };
             super::demos::collect(
                 world,
                 env_cfg,
@@ -214,16 +207,25 @@ fn clone_expert<C: ChannelModel>(
                 &build,
                 cfg.bc.expert,
                 cfg.bc.demo_layouts,
-                derive_seed(cfg.seed ^ (round as u64 + 1), "dagger-layouts"),
-                Some(&learner),
+                seed,
+                learner.as_ref().map(|l| l as &super::demos::Learner),
             )
-            .context("DAgger: the expert labelling the policy's flights")?
+            .with_context(|| match round {
+                0 => "collecting demonstrations".to_string(),
+                r => format!("DAgger round {r}: the expert labelling the policy's flights"),
+            })?
         };
-        // The learner's own flights: how the policy did before this round's fit.
-        dagger.push(more.report.clone());
-        demonstrations.steps_kept += more.report.steps_kept;
+        match demonstrations.as_mut() {
+            None => demonstrations = Some(more.report.clone()),
+            Some(d) => {
+                // The learner's own flights: how the policy did before this round's fit.
+                dagger.push(more.report.clone());
+                d.steps_kept += more.report.steps_kept;
+            }
+        }
         losses = t.clone_behaviour(more)?;
     }
+    let demonstrations = demonstrations.expect("round 0 always runs");
     let validation = validate(world, env_cfg, t, val_channel, val_layouts)?;
     let o = BcOutcome {
         demonstrations,

@@ -28,7 +28,7 @@ use rand::{Rng, SeedableRng, rngs::StdRng};
 use rand_distr::StandardNormal;
 
 use planner::channel::ChannelModel;
-use planner::env::{EnvConfig, MissionEnv, ModelError};
+use planner::env::EnvConfig;
 use planner::layouts::random_layout;
 use planner::mission::ACTION_DIM;
 use planner::scenario::World;
@@ -100,21 +100,7 @@ impl<C: ChannelModel> Trainer<C> {
         );
         let device = Device::flex().autodiff();
         let envs = (0..cfg.n_envs)
-            .map(|k| {
-                MissionEnv::new(world, channel(k), env_cfg).map(|e| {
-                    let e = e.with_policy_actions(cfg.actions);
-                    if cfg.model_error_db > 0.0 {
-                        e.with_model_error(ModelError {
-                            sigma_db: cfg.model_error_db,
-                            decorrelation_gu_m: cfg.model_error_decorrelation_m[0],
-                            decorrelation_uav_m: cfg.model_error_decorrelation_m[1],
-                            seed: derive_seed(cfg.seed, "model-error") ^ k as u64,
-                        })
-                    } else {
-                        e
-                    }
-                })
-            })
+            .map(|k| cfg.training_env(world, env_cfg, channel(k), "model-error", k))
             .collect::<Result<Vec<_>, _>>()
             .context("building the training environments")?;
         let obs_dim = envs[0].spec().dim();
@@ -578,6 +564,7 @@ mod tests {
     use super::*;
     use crate::ppo::eval::{BurnPolicy, run_episode};
     use planner::channel::A2gChannel;
+    use planner::env::MissionEnv;
     use planner::layouts::LayoutConfig;
     use planner::scenario::Scenario;
 
