@@ -24,7 +24,7 @@ use crate::controller::{MissionController, VehicleView};
 use crate::flavour::Flavour;
 use crate::fly::FlyConfig;
 use crate::link::LinkError;
-use crate::setup::{PlannerChoice, SetupError};
+use crate::setup::{ChoiceError, PlannerChoice};
 use crate::stats::Percentiles;
 use crate::supervisor::{Supervisor, SupervisorConfig};
 
@@ -38,7 +38,7 @@ pub enum BenchError {
     #[error("the reference flight has no steps")]
     NoSteps,
     #[error(transparent)]
-    Setup(#[from] SetupError),
+    Setup(#[from] ChoiceError),
     #[error(transparent)]
     Link(#[from] LinkError),
     #[error("simulator record poisoned")]

@@ -124,7 +124,7 @@ pub fn matrix() -> Vec<Cell> {
 #[derive(Debug, thiserror::Error)]
 pub enum DrillError {
     #[error(transparent)]
-    Setup(#[from] crate::setup::SetupError),
+    Setup(#[from] crate::setup::ChoiceError),
     #[error(transparent)]
     Link(#[from] crate::link::LinkError),
 }

@@ -59,7 +59,8 @@ pub mod fly;
 pub mod frame;
 pub mod link;
 pub mod mavmsg;
-pub mod named;
+/// Enumerations chosen by name (moved to the planner, shared with the Python package).
+pub use planner::named;
 pub mod plan;
 pub mod plot;
 pub mod radio;

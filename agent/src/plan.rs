@@ -6,16 +6,16 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use planner::bounds::{BoundConfig, LowerBound, mission_lower_bound};
+use planner::bounds::LowerBound;
 use planner::channel::ChannelModel;
-use planner::env::{EnvError, MissionEnv};
-use planner::evaluate::{Evaluation, evaluate};
-use planner::export::summary::PlanSummary;
+use planner::env::EnvError;
+use planner::evaluate::Evaluation;
+use planner::export::summary::{PlanSummary, Scored, score};
 use planner::export::{ExportError, csv, geo, waypoints};
 use planner::geodesy::LocalFrame;
 use planner::kinematics::heading_pitch_of;
 use planner::mission::{Planner, gu_finished};
-use planner::rollout::{MissionLog, run_mission};
+use planner::rollout::MissionLog;
 use planner::scenario::World;
 use planner::trajectory::{Trajectory, TrajectoryPoint};
 
@@ -23,7 +23,7 @@ use crate::flavour::Flavour;
 use crate::fly::{FlightReport, FlyConfig, FlyError, Outcome};
 use crate::named::Named;
 use crate::plot::PlotError;
-use crate::setup::{PlannerChoice, SetupError};
+use crate::setup::{ChoiceError, PlannerChoice};
 
 /// How the dry run flies the plan.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -60,13 +60,11 @@ impl Named for Engine {
 #[derive(Debug, thiserror::Error)]
 pub enum PlanError {
     #[error(transparent)]
-    Setup(#[from] SetupError),
+    Setup(#[from] ChoiceError),
     #[error("starting the virtual-clock runtime")]
     Runtime(#[source] std::io::Error),
     #[error(transparent)]
     Fly(#[from] FlyError),
-    #[error("setting up the mission environment")]
-    Env(#[source] EnvError),
     #[error("running the mission")]
     Mission(#[source] EnvError),
     #[error("creating the output folder {}", path.display())]
@@ -187,18 +185,14 @@ pub fn run(
     engine: Engine,
     out: &Path,
 ) -> Result<PlanOutcome, PlanError> {
-    let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
-    let cfg = world.scenario.env;
     let params = planner::mission::MissionParams::from_world(world);
     let started = std::time::Instant::now();
     let mut planner = choice.build(world, planning.as_ref())?;
     let plan_time_s = started.elapsed().as_secs_f64();
     let (log, planner_report) = match engine {
         Engine::Mdp => {
-            let mut env = MissionEnv::new(world, planning.clone(), cfg)
-                .map_err(PlanError::Env)?
-                .with_delivery_channel(truth.clone());
-            let log = run_mission(&mut env, planner.as_mut()).map_err(PlanError::Mission)?;
+            let log = planner::rollout::dry_run(world, planning.clone(), planner.as_mut())
+                .map_err(PlanError::Mission)?;
             (log, planner.planning_report())
         }
         Engine::Loop => {
@@ -208,21 +202,11 @@ pub fn run(
             (log, report)
         }
     };
-    let evaluation = evaluate(
-        &log.trajectory,
-        &params,
-        &world.gus_enu_m,
-        truth.as_ref(),
-        cfg.return_radius_m,
-    );
-    let lower_bound = mission_lower_bound(
-        &params,
-        &world.gus_enu_m,
-        truth.as_ref(),
-        cfg.return_radius_m,
-        BoundConfig::default(),
-    );
-    let mut summary = PlanSummary::new(&world.scenario, planning.name(), &evaluation, &lower_bound);
+    let Scored {
+        evaluation,
+        lower_bound,
+        mut summary,
+    } = score(world, planning.name(), &log.trajectory);
     summary.plan_time_s = Some(plan_time_s);
     summary.planner_report = planner_report;
 

@@ -3,235 +3,24 @@
 //! world, the simulator's settings for it, and UDP loopback pairs.
 
 use std::net::UdpSocket;
-use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-use inference::channel::{ChannelChoice, ChannelError};
 use planner::channel::ChannelModel;
 use planner::mission::{MissionParams, Planner};
-use planner::planners::bcd::{BcdConfig, BcdVariant};
-use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::scenario::World;
 
+pub use inference::choice::{
+    ChoiceError, PlannerChoice, PlannerKind, PlanningChannel, planning_channel,
+};
 pub use inference::ckm::DEFAULT_CKM;
 pub use inference::policy::DEFAULT_POLICY;
 
 use crate::flavour::Flavour;
 use crate::fly::Mission;
 use crate::link::{Identity, LinkError, MavLink, PeerPolicy, Signing};
-use crate::named::Named;
 use crate::radio::ChannelRadio;
 use crate::sim::SimConfig;
 use crate::sim::vehicle::VehicleConfig;
-
-/// Why a planner or a planning channel could not be set up.
-#[derive(Debug, thiserror::Error)]
-pub enum SetupError {
-    #[error("loading the policy {}", path.display())]
-    Policy {
-        path: PathBuf,
-        #[source]
-        source: Box<inference::policy::PolicyError>,
-    },
-    #[error(transparent)]
-    Channel(Box<ChannelError>),
-    #[error(
-        "--planner {planner} is the paper's los-BCD baseline: it plans with the A2G model, not with \
-         the planning channel {channel}; use --channel a2g"
-    )]
-    BcdChannel { planner: String, channel: String },
-    #[error("planning {planner}")]
-    Bcd {
-        planner: String,
-        #[source]
-        source: Box<planner::planners::bcd::search::BcdError>,
-    },
-}
-
-/// Which planner to run.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PlannerKind {
-    /// Hover-and-fly: greedy service points, NN + 2-opt tour, hover until served.
-    Heuristic,
-    /// The heuristic's tour as a closed tour: hover only for what the way home will not deliver.
-    ClosedTour,
-    /// los-BCD: block coordinate descent (schedule LP + trajectory SOCP by SCA) with the A2G model.
-    Bcd,
-    /// los-BCD-loose: los-BCD with the first point of the trajectory free.
-    BcdLoose,
-    /// A trained PPO policy (ONNX, run by tract; see `--policy`).
-    Policy,
-}
-
-impl Named for PlannerKind {
-    const WHAT: &'static str = "planner";
-    const ALL: &'static [PlannerKind] = &[
-        PlannerKind::Heuristic,
-        PlannerKind::ClosedTour,
-        PlannerKind::Bcd,
-        PlannerKind::BcdLoose,
-        PlannerKind::Policy,
-    ];
-    fn name(self) -> &'static str {
-        match self {
-            PlannerKind::Heuristic => "heuristic",
-            PlannerKind::ClosedTour => "closed-tour",
-            PlannerKind::Bcd => BcdVariant::Fixed.name(),
-            PlannerKind::BcdLoose => BcdVariant::Loose.name(),
-            PlannerKind::Policy => "policy",
-        }
-    }
-    fn help(self) -> &'static str {
-        match self {
-            PlannerKind::Heuristic => {
-                "Hover-and-fly: greedy service points, NN + 2-opt tour, hover until served"
-            }
-            PlannerKind::ClosedTour => {
-                "The heuristic's stops as a closed tour, both directions rehearsed, hovering only for what the way home will not deliver"
-            }
-            PlannerKind::Bcd => {
-                "los-BCD: block coordinate descent (schedule LP + trajectory SOCP by SCA) with the A2G model, from and back to the start"
-            }
-            PlannerKind::BcdLoose => {
-                "los-BCD-loose: los-BCD with the trajectory's first point free (flown from the start, the way there counts)"
-            }
-            PlannerKind::Policy => "A trained PPO policy (ONNX, run by tract; see `--policy`)",
-        }
-    }
-}
-
-/// A planner to build for a mission.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub enum PlannerChoice {
-    Heuristic,
-    ClosedTour,
-    /// los-BCD or los-BCD-loose.
-    Bcd(BcdVariant),
-    /// The exported policy in this file (card beside it or embedded).
-    Policy(PathBuf),
-}
-
-impl PlannerChoice {
-    /// `kind` with the policy file `policy` (default [`DEFAULT_POLICY`]); giving a policy file
-    /// means the policy planner.
-    pub fn new(kind: PlannerKind, policy: Option<&Path>) -> Self {
-        match (kind, policy) {
-            (_, Some(p)) => PlannerChoice::Policy(p.to_path_buf()),
-            (PlannerKind::Policy, None) => PlannerChoice::Policy(PathBuf::from(DEFAULT_POLICY)),
-            (PlannerKind::Heuristic, None) => PlannerChoice::Heuristic,
-            (PlannerKind::ClosedTour, None) => PlannerChoice::ClosedTour,
-            (PlannerKind::Bcd, None) => PlannerChoice::Bcd(BcdVariant::Fixed),
-            (PlannerKind::BcdLoose, None) => PlannerChoice::Bcd(BcdVariant::Loose),
-        }
-    }
-
-    /// The planner for `world`'s mission; the heuristic plans its tour with `planning`.
-    pub fn build(
-        &self,
-        world: &World,
-        planning: &dyn ChannelModel,
-    ) -> Result<Box<dyn Planner>, SetupError> {
-        let params = MissionParams::from_world(world);
-        Ok(match self {
-            PlannerChoice::Heuristic => Box::new(HeuristicPlanner::plan(
-                &params,
-                &world.gus_enu_m,
-                planning,
-                HeuristicConfig::default(),
-            )),
-            PlannerChoice::ClosedTour => Box::new(planner::planners::closed_tour::plan(
-                &params,
-                &world.gus_enu_m,
-                planning,
-                planner::planners::closed_tour::ClosedTourConfig::default(),
-            )),
-            PlannerChoice::Bcd(variant) => {
-                if planning.name() != world.a2g_channel().name() {
-                    return Err(SetupError::BcdChannel {
-                        planner: variant.name().into(),
-                        channel: planning.name().into(),
-                    });
-                }
-                let (follower, _) = planner::planners::bcd::plan_world(
-                    world,
-                    &world.gus_enu_m,
-                    *variant,
-                    &BcdConfig::default(),
-                )
-                .map_err(|source| SetupError::Bcd {
-                    planner: variant.name().into(),
-                    source: Box::new(source),
-                })?;
-                Box::new(follower)
-            }
-            PlannerChoice::Policy(path) => {
-                let env = world.scenario.env;
-                let spec = planner::obs::ObsSpec::new(env.max_gus);
-                let mission = planner::policy_card::TrainedFor::of(&params, env.power_range_db);
-                Box::new(
-                    crate::policy::PolicyModel::load(path, spec, &mission).map_err(|source| {
-                        SetupError::Policy {
-                            path: path.clone(),
-                            source: Box::new(source),
-                        }
-                    })?,
-                )
-            }
-        })
-    }
-}
-
-/// The channel a planner plans with.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum PlanningChannel {
-    /// The probabilistic A2G model with the scenario's preset.
-    A2g,
-    /// The site-specific ground truth itself (an oracle: what perfect channel knowledge buys).
-    Truth,
-    /// A trained CKM (ONNX, run by tract; see `--ckm`).
-    Ckm,
-}
-
-impl Named for PlanningChannel {
-    const WHAT: &'static str = "channel";
-    const ALL: &'static [PlanningChannel] = &[
-        PlanningChannel::A2g,
-        PlanningChannel::Truth,
-        PlanningChannel::Ckm,
-    ];
-    fn name(self) -> &'static str {
-        match self {
-            PlanningChannel::A2g => "a2g",
-            PlanningChannel::Truth => "truth",
-            PlanningChannel::Ckm => "ckm",
-        }
-    }
-    fn help(self) -> &'static str {
-        match self {
-            PlanningChannel::A2g => "The probabilistic A2G model with the scenario's preset",
-            PlanningChannel::Truth => {
-                "The site-specific ground truth itself (an oracle: what perfect channel knowledge buys)"
-            }
-            PlanningChannel::Ckm => "A trained CKM (ONNX, run by tract; see `--ckm`)",
-        }
-    }
-}
-
-/// The planning channel for `channel`; `ckm` is the ONNX file used when it is `Ckm`. Built by
-/// the one wiring the offline tools use too ([`inference::channel::planning_channel`]).
-pub fn planning_channel(
-    world: &World,
-    channel: PlanningChannel,
-    ckm: &Path,
-) -> Result<Arc<dyn ChannelModel>, SetupError> {
-    let choice = match channel {
-        PlanningChannel::A2g => ChannelChoice::A2g,
-        PlanningChannel::Truth => ChannelChoice::Truth,
-        PlanningChannel::Ckm => ChannelChoice::Ckm(ckm.to_path_buf()),
-    };
-    inference::channel::planning_channel(world, &choice, world.gus_enu_m.len().max(1))
-        .map_err(|e| SetupError::Channel(Box::new(e)))
-}
 
 /// The mission for `world`: the planner plans with `planning`; the simulated radio delivers by
 /// `delivery` (the ground truth in simulation).
@@ -240,7 +29,7 @@ pub fn mission(
     choice: &PlannerChoice,
     planning: Arc<dyn ChannelModel>,
     delivery: Arc<dyn ChannelModel>,
-) -> Result<Mission, SetupError> {
+) -> Result<Mission, ChoiceError> {
     let planner = choice.build(world, planning.as_ref())?;
     Ok(mission_with(world, planner, planning, delivery))
 }

@@ -10,6 +10,7 @@
 //!   for a world.
 
 pub mod channel;
+pub mod choice;
 pub mod ckm;
 pub mod model_file;
 pub mod policy;

@@ -69,6 +69,7 @@ pub mod layouts;
 pub mod manoeuvre;
 pub mod mission;
 pub mod model_card;
+pub mod named;
 pub mod obs;
 pub mod planners;
 pub mod policy_actions;

@@ -6,6 +6,7 @@ use serde::Serialize;
 use crate::channel::ChannelModel;
 use crate::env::{EnvError, MissionEnv};
 use crate::mission::Planner;
+use crate::scenario::World;
 use crate::trajectory::{Trajectory, TrajectoryPoint};
 
 /// Everything one mission produced.
@@ -21,6 +22,18 @@ pub struct MissionLog {
     pub total_reward: f64,
     /// The channel that decided delivery.
     pub delivery_channel: String,
+}
+
+/// The ideal dry run (`ckmpilot plan --engine mdp`): `planner` flies `world`'s mission in the
+/// environment over its planning channel, the ground truth deciding what is delivered.
+pub fn dry_run(
+    world: &World,
+    planning: std::sync::Arc<dyn ChannelModel>,
+    planner: &mut dyn Planner,
+) -> Result<MissionLog, EnvError> {
+    let mut env = MissionEnv::new(world, planning, world.scenario.env)?
+        .with_delivery_channel(std::sync::Arc::new(world.truth.clone()));
+    run_mission(&mut env, planner)
 }
 
 /// Runs `planner` through `env` from its current state until the episode ends.

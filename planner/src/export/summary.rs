@@ -3,9 +3,11 @@
 use serde::{Deserialize, Serialize};
 use sha2::{Digest, Sha256};
 
-use crate::bounds::LowerBound;
-use crate::evaluate::Evaluation;
-use crate::scenario::Scenario;
+use crate::bounds::{BoundConfig, LowerBound, mission_lower_bound};
+use crate::evaluate::{Evaluation, evaluate};
+use crate::mission::MissionParams;
+use crate::scenario::{Scenario, World};
+use crate::trajectory::Trajectory;
 
 /// SHA-256 (hex) of the resolved scenario as TOML: two plans with the same hash ran the same
 /// scenario, seeds included.
@@ -71,5 +73,40 @@ impl PlanSummary {
             plan_time_s: None,
             planner_report: None,
         }
+    }
+}
+
+/// A trajectory scored as `ckmpilot plan` scores it: under the world's ground truth, with the
+/// mission's lower bound (also under the truth) and the summary built from both.
+#[derive(Debug, Clone)]
+pub struct Scored {
+    pub evaluation: Evaluation,
+    pub lower_bound: LowerBound,
+    pub summary: PlanSummary,
+}
+
+/// Scores `trajectory` (planned with the channel named `planning_channel`) in `world`.
+pub fn score(world: &World, planning_channel: &str, trajectory: &Trajectory) -> Scored {
+    let params = MissionParams::from_world(world);
+    let radius_m = world.scenario.env.return_radius_m;
+    let evaluation = evaluate(
+        trajectory,
+        &params,
+        &world.gus_enu_m,
+        &world.truth,
+        radius_m,
+    );
+    let lower_bound = mission_lower_bound(
+        &params,
+        &world.gus_enu_m,
+        &world.truth,
+        radius_m,
+        BoundConfig::default(),
+    );
+    let summary = PlanSummary::new(&world.scenario, planning_channel, &evaluation, &lower_bound);
+    Scored {
+        evaluation,
+        lower_bound,
+        summary,
     }
 }
