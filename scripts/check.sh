@@ -20,7 +20,8 @@ phase "python venv for the interop tests (.venv, scripts/requirements-interop.tx
 if [ ! -x .venv/bin/python ]; then
   python3 -m venv .venv
 fi
-.venv/bin/python -m pip install --quiet --disable-pip-version-check -r scripts/requirements-interop.txt
+.venv/bin/python -m pip install --quiet --disable-pip-version-check -r scripts/requirements-interop.txt \
+  -r python/requirements-test.txt
 export CKMPILOT_PYTHON="$PWD/.venv/bin/python"
 
 phase "cargo fmt --check"
@@ -52,5 +53,21 @@ set -e
 # run with 0 tests).
 awk '/^test result:/ { for (i = 1; i <= NF; i++) { if ($i ~ /^passed;?$/) p += $(i-1); if ($i ~ /^failed;?$/) f += $(i-1) } }
      END { printf "tests: %d passed, %d failed\n", p, f }' "$log"
+if [ "$status" -ne 0 ]; then
+  phase "done"
+  exit "$status"
+fi
+
+# The Python package (python/): built by maturin from the same artifacts as the tests (dev
+# profile, this target dir and these flags), installed into .venv, tested by pytest against the
+# binaries just built.
+phase "python package: maturin build + install into .venv (python/)"
+PATH="$PWD/.venv/bin:$PATH" MATURIN_PEP517_ARGS="--profile dev" \
+  .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-build-isolation ./python
+phase "pytest python/tests"
+set +e
+CKMPILOT_BIN_DIR="$CARGO_TARGET_DIR/debug" .venv/bin/python -m pytest -q python/tests
+status=$?
+set -e
 phase "done"
 exit "$status"

@@ -209,6 +209,17 @@ impl Named for PlanningChannel {
     }
 }
 
+impl PlanningChannel {
+    /// The channel to build; `ckm` is the ONNX file used when it is `Ckm`.
+    pub fn choice(self, ckm: &Path) -> ChannelChoice {
+        match self {
+            PlanningChannel::A2g => ChannelChoice::A2g,
+            PlanningChannel::Truth => ChannelChoice::Truth,
+            PlanningChannel::Ckm => ChannelChoice::Ckm(ckm.to_path_buf()),
+        }
+    }
+}
+
 /// The planning channel for `channel`; `ckm` is the ONNX file used when it is `Ckm`. Built by
 /// the one wiring the offline tools use too ([`crate::channel::planning_channel`]).
 pub fn planning_channel(
@@ -216,11 +227,6 @@ pub fn planning_channel(
     channel: PlanningChannel,
     ckm: &Path,
 ) -> Result<Arc<dyn ChannelModel>, ChoiceError> {
-    let choice = match channel {
-        PlanningChannel::A2g => ChannelChoice::A2g,
-        PlanningChannel::Truth => ChannelChoice::Truth,
-        PlanningChannel::Ckm => ChannelChoice::Ckm(ckm.to_path_buf()),
-    };
-    crate::channel::planning_channel(world, &choice, world.gus_enu_m.len().max(1))
+    crate::channel::planning_channel(world, &channel.choice(ckm), world.gus_enu_m.len().max(1))
         .map_err(|e| ChoiceError::Channel(Box::new(e)))
 }

@@ -60,7 +60,8 @@ impl TrainedFor {
         }
     }
 
-    fn fields(&self) -> [(&'static str, f64); 11] {
+    /// Every constant with its name, in the card's order.
+    pub fn fields(&self) -> [(&'static str, f64); 11] {
         [
             ("size_m", self.size_m),
             ("h_min_m", self.h_min_m),
@@ -156,6 +157,42 @@ pub enum PolicyCardError {
 }
 
 impl PolicyCard {
+    /// The card of a policy for the mission `params` (observation layout of `max_gus` GU slots,
+    /// power range `power_range_db`), read as `actions`: every field the loader checks comes
+    /// from here; the rest is the producer's record. The Rust exporter and the Python package's
+    /// card writer both build theirs with it.
+    #[allow(clippy::too_many_arguments)]
+    pub fn for_mission(
+        params: &MissionParams,
+        max_gus: usize,
+        power_range_db: f64,
+        actions: PolicyActions,
+        channel: String,
+        obs_norm: ObsNorm,
+        hidden: Vec<usize>,
+        n_params: usize,
+        provenance: PolicyProvenance,
+    ) -> PolicyCard {
+        let spec = ObsSpec::new(max_gus);
+        PolicyCard {
+            format: POLICY_CARD_FORMAT.into(),
+            card_version: POLICY_CARD_VERSION,
+            obs_spec: spec,
+            obs_names: spec.layout().into_iter().map(|f| f.name).collect(),
+            action_names: ACTION_NAMES.iter().map(|s| s.to_string()).collect(),
+            action_low: vec![-1.0; ACTION_DIM],
+            action_high: vec![1.0; ACTION_DIM],
+            actions,
+            channel,
+            trained_for: TrainedFor::of(params, power_range_db),
+            obs_norm,
+            hidden,
+            params: n_params,
+            provenance,
+            evaluation: None,
+        }
+    }
+
     /// Checks the card on its own: format, versions, layout sizes.
     pub fn validate(&self) -> Result<(), PolicyCardError> {
         if self.format != POLICY_CARD_FORMAT {

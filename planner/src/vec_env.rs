@@ -6,11 +6,34 @@ use rayon::prelude::*;
 
 use crate::channel::ChannelModel;
 use crate::env::{EnvError, MissionEnv};
+use crate::layouts::{LayoutConfig, random_layout};
 use crate::mission::ACTION_DIM;
+use crate::scenario::World;
 use crate::seed::splitmix64;
 
 /// Draws the GU layout of a new episode.
 pub type LayoutSampler = dyn Fn(&mut StdRng) -> Vec<Vector3<f64>> + Send + Sync;
+
+/// The layout stream of an environment seeded `seed` (a single environment's, or one of a
+/// [`VecEnv`]'s).
+pub fn layout_rng(seed: u64) -> StdRng {
+    StdRng::seed_from_u64(splitmix64(seed))
+}
+
+/// The layout stream of environment `k` of a run seeded `seed` ([`VecEnv::new`]; the Python
+/// package's environment seeded `seed` is environment 0).
+pub fn training_layout_rng(seed: u64, k: usize) -> StdRng {
+    layout_rng(seed ^ splitmix64(k as u64))
+}
+
+/// Random layouts of `cfg` in `world` (the scenario's own layout where the site has no room,
+/// never on the paper site): the trainer's and the Python package's sampler.
+pub fn random_layouts(world: &World, cfg: LayoutConfig) -> Box<LayoutSampler> {
+    let w = world.clone();
+    Box::new(move |rng: &mut StdRng| {
+        random_layout(&w, &cfg, rng).unwrap_or_else(|| w.gus_enu_m.clone())
+    })
+}
 
 /// Outputs of one vectorised step; slices are indexed by environment.
 #[derive(Debug, Default, Clone)]
@@ -41,16 +64,27 @@ impl<C> std::fmt::Debug for VecEnv<C> {
 }
 
 impl<C: ChannelModel> VecEnv<C> {
-    /// Environment `k`'s layouts come from its own RNG seeded from `seed` and `k`.
+    /// Environment `k`'s layouts come from its own RNG, [`training_layout_rng`]`(seed, k)`.
     pub fn new(
         envs: Vec<MissionEnv<C>>,
         sampler: Box<LayoutSampler>,
         seed: u64,
     ) -> Result<Self, EnvError> {
-        let mut rngs: Vec<StdRng> = (0..envs.len())
-            .map(|k| StdRng::seed_from_u64(splitmix64(seed ^ splitmix64(k as u64))))
+        let pairs = envs
+            .into_iter()
+            .enumerate()
+            .map(|(k, e)| (e, training_layout_rng(seed, k)))
             .collect();
-        let mut envs = envs;
+        VecEnv::with_rngs(pairs, sampler)
+    }
+
+    /// Each environment draws its layouts from the RNG beside it; each is reset now with its
+    /// first one.
+    pub fn with_rngs(
+        pairs: Vec<(MissionEnv<C>, StdRng)>,
+        sampler: Box<LayoutSampler>,
+    ) -> Result<Self, EnvError> {
+        let (mut envs, mut rngs): (Vec<_>, Vec<_>) = pairs.into_iter().unzip();
         for (e, r) in envs.iter_mut().zip(rngs.iter_mut()) {
             e.reset(sampler(r))?;
         }
@@ -59,6 +93,15 @@ impl<C: ChannelModel> VecEnv<C> {
             rngs,
             sampler,
         })
+    }
+
+    /// Starts a new episode in every environment with the next layout of its stream.
+    pub fn reset_all(&mut self) -> Result<(), EnvError> {
+        let sampler = &self.sampler;
+        self.envs
+            .iter_mut()
+            .zip(self.rngs.iter_mut())
+            .try_for_each(|(e, r)| e.reset(sampler(r)))
     }
 
     pub fn len(&self) -> usize {

@@ -7,7 +7,6 @@ use planner::env::{EnvConfig, EnvError, MissionEnv, ModelError};
 use planner::layouts::LayoutConfig;
 use planner::policy_actions::PolicyActions;
 use planner::scenario::World;
-use planner::seed::derive_seed;
 
 /// PPO settings; defaults are CleanRL's continuous-action ones where they exist.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -167,8 +166,8 @@ impl Default for PpoConfig {
                 max_gus: 15,
             },
             actions: PolicyActions::default(),
-            model_error_db: 6.0,
-            model_error_decorrelation_m: [40.0, 120.0],
+            model_error_db: ModelError::TRAINING_SIGMA_DB,
+            model_error_decorrelation_m: ModelError::TRAINING_DECORRELATION_M,
             bc: BcConfig::default(),
         }
     }
@@ -196,16 +195,13 @@ impl PpoConfig {
         error_label: &str,
         k: usize,
     ) -> Result<MissionEnv<C>, EnvError> {
-        let e = MissionEnv::new(world, channel, env_cfg)?.with_policy_actions(self.actions);
-        Ok(if self.model_error_db > 0.0 {
-            e.with_model_error(ModelError {
-                sigma_db: self.model_error_db,
-                decorrelation_gu_m: self.model_error_decorrelation_m[0],
-                decorrelation_uav_m: self.model_error_decorrelation_m[1],
-                seed: derive_seed(self.seed, error_label) ^ k as u64,
-            })
-        } else {
-            e
-        })
+        let error = ModelError::training(
+            self.model_error_db,
+            self.model_error_decorrelation_m,
+            self.seed,
+            error_label,
+            k,
+        );
+        MissionEnv::for_training(world, channel, env_cfg, self.actions, error)
     }
 }

@@ -11,11 +11,7 @@ use anyhow::{Context, Result, ensure};
 
 use planner::env::EnvConfig;
 use planner::mission::{ACTION_DIM, MissionParams};
-use planner::obs::ObsSpec;
-use planner::policy_card::{
-    ACTION_NAMES, INPUT_OBS, OUTPUT_ACTION, ObsNorm, POLICY_CARD_FORMAT, POLICY_CARD_VERSION,
-    PolicyCard, PolicyProvenance, TrainedFor,
-};
+use planner::policy_card::{INPUT_OBS, OUTPUT_ACTION, ObsNorm, PolicyCard, PolicyProvenance};
 use planner::scenario::World;
 
 use super::config::PpoConfig;
@@ -39,28 +35,21 @@ pub struct RunInfo<'a> {
 
 /// The card of `net` trained as `run` describes, with observation statistics `rms`.
 pub fn card(net: &ActorCritic, rms: &RunningMeanStd, run: &RunInfo<'_>) -> PolicyCard {
-    let spec = ObsSpec::new(run.env.max_gus);
-    let params = MissionParams::from_world(run.world);
-    PolicyCard {
-        format: POLICY_CARD_FORMAT.into(),
-        card_version: POLICY_CARD_VERSION,
-        obs_spec: spec,
-        obs_names: spec.layout().into_iter().map(|f| f.name).collect(),
-        action_names: ACTION_NAMES.iter().map(|s| s.to_string()).collect(),
-        action_low: vec![-1.0; ACTION_DIM],
-        action_high: vec![1.0; ACTION_DIM],
-        actions: run.ppo.actions,
-        channel: run.channel.clone(),
-        trained_for: TrainedFor::of(&params, run.env.power_range_db),
-        obs_norm: ObsNorm {
+    let mut card = PolicyCard::for_mission(
+        &MissionParams::from_world(run.world),
+        run.env.max_gus,
+        run.env.power_range_db,
+        run.ppo.actions,
+        run.channel.clone(),
+        ObsNorm {
             mean: rms.mean.clone(),
             var: rms.var.clone(),
             eps: NORM_EPS,
             clip: run.ppo.obs_clip,
         },
-        hidden: run.ppo.hidden.clone(),
-        params: net.params(),
-        provenance: PolicyProvenance {
+        run.ppo.hidden.clone(),
+        net.params(),
+        PolicyProvenance {
             producer: format!("ckmpilot-train {}", env!("CARGO_PKG_VERSION")),
             seed: run.ppo.seed,
             scenario_sha256: planner::export::summary::scenario_hash(&run.world.scenario),
@@ -69,8 +58,9 @@ pub fn card(net: &ActorCritic, rms: &RunningMeanStd, run: &RunInfo<'_>) -> Polic
             train_time_s: run.train_time_s,
             ppo_config: serde_json::to_value(run.ppo).unwrap_or_default(),
         },
-        evaluation: run.evaluation.clone(),
-    }
+    );
+    card.evaluation = run.evaluation.clone();
+    card
 }
 
 /// ONNX bytes of the deterministic policy, with `card` embedded as metadata.
@@ -142,6 +132,7 @@ mod tests {
     use super::*;
     use crate::onnx::TractRunner;
     use burn::prelude::*;
+    use planner::obs::ObsSpec;
     use planner::scenario::Scenario;
     use rand::{Rng, SeedableRng, rngs::StdRng};
 

@@ -28,12 +28,11 @@ use rand::{Rng, SeedableRng, rngs::StdRng};
 use rand_distr::StandardNormal;
 
 use planner::channel::ChannelModel;
-use planner::env::EnvConfig;
-use planner::layouts::random_layout;
+use planner::env::{EnvConfig, ModelError};
 use planner::mission::ACTION_DIM;
 use planner::scenario::World;
 use planner::seed::derive_seed;
-use planner::vec_env::{LayoutSampler, VecEnv, VecStep};
+use planner::vec_env::{VecEnv, VecStep};
 
 use super::checkpoint::{self, CheckpointState};
 use super::config::PpoConfig;
@@ -100,16 +99,11 @@ impl<C: ChannelModel> Trainer<C> {
         );
         let device = Device::flex().autodiff();
         let envs = (0..cfg.n_envs)
-            .map(|k| cfg.training_env(world, env_cfg, channel(k), "model-error", k))
+            .map(|k| cfg.training_env(world, env_cfg, channel(k), ModelError::TRAINING_LABEL, k))
             .collect::<Result<Vec<_>, _>>()
             .context("building the training environments")?;
         let obs_dim = envs[0].spec().dim();
-        let w = world.clone();
-        let layouts = cfg.layouts;
-        let sampler: Box<LayoutSampler> = Box::new(move |rng: &mut StdRng| {
-            // The scenario's own layout if the site has no room (never on the paper site).
-            random_layout(&w, &layouts, rng).unwrap_or_else(|| w.gus_enu_m.clone())
-        });
+        let sampler = planner::vec_env::random_layouts(world, cfg.layouts);
         let venv = VecEnv::new(envs, sampler, derive_seed(cfg.seed, "ppo-layouts"))?;
         let mut obs = vec![0.0; cfg.n_envs * obs_dim];
         venv.observe(&mut obs);

@@ -87,6 +87,29 @@ pub struct ModelError {
 impl ModelError {
     /// Random Fourier features per field.
     const FEATURES: usize = 32;
+    /// The trainer's default error, dB (about the shipped CKM's RMSE against measurements).
+    pub const TRAINING_SIGMA_DB: f64 = 6.0;
+    /// The label of the training environments' error seed ([`ModelError::training`]).
+    pub const TRAINING_LABEL: &'static str = "model-error";
+    /// The trainer's default decorrelation distances over the GU and the UAV position, m.
+    pub const TRAINING_DECORRELATION_M: [f64; 2] = [40.0, 120.0];
+
+    /// The error of training environment `k` of a run seeded `seed`: its field seed drawn from
+    /// the seed labelled `label` and `k`; `None` when `sigma_db` ≤ 0 (no error).
+    pub fn training(
+        sigma_db: f64,
+        decorrelation_m: [f64; 2],
+        seed: u64,
+        label: &str,
+        k: usize,
+    ) -> Option<ModelError> {
+        (sigma_db > 0.0).then(|| ModelError {
+            sigma_db,
+            decorrelation_gu_m: decorrelation_m[0],
+            decorrelation_uav_m: decorrelation_m[1],
+            seed: crate::seed::derive_seed(seed, label) ^ k as u64,
+        })
+    }
 }
 
 /// What one step did, beyond the observation.

@@ -10,9 +10,10 @@ use rand::{SeedableRng, rngs::StdRng};
 use super::spec::SiteSpec;
 use super::{Scenario, ScenarioError, World};
 use crate::channel::ChannelModel;
-use crate::env::{EnvConfig, EnvError, MissionEnv};
+use crate::env::{EnvConfig, EnvError, MissionEnv, ModelError};
 use crate::kinematics::KinematicLimits;
 use crate::mission::MissionParams;
+use crate::policy_actions::PolicyActions;
 use crate::seed::derive_seed;
 use crate::site::Site;
 use crate::site::geojson::{GeoJsonOptions, load_geojson_file};
@@ -175,5 +176,22 @@ impl<C: ChannelModel> MissionEnv<C> {
             channel,
             cfg,
         )
+    }
+
+    /// The environment a policy trains in: `world`'s mission over `channel`, the policy's action
+    /// reading, and the model error when given ([`ModelError::training`]). The Rust trainer and
+    /// the Python package both build theirs here.
+    pub fn for_training(
+        world: &World,
+        channel: C,
+        cfg: EnvConfig,
+        actions: PolicyActions,
+        error: Option<ModelError>,
+    ) -> Result<Self, EnvError> {
+        let env = MissionEnv::new(world, channel, cfg)?.with_policy_actions(actions);
+        Ok(match error {
+            Some(e) => env.with_model_error(e),
+            None => env,
+        })
     }
 }

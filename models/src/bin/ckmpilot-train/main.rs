@@ -26,6 +26,7 @@ mod eval_policy;
 mod pretrain;
 mod quality;
 mod reproduce;
+mod rollout;
 mod train_ckm;
 mod train_policy;
 mod wgan;
@@ -90,6 +91,10 @@ enum Command {
     /// environment steps per second (one and many environments, A2G channel), and PPO training
     /// throughput (environment steps per second, A2G and CKM channels).
     Bench(bench::BenchArgs),
+    /// Fly a fixed action sequence (a JSON list) through the training environment (environment
+    /// 0 of `train-policy` with the same seed: its layouts, model error and action reading) and
+    /// write every step (observation, reward, terminated, truncated) as JSON lines.
+    Rollout(rollout::RolloutArgs),
 }
 
 fn main() -> Result<()> {
@@ -109,6 +114,7 @@ fn main() -> Result<()> {
         Command::EvalPolicy(args) => eval_policy::run(args),
         Command::Reproduce(args) => reproduce::run(args),
         Command::Bench(args) => bench::run(args),
+        Command::Rollout(args) => rollout::run(args),
         Command::Quality(args) => quality::run(args),
         Command::Wgan(args) => wgan::run(args),
         Command::Generate(args) => wgan::run_generate(args),

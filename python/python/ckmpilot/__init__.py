@@ -1,0 +1,91 @@
+"""ckmpilot from Python: the UAV mission environment for air-to-ground communication with a
+channel knowledge map, its planners and its ground-truth scoring, from the Rust core.
+
+- ``MissionEnv`` / ``MissionVectorEnv``: the gymnasium environments (registered as
+  ``ckmpilot/Mission-v0``), the Rust trainer's environment step for step.
+- ``plan``: a planner's dry run, scored as ``ckmpilot plan --engine mdp`` scores it.
+- ``evaluate``: any trajectory (a Python planner's) scored the same way.
+- ``policy_card`` / ``write_policy_card``: the card an ONNX policy trained in Python needs to fly
+  with ``ckmpilot fly --policy`` (the contract: docs/policy-contract.md).
+"""
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+from . import _native
+from .env import MissionEnv, MissionVectorEnv, register
+
+OBS_SPEC_VERSION = _native.OBS_SPEC_VERSION
+ACTION_NAMES = tuple(_native.ACTION_NAMES)
+
+__all__ = ["MissionEnv", "MissionVectorEnv", "plan", "evaluate", "policy_card",
+           "write_policy_card", "policy_action", "scenario_toml", "OBS_SPEC_VERSION",
+           "ACTION_NAMES"]
+
+
+def _path(p):
+    return None if p is None else str(Path(p))
+
+
+def plan(scenario=None, planner="heuristic", channel="a2g", ckm=None, policy=None):
+    """Plans ``scenario``'s mission (a scenario TOML file; None: the paper's) with ``planner``
+    (heuristic, closed-tour, los-BCD, los-BCD-loose, policy) planning over ``channel`` (a2g,
+    truth, ckm; ``ckm``: the CKM file, default the shipped one; ``policy``: the ONNX policy),
+    flies it with the ground truth deciding delivery and returns the summary dict that
+    ``ckmpilot plan --engine mdp --json`` prints."""
+    return json.loads(_native.plan(_path(scenario), planner, channel, _path(ckm), _path(policy)))
+
+
+def evaluate(points, scenario=None, planner="python", planning_channel="unknown"):
+    """Scores a trajectory under the ground truth and returns the summary dict ``ckmpilot plan``
+    writes. ``points``: T x 5, one row per step of the mission's dt starting at t = dt:
+    t_s, x_enu_m, y_enu_m, z_enu_m, tx_power_dbm (ENU metres from the scenario's origin)."""
+    a = np.ascontiguousarray(points, dtype=np.float64)
+    if a.ndim != 2:
+        raise ValueError(f"points have {a.ndim} dimensions, expected T x 5")
+    return json.loads(_native.evaluate(a, _path(scenario), planner, planning_channel))
+
+
+def policy_card(scenario=None, channel="a2g", producer="python", seed=0, hidden=(), params=0,
+                global_steps=0, updates=0, train_time_s=0.0, config=None, obs_mean=None,
+                obs_var=None, obs_eps=0.0, obs_clip=None):
+    """The policy card (a dict) for a policy trained on ``scenario``'s mission with this
+    package's environment: observation layout, action reading and mission constants from the
+    Rust core; the rest (producer, seed, sizes, the training config, the normalisation the graph
+    holds) is your record."""
+    return json.loads(_native.policy_card(
+        _path(scenario), channel, producer, int(seed), [int(h) for h in hidden], int(params),
+        int(global_steps), int(updates), float(train_time_s), json.dumps(config or {}),
+        None if obs_mean is None else [float(x) for x in obs_mean],
+        None if obs_var is None else [float(x) for x in obs_var], float(obs_eps),
+        None if obs_clip is None else float(obs_clip)))
+
+
+def write_policy_card(onnx, **kwargs):
+    """Writes ``policy_card(**kwargs)`` beside the ONNX file (``model.onnx`` -> ``model.json``,
+    where ``ckmpilot fly --policy`` looks for it); returns the card's path."""
+    onnx = Path(onnx)
+    if not onnx.exists():
+        raise FileNotFoundError(f"policy file {onnx} not found")
+    card = onnx.with_suffix(".json")
+    card.write_text(json.dumps(policy_card(**kwargs), indent=2) + "\n")
+    return card
+
+
+def policy_action(onnx, obs, scenario=None):
+    """The action the exported policy gives for the raw observation ``obs``, run by tract exactly
+    as ``ckmpilot fly`` runs it (the card is checked against the scenario first)."""
+    o = np.ascontiguousarray(obs, dtype=np.float32)
+    if o.ndim != 1:
+        raise ValueError(f"obs has shape {o.shape}, expected one observation (a 1-D array)")
+    return np.array(_native.policy_action(str(Path(onnx)), o, _path(scenario)))
+
+
+def scenario_toml(scenario=None):
+    """The resolved scenario (the paper's if None) as TOML text."""
+    return _native.scenario_toml(_path(scenario))
+
+
+register()

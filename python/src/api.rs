@@ -1,0 +1,212 @@
+//! The module's functions: `plan` (a planner's dry run scored as `ckmpilot plan --engine mdp`
+//! scores it), `evaluate` (a trajectory from anywhere, a Python planner's, scored the same way),
+//! `policy_card` (the card a Python-trained policy needs beside its ONNX file), `policy_action`
+//! (an exported policy run by tract, as `ckmpilot fly` runs it) and `scenario_toml`.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use nalgebra::Vector3;
+use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
+use pyo3::exceptions::PyValueError;
+use pyo3::prelude::*;
+
+use inference::choice::{PlannerChoice, PlannerKind};
+use inference::policy::PolicyModel;
+use planner::export::summary::{PlanSummary, score};
+use planner::kinematics::heading_pitch_of;
+use planner::mission::MissionParams;
+use planner::named::Named;
+use planner::obs::ObsSpec;
+use planner::policy_actions::PolicyActions;
+use planner::policy_card::{ObsNorm, PolicyCard, PolicyProvenance, TrainedFor};
+use planner::trajectory::{Trajectory, TrajectoryPoint};
+
+use crate::errors::{not_found, runtime, value};
+use crate::settings::{channel, world};
+
+fn to_json<T: serde::Serialize>(v: &T) -> PyResult<String> {
+    serde_json::to_string(v).map_err(runtime)
+}
+
+/// Plans the mission of `scenario` (the paper's if None) with `planner` planning over `channel`,
+/// flies it in the mission environment with the ground truth deciding delivery, and returns the
+/// summary JSON `ckmpilot plan --engine mdp --json` prints.
+#[pyfunction]
+#[pyo3(signature = (scenario=None, planner="heuristic", channel="a2g", ckm=None, policy=None))]
+pub fn plan(
+    py: Python<'_>,
+    scenario: Option<&str>,
+    planner: &str,
+    channel: &str,
+    ckm: Option<&str>,
+    policy: Option<&str>,
+) -> PyResult<String> {
+    let world = world(scenario)?;
+    let planning = self::channel(&world, channel, ckm)?;
+    let kind = PlannerKind::from_name(planner).map_err(value)?;
+    if let Some(p) = policy {
+        if kind != PlannerKind::Policy {
+            return Err(PyValueError::new_err(format!(
+                "policy={p:?} flies a policy, but planner={planner:?} asks for another planner: give planner=\"policy\""
+            )));
+        }
+        if !Path::new(p).exists() {
+            return Err(not_found("policy file", Path::new(p)));
+        }
+    }
+    let choice = PlannerChoice::new(kind, policy.map(Path::new));
+    py.detach(|| -> PyResult<String> {
+        let started = Instant::now();
+        let mut planner = choice.build(&world, planning.as_ref()).map_err(value)?;
+        let plan_time_s = started.elapsed().as_secs_f64();
+        let log = planner::rollout::dry_run(&world, planning.clone(), planner.as_mut())
+            .map_err(runtime)?;
+        let mut summary = score(&world, planning.name(), &log.trajectory).summary;
+        summary.plan_time_s = Some(plan_time_s);
+        summary.planner_report = planner.planning_report();
+        to_json(&summary)
+    })
+}
+
+/// Scores a trajectory under the ground truth of `scenario`: `points` is T × 5, one row per step
+/// of the mission's dt (the first at t = dt), columns t_s, x_enu_m, y_enu_m, z_enu_m,
+/// tx_power_dbm. Velocities (and heading, pitch) are the differences of the positions, from the
+/// start point. Returns the summary JSON `ckmpilot plan` writes.
+#[pyfunction]
+#[pyo3(signature = (points, scenario=None, planner="python", planning_channel="unknown"))]
+pub fn evaluate(
+    points: PyReadonlyArray2<'_, f64>,
+    scenario: Option<&str>,
+    planner: &str,
+    planning_channel: &str,
+) -> PyResult<String> {
+    let world = world(scenario)?;
+    let shape = points.shape().to_vec();
+    if shape.len() != 2 || shape[1] != 5 || shape[0] == 0 {
+        return Err(PyValueError::new_err(format!(
+            "points have shape {shape:?}, expected [T >= 1, 5] (t_s, x_enu_m, y_enu_m, z_enu_m, tx_power_dbm)"
+        )));
+    }
+    let rows = points.as_array();
+    let dt = world.scenario.mission.dt_s;
+    let mut prev = world.start_enu_m;
+    let mut out = Vec::with_capacity(shape[0]);
+    for (k, r) in rows.outer_iter().enumerate() {
+        if let Some(j) = r.iter().position(|x| !x.is_finite()) {
+            return Err(PyValueError::new_err(format!(
+                "points[{k}, {j}] is {}: every value must be finite",
+                r[j]
+            )));
+        }
+        let want_t = (k + 1) as f64 * dt;
+        if (r[0] - want_t).abs() > 1e-6 * want_t.max(1.0) {
+            return Err(PyValueError::new_err(format!(
+                "points[{k}, 0] (t_s) is {}, expected {want_t}: one row per step of dt = {dt} s, the first at t = dt",
+                r[0]
+            )));
+        }
+        let pos = Vector3::new(r[1], r[2], r[3]);
+        let vel = (pos - prev) / dt;
+        let (heading_rad, pitch_rad) = heading_pitch_of(&vel);
+        out.push(TrajectoryPoint {
+            t_s: r[0],
+            pos_enu_m: pos,
+            vel_enu_mps: vel,
+            heading_rad,
+            pitch_rad,
+            tx_power_dbm: r[4],
+        });
+        prev = pos;
+    }
+    let traj = Trajectory {
+        planner: planner.to_owned(),
+        dt_s: dt,
+        points: out,
+    };
+    let summary: PlanSummary = score(&world, planning_channel, &traj).summary;
+    to_json(&summary)
+}
+
+/// The policy card for a policy trained on `scenario`'s mission (the paper's if None) with the
+/// project's observation and action reading, as JSON. `obs_mean`/`obs_var`/`obs_clip`: the
+/// normalisation the graph holds, for the record (identity and no clipping if None).
+#[pyfunction]
+#[pyo3(signature = (scenario=None, channel="a2g", producer="python", seed=0, hidden=vec![], params=0, global_steps=0, updates=0, train_time_s=0.0, config="{}", obs_mean=None, obs_var=None, obs_eps=0.0, obs_clip=None))]
+#[allow(clippy::too_many_arguments)]
+pub fn policy_card(
+    scenario: Option<&str>,
+    channel: &str,
+    producer: &str,
+    seed: u64,
+    hidden: Vec<usize>,
+    params: usize,
+    global_steps: usize,
+    updates: usize,
+    train_time_s: f64,
+    config: &str,
+    obs_mean: Option<Vec<f64>>,
+    obs_var: Option<Vec<f64>>,
+    obs_eps: f64,
+    obs_clip: Option<f64>,
+) -> PyResult<String> {
+    let world = world(scenario)?;
+    let env = world.scenario.env;
+    let dim = ObsSpec::new(env.max_gus).dim();
+    let config: serde_json::Value = serde_json::from_str(config)
+        .map_err(|e| PyValueError::new_err(format!("config is not JSON: {e}")))?;
+    let obs_norm = ObsNorm {
+        mean: obs_mean.unwrap_or_else(|| vec![0.0; dim]),
+        var: obs_var.unwrap_or_else(|| vec![1.0; dim]),
+        eps: obs_eps,
+        clip: obs_clip.unwrap_or(f64::MAX),
+    };
+    let card = PolicyCard::for_mission(
+        &MissionParams::from_world(&world),
+        env.max_gus,
+        env.power_range_db,
+        PolicyActions::default(),
+        channel.to_owned(),
+        obs_norm,
+        hidden,
+        params,
+        PolicyProvenance {
+            producer: producer.to_owned(),
+            seed,
+            scenario_sha256: planner::export::summary::scenario_hash(&world.scenario),
+            global_steps,
+            updates,
+            train_time_s,
+            ppo_config: config,
+        },
+    );
+    card.validate().map_err(value)?;
+    to_json(&card)
+}
+
+/// The action the exported policy `onnx` (card beside it or inside) gives for `obs`, run by
+/// tract as `ckmpilot fly` runs it; the card is checked against `scenario`'s mission first.
+#[pyfunction]
+#[pyo3(signature = (onnx, obs, scenario=None))]
+pub fn policy_action(
+    onnx: &str,
+    obs: PyReadonlyArray1<'_, f32>,
+    scenario: Option<&str>,
+) -> PyResult<Vec<f64>> {
+    let world = world(scenario)?;
+    let path = PathBuf::from(onnx);
+    if !path.exists() {
+        return Err(not_found("policy file", &path));
+    }
+    let env = world.scenario.env;
+    let mission = TrainedFor::of(&MissionParams::from_world(&world), env.power_range_db);
+    let mut model = PolicyModel::load(&path, ObsSpec::new(env.max_gus), &mission).map_err(value)?;
+    Ok(model.action(obs.as_slice()?).map_err(value)?.to_vec())
+}
+
+/// The resolved scenario (the paper's if None) as TOML.
+#[pyfunction]
+#[pyo3(signature = (scenario=None))]
+pub fn scenario_toml(scenario: Option<&str>) -> PyResult<String> {
+    Ok(world(scenario)?.scenario.to_toml())
+}

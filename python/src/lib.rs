@@ -1,0 +1,26 @@
+//! `ckmpilot._native`: the Rust core behind the `ckmpilot` Python package. The mission
+//! environment ([`env`]), the planners and the ground-truth scoring ([`api`]) and the top-view
+//! picture ([`render`]) are thin wrappers over `planner` and `inference`; the gymnasium classes,
+//! argument checks users see first and the registration are in Python (`python/ckmpilot`).
+
+use pyo3::prelude::*;
+
+mod api;
+mod env;
+mod errors;
+mod render;
+mod settings;
+
+#[pymodule]
+fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
+    m.add_class::<env::Env>()?;
+    m.add_class::<env::VecEnv>()?;
+    m.add_function(wrap_pyfunction!(api::plan, m)?)?;
+    m.add_function(wrap_pyfunction!(api::evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(api::policy_card, m)?)?;
+    m.add_function(wrap_pyfunction!(api::policy_action, m)?)?;
+    m.add_function(wrap_pyfunction!(api::scenario_toml, m)?)?;
+    m.add("OBS_SPEC_VERSION", planner::obs::OBS_SPEC_VERSION)?;
+    m.add("ACTION_NAMES", planner::policy_card::ACTION_NAMES.to_vec())?;
+    Ok(())
+}

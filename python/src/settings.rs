@@ -1,0 +1,173 @@
+//! What the Python arguments name, resolved once: the world (a scenario file or the paper's),
+//! the planning channel, the layouts, the model error; and each environment built from them the
+//! way the Rust trainer builds environment 0 of a run with the same seed
+//! ([`planner::env::MissionEnv::for_training`], [`planner::vec_env::training_layout_rng`]).
+
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use pyo3::PyResult;
+use pyo3::exceptions::PyValueError;
+use rand::rngs::StdRng;
+
+use inference::choice::PlanningChannel;
+use inference::ckm::DEFAULT_CKM;
+use planner::channel::ChannelModel;
+use planner::env::{MissionEnv, ModelError};
+use planner::layouts::LayoutConfig;
+use planner::named::Named;
+use planner::policy_actions::PolicyActions;
+use planner::scenario::{Scenario, World};
+use planner::vec_env::{LayoutSampler, random_layouts, training_layout_rng};
+
+use crate::errors::{not_found, value};
+
+/// The environment a Python `MissionEnv` steps.
+pub type Env = MissionEnv<Arc<dyn ChannelModel>>;
+
+/// The scenario file `scenario` (or the paper's), built.
+pub fn world(scenario: Option<&str>) -> PyResult<World> {
+    let s = match scenario {
+        None => Scenario::paper(),
+        Some(p) => {
+            let path = Path::new(p);
+            if !path.exists() {
+                return Err(not_found("scenario file", path));
+            }
+            Scenario::load(path).map_err(value)?
+        }
+    };
+    s.build().map_err(value)
+}
+
+/// The planning channel `name` (`a2g`, `truth`, `ckm`); `ckm` is the CKM file for `ckm` (the
+/// shipped one if `None`) and must not be given for another channel.
+pub fn channel(world: &World, name: &str, ckm: Option<&str>) -> PyResult<Arc<dyn ChannelModel>> {
+    let choice = PlanningChannel::from_name(name).map_err(value)?;
+    if ckm.is_some() && choice != PlanningChannel::Ckm {
+        return Err(PyValueError::new_err(format!(
+            "ckm= names a CKM file, which only channel=\"ckm\" reads (channel is {name:?})"
+        )));
+    }
+    let path = PathBuf::from(ckm.unwrap_or(DEFAULT_CKM));
+    if ckm.is_some() && !path.exists() {
+        return Err(not_found("CKM file", &path));
+    }
+    // As the trainer: one CKM call takes every GU slot of the observation.
+    let batch = world.scenario.env.max_gus;
+    inference::channel::planning_channel(world, &choice.choice(&path), batch).map_err(value)
+}
+
+/// Where a new episode's GUs come from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Layouts {
+    /// A random layout per episode (the trainer's: [`planner::layouts::random_layout`]).
+    Random(LayoutConfig),
+    /// The scenario's own layout every episode.
+    Fixed,
+}
+
+impl Layouts {
+    /// `"random"` (`gus` = (min, max) GUs per layout, else the scenario's count) or `"fixed"`.
+    pub fn parse(world: &World, name: &str, gus: Option<(usize, usize)>) -> PyResult<Self> {
+        let max_slots = world.scenario.env.max_gus;
+        match (name, gus) {
+            ("fixed", None) => Ok(Layouts::Fixed),
+            ("fixed", Some(_)) => Err(PyValueError::new_err(
+                "gus= sets the GU count of random layouts; layouts=\"fixed\" flies the scenario's own",
+            )),
+            ("random", None) => Ok(Layouts::Random(LayoutConfig::like(world))),
+            ("random", Some((lo, hi))) if 1 <= lo && lo <= hi && hi <= max_slots => {
+                Ok(Layouts::Random(LayoutConfig {
+                    min_gus: lo,
+                    max_gus: hi,
+                }))
+            }
+            ("random", Some((lo, hi))) => Err(PyValueError::new_err(format!(
+                "gus=({lo}, {hi}): need 1 <= min <= max <= {max_slots} (the observation's GU slots)"
+            ))),
+            (other, _) => Err(PyValueError::new_err(format!(
+                "unknown layouts {other:?} (expected one of: random, fixed)"
+            ))),
+        }
+    }
+}
+
+/// Everything an environment is built from.
+#[derive(Clone)]
+pub struct Settings {
+    pub world: Arc<World>,
+    pub channel: Arc<dyn ChannelModel>,
+    pub layouts: Layouts,
+    /// The trainer's model error ([`ModelError::training`]); 0 for none.
+    pub model_error_db: f64,
+}
+
+impl std::fmt::Debug for Settings {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Settings")
+            .field("scenario", &self.world.scenario.name)
+            .field("channel", &self.channel.name())
+            .field("layouts", &self.layouts)
+            .field("model_error_db", &self.model_error_db)
+            .finish()
+    }
+}
+
+impl Settings {
+    pub fn new(
+        scenario: Option<&str>,
+        channel_name: &str,
+        ckm: Option<&str>,
+        layouts: &str,
+        gus: Option<(usize, usize)>,
+        model_error_db: f64,
+    ) -> PyResult<Self> {
+        if !(model_error_db.is_finite() && model_error_db >= 0.0) {
+            return Err(PyValueError::new_err(format!(
+                "model_error_db={model_error_db}: expected a finite number of dB >= 0"
+            )));
+        }
+        let world = world(scenario)?;
+        let channel = channel(&world, channel_name, ckm)?;
+        let layouts = Layouts::parse(&world, layouts, gus)?;
+        Ok(Settings {
+            world: Arc::new(world),
+            channel,
+            layouts,
+            model_error_db,
+        })
+    }
+
+    /// The sampler of new episodes' GUs.
+    pub fn sampler(&self) -> Box<LayoutSampler> {
+        match self.layouts {
+            Layouts::Random(cfg) => random_layouts(&self.world, cfg),
+            Layouts::Fixed => {
+                let gus = self.world.gus_enu_m.clone();
+                Box::new(move |_: &mut StdRng| gus.clone())
+            }
+        }
+    }
+
+    /// The environment seeded `seed` and its layout stream, not yet reset to a layout of it:
+    /// environment 0 of a Rust training run seeded `seed`.
+    pub fn env(&self, seed: u64) -> PyResult<(Env, StdRng)> {
+        let error = ModelError::training(
+            self.model_error_db,
+            ModelError::TRAINING_DECORRELATION_M,
+            seed,
+            ModelError::TRAINING_LABEL,
+            0,
+        );
+        let env = MissionEnv::for_training(
+            &self.world,
+            self.channel.clone(),
+            self.world.scenario.env,
+            PolicyActions::default(),
+            error,
+        )
+        .map_err(value)?;
+        Ok((env, training_layout_rng(seed, 0)))
+    }
+}
