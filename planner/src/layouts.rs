@@ -52,6 +52,10 @@ pub fn random_layout(
         .collect()
 }
 
+/// The seed of the evaluation layouts every report uses (`ckmpilot-train eval-policy`,
+/// `reproduce`, the Python package's `plan(layout=k)`).
+pub const EVAL_LAYOUT_SEED: u64 = 2026;
+
 /// `n` held-out evaluation layouts with the scenario's GU count, the same for the same `seed`.
 pub fn held_out(world: &World, n: usize, seed: u64) -> Option<Vec<Vec<Vector3<f64>>>> {
     let mut rng = StdRng::seed_from_u64(derive_seed(seed, "held-out-layouts"));

@@ -15,6 +15,7 @@ use inference::choice::{PlannerChoice, PlannerKind};
 use inference::policy::PolicyModel;
 use planner::export::summary::{PlanSummary, score};
 use planner::kinematics::heading_pitch_of;
+use planner::layouts::EVAL_LAYOUT_SEED;
 use planner::mission::MissionParams;
 use planner::named::Named;
 use planner::obs::ObsSpec;
@@ -23,7 +24,7 @@ use planner::policy_card::{ObsNorm, PolicyCard, PolicyProvenance, TrainedFor};
 use planner::trajectory::{Trajectory, TrajectoryPoint};
 
 use crate::errors::{not_found, runtime, value};
-use crate::settings::{channel, world};
+use crate::settings::{channel, world, world_on_layout};
 
 fn to_json<T: serde::Serialize>(v: &T) -> PyResult<String> {
     serde_json::to_string(v).map_err(runtime)
@@ -33,7 +34,8 @@ fn to_json<T: serde::Serialize>(v: &T) -> PyResult<String> {
 /// flies it in the mission environment with the ground truth deciding delivery, and returns the
 /// summary JSON `ckmpilot plan --engine mdp --json` prints.
 #[pyfunction]
-#[pyo3(signature = (scenario=None, planner="heuristic", channel="a2g", ckm=None, policy=None))]
+#[pyo3(signature = (scenario=None, planner="heuristic", channel="a2g", ckm=None, policy=None, layout=None, layout_seed=EVAL_LAYOUT_SEED))]
+#[allow(clippy::too_many_arguments)]
 pub fn plan(
     py: Python<'_>,
     scenario: Option<&str>,
@@ -41,8 +43,10 @@ pub fn plan(
     channel: &str,
     ckm: Option<&str>,
     policy: Option<&str>,
+    layout: Option<usize>,
+    layout_seed: u64,
 ) -> PyResult<String> {
-    let world = world(scenario)?;
+    let world = world_on_layout(scenario, layout, layout_seed)?;
     let planning = self::channel(&world, channel, ckm)?;
     let kind = PlannerKind::from_name(planner).map_err(value)?;
     if let Some(p) = policy {
@@ -74,14 +78,16 @@ pub fn plan(
 /// tx_power_dbm. Velocities (and heading, pitch) are the differences of the positions, from the
 /// start point. Returns the summary JSON `ckmpilot plan` writes.
 #[pyfunction]
-#[pyo3(signature = (points, scenario=None, planner="python", planning_channel="unknown"))]
+#[pyo3(signature = (points, scenario=None, planner="python", planning_channel="unknown", layout=None, layout_seed=EVAL_LAYOUT_SEED))]
 pub fn evaluate(
     points: PyReadonlyArray2<'_, f64>,
     scenario: Option<&str>,
     planner: &str,
     planning_channel: &str,
+    layout: Option<usize>,
+    layout_seed: u64,
 ) -> PyResult<String> {
-    let world = world(scenario)?;
+    let world = world_on_layout(scenario, layout, layout_seed)?;
     let shape = points.shape().to_vec();
     if shape.len() != 2 || shape[1] != 5 || shape[0] == 0 {
         return Err(PyValueError::new_err(format!(
@@ -202,6 +208,23 @@ pub fn policy_action(
     let mission = TrainedFor::of(&MissionParams::from_world(&world), env.power_range_db);
     let mut model = PolicyModel::load(&path, ObsSpec::new(env.max_gus), &mission).map_err(value)?;
     Ok(model.action(obs.as_slice()?).map_err(value)?.to_vec())
+}
+
+/// The GUs (ENU m) of held-out evaluation layouts `0..n` seeded `seed`, one n_gus × 3 list each.
+#[pyfunction]
+#[pyo3(signature = (n, scenario=None, seed=EVAL_LAYOUT_SEED))]
+pub fn held_out_layouts(
+    n: usize,
+    scenario: Option<&str>,
+    seed: u64,
+) -> PyResult<Vec<Vec<[f64; 3]>>> {
+    let w = world(scenario)?;
+    let layouts = planner::layouts::held_out(&w, n, seed)
+        .ok_or_else(|| PyValueError::new_err("the site has no room for the held-out layouts"))?;
+    Ok(layouts
+        .iter()
+        .map(|l| l.iter().map(|g| [g.x, g.y, g.z]).collect())
+        .collect())
 }
 
 /// The resolved scenario (the paper's if None) as TOML.

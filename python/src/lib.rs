@@ -19,7 +19,9 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(api::evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(api::policy_card, m)?)?;
     m.add_function(wrap_pyfunction!(api::policy_action, m)?)?;
+    m.add_function(wrap_pyfunction!(api::held_out_layouts, m)?)?;
     m.add_function(wrap_pyfunction!(api::scenario_toml, m)?)?;
+    m.add("EVAL_LAYOUT_SEED", planner::layouts::EVAL_LAYOUT_SEED)?;
     m.add("OBS_SPEC_VERSION", planner::obs::OBS_SPEC_VERSION)?;
     m.add("ACTION_NAMES", planner::policy_card::ACTION_NAMES.to_vec())?;
     Ok(())

@@ -40,6 +40,26 @@ pub fn world(scenario: Option<&str>) -> PyResult<World> {
     s.build().map_err(value)
 }
 
+/// [`world`] with its GUs replaced by held-out evaluation layout `layout` (0-based) of those
+/// seeded `seed` ([`planner::layouts::held_out`]: `ckmpilot-train eval-policy --seed` flies the
+/// same ones); the scenario's own GUs if `layout` is None.
+pub fn world_on_layout(
+    scenario: Option<&str>,
+    layout: Option<usize>,
+    seed: u64,
+) -> PyResult<World> {
+    let mut w = world(scenario)?;
+    if let Some(k) = layout {
+        let layouts = planner::layouts::held_out(&w, k + 1, seed).ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "the site has no room for held-out layout {k} (seed {seed}): too few street points"
+            ))
+        })?;
+        w.gus_enu_m = layouts[k].clone();
+    }
+    Ok(w)
+}
+
 /// The planning channel `name` (`a2g`, `truth`, `ckm`); `ckm` is the CKM file for `ckm` (the
 /// shipped one if `None`) and must not be given for another channel.
 pub fn channel(world: &World, name: &str, ckm: Option<&str>) -> PyResult<Arc<dyn ChannelModel>> {

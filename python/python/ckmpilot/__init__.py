@@ -20,32 +20,55 @@ from .env import MissionEnv, MissionVectorEnv, register
 OBS_SPEC_VERSION = _native.OBS_SPEC_VERSION
 ACTION_NAMES = tuple(_native.ACTION_NAMES)
 
-__all__ = ["MissionEnv", "MissionVectorEnv", "plan", "evaluate", "policy_card",
+__all__ = ["MissionEnv", "MissionVectorEnv", "plan", "evaluate", "held_out_layouts", "policy_card",
            "write_policy_card", "policy_action", "scenario_toml", "OBS_SPEC_VERSION",
-           "ACTION_NAMES"]
+           "ACTION_NAMES", "EVAL_LAYOUT_SEED"]
 
 
 def _path(p):
     return None if p is None else str(Path(p))
 
 
-def plan(scenario=None, planner="heuristic", channel="a2g", ckm=None, policy=None):
+EVAL_LAYOUT_SEED = _native.EVAL_LAYOUT_SEED
+
+
+def _layout(layout):
+    if layout is None:
+        return None
+    if isinstance(layout, bool) or not isinstance(layout, (int, np.integer)) or layout < 0:
+        raise ValueError(f"layout {layout!r}: expected the index (>= 0) of a held-out layout")
+    return int(layout)
+
+
+def plan(scenario=None, planner="heuristic", channel="a2g", ckm=None, policy=None, layout=None,
+         layout_seed=EVAL_LAYOUT_SEED):
     """Plans ``scenario``'s mission (a scenario TOML file; None: the paper's) with ``planner``
     (heuristic, closed-tour, los-BCD, los-BCD-loose, policy) planning over ``channel`` (a2g,
     truth, ckm; ``ckm``: the CKM file, default the shipped one; ``policy``: the ONNX policy),
     flies it with the ground truth deciding delivery and returns the summary dict that
-    ``ckmpilot plan --engine mdp --json`` prints."""
-    return json.loads(_native.plan(_path(scenario), planner, channel, _path(ckm), _path(policy)))
+    ``ckmpilot plan --engine mdp --json`` prints. ``layout=k``: the GUs of held-out layout k
+    (seeded ``layout_seed``; ``ckmpilot-train eval-policy`` flies the same ones) instead of the
+    scenario's."""
+    return json.loads(_native.plan(_path(scenario), planner, channel, _path(ckm), _path(policy),
+                                   _layout(layout), int(layout_seed)))
 
 
-def evaluate(points, scenario=None, planner="python", planning_channel="unknown"):
+def evaluate(points, scenario=None, planner="python", planning_channel="unknown", layout=None,
+             layout_seed=EVAL_LAYOUT_SEED):
     """Scores a trajectory under the ground truth and returns the summary dict ``ckmpilot plan``
     writes. ``points``: T x 5, one row per step of the mission's dt starting at t = dt:
-    t_s, x_enu_m, y_enu_m, z_enu_m, tx_power_dbm (ENU metres from the scenario's origin)."""
+    t_s, x_enu_m, y_enu_m, z_enu_m, tx_power_dbm (ENU metres from the scenario's origin).
+    ``layout``: as in ``plan``."""
     a = np.ascontiguousarray(points, dtype=np.float64)
     if a.ndim != 2:
         raise ValueError(f"points have {a.ndim} dimensions, expected T x 5")
-    return json.loads(_native.evaluate(a, _path(scenario), planner, planning_channel))
+    return json.loads(_native.evaluate(a, _path(scenario), planner, planning_channel,
+                                       _layout(layout), int(layout_seed)))
+
+
+def held_out_layouts(n, scenario=None, seed=EVAL_LAYOUT_SEED):
+    """The GU positions (ENU m) of held-out evaluation layouts 0..n-1, an n_gus x 3 array each."""
+    return [np.array(g) for g in _native.held_out_layouts(int(n), _path(scenario), int(seed))]
 
 
 def policy_card(scenario=None, channel="a2g", producer="python", seed=0, hidden=(), params=0,

@@ -32,7 +32,7 @@ pub struct EvalPolicyArgs {
     #[arg(long, default_value_t = 20)]
     layouts: usize,
     /// Seed of the held-out layouts.
-    #[arg(long, default_value_t = 2026)]
+    #[arg(long, default_value_t = planner::layouts::EVAL_LAYOUT_SEED)]
     seed: u64,
     #[arg(long, default_value = "out/eval-policy")]
     out: PathBuf,

@@ -39,7 +39,7 @@ pub struct ReproduceArgs {
     #[arg(long)]
     layouts: Option<usize>,
     /// Seed of the held-out layouts.
-    #[arg(long, default_value_t = 2026)]
+    #[arg(long, default_value_t = planner::layouts::EVAL_LAYOUT_SEED)]
     seed: u64,
 }
 
