@@ -115,7 +115,7 @@ impl Env {
         gus: Option<(usize, usize)>,
     ) -> PyResult<Self> {
         let settings = Settings::new(scenario, channel, ckm, layouts, gus, model_error_db)?;
-        let (env, rng) = settings.env(seed)?;
+        let (env, rng) = settings.env(seed, false)?;
         let dim = env.spec().dim();
         Ok(Env {
             sampler: settings.sampler(),
@@ -137,7 +137,7 @@ impl Env {
         seed: Option<u64>,
     ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyDict>)> {
         if let Some(s) = seed {
-            (self.env, self.rng) = self.settings.env(s)?;
+            (self.env, self.rng) = self.settings.env(s, false)?;
         }
         let gus = (self.sampler)(&mut self.rng);
         self.env.reset(gus).map_err(value)?;
@@ -341,7 +341,7 @@ impl VecEnv {
         });
         if let Some(s) = reseed {
             let pairs = (0..self.n)
-                .map(|k| self.settings.env(s.wrapping_add(k as u64)))
+                .map(|k| self.settings.env(s.wrapping_add(k as u64), true))
                 .collect::<PyResult<Vec<_>>>()?;
             self.venv = Some(
                 planner::vec_env::VecEnv::with_rngs(pairs, self.settings.sampler())

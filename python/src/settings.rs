@@ -10,6 +10,7 @@ use pyo3::PyResult;
 use pyo3::exceptions::PyValueError;
 use rand::rngs::StdRng;
 
+use inference::channel::ChannelChoice;
 use inference::choice::PlanningChannel;
 use inference::ckm::DEFAULT_CKM;
 use planner::channel::ChannelModel;
@@ -63,6 +64,11 @@ pub fn world_on_layout(
 /// The planning channel `name` (`a2g`, `truth`, `ckm`); `ckm` is the CKM file for `ckm` (the
 /// shipped one if `None`) and must not be given for another channel.
 pub fn channel(world: &World, name: &str, ckm: Option<&str>) -> PyResult<Arc<dyn ChannelModel>> {
+    build(world, &channel_choice(name, ckm)?)
+}
+
+/// The channel `name` (with the CKM file `ckm`) to build, checked.
+fn channel_choice(name: &str, ckm: Option<&str>) -> PyResult<ChannelChoice> {
     let choice = PlanningChannel::from_name(name).map_err(value)?;
     if ckm.is_some() && choice != PlanningChannel::Ckm {
         return Err(PyValueError::new_err(format!(
@@ -73,9 +79,13 @@ pub fn channel(world: &World, name: &str, ckm: Option<&str>) -> PyResult<Arc<dyn
     if ckm.is_some() && !path.exists() {
         return Err(not_found("CKM file", &path));
     }
-    // As the trainer: one CKM call takes every GU slot of the observation.
+    Ok(choice.choice(&path))
+}
+
+/// One instance of `choice` for `world`: as the trainer, one CKM call takes every GU slot.
+fn build(world: &World, choice: &ChannelChoice) -> PyResult<Arc<dyn ChannelModel>> {
     let batch = world.scenario.env.max_gus;
-    inference::channel::planning_channel(world, &choice.choice(&path), batch).map_err(value)
+    inference::channel::planning_channel(world, choice, batch).map_err(value)
 }
 
 /// Where a new episode's GUs come from.
@@ -118,6 +128,9 @@ impl Layouts {
 pub struct Settings {
     pub world: Arc<World>,
     pub channel: Arc<dyn ChannelModel>,
+    /// How to build another instance of it (one per environment of a vector, as the trainer
+    /// does: a CKM instance is not shared between threads).
+    pub channel_choice: ChannelChoice,
     pub layouts: Layouts,
     /// The trainer's model error ([`ModelError::training`]); 0 for none.
     pub model_error_db: f64,
@@ -149,11 +162,13 @@ impl Settings {
             )));
         }
         let world = world(scenario)?;
-        let channel = channel(&world, channel_name, ckm)?;
+        let channel_choice = channel_choice(channel_name, ckm)?;
+        let channel = build(&world, &channel_choice)?;
         let layouts = Layouts::parse(&world, layouts, gus)?;
         Ok(Settings {
             world: Arc::new(world),
             channel,
+            channel_choice,
             layouts,
             model_error_db,
         })
@@ -171,8 +186,14 @@ impl Settings {
     }
 
     /// The environment seeded `seed` and its layout stream, not yet reset to a layout of it:
-    /// environment 0 of a Rust training run seeded `seed`.
-    pub fn env(&self, seed: u64) -> PyResult<(Env, StdRng)> {
+    /// environment 0 of a Rust training run seeded `seed`. `own_channel`: over an instance of
+    /// the channel of its own, else over [`Settings::channel`].
+    pub fn env(&self, seed: u64, own_channel: bool) -> PyResult<(Env, StdRng)> {
+        let channel = if own_channel {
+            build(&self.world, &self.channel_choice)?
+        } else {
+            self.channel.clone()
+        };
         let error = ModelError::training(
             self.model_error_db,
             ModelError::TRAINING_DECORRELATION_M,
@@ -182,7 +203,7 @@ impl Settings {
         );
         let env = MissionEnv::for_training(
             &self.world,
-            self.channel.clone(),
+            channel,
             self.world.scenario.env,
             PolicyActions::default(),
             error,

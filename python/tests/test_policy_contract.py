@@ -66,12 +66,14 @@ def test_the_agent_flies_a_python_policy(bins, tmp_path):
     assert {k: v for k, v in mdp.items() if k != "plan_time_s"} == \
         {k: v for k, v in want.items() if k != "plan_time_s"}
     assert mdp["planner"].startswith("ppo-a2g")
-    # The onboard control loop (`ckmpilot fly`'s) against the simulated autopilot.
-    flown = json.loads(bins("ckmpilot", "plan", "--planner", "policy", "--policy", path,
-                            "--json", "--out", tmp_path / "loop", ok_codes=(0, 1)))
-    assert flown["planner"] == mdp["planner"]
-    assert len(flown["delivered_bits"]) == len(mdp["delivered_bits"])
-    assert sum(flown["delivered_bits"]) > 0, "the policy flew and delivered data"
+    # `ckmpilot demo`: the onboard agent (`ckmpilot fly`'s control loop and supervisor) flies
+    # it over MAVLink on UDP loopback against the simulated autopilot. Exit 5: the mission did
+    # not complete in T_max, which this untrained policy may well not.
+    bins("ckmpilot", "demo", "--planner", "policy", "--policy", path, "--channel", "a2g",
+         "--virtual-time", "--out", tmp_path / "demo", ok_codes=(0, 5))
+    flight = json.loads((tmp_path / "demo" / "flight.json").read_text())
+    assert flight["planner"] == "ppo-a2g" and flight["planning_channel"] == "a2g"
+    assert flight["setpoints_sent"] > 100 and flight["gus_done"] > 0, flight
 
 
 def test_a_card_for_another_mission_is_refused(tmp_path):
