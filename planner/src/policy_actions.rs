@@ -32,6 +32,12 @@ pub struct PolicyActions {
     /// the flown speed faster than a_max, which the evaluation counts as a violation).
     #[serde(default)]
     pub fence_braking: bool,
+    /// Move the commanded velocity (speed and direction together) from the current one by at
+    /// most a_max·dt per step ([`limit_velocity_change`]), so the step can be flown by an
+    /// autopilot whose acceleration is limited as a vector (the supervisor's rule), not only
+    /// along the path as in the DCM kinematics, where the heading may jump.
+    #[serde(default)]
+    pub feasible_accel: bool,
     /// A deadlock breaker ([`StallGuard`]): after this long slower than
     /// V_max/5 without data to the target GU, fly to the point above it at H_min (a vertical path
     /// from a street is never blocked) until it receives data again. A deterministic policy can
@@ -46,6 +52,7 @@ impl Default for PolicyActions {
             max_turn_rad: Some(std::f64::consts::FRAC_PI_4),
             auto_return: true,
             fence_braking: true,
+            feasible_accel: false,
             stall_rescue_s: Some(5.0),
         }
     }
@@ -57,6 +64,7 @@ impl PolicyActions {
         max_turn_rad: None,
         auto_return: false,
         fence_braking: false,
+        feasible_accel: false,
         stall_rescue_s: None,
     };
 
@@ -76,7 +84,9 @@ impl PolicyActions {
             };
             out[1] = wrap_pi(state.yaw_rad + a1 * turn) / PI;
         }
-        if self.fence_braking {
+        if self.feasible_accel {
+            out = limit_velocity_change(&out, state, p, self.fence_braking);
+        } else if self.fence_braking {
             out = brake_for_fence(&out, state, p);
         }
         out
@@ -102,6 +112,19 @@ impl PolicyActions {
     }
 }
 
+/// The velocities (per axis, ENU m/s) from which the UAV at `state` can still stop before each
+/// wall of the flight box ([`max_approach_speed_mps`]): `(lowest, highest)` per axis.
+pub fn fence_velocity_box(state: &UavState, p: &MissionParams) -> (Vector3<f64>, Vector3<f64>) {
+    let (v_max, a_max) = (p.limits.v_max_mps, p.limits.a_max_mps2);
+    let q = state.pos_enu_m;
+    let f = &p.fence;
+    let cap = |room: f64| max_approach_speed_mps(room, a_max, p.dt_s, v_max);
+    (
+        Vector3::from_fn(|k, _| -cap(q[k] - f.min_enu_m[k])),
+        Vector3::from_fn(|k, _| cap(f.max_enu_m[k] - q[k])),
+    )
+}
+
 /// `a` with its velocity `V·(cos ψ cos θ, sin ψ cos θ, −sin θ)` capped per axis at the speed
 /// from which the UAV can still stop before that axis's wall ([`max_approach_speed_mps`]).
 /// The speed cannot drop by more than `a_max·dt` in one step, so when the capped velocity is
@@ -123,16 +146,8 @@ fn brake_for_fence(
         .speed_mps
         .clamp(slowest, (state.speed_mps + dv).min(v_max));
     let v = speed * Vector3::new(hc * pc, hs * pc, -ps);
-    let q = state.pos_enu_m;
-    let f = &p.fence;
-    let cap = |k: usize, toward_max: bool| {
-        let room = if toward_max {
-            f.max_enu_m[k] - q[k]
-        } else {
-            q[k] - f.min_enu_m[k]
-        };
-        max_approach_speed_mps(room, a_max, p.dt_s, v_max)
-    };
+    let (lo_box, hi_box) = fence_velocity_box(state, p);
+    let cap = |k: usize, toward_max: bool| if toward_max { hi_box[k] } else { -lo_box[k] };
     let clamp = |x: f64, k: usize| x.clamp(-cap(k, false), cap(k, true));
     let mut w = Vector3::from_fn(|k, _| clamp(v[k], k));
     if w == v {
@@ -203,15 +218,79 @@ fn brake_for_fence(
         }
         w[k] = if w[k] <= 0.0 { mag } else { -mag };
     }
-    let speed = w.norm();
-    let (w_heading, w_pitch) = heading_pitch_of(&w);
-    let heading = if w.xy().norm() > 1e-9 {
-        w_heading
+    action_of_velocity(&w, act.heading_rad, a[3], v_max)
+}
+
+/// The planner action flying velocity `v` (ENU m/s) with power action `a3`; `heading_rad` where
+/// `v` has no horizontal part.
+fn action_of_velocity(
+    v: &Vector3<f64>,
+    heading_rad: f64,
+    a3: f64,
+    v_max: f64,
+) -> [f64; ACTION_DIM] {
+    let speed = v.norm().min(v_max);
+    let (v_heading, v_pitch) = heading_pitch_of(v);
+    let heading = if v.xy().norm() > 1e-9 {
+        v_heading
     } else {
-        act.heading_rad
+        heading_rad
     };
-    let pitch = if speed > 1e-9 { w_pitch } else { 0.0 };
-    action_from_physical(speed, heading, pitch, a[3], v_max)
+    let pitch = if speed > 1e-9 { v_pitch } else { 0.0 };
+    action_from_physical(speed, heading, pitch, a3, v_max)
+}
+
+/// `a` (a planner action) with its velocity `V·(cos ψ cos θ, sin ψ cos θ, −sin θ)` moved from
+/// the current one towards it by at most a_max·dt (inside that reach, `a` unchanged): speed and
+/// direction change together within the acceleration limit. With `fence`, the velocity also
+/// stays where the UAV can still stop before every wall ([`fence_velocity_box`]): from the
+/// fence-safe velocity nearest the current one as far towards the (fence-capped) wanted one as
+/// the reach allows; if even that nearest safe velocity is beyond the reach (heading fast into a
+/// wall or corner), the fence wins: [`brake_for_fence`].
+pub fn limit_velocity_change(
+    a: &[f64; ACTION_DIM],
+    state: &UavState,
+    p: &MissionParams,
+    fence: bool,
+) -> [f64; ACTION_DIM] {
+    let v_max = p.limits.v_max_mps;
+    let act = map_action(a, v_max, p.p_max_dbm, 0.0);
+    let (ps, pc) = act.pitch_rad.sin_cos();
+    let (hs, hc) = act.heading_rad.sin_cos();
+    let mut want = act.speed_mps * Vector3::new(hc * pc, hs * pc, -ps);
+    let now = state.vel_enu_mps();
+    let mut from = now;
+    if fence {
+        let (lo, hi) = fence_velocity_box(state, p);
+        let inside = |v: Vector3<f64>| Vector3::from_fn(|k, _| v[k].clamp(lo[k], hi[k]));
+        want = inside(want);
+        from = inside(now);
+    }
+    let reach = p.limits.a_max_mps2 * p.dt_s;
+    let v = if (want - now).norm() <= reach {
+        if want == act.speed_mps * Vector3::new(hc * pc, hs * pc, -ps) {
+            return *a;
+        }
+        want
+    } else if (from - now).norm() >= reach {
+        // Beyond the reach even to stay safe: the fence wins, and the speed may not drop by
+        // more than a_max·dt in one step (the kinematics), so brake the way the fence braking
+        // does (turning along the walls).
+        return brake_for_fence(a, state, p);
+    } else {
+        // The largest λ ∈ [0, 1] with |from + λ·d − now| = reach, d = want − from (`from` is
+        // within reach, `want` beyond it; both are fence-safe, so is the segment between).
+        let (d, e) = (want - from, from - now);
+        let (dd, ed) = (d.norm_squared(), e.dot(&d));
+        let lambda = ((-ed
+            + (ed * ed - dd * (e.norm_squared() - reach * reach))
+                .max(0.0)
+                .sqrt())
+            / dd.max(1e-300))
+        .clamp(0.0, 1.0);
+        from + d * lambda
+    };
+    action_of_velocity(&v, act.heading_rad, a[3], v_max)
 }
 
 /// Runs a learned policy's raw actions under its [`PolicyActions`]: relative heading made
@@ -319,6 +398,7 @@ impl StallGuard {
 mod tests {
     use super::*;
     use proptest::prelude::*;
+    use std::f64::consts::FRAC_PI_2;
 
     fn params() -> &'static MissionParams {
         static P: std::sync::OnceLock<MissionParams> = std::sync::OnceLock::new();
@@ -349,6 +429,48 @@ mod tests {
                 prop_assert!((got.abs() - FRAC_PI_4).abs() < 1e-9 && got.signum() == turn.signum());
             }
             prop_assert_eq!((back[0], back[2], back[3]), (a0, a2, a3));
+        }
+
+        /// With `feasible_accel`, the commanded velocity never moves from the current one by
+        /// more than a_max·dt, whatever the policy asks (NaN and out-of-range values included),
+        /// and an action already within reach is left as it is.
+        #[test]
+        fn feasible_actions_never_exceed_a_max(
+            a0 in -1.5f64..1.5, a1 in -1.5f64..1.5, a2 in -1.5f64..1.5, a3 in -1.0f64..1.0,
+            nan in 0usize..6,
+            speed in 0.0f64..50.0, yaw in -PI..PI, pitch in -FRAC_PI_2..FRAC_PI_2,
+        ) {
+            let p = params();
+            let pa = PolicyActions {
+                feasible_accel: true,
+                fence_braking: false,
+                ..PolicyActions::default()
+            };
+            let state = UavState {
+                speed_mps: speed,
+                yaw_rad: yaw,
+                pitch_rad: pitch,
+                ..UavState::at_rest(Vector3::new(500.0, 500.0, 300.0))
+            };
+            let mut raw = [a0, a1, a2, a3];
+            if nan < 4 {
+                raw[nan] = f64::NAN;
+            }
+            let velocity = |a: &[f64; ACTION_DIM]| {
+                let m = map_action(a, p.limits.v_max_mps, p.p_max_dbm, 0.0);
+                let (ps, pc) = m.pitch_rad.sin_cos();
+                let (hs, hc) = m.heading_rad.sin_cos();
+                m.speed_mps * Vector3::new(hc * pc, hs * pc, -ps)
+            };
+            let reach = p.limits.a_max_mps2 * p.dt_s;
+            let out = pa.to_planner_action(&raw, &state, p);
+            let dv = (velocity(&out) - state.vel_enu_mps()).norm();
+            prop_assert!(dv <= reach * (1.0 + 1e-9) + 1e-9, "Δv {dv} > {reach}");
+            let unlimited = PolicyActions { feasible_accel: false, ..pa };
+            let free = unlimited.to_planner_action(&raw, &state, p);
+            if (velocity(&free) - state.vel_enu_mps()).norm() <= reach {
+                prop_assert!(out.iter().zip(free).all(|(x, y)| *x == y || (x.is_nan() && y.is_nan())));
+            }
         }
     }
 }

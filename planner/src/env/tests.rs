@@ -332,6 +332,7 @@ fn relative_heading_turns_from_the_current_heading_across_the_seam() {
         max_turn_rad: Some(FRAC_PI_2),
         auto_return: false,
         fence_braking: true,
+        feasible_accel: false,
         stall_rescue_s: None,
     };
     let p = MissionParams::from_world(&Scenario::paper().build().expect("world"));
@@ -442,6 +443,45 @@ proptest! {
             prop_assert!((s.speed_mps - before).abs() <= limits.a_max_mps2 * env.params().dt_s + 1e-9);
             prop_assert!(tr.info.action.tx_power_dbm <= 33.0 && tr.info.action.tx_power_dbm >= 3.0);
             prop_assert!(env.delivered_bits()[0] <= 40e6 + 1e-6);
+            if tr.terminated || tr.truncated { break; }
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+    /// With `feasible_accel` the flown velocity (speed and direction together) changes by at most
+    /// a_max·dt per step, fence braking included, and the fence is never touched; the one
+    /// exception is a step where even the nearest fence-safe velocity is beyond that reach
+    /// (heading fast into a corner): then the fence wins.
+    #[test]
+    fn feasible_policy_actions_fly_within_a_max_as_a_vector(
+        actions in prop::collection::vec(prop::array::uniform4(-1.0f64..1.0), 1..120),
+    ) {
+        let pa = PolicyActions {
+            feasible_accel: true,
+            auto_return: false,
+            stall_rescue_s: None,
+            ..PolicyActions::default()
+        };
+        let mut env = fspl_env([500.0, 500.0], 1e12).with_policy_actions(pa);
+        let p = env.params().clone();
+        let reach = p.limits.a_max_mps2 * p.dt_s;
+        let mut before = Vector3::zeros();
+        for a in actions {
+            let s = *env.state();
+            let (lo, hi) = crate::policy_actions::fence_velocity_box(&s, &p);
+            let now = s.vel_enu_mps();
+            let safe = Vector3::from_fn(|k, _| now[k].clamp(lo[k], hi[k]));
+            let fence_first = (safe - now).norm() >= reach;
+            let Ok(tr) = env.step(&a) else { break };
+            let dv = (tr.info.flown_vel_enu_mps - before).norm();
+            prop_assert!(
+                fence_first || dv <= reach * (1.0 + 1e-9) + 1e-9,
+                "Δv {dv} at {:?}", env.state().pos_enu_m
+            );
+            prop_assert!(!tr.info.fence_contact, "at {:?}", env.state().pos_enu_m);
+            before = tr.info.flown_vel_enu_mps;
             if tr.terminated || tr.truncated { break; }
         }
     }

@@ -95,6 +95,10 @@ struct PpoArgs {
     /// over it at H_min until it receives data, in training as in flight (0: off).
     #[arg(long, default_value_t = PolicyActions::default().stall_rescue_s.unwrap_or(0.0))]
     stall_rescue_s: f64,
+    /// Move the commanded velocity (speed and direction together) by at most a_max·dt per step,
+    /// so every step is flyable under a vector acceleration limit (the supervisor's).
+    #[arg(long)]
+    feasible_accel: bool,
     /// Validate on held-out layouts every this many updates.
     #[arg(long, default_value_t = SessionConfig::default().eval_every)]
     eval_every: usize,
@@ -185,6 +189,7 @@ impl PpoArgs {
                 max_turn_rad: (self.max_turn_deg > 0.0).then(|| self.max_turn_deg.to_radians()),
                 auto_return: !self.policy_flies_home,
                 fence_braking: true,
+                feasible_accel: self.feasible_accel,
                 stall_rescue_s: (self.stall_rescue_s > 0.0).then_some(self.stall_rescue_s),
             },
             model_error_db: self.model_error_db,
