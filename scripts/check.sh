@@ -39,6 +39,9 @@ python3 scripts/module-deps.py
 export RUSTC_WORKSPACE_WRAPPER="$(command -v clippy-driver)"
 export RUSTFLAGS="-D warnings"
 export CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target/check}"
+# The Python extension module (python/) is built as maturin builds it: not linked to a libpython
+# (the interpreter that loads it provides the symbols), so the tests below can load it.
+export PYO3_BUILD_EXTENSION_MODULE=1
 phase "clippy -D warnings + build of every target (cargo test --workspace --all-targets --no-run)"
 cargo test --workspace --all-targets --no-run
 
@@ -58,12 +61,21 @@ if [ "$status" -ne 0 ]; then
   exit "$status"
 fi
 
-# The Python package (python/): built by maturin from the same artifacts as the tests (dev
-# profile, this target dir and these flags), installed into .venv, tested by pytest against the
-# binaries just built.
-phase "python package: maturin build + install into .venv (python/)"
-PATH="$PWD/.venv/bin:$PATH" MATURIN_PEP517_ARGS="--profile dev" \
-  .venv/bin/python -m pip install --quiet --disable-pip-version-check --no-build-isolation ./python
+# The Python package (python/). Its extension module is the one the workspace build above made
+# (target/check/debug/lib_native.so, same flags and features): building it again through maturin
+# (`pip install ./python`) would resolve the dependencies' features for that one package and
+# rebuild tract and the rest (~7 min here). The package's metadata is checked by pip without a
+# build; the module and python/python/ckmpilot go into a folder .venv sees through a .pth file.
+phase "python package: metadata (pip --dry-run) and this build's extension module into .venv"
+PATH="$PWD/.venv/bin:$PATH" .venv/bin/python -m pip install --quiet --disable-pip-version-check \
+  --no-build-isolation --no-deps --dry-run ./python
+.venv/bin/python -m pip uninstall --quiet --yes ckmpilot 2>/dev/null || true
+pkg="$CARGO_TARGET_DIR/python-package"
+rm -rf "$pkg" && mkdir -p "$pkg/ckmpilot"
+cp python/python/ckmpilot/*.py "$pkg/ckmpilot/"
+cp "$CARGO_TARGET_DIR/debug/lib_native.so" "$pkg/ckmpilot/_native.abi3.so"
+site=$(.venv/bin/python -c 'import sysconfig; print(sysconfig.get_paths()["purelib"])')
+echo "$pkg" > "$site/ckmpilot-check.pth"
 phase "pytest python/tests"
 set +e
 CKMPILOT_BIN_DIR="$CARGO_TARGET_DIR/debug" .venv/bin/python -m pytest -q python/tests

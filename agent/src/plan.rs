@@ -10,7 +10,7 @@ use planner::bounds::LowerBound;
 use planner::channel::ChannelModel;
 use planner::env::EnvError;
 use planner::evaluate::Evaluation;
-use planner::export::summary::{PlanSummary, Scored, score};
+use planner::export::summary::{PlanSummary, Scored, score_plan};
 use planner::export::{ExportError, csv, geo, waypoints};
 use planner::geodesy::LocalFrame;
 use planner::kinematics::heading_pitch_of;
@@ -186,9 +186,7 @@ pub fn run(
     out: &Path,
 ) -> Result<PlanOutcome, PlanError> {
     let params = planner::mission::MissionParams::from_world(world);
-    let started = std::time::Instant::now();
-    let mut planner = choice.build(world, planning.as_ref())?;
-    let plan_time_s = started.elapsed().as_secs_f64();
+    let (mut planner, plan_time_s) = choice.build_timed(world, planning.as_ref())?;
     let (log, planner_report) = match engine {
         Engine::Mdp => {
             let log = planner::rollout::dry_run(world, planning.clone(), planner.as_mut())
@@ -205,10 +203,14 @@ pub fn run(
     let Scored {
         evaluation,
         lower_bound,
-        mut summary,
-    } = score(world, planning.name(), &log.trajectory);
-    summary.plan_time_s = Some(plan_time_s);
-    summary.planner_report = planner_report;
+        summary,
+    } = score_plan(
+        world,
+        planning.name(),
+        &log.trajectory,
+        plan_time_s,
+        planner_report,
+    );
 
     std::fs::create_dir_all(out).map_err(|source| PlanError::CreateDir {
         path: out.to_path_buf(),

@@ -28,6 +28,11 @@ pub enum ChoiceError {
     #[error(transparent)]
     Channel(Box<ChannelError>),
     #[error(
+        "--policy {} flies a policy, but --planner {planner} asks for another planner: give one of the two",
+        policy.display()
+    )]
+    PolicyWithPlanner { policy: PathBuf, planner: String },
+    #[error(
         "--planner {planner} is the paper's los-BCD baseline: it plans with the A2G model, not with \
          the planning channel {channel}; use --channel a2g"
     )]
@@ -115,6 +120,36 @@ impl PlannerChoice {
             (PlannerKind::Bcd, None) => PlannerChoice::Bcd(BcdVariant::Fixed),
             (PlannerKind::BcdLoose, None) => PlannerChoice::Bcd(BcdVariant::Loose),
         }
+    }
+
+    /// The planner asked for by a planner name and a policy file, either of them optional:
+    /// a policy file alone means the policy planner, neither means `default`; a policy file
+    /// with another planner is refused (the same rule for the command line and Python).
+    pub fn from_args(
+        kind: Option<PlannerKind>,
+        policy: Option<&Path>,
+        default: PlannerKind,
+    ) -> Result<Self, ChoiceError> {
+        if let (Some(k), Some(p)) = (kind, policy)
+            && k != PlannerKind::Policy
+        {
+            return Err(ChoiceError::PolicyWithPlanner {
+                policy: p.to_path_buf(),
+                planner: k.name().into(),
+            });
+        }
+        Ok(PlannerChoice::new(kind.unwrap_or(default), policy))
+    }
+
+    /// [`PlannerChoice::build`], timed: the planner and the wall time it took to plan, s.
+    pub fn build_timed(
+        &self,
+        world: &World,
+        planning: &dyn ChannelModel,
+    ) -> Result<(Box<dyn Planner>, f64), ChoiceError> {
+        let started = std::time::Instant::now();
+        let planner = self.build(world, planning)?;
+        Ok((planner, started.elapsed().as_secs_f64()))
     }
 
     /// The planner for `world`'s mission; the heuristic plans its tour with `planning`.

@@ -20,10 +20,10 @@ pub fn layout_rng(seed: u64) -> StdRng {
     StdRng::seed_from_u64(splitmix64(seed))
 }
 
-/// The layout stream of environment `k` of a run seeded `seed` ([`VecEnv::new`]; the Python
-/// package's environment seeded `seed` is environment 0).
-pub fn training_layout_rng(seed: u64, k: usize) -> StdRng {
-    layout_rng(seed ^ splitmix64(k as u64))
+/// The layout stream of environment `k` of a training run seeded `run_seed` (the trainer's
+/// environments; the Python package's environment seeded `run_seed` is environment 0).
+pub fn training_layout_rng(run_seed: u64, k: usize) -> StdRng {
+    layout_rng(crate::seed::derive_seed(run_seed, "ppo-layouts") ^ splitmix64(k as u64))
 }
 
 /// Random layouts of `cfg` in `world` (the scenario's own layout where the site has no room,
@@ -45,6 +45,10 @@ pub struct VecStep {
     /// the state it reached, before the reset (a time-out bootstraps its value); zeros for the
     /// others.
     pub final_obs: Vec<f32>,
+    /// For an environment whose episode ended this step: the mission time it reached and how
+    /// many GUs it had served (0 for the others).
+    pub final_time_s: Vec<f64>,
+    pub final_gus_finished: Vec<usize>,
 }
 
 /// `N` environments; a finished one is reset at once with a fresh layout, so the observation
@@ -64,7 +68,7 @@ impl<C> std::fmt::Debug for VecEnv<C> {
 }
 
 impl<C: ChannelModel> VecEnv<C> {
-    /// Environment `k`'s layouts come from its own RNG, [`training_layout_rng`]`(seed, k)`.
+    /// Environment `k`'s layouts come from its own RNG, [`layout_rng`]`(seed ^ splitmix64(k))`.
     pub fn new(
         envs: Vec<MissionEnv<C>>,
         sampler: Box<LayoutSampler>,
@@ -73,7 +77,7 @@ impl<C: ChannelModel> VecEnv<C> {
         let pairs = envs
             .into_iter()
             .enumerate()
-            .map(|(k, e)| (e, training_layout_rng(seed, k)))
+            .map(|(k, e)| (e, layout_rng(seed ^ splitmix64(k as u64))))
             .collect();
         VecEnv::with_rngs(pairs, sampler)
     }
@@ -143,6 +147,8 @@ impl<C: ChannelModel> VecEnv<C> {
         let sampler = &self.sampler;
         let dim = self.obs_dim();
         out.final_obs.resize(n * dim, 0.0);
+        out.final_time_s.resize(n, 0.0);
+        out.final_gus_finished.resize(n, 0);
         self.envs
             .par_iter_mut()
             .zip(self.rngs.par_iter_mut())
@@ -155,20 +161,29 @@ impl<C: ChannelModel> VecEnv<C> {
                     .zip(out.truncated.par_iter_mut()),
             )
             .zip(out.final_obs.par_chunks_mut(dim))
-            .try_for_each(|((((((env, rng), a), o), r), (term, trunc)), fin)| {
-                let tr = env.step(a)?;
-                *r = tr.reward;
-                *term = tr.terminated;
-                *trunc = tr.truncated;
-                if tr.terminated || tr.truncated {
-                    env.observe(fin);
-                    env.reset(sampler(rng))?;
-                } else {
-                    fin.fill(0.0);
-                }
-                env.observe(o);
-                Ok(())
-            })
+            .zip(
+                out.final_time_s
+                    .par_iter_mut()
+                    .zip(out.final_gus_finished.par_iter_mut()),
+            )
+            .try_for_each(
+                |(((((((env, rng), a), o), r), (term, trunc)), fin), (t, g))| {
+                    let tr = env.step(a)?;
+                    *r = tr.reward;
+                    *term = tr.terminated;
+                    *trunc = tr.truncated;
+                    if tr.terminated || tr.truncated {
+                        env.observe(fin);
+                        (*t, *g) = (env.time_s(), env.gus_finished());
+                        env.reset(sampler(rng))?;
+                    } else {
+                        fin.fill(0.0);
+                        (*t, *g) = (0.0, 0);
+                    }
+                    env.observe(o);
+                    Ok(())
+                },
+            )
     }
 }
 

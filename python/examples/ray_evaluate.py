@@ -34,7 +34,7 @@ def parse_method(text):
     if len(parts) < 2:
         raise argparse.ArgumentTypeError(
             f"{text!r}: expected PLANNER:CHANNEL or policy:CHANNEL:FILE.onnx")
-    return {"planner": parts[0], "channel": parts[1],
+    return {"label": text, "planner": parts[0], "channel": parts[1],
             "policy": parts[2] if len(parts) == 3 else None}
 
 
@@ -42,8 +42,9 @@ def fly(method, layout, seed, scenario=None):
     """One mission: the fields of the summary the table needs."""
     s = ckmpilot.plan(scenario, planner=method["planner"], channel=method["channel"],
                       policy=method["policy"], layout=layout, layout_seed=seed)
-    return {"method": s["planner"], "layout": layout, "success": s["success"],
-            "mission_time_s": s["mission_time_s"], "lower_bound_s": s["lower_bound_s"]}
+    return {"method": method["label"], "planner": s["planner"], "layout": layout,
+            "success": s["success"], "mission_time_s": s["mission_time_s"],
+            "lower_bound_s": s["lower_bound_s"]}
 
 
 fly_remote = ray.remote(num_cpus=1)(fly)

@@ -15,8 +15,11 @@ does not install.
 """
 
 import argparse
+import itertools
 import json
 from pathlib import Path
+
+import gymnasium
 
 import ray
 from ray import tune
@@ -29,10 +32,29 @@ import ckmpilot
 ENV = "ckmpilot-mission"
 
 
+class SpreadSeeds(gymnasium.Wrapper):
+    """RLlib resets sub-environment i of env runner w with ``seed + w + i``, so runners (and
+    the trials of a seed sweep) would share streams: mix the runner, the environment's number in
+    this process and the trial's seed into one seed per environment instead."""
+
+    def __init__(self, env, offset):
+        super().__init__(env)
+        self.offset = offset
+
+    def reset(self, *, seed=None, options=None):
+        if seed is not None:
+            seed = (seed * 1_000_003 + self.offset) % 2**63
+        return self.env.reset(seed=seed, options=options)
+
+
+_made = itertools.count()
+
+
 def make_env(cfg):
-    # Each env runner seeds its own stream: worker and vector indices keep them apart.
-    seed = int(cfg.get("seed", 0)) * 1000 + 16 * cfg.worker_index + cfg.vector_index
-    return ckmpilot.MissionEnv(channel=cfg.get("channel", "a2g"), ckm=cfg.get("ckm"), seed=seed)
+    offset = 10_007 * cfg.worker_index + next(_made)
+    env = ckmpilot.MissionEnv(channel=cfg.get("channel", "a2g"), ckm=cfg.get("ckm"),
+                              seed=int(cfg.get("seed", 0)) * 1_000_003 + offset)
+    return SpreadSeeds(env, offset)
 
 
 def config(channel, ckm, seed, env_runners):

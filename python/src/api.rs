@@ -4,16 +4,16 @@
 //! (an exported policy run by tract, as `ckmpilot fly` runs it) and `scenario_toml`.
 
 use std::path::{Path, PathBuf};
-use std::time::Instant;
 
 use nalgebra::Vector3;
 use numpy::{PyReadonlyArray1, PyReadonlyArray2, PyUntypedArrayMethods};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 
-use inference::choice::{PlannerChoice, PlannerKind};
+use inference::choice::{PlannerChoice, PlannerKind, PlanningChannel, planning_channel};
+use inference::ckm::DEFAULT_CKM;
 use inference::policy::PolicyModel;
-use planner::export::summary::{PlanSummary, score};
+use planner::export::summary::{HeldOutLayout, PlanSummary, score, score_plan};
 use planner::kinematics::heading_pitch_of;
 use planner::layouts::EVAL_LAYOUT_SEED;
 use planner::mission::MissionParams;
@@ -23,52 +23,63 @@ use planner::policy_actions::PolicyActions;
 use planner::policy_card::{ObsNorm, PolicyCard, PolicyProvenance, TrainedFor};
 use planner::trajectory::{Trajectory, TrajectoryPoint};
 
-use crate::errors::{not_found, runtime, value};
-use crate::settings::{channel, world, world_on_layout};
+use crate::errors::{runtime, value};
+use crate::settings::{held_out, world, world_on_layout};
 
 fn to_json<T: serde::Serialize>(v: &T) -> PyResult<String> {
     serde_json::to_string(v).map_err(runtime)
 }
 
+/// The held-out layout asked for (`layout` = its index), or None for the scenario's GUs.
+fn held_out_layout(layout: Option<usize>, seed: u64) -> Option<HeldOutLayout> {
+    layout.map(|index| HeldOutLayout { index, seed })
+}
+
 /// Plans the mission of `scenario` (the paper's if None) with `planner` planning over `channel`,
 /// flies it in the mission environment with the ground truth deciding delivery, and returns the
-/// summary JSON `ckmpilot plan --engine mdp --json` prints.
+/// summary JSON `ckmpilot plan --engine mdp --json` prints. `planner` None: the policy if
+/// `policy` is given, else the heuristic (the command line's rule).
 #[pyfunction]
-#[pyo3(signature = (scenario=None, planner="heuristic", channel="a2g", ckm=None, policy=None, layout=None, layout_seed=EVAL_LAYOUT_SEED))]
+#[pyo3(signature = (scenario=None, planner=None, channel="a2g", ckm=None, policy=None, layout=None, layout_seed=EVAL_LAYOUT_SEED))]
 #[allow(clippy::too_many_arguments)]
 pub fn plan(
     py: Python<'_>,
     scenario: Option<&str>,
-    planner: &str,
+    planner: Option<&str>,
     channel: &str,
     ckm: Option<&str>,
     policy: Option<&str>,
     layout: Option<usize>,
     layout_seed: u64,
 ) -> PyResult<String> {
-    let world = world_on_layout(scenario, layout, layout_seed)?;
-    let planning = self::channel(&world, channel, ckm)?;
-    let kind = PlannerKind::from_name(planner).map_err(value)?;
-    if let Some(p) = policy {
-        if kind != PlannerKind::Policy {
-            return Err(PyValueError::new_err(format!(
-                "policy={p:?} flies a policy, but planner={planner:?} asks for another planner: give planner=\"policy\""
-            )));
-        }
-        if !Path::new(p).exists() {
-            return Err(not_found("policy file", Path::new(p)));
-        }
-    }
-    let choice = PlannerChoice::new(kind, policy.map(Path::new));
+    let layout = held_out_layout(layout, layout_seed);
+    let world = world_on_layout(scenario, layout)?;
+    let kind = planner
+        .map(PlannerKind::from_name)
+        .transpose()
+        .map_err(value)?;
+    let choice = PlannerChoice::from_args(kind, policy.map(Path::new), PlannerKind::Heuristic)
+        .map_err(value)?;
+    // The command line's planning channel (`ckmpilot plan --channel`).
+    let channel = PlanningChannel::from_name(channel).map_err(value)?;
+    let ckm = PathBuf::from(ckm.unwrap_or(DEFAULT_CKM));
+    let planning = planning_channel(&world, channel, &ckm).map_err(value)?;
     py.detach(|| -> PyResult<String> {
-        let started = Instant::now();
-        let mut planner = choice.build(&world, planning.as_ref()).map_err(value)?;
-        let plan_time_s = started.elapsed().as_secs_f64();
+        let (mut planner, plan_time_s) = choice
+            .build_timed(&world, planning.as_ref())
+            .map_err(value)?;
         let log = planner::rollout::dry_run(&world, planning.clone(), planner.as_mut())
             .map_err(runtime)?;
-        let mut summary = score(&world, planning.name(), &log.trajectory).summary;
-        summary.plan_time_s = Some(plan_time_s);
-        summary.planner_report = planner.planning_report();
+        let report = planner.planning_report();
+        let mut summary = score_plan(
+            &world,
+            planning.name(),
+            &log.trajectory,
+            plan_time_s,
+            report,
+        )
+        .summary;
+        summary.layout = layout;
         to_json(&summary)
     })
 }
@@ -80,6 +91,7 @@ pub fn plan(
 #[pyfunction]
 #[pyo3(signature = (points, scenario=None, planner="python", planning_channel="unknown", layout=None, layout_seed=EVAL_LAYOUT_SEED))]
 pub fn evaluate(
+    py: Python<'_>,
     points: PyReadonlyArray2<'_, f64>,
     scenario: Option<&str>,
     planner: &str,
@@ -87,7 +99,8 @@ pub fn evaluate(
     layout: Option<usize>,
     layout_seed: u64,
 ) -> PyResult<String> {
-    let world = world_on_layout(scenario, layout, layout_seed)?;
+    let layout = held_out_layout(layout, layout_seed);
+    let world = world_on_layout(scenario, layout)?;
     let shape = points.shape().to_vec();
     if shape.len() != 2 || shape[1] != 5 || shape[0] == 0 {
         return Err(PyValueError::new_err(format!(
@@ -130,7 +143,8 @@ pub fn evaluate(
         dt_s: dt,
         points: out,
     };
-    let summary: PlanSummary = score(&world, planning_channel, &traj).summary;
+    let mut summary: PlanSummary = py.detach(|| score(&world, planning_channel, &traj).summary);
+    summary.layout = layout;
     to_json(&summary)
 }
 
@@ -156,6 +170,26 @@ pub fn policy_card(
     obs_eps: f64,
     obs_clip: Option<f64>,
 ) -> PyResult<String> {
+    for (field, v) in [("train_time_s", train_time_s), ("obs_eps", obs_eps)]
+        .into_iter()
+        .chain(obs_clip.map(|c| ("obs_clip", c)))
+    {
+        if !v.is_finite() || v < 0.0 {
+            return Err(PyValueError::new_err(format!(
+                "{field}={v}: expected a finite number >= 0 (JSON has no infinity; obs_clip=None means no clipping)"
+            )));
+        }
+    }
+    for (field, vals) in [("obs_mean", &obs_mean), ("obs_var", &obs_var)] {
+        if let Some(k) = vals
+            .as_ref()
+            .and_then(|v| v.iter().position(|x| !x.is_finite()))
+        {
+            return Err(PyValueError::new_err(format!(
+                "{field}[{k}] is not a finite number"
+            )));
+        }
+    }
     let world = world(scenario)?;
     let env = world.scenario.env;
     let dim = ObsSpec::new(env.max_gus).dim();
@@ -201,9 +235,6 @@ pub fn policy_action(
 ) -> PyResult<Vec<f64>> {
     let world = world(scenario)?;
     let path = PathBuf::from(onnx);
-    if !path.exists() {
-        return Err(not_found("policy file", &path));
-    }
     let env = world.scenario.env;
     let mission = TrainedFor::of(&MissionParams::from_world(&world), env.power_range_db);
     let mut model = PolicyModel::load(&path, ObsSpec::new(env.max_gus), &mission).map_err(value)?;
@@ -219,12 +250,19 @@ pub fn held_out_layouts(
     seed: u64,
 ) -> PyResult<Vec<Vec<[f64; 3]>>> {
     let w = world(scenario)?;
-    let layouts = planner::layouts::held_out(&w, n, seed)
-        .ok_or_else(|| PyValueError::new_err("the site has no room for the held-out layouts"))?;
+    let layouts = held_out(&w, n, seed)?;
     Ok(layouts
         .iter()
         .map(|l| l.iter().map(|g| [g.x, g.y, g.z]).collect())
         .collect())
+}
+
+/// Where the card of the ONNX file `onnx` goes (`model.onnx` → `model.json`), as the loader looks.
+#[pyfunction]
+pub fn card_path(onnx: &str) -> String {
+    inference::model_file::card_path(Path::new(onnx))
+        .display()
+        .to_string()
 }
 
 /// The resolved scenario (the paper's if None) as TOML.

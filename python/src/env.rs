@@ -14,9 +14,11 @@ use pyo3::exceptions::{PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 use rand::rngs::StdRng;
+use std::sync::Arc;
 
+use planner::channel::ChannelModel;
 use planner::env::EnvError;
-use planner::mission::{ACTION_DIM, gu_finished};
+use planner::mission::ACTION_DIM;
 use planner::obs::OBS_SPEC_VERSION;
 use planner::vec_env::{LayoutSampler, VecStep};
 
@@ -77,7 +79,6 @@ impl Env {
         let d = PyDict::new(py);
         let e = &self.env;
         let s = e.state();
-        let payload = e.params().payload_bits;
         d.set_item("t_s", e.time_s())?;
         d.set_item(
             "pos_enu_m",
@@ -89,12 +90,7 @@ impl Env {
             PyArray1::from_slice(py, e.delivered_bits()),
         )?;
         d.set_item("associated", PyArray1::from_slice(py, e.associated()))?;
-        let finished = e
-            .delivered_bits()
-            .iter()
-            .filter(|b| gu_finished(**b, payload))
-            .count();
-        d.set_item("gus_finished", finished)?;
+        d.set_item("gus_finished", e.gus_finished())?;
         d.set_item("n_gus", e.gus().len())?;
         d.set_item("obs_spec_version", OBS_SPEC_VERSION)?;
         Ok(d)
@@ -115,7 +111,7 @@ impl Env {
         gus: Option<(usize, usize)>,
     ) -> PyResult<Self> {
         let settings = Settings::new(scenario, channel, ckm, layouts, gus, model_error_db)?;
-        let (env, rng) = settings.env(seed, false)?;
+        let (env, rng) = settings.env(seed, settings.channel.clone())?;
         let dim = env.spec().dim();
         Ok(Env {
             sampler: settings.sampler(),
@@ -137,7 +133,7 @@ impl Env {
         seed: Option<u64>,
     ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyDict>)> {
         if let Some(s) = seed {
-            (self.env, self.rng) = self.settings.env(s, false)?;
+            (self.env, self.rng) = self.settings.env(s, self.settings.channel.clone())?;
         }
         let gus = (self.sampler)(&mut self.rng);
         self.env.reset(gus).map_err(value)?;
@@ -272,7 +268,9 @@ impl Env {
 pub struct VecEnv {
     settings: Settings,
     n: usize,
-    venv: Option<planner::vec_env::VecEnv<std::sync::Arc<dyn planner::channel::ChannelModel>>>,
+    venv: Option<planner::vec_env::VecEnv<Arc<dyn ChannelModel>>>,
+    /// Environment k's planning channel (built once, kept over reseeds).
+    channels: Vec<Arc<dyn ChannelModel>>,
     seed: u64,
     obs: Vec<f32>,
     out: VecStep,
@@ -318,10 +316,14 @@ impl VecEnv {
             return Err(PyValueError::new_err("num_envs must be at least 1"));
         }
         let settings = Settings::new(scenario, channel, ckm, layouts, gus, model_error_db)?;
+        let channels = std::iter::once(Ok(settings.channel.clone()))
+            .chain((1..num_envs).map(|_| settings.new_channel()))
+            .collect::<PyResult<Vec<_>>>()?;
         Ok(VecEnv {
             settings,
             n: num_envs,
             venv: None,
+            channels,
             seed,
             obs: vec![],
             out: VecStep::default(),
@@ -341,7 +343,10 @@ impl VecEnv {
         });
         if let Some(s) = reseed {
             let pairs = (0..self.n)
-                .map(|k| self.settings.env(s.wrapping_add(k as u64), true))
+                .map(|k| {
+                    self.settings
+                        .env(s.wrapping_add(k as u64), self.channels[k].clone())
+                })
                 .collect::<PyResult<Vec<_>>>()?;
             self.venv = Some(
                 planner::vec_env::VecEnv::with_rngs(pairs, self.settings.sampler())
@@ -359,9 +364,11 @@ impl VecEnv {
     }
 
     /// Steps every environment with its row of `actions` (`num_envs` × 4), the GIL released;
-    /// (observations, rewards, terminated, truncated, final observations): a finished
+    /// (observations, rewards, terminated, truncated, final observations, info): a finished
     /// environment's row of observations is the first of its next episode, and its final
-    /// observation the state it reached (zeros for the others).
+    /// observation the state it reached (zeros for the others). `info`: per environment
+    /// `t_s` and `gus_finished` now, and `final_t_s` / `final_gus_finished` at the end of an
+    /// episode that ended this step (0 for the others).
     #[allow(clippy::type_complexity)]
     fn step<'py>(
         &mut self,
@@ -373,6 +380,7 @@ impl VecEnv {
         Bound<'py, PyArray1<bool>>,
         Bound<'py, PyArray1<bool>>,
         Batch<'py, f32>,
+        Bound<'py, PyDict>,
     )> {
         let shape = actions.shape().to_vec();
         if shape != [self.n, ACTION_DIM] {
@@ -392,13 +400,30 @@ impl VecEnv {
         };
         let (obs, out) = (&mut self.obs, &mut self.out);
         py.detach(|| venv.step(&a, obs, out)).map_err(step_err)?;
+        let info = self.info(py)?;
+        let f = &self.out;
+        info.set_item("final_t_s", PyArray1::from_slice(py, &f.final_time_s))?;
+        let fin: Vec<u64> = f.final_gus_finished.iter().map(|&g| g as u64).collect();
+        info.set_item("final_gus_finished", PyArray1::from_vec(py, fin))?;
         Ok((
             self.batch(py, &self.obs)?,
-            PyArray1::from_slice(py, &self.out.rewards),
-            PyArray1::from_slice(py, &self.out.terminated),
-            PyArray1::from_slice(py, &self.out.truncated),
-            self.batch(py, &self.out.final_obs)?,
+            PyArray1::from_slice(py, &f.rewards),
+            PyArray1::from_slice(py, &f.terminated),
+            PyArray1::from_slice(py, &f.truncated),
+            self.batch(py, &f.final_obs)?,
+            info,
         ))
+    }
+
+    /// Per environment, now: `t_s` and `gus_finished` (as `MissionEnv`'s info).
+    fn info<'py>(&self, py: Python<'py>) -> PyResult<Bound<'py, PyDict>> {
+        let d = PyDict::new(py);
+        let envs = self.venv.as_ref().map_or(&[][..], |v| v.envs());
+        let t: Vec<f64> = envs.iter().map(|e| e.time_s()).collect();
+        let g: Vec<u64> = envs.iter().map(|e| e.gus_finished() as u64).collect();
+        d.set_item("t_s", PyArray1::from_vec(py, t))?;
+        d.set_item("gus_finished", PyArray1::from_vec(py, g))?;
+        Ok(d)
     }
 
     #[getter]

@@ -20,6 +20,13 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(api::policy_card, m)?)?;
     m.add_function(wrap_pyfunction!(api::policy_action, m)?)?;
     m.add_function(wrap_pyfunction!(api::held_out_layouts, m)?)?;
+    m.add_function(wrap_pyfunction!(api::card_path, m)?)?;
+    m.add("MAX_LAYOUTS", settings::MAX_LAYOUTS)?;
+    m.add("ACTION_DIM", planner::mission::ACTION_DIM)?;
+    m.add(
+        "TRAINING_SIGMA_DB",
+        planner::env::ModelError::TRAINING_SIGMA_DB,
+    )?;
     m.add_function(wrap_pyfunction!(api::scenario_toml, m)?)?;
     m.add("EVAL_LAYOUT_SEED", planner::layouts::EVAL_LAYOUT_SEED)?;
     m.add("OBS_SPEC_VERSION", planner::obs::OBS_SPEC_VERSION)?;

@@ -21,7 +21,9 @@ use planner::policy_actions::PolicyActions;
 use planner::scenario::{Scenario, World};
 use planner::vec_env::{LayoutSampler, random_layouts, training_layout_rng};
 
-use crate::errors::{not_found, value};
+use planner::export::summary::HeldOutLayout;
+
+use crate::errors::value;
 
 /// The environment a Python `MissionEnv` steps.
 pub type Env = MissionEnv<Arc<dyn ChannelModel>>;
@@ -30,13 +32,7 @@ pub type Env = MissionEnv<Arc<dyn ChannelModel>>;
 pub fn world(scenario: Option<&str>) -> PyResult<World> {
     let s = match scenario {
         None => Scenario::paper(),
-        Some(p) => {
-            let path = Path::new(p);
-            if !path.exists() {
-                return Err(not_found("scenario file", path));
-            }
-            Scenario::load(path).map_err(value)?
-        }
+        Some(p) => Scenario::load(Path::new(p)).map_err(value)?,
     };
     s.build().map_err(value)
 }
@@ -44,30 +40,36 @@ pub fn world(scenario: Option<&str>) -> PyResult<World> {
 /// [`world`] with its GUs replaced by held-out evaluation layout `layout` (0-based) of those
 /// seeded `seed` ([`planner::layouts::held_out`]: `ckmpilot-train eval-policy --seed` flies the
 /// same ones); the scenario's own GUs if `layout` is None.
-pub fn world_on_layout(
-    scenario: Option<&str>,
-    layout: Option<usize>,
-    seed: u64,
-) -> PyResult<World> {
+pub fn world_on_layout(scenario: Option<&str>, layout: Option<HeldOutLayout>) -> PyResult<World> {
     let mut w = world(scenario)?;
-    if let Some(k) = layout {
-        let layouts = planner::layouts::held_out(&w, k + 1, seed).ok_or_else(|| {
-            PyValueError::new_err(format!(
-                "the site has no room for held-out layout {k} (seed {seed}): too few street points"
-            ))
-        })?;
-        w.gus_enu_m = layouts[k].clone();
+    if let Some(l) = layout {
+        let index = l.index;
+        let n = index.saturating_add(1);
+        w.gus_enu_m = held_out(&w, n, l.seed)?.swap_remove(index);
     }
     Ok(w)
 }
 
-/// The planning channel `name` (`a2g`, `truth`, `ckm`); `ckm` is the CKM file for `ckm` (the
-/// shipped one if `None`) and must not be given for another channel.
-pub fn channel(world: &World, name: &str, ckm: Option<&str>) -> PyResult<Arc<dyn ChannelModel>> {
-    build(world, &channel_choice(name, ckm)?)
+/// The most held-out layouts one call draws (each a few hundred street samples).
+pub const MAX_LAYOUTS: usize = 100_000;
+
+/// Held-out layouts `0..n` of `world` seeded `seed`, at most [`MAX_LAYOUTS`].
+pub fn held_out(world: &World, n: usize, seed: u64) -> PyResult<Vec<Vec<nalgebra::Vector3<f64>>>> {
+    if n > MAX_LAYOUTS {
+        return Err(PyValueError::new_err(format!(
+            "{n} held-out layouts: at most {MAX_LAYOUTS} (layout indices 0 to {})",
+            MAX_LAYOUTS - 1
+        )));
+    }
+    planner::layouts::held_out(world, n, seed).ok_or_else(|| {
+        PyValueError::new_err(format!(
+            "the site has no room for {n} held-out layouts (seed {seed}): too few street points"
+        ))
+    })
 }
 
-/// The channel `name` (with the CKM file `ckm`) to build, checked.
+/// The planning channel `name` (`a2g`, `truth`, `ckm`) with the CKM file `ckm` (the shipped one
+/// if `None`; refused for another channel), to build, checked.
 fn channel_choice(name: &str, ckm: Option<&str>) -> PyResult<ChannelChoice> {
     let choice = PlanningChannel::from_name(name).map_err(value)?;
     if ckm.is_some() && choice != PlanningChannel::Ckm {
@@ -75,11 +77,9 @@ fn channel_choice(name: &str, ckm: Option<&str>) -> PyResult<ChannelChoice> {
             "ckm= names a CKM file, which only channel=\"ckm\" reads (channel is {name:?})"
         )));
     }
-    let path = PathBuf::from(ckm.unwrap_or(DEFAULT_CKM));
-    if ckm.is_some() && !path.exists() {
-        return Err(not_found("CKM file", &path));
-    }
-    Ok(choice.choice(&path))
+    // Found as the command line finds it (inference::model_file::locate: the working folder,
+    // then the source tree and CKMPILOT_DATA_DIR); a miss is a FileNotFoundError.
+    Ok(choice.choice(&PathBuf::from(ckm.unwrap_or(DEFAULT_CKM))))
 }
 
 /// One instance of `choice` for `world`: as the trainer, one CKM call takes every GU slot.
@@ -185,15 +185,15 @@ impl Settings {
         }
     }
 
-    /// The environment seeded `seed` and its layout stream, not yet reset to a layout of it:
-    /// environment 0 of a Rust training run seeded `seed`. `own_channel`: over an instance of
-    /// the channel of its own, else over [`Settings::channel`].
-    pub fn env(&self, seed: u64, own_channel: bool) -> PyResult<(Env, StdRng)> {
-        let channel = if own_channel {
-            build(&self.world, &self.channel_choice)?
-        } else {
-            self.channel.clone()
-        };
+    /// Another instance of the planning channel (a vector's environments each have their own,
+    /// as the trainer's: a CKM instance is not shared between threads).
+    pub fn new_channel(&self) -> PyResult<Arc<dyn ChannelModel>> {
+        build(&self.world, &self.channel_choice)
+    }
+
+    /// The environment seeded `seed` over `channel` and its layout stream, not yet reset to a
+    /// layout of it: environment 0 of a Rust training run seeded `seed`.
+    pub fn env(&self, seed: u64, channel: Arc<dyn ChannelModel>) -> PyResult<(Env, StdRng)> {
         let error = ModelError::training(
             self.model_error_db,
             ModelError::TRAINING_DECORRELATION_M,

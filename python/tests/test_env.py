@@ -85,22 +85,43 @@ def test_vector_env_matches_n_single_envs():
     venv = MissionVectorEnv(n)
     ref = SyncVectorEnv([lambda: MissionEnv() for _ in range(n)],
                         autoreset_mode=AutoresetMode.SAME_STEP)
-    o1, _ = venv.reset(seed=11)
-    o2, _ = ref.reset(seed=11)
+    o1, i1 = venv.reset(seed=11)
+    o2, i2 = ref.reset(seed=11)
     np.testing.assert_array_equal(o1, o2)
+    for key in ("t_s", "gus_finished", "obs_spec_version"):
+        np.testing.assert_array_equal(i1[key], i2[key])
     ends = 0
     for a in random_actions(steps * n, 3).reshape(steps, n, 4):
         r1 = venv.step(a)
         r2 = ref.step(a)
         for x, y in zip(r1[:4], r2[:4]):
             np.testing.assert_array_equal(x, y)
+        for key in ("t_s", "_t_s", "gus_finished", "_gus_finished"):
+            np.testing.assert_array_equal(r1[4][key], r2[4][key], err_msg=key)
         done = r1[2] | r1[3]
         ends += int(done.sum())
+        assert ("final_obs" in r1[4]) == ("final_obs" in r2[4]) == bool(done.any())
         if done.any():
-            np.testing.assert_array_equal(r1[4]["_final_obs"], done)
+            np.testing.assert_array_equal(r1[4]["_final_obs"], r2[4]["_final_obs"])
+            np.testing.assert_array_equal(r1[4]["_final_info"], r2[4]["_final_info"])
             for k in np.flatnonzero(done):
                 np.testing.assert_array_equal(r1[4]["final_obs"][k], r2[4]["final_obs"][k])
+                for key in ("t_s", "gus_finished", "is_success"):
+                    assert r1[4]["final_info"][key][k] == r2[4]["final_info"][key][k], key
     assert ends >= n, "every environment must have ended an episode and restarted"
+
+
+def test_default_models_are_found_from_another_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    # The command line's search path: the shipped CKM by its relative name, from anywhere.
+    env = MissionEnv(channel="ckm", ckm="models/pretrained/ckm_kd_compact.onnx", seed=1)
+    assert env.channel.startswith("ckm")
+    assert MissionEnv(seed=2).reset()[0].shape == (146,)
+
+
+def test_unseeded_environments_draw_their_own_streams():
+    a, b = MissionEnv(), MissionEnv()
+    assert not np.array_equal(a.reset()[0], b.reset()[0])
 
 
 def test_render_draws_the_top_view():
@@ -118,9 +139,9 @@ def test_render_draws_the_top_view():
 def test_bad_arguments_raise_clear_python_errors():
     with pytest.raises(ValueError, match=r"unknown channel \"radio\".*a2g, truth, ckm"):
         MissionEnv(channel="radio")
-    with pytest.raises(FileNotFoundError, match="scenario file no/such.toml"):
+    with pytest.raises(FileNotFoundError, match="no/such.toml"):
         MissionEnv(scenario="no/such.toml")
-    with pytest.raises(FileNotFoundError, match="CKM file missing.onnx"):
+    with pytest.raises(FileNotFoundError, match="missing.onnx not found; looked in"):
         MissionEnv(channel="ckm", ckm="missing.onnx")
     with pytest.raises(ValueError, match="only channel=\"ckm\""):
         MissionEnv(channel="a2g", ckm="x.onnx")
@@ -130,8 +151,14 @@ def test_bad_arguments_raise_clear_python_errors():
         MissionEnv(gus=(0, 3))
     with pytest.raises(ValueError, match="model_error_db"):
         MissionEnv(model_error_db=float("nan"))
-    with pytest.raises(ValueError, match="seed"):
+    with pytest.raises(ValueError, match="seed=-1"):
         MissionEnv().reset(seed=-1)
+    with pytest.raises(ValueError, match="seed=18446744073709551616"):
+        MissionEnv(seed=2**64)
+    with pytest.raises(TypeError, match=r"gus=5: expected a \(min, max\) pair"):
+        MissionEnv(gus=5)
+    with pytest.raises(TypeError, match="seed must be an int"):
+        MissionEnv(seed=1.5)
     env = MissionEnv()
     with pytest.raises(RuntimeError, match="reset"):
         env.step(np.zeros(4))
@@ -148,8 +175,10 @@ def test_bad_arguments_raise_clear_python_errors():
     venv.reset()
     with pytest.raises(ValueError, match=r"actions\[1\]\[0\] is inf"):
         venv.step(np.array([[0.0] * 4, [np.inf, 0, 0, 0]]))
-    with pytest.raises(ValueError, match="num_envs"):
+    with pytest.raises(ValueError, match="num_envs=0"):
         MissionVectorEnv(0)
+    with pytest.raises(ValueError, match="consecutive"):
+        MissionVectorEnv(2).reset(seed=[1, 5])
     # The interpreter is fine and the environment still steps.
     obs, *_ = env.step(np.zeros(4))
     assert obs.shape == (146,)

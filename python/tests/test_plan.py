@@ -23,7 +23,8 @@ def same(a, b):
         {k: v for k, v in b.items() if k not in VOLATILE}
 
 
-@pytest.mark.parametrize("planner,channel", [("heuristic", "a2g"), ("closed-tour", "truth")])
+@pytest.mark.parametrize("planner,channel", [("heuristic", "a2g"), ("closed-tour", "truth"),
+                                             ("heuristic", "ckm")])
 def test_plan_equals_the_cli_summary(bins, tmp_path, planner, channel):
     want, _ = cli_plan(bins, tmp_path, "--planner", planner, "--channel", channel)
     got = ckmpilot.plan(planner=planner, channel=channel)
@@ -80,7 +81,24 @@ def test_evaluate_refuses_bad_trajectories():
         ckmpilot.evaluate(nan)
     with pytest.raises(ValueError, match="unknown planner"):
         ckmpilot.plan(planner="astar")
-    with pytest.raises(FileNotFoundError, match="policy file nope.onnx"):
+    with pytest.raises(FileNotFoundError, match="nope.onnx not found"):
         ckmpilot.plan(planner="policy", policy="nope.onnx")
+    with pytest.raises(FileNotFoundError, match="nope.onnx not found"):
+        ckmpilot.plan(policy="nope.onnx")
+    with pytest.raises(ValueError, match="flies a policy, but --planner heuristic"):
+        ckmpilot.plan(planner="heuristic", policy="nope.onnx")
+    with pytest.raises(ValueError, match="layout=18446744073709551615"):
+        ckmpilot.plan(layout=2**64 - 1)
+    with pytest.raises(ValueError, match="n=1000000000: expected an integer from 0 to 100000"):
+        ckmpilot.held_out_layouts(10**9)
     with pytest.raises(ValueError, match="los-BCD"):
         ckmpilot.plan(planner="los-BCD", channel="truth")
+
+
+def test_a_held_out_layout_is_flown_and_named_in_the_summary():
+    layouts = ckmpilot.held_out_layouts(3)
+    assert len(layouts) == 3 and layouts[2].shape == (15, 3)
+    s = ckmpilot.plan(planner="closed-tour", layout=2)
+    assert s["layout"] == {"index": 2, "seed": ckmpilot.EVAL_LAYOUT_SEED}
+    assert "layout" not in ckmpilot.plan(planner="closed-tour")
+    assert s["mission_time_s"] != ckmpilot.plan(planner="closed-tour", layout=1)["mission_time_s"]

@@ -89,3 +89,7 @@ def test_a_card_for_another_mission_is_refused(tmp_path):
         ckmpilot.policy_action(path, obs)
     with pytest.raises(FileNotFoundError, match="policy file"):
         ckmpilot.write_policy_card(tmp_path / "none.onnx")
+    with pytest.raises(ValueError, match="obs_clip=inf"):
+        ckmpilot.policy_card(obs_clip=float("inf"))
+    with pytest.raises(ValueError, match=r"obs_mean\[0\] is not a finite number"):
+        ckmpilot.policy_card(obs_mean=[float("nan")] * 146)

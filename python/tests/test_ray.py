@@ -27,4 +27,4 @@ def test_ray_local_cluster_evaluation_equals_the_serial_loop():
     assert parallel == serial
     assert len(serial) == 6 and all(r["success"] for r in serial)
     assert len({r["mission_time_s"] for r in serial}) > 1, "different layouts, different missions"
-    assert "| heuristic[a2g] | 3/3 |" in ray_evaluate.table(serial)
+    assert "| heuristic:a2g | 3/3 |" in ray_evaluate.table(serial)

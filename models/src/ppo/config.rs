@@ -7,6 +7,7 @@ use planner::env::{EnvConfig, EnvError, MissionEnv, ModelError};
 use planner::layouts::LayoutConfig;
 use planner::policy_actions::PolicyActions;
 use planner::scenario::World;
+use planner::vec_env::{VecEnv, random_layouts, training_layout_rng};
 
 /// PPO settings; defaults are CleanRL's continuous-action ones where they exist.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -182,6 +183,24 @@ impl PpoConfig {
     /// Updates in the whole run.
     pub fn updates(&self) -> usize {
         self.total_steps.div_ceil(self.batch().max(1))
+    }
+
+    /// The `n_envs` environments these settings train in (environment `k` over `channel(k)`),
+    /// each reset to the first layout of its stream ([`planner::vec_env::training_layout_rng`]).
+    pub fn training_vec_env<C: ChannelModel>(
+        &self,
+        world: &World,
+        env_cfg: EnvConfig,
+        channel: impl Fn(usize) -> C,
+    ) -> Result<VecEnv<C>, EnvError> {
+        let pairs = (0..self.n_envs)
+            .map(|k| {
+                let e =
+                    self.training_env(world, env_cfg, channel(k), ModelError::TRAINING_LABEL, k);
+                e.map(|e| (e, training_layout_rng(self.seed, k)))
+            })
+            .collect::<Result<Vec<_>, _>>()?;
+        VecEnv::with_rngs(pairs, random_layouts(world, self.layouts))
     }
 
     /// Environment `k` as these settings train in it: the policy's action reading and, when

@@ -28,7 +28,7 @@ use rand::{Rng, SeedableRng, rngs::StdRng};
 use rand_distr::StandardNormal;
 
 use planner::channel::ChannelModel;
-use planner::env::{EnvConfig, ModelError};
+use planner::env::EnvConfig;
 use planner::mission::ACTION_DIM;
 use planner::scenario::World;
 use planner::seed::derive_seed;
@@ -98,13 +98,10 @@ impl<C: ChannelModel> Trainer<C> {
             env_cfg.max_gus
         );
         let device = Device::flex().autodiff();
-        let envs = (0..cfg.n_envs)
-            .map(|k| cfg.training_env(world, env_cfg, channel(k), ModelError::TRAINING_LABEL, k))
-            .collect::<Result<Vec<_>, _>>()
+        let venv = cfg
+            .training_vec_env(world, env_cfg, channel)
             .context("building the training environments")?;
-        let obs_dim = envs[0].spec().dim();
-        let sampler = planner::vec_env::random_layouts(world, cfg.layouts);
-        let venv = VecEnv::new(envs, sampler, derive_seed(cfg.seed, "ppo-layouts"))?;
+        let obs_dim = venv.obs_dim();
         let mut obs = vec![0.0; cfg.n_envs * obs_dim];
         venv.observe(&mut obs);
         // Nothing above draws from the device's random state: the network is what the seed

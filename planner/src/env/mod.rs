@@ -284,6 +284,15 @@ impl<C: ChannelModel> MissionEnv<C> {
         self.done
     }
 
+    /// How many GUs have their whole payload ([`gu_finished`]).
+    pub fn gus_finished(&self) -> usize {
+        let payload = self.params.payload_bits;
+        self.delivered
+            .iter()
+            .filter(|b| gu_finished(**b, payload))
+            .count()
+    }
+
     /// Starts a new episode at the start point, at rest, with these GUs.
     pub fn reset(&mut self, gus: Vec<Vector3<f64>>) -> Result<(), EnvError> {
         if gus.is_empty() || gus.len() > self.cfg.max_gus {
@@ -337,12 +346,7 @@ impl<C: ChannelModel> MissionEnv<C> {
             Some((_, d)) => d,
             None => (self.state.pos_enu_m - self.params.start_enu_m).norm(),
         };
-        let payload = self.params.payload_bits;
-        let unfinished = self
-            .delivered
-            .iter()
-            .filter(|b| !gu_finished(**b, payload))
-            .count();
+        let unfinished = self.gus.len() - self.gus_finished();
         potential(&self.cfg.reward, unfinished, d, self.params.side_m())
     }
 

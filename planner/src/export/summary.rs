@@ -45,6 +45,17 @@ pub struct PlanSummary {
     /// The planner's own report ([`crate::mission::Planner::planning_report`]).
     #[serde(default)]
     pub planner_report: Option<serde_json::Value>,
+    /// The held-out layout flown instead of the scenario's GUs, if any (the scenario hash names
+    /// the scenario, not the layout).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub layout: Option<HeldOutLayout>,
+}
+
+/// Held-out evaluation layout `index` of those seeded `seed` ([`crate::layouts::held_out`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HeldOutLayout {
+    pub index: usize,
+    pub seed: u64,
 }
 
 impl PlanSummary {
@@ -72,6 +83,7 @@ impl PlanSummary {
             lower_bound: serde_json::to_value(lb).unwrap_or_default(),
             plan_time_s: None,
             planner_report: None,
+            layout: None,
         }
     }
 }
@@ -83,6 +95,20 @@ pub struct Scored {
     pub evaluation: Evaluation,
     pub lower_bound: LowerBound,
     pub summary: PlanSummary,
+}
+
+/// [`score`] of a planner's flight, with its plan time and report in the summary.
+pub fn score_plan(
+    world: &World,
+    planning_channel: &str,
+    trajectory: &Trajectory,
+    plan_time_s: f64,
+    planner_report: Option<serde_json::Value>,
+) -> Scored {
+    let mut s = score(world, planning_channel, trajectory);
+    s.summary.plan_time_s = Some(plan_time_s);
+    s.summary.planner_report = planner_report;
+    s
 }
 
 /// Scores `trajectory` (planned with the channel named `planning_channel`) in `world`.

@@ -10,12 +10,13 @@ channel knowledge map, its planners and its ground-truth scoring, from the Rust 
 """
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
 
 from . import _native
-from .env import MissionEnv, MissionVectorEnv, register
+from .env import MissionEnv, MissionVectorEnv, _int, register
 
 OBS_SPEC_VERSION = _native.OBS_SPEC_VERSION
 ACTION_NAMES = tuple(_native.ACTION_NAMES)
@@ -26,7 +27,7 @@ __all__ = ["MissionEnv", "MissionVectorEnv", "plan", "evaluate", "held_out_layou
 
 
 def _path(p):
-    return None if p is None else str(Path(p))
+    return None if p is None else os.fsdecode(p)
 
 
 EVAL_LAYOUT_SEED = _native.EVAL_LAYOUT_SEED
@@ -35,22 +36,21 @@ EVAL_LAYOUT_SEED = _native.EVAL_LAYOUT_SEED
 def _layout(layout):
     if layout is None:
         return None
-    if isinstance(layout, bool) or not isinstance(layout, (int, np.integer)) or layout < 0:
-        raise ValueError(f"layout {layout!r}: expected the index (>= 0) of a held-out layout")
-    return int(layout)
+    return _int(layout, "layout", hi=_native.MAX_LAYOUTS - 1)
 
 
-def plan(scenario=None, planner="heuristic", channel="a2g", ckm=None, policy=None, layout=None,
+def plan(scenario=None, planner=None, channel="a2g", ckm=None, policy=None, layout=None,
          layout_seed=EVAL_LAYOUT_SEED):
     """Plans ``scenario``'s mission (a scenario TOML file; None: the paper's) with ``planner``
-    (heuristic, closed-tour, los-BCD, los-BCD-loose, policy) planning over ``channel`` (a2g,
+    (heuristic, closed-tour, los-BCD, los-BCD-loose, policy; None: the policy if ``policy`` is
+    given, else the heuristic, as on the command line) planning over ``channel`` (a2g,
     truth, ckm; ``ckm``: the CKM file, default the shipped one; ``policy``: the ONNX policy),
     flies it with the ground truth deciding delivery and returns the summary dict that
     ``ckmpilot plan --engine mdp --json`` prints. ``layout=k``: the GUs of held-out layout k
     (seeded ``layout_seed``; ``ckmpilot-train eval-policy`` flies the same ones) instead of the
     scenario's."""
     return json.loads(_native.plan(_path(scenario), planner, channel, _path(ckm), _path(policy),
-                                   _layout(layout), int(layout_seed)))
+                                   _layout(layout), _int(layout_seed, "layout_seed")))
 
 
 def evaluate(points, scenario=None, planner="python", planning_channel="unknown", layout=None,
@@ -63,12 +63,13 @@ def evaluate(points, scenario=None, planner="python", planning_channel="unknown"
     if a.ndim != 2:
         raise ValueError(f"points have {a.ndim} dimensions, expected T x 5")
     return json.loads(_native.evaluate(a, _path(scenario), planner, planning_channel,
-                                       _layout(layout), int(layout_seed)))
+                                       _layout(layout), _int(layout_seed, "layout_seed")))
 
 
 def held_out_layouts(n, scenario=None, seed=EVAL_LAYOUT_SEED):
     """The GU positions (ENU m) of held-out evaluation layouts 0..n-1, an n_gus x 3 array each."""
-    return [np.array(g) for g in _native.held_out_layouts(int(n), _path(scenario), int(seed))]
+    n = _int(n, "n", hi=_native.MAX_LAYOUTS)
+    return [np.array(g) for g in _native.held_out_layouts(n, _path(scenario), _int(seed, "seed"))]
 
 
 def policy_card(scenario=None, channel="a2g", producer="python", seed=0, hidden=(), params=0,
@@ -79,8 +80,10 @@ def policy_card(scenario=None, channel="a2g", producer="python", seed=0, hidden=
     Rust core; the rest (producer, seed, sizes, the training config, the normalisation the graph
     holds) is your record."""
     return json.loads(_native.policy_card(
-        _path(scenario), channel, producer, int(seed), [int(h) for h in hidden], int(params),
-        int(global_steps), int(updates), float(train_time_s), json.dumps(config or {}),
+        _path(scenario), channel, producer, _int(seed, "seed"),
+        [_int(h, "hidden[]", lo=1, hi=2**32) for h in hidden], _int(params, "params"),
+        _int(global_steps, "global_steps"), _int(updates, "updates"), float(train_time_s),
+        json.dumps(config or {}),
         None if obs_mean is None else [float(x) for x in obs_mean],
         None if obs_var is None else [float(x) for x in obs_var], float(obs_eps),
         None if obs_clip is None else float(obs_clip)))
@@ -92,7 +95,7 @@ def write_policy_card(onnx, **kwargs):
     onnx = Path(onnx)
     if not onnx.exists():
         raise FileNotFoundError(f"policy file {onnx} not found")
-    card = onnx.with_suffix(".json")
+    card = Path(_native.card_path(str(onnx)))
     card.write_text(json.dumps(policy_card(**kwargs), indent=2) + "\n")
     return card
 
@@ -103,7 +106,7 @@ def policy_action(onnx, obs, scenario=None):
     o = np.ascontiguousarray(obs, dtype=np.float32)
     if o.ndim != 1:
         raise ValueError(f"obs has shape {o.shape}, expected one observation (a 1-D array)")
-    return np.array(_native.policy_action(str(Path(onnx)), o, _path(scenario)))
+    return np.array(_native.policy_action(os.fsdecode(onnx), o, _path(scenario)))
 
 
 def scenario_toml(scenario=None):

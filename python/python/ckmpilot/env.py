@@ -14,6 +14,8 @@ in ``infos["final_obs"]``), and ``reset(seed=s)`` seeds environment k with ``s +
 ``gymnasium.vector.SyncVectorEnv`` does.
 """
 
+import os
+
 import gymnasium
 import numpy as np
 from gymnasium import spaces
@@ -25,35 +27,58 @@ from . import _native
 ENV_ID = "ckmpilot/Mission-v0"
 
 
+ACTION_DIM = _native.ACTION_DIM
+TRAINING_SIGMA_DB = _native.TRAINING_SIGMA_DB
+
+
 def _spaces(dim):
     obs = spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32)
-    act = spaces.Box(-1.0, 1.0, shape=(4,), dtype=np.float32)
+    act = spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32)
     return obs, act
 
 
+def _int(x, what, lo=0, hi=2**64 - 1):
+    """``x`` as an int in [lo, hi], or a ValueError/TypeError naming ``what``."""
+    if isinstance(x, (bool, np.bool_)) or not isinstance(x, (int, np.integer)):
+        raise TypeError(f"{what} must be an int, not {type(x).__name__}")
+    if not lo <= x <= hi:
+        raise ValueError(f"{what}={x}: expected an integer from {lo} to {hi}")
+    return int(x)
+
+
 def _seed(seed):
-    if seed is None:
-        return None
-    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
-        raise TypeError(f"seed must be an int or None, not {type(seed).__name__}")
-    if seed < 0:
-        raise ValueError(f"seed {seed} is negative: seeds are integers >= 0")
-    return int(seed)
+    return None if seed is None else _int(seed, "seed")
 
 
-def _str_or_none(x, what):
+def _entropy_seed():
+    """A fresh seed from the OS (gymnasium's rule for an environment not seeded)."""
+    return int(np.random.SeedSequence().entropy) % 2**64
+
+
+def _path_or_none(x, what):
     if x is None:
         return None
     if not isinstance(x, (str, bytes)) and not hasattr(x, "__fspath__"):
         raise TypeError(f"{what} must be a path or None, not {type(x).__name__}")
-    return str(x)
+    return os.fsdecode(x)
 
 
 def _gus(gus):
     if gus is None:
         return None
-    lo, hi = gus
-    return int(lo), int(hi)
+    try:
+        lo, hi = gus
+    except (TypeError, ValueError):
+        raise TypeError(f"gus={gus!r}: expected a (min, max) pair of GU counts") from None
+    return _int(lo, "gus[0]"), _int(hi, "gus[1]")
+
+
+def _core_args(scenario, channel, ckm, layouts, seed, model_error_db, gus):
+    if not isinstance(channel, str) or not isinstance(layouts, str):
+        raise TypeError("channel and layouts are names (str)")
+    seed = _entropy_seed() if seed is None else _int(seed, "seed")
+    return (_path_or_none(scenario, "scenario"), channel, _path_or_none(ckm, "ckm"), layouts,
+            seed, float(model_error_db), _gus(gus))
 
 
 class MissionEnv(gymnasium.Env):
@@ -64,21 +89,22 @@ class MissionEnv(gymnasium.Env):
         channel: the planning channel the observation comes from: "a2g", "truth" or "ckm".
         ckm: the CKM ONNX file for channel "ckm" (default: the shipped KD-CKM).
         layouts: "random" (a new GU layout each episode) or "fixed" (the scenario's own).
-        seed: the layout and model-error stream before any ``reset(seed=...)``.
+        seed: the layout and model-error stream before any ``reset(seed=...)`` (None: from the
+            OS, as gymnasium does for an unseeded environment).
         model_error_db: the planning channel's error in training (the trainer's 6 dB); 0: none.
         gus: (min, max) GUs per random layout (default: the scenario's count).
         render_mode: None or "rgb_array" (the top view).
     """
 
-    metadata = {"render_modes": ["rgb_array"], "render_fps": 4}
+    # One step is dt = 1 s of mission time on the paper scenario.
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 1}
 
-    def __init__(self, scenario=None, channel="a2g", ckm=None, layouts="random", seed=0,
-                 model_error_db=6.0, gus=None, render_mode=None):
+    def __init__(self, scenario=None, channel="a2g", ckm=None, layouts="random", seed=None,
+                 model_error_db=TRAINING_SIGMA_DB, gus=None, render_mode=None):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r}: expected None or 'rgb_array'")
-        self._core = _native.Env(_str_or_none(scenario, "scenario"), channel,
-                                 _str_or_none(ckm, "ckm"), layouts, _seed(seed) or 0,
-                                 float(model_error_db), _gus(gus))
+        self._core = _native.Env(*_core_args(scenario, channel, ckm, layouts, seed,
+                                             model_error_db, gus))
         self.observation_space, self.action_space = _spaces(self._core.obs_dim)
         self.render_mode = render_mode
         self.obs_names = tuple(self._core.obs_names)
@@ -91,9 +117,9 @@ class MissionEnv(gymnasium.Env):
 
     def step(self, action):
         a = np.asarray(action, dtype=np.float64)
-        if a.shape != (4,):
-            raise ValueError(f"action has shape {a.shape}, expected (4,): speed, heading, pitch, "
-                             "tx_power in [-1, 1]")
+        if a.shape != (ACTION_DIM,):
+            raise ValueError(f"action has shape {a.shape}, expected ({ACTION_DIM},): speed, "
+                             "heading, pitch, tx_power in [-1, 1]")
         return self._core.step(np.ascontiguousarray(a))
 
     def render(self):
@@ -116,42 +142,65 @@ class MissionEnv(gymnasium.Env):
 
 
 class MissionVectorEnv(VectorEnv):
-    """``num_envs`` missions stepped together in Rust (same arguments as ``MissionEnv``)."""
+    """``num_envs`` missions stepped together in Rust (same arguments as ``MissionEnv``).
+
+    Infos as ``SyncVectorEnv(..., autoreset_mode=SAME_STEP)`` gives them for these keys:
+    ``t_s``, ``gus_finished``, ``obs_spec_version`` per environment (a restarted one's from its
+    new episode), and for the environments whose episode ended this step ``final_obs`` and
+    ``final_info`` (``t_s``, ``gus_finished``, ``is_success``), each with its ``_key`` mask.
+    """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, num_envs, scenario=None, channel="a2g", ckm=None, layouts="random",
-                 seed=0, model_error_db=6.0, gus=None):
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)):
-            raise TypeError(f"num_envs must be an int, not {type(num_envs).__name__}")
-        self._core = _native.VecEnv(int(num_envs), _str_or_none(scenario, "scenario"), channel,
-                                    _str_or_none(ckm, "ckm"), layouts, _seed(seed) or 0,
-                                    float(model_error_db), _gus(gus))
-        self.num_envs = int(num_envs)
+                 seed=None, model_error_db=TRAINING_SIGMA_DB, gus=None):
+        n = _int(num_envs, "num_envs", lo=1, hi=100_000)
+        self._core = _native.VecEnv(n, *_core_args(scenario, channel, ckm, layouts, seed,
+                                                   model_error_db, gus))
+        self.num_envs = n
         self.single_observation_space, self.single_action_space = _spaces(self._core.obs_dim)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.render_mode = None
 
+    def _now(self, info):
+        n = self.num_envs
+        every = np.ones(n, dtype=bool)
+        return {"t_s": info["t_s"], "_t_s": every, "gus_finished": info["gus_finished"],
+                "_gus_finished": every.copy(),
+                "obs_spec_version": np.full(n, _native.OBS_SPEC_VERSION),
+                "_obs_spec_version": every.copy()}
+
     def reset(self, *, seed=None, options=None):
-        if seed is not None and not isinstance(seed, (int, np.integer)):
-            raise TypeError("seed must be an int (environment k gets seed + k) or None")
-        obs = self._core.reset(_seed(seed))
-        return obs, {}
+        if isinstance(seed, (list, tuple)):
+            if len(seed) != self.num_envs or any(
+                    _int(s, "seed") != _int(seed[0], "seed") + k for k, s in enumerate(seed)):
+                raise ValueError("seed as a list must be consecutive, [s, s + 1, ...]: "
+                                 "environment k is seeded s + k")
+            seed = seed[0]
+        seed = _seed(seed)
+        super().reset(seed=seed)
+        obs = self._core.reset(seed)
+        return obs, self._now(self._core.info())
 
     def step(self, actions):
         a = np.ascontiguousarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, 4):
-            raise ValueError(f"actions have shape {a.shape}, expected ({self.num_envs}, 4): one "
-                             "row per environment")
-        obs, rewards, terminated, truncated, final_obs = self._core.step(a)
-        infos = {}
+        if a.shape != (self.num_envs, ACTION_DIM):
+            raise ValueError(f"actions have shape {a.shape}, expected ({self.num_envs}, "
+                             f"{ACTION_DIM}): one row per environment")
+        obs, rewards, terminated, truncated, final_obs, info = self._core.step(a)
+        infos = self._now(info)
         done = terminated | truncated
         if done.any():
             fin = np.full(self.num_envs, None, dtype=object)
             for k in np.flatnonzero(done):
                 fin[k] = final_obs[k]
-            infos = {"final_obs": fin, "_final_obs": done.copy()}
+            infos["final_obs"], infos["_final_obs"] = fin, done.copy()
+            infos["final_info"] = {
+                "t_s": np.where(done, info["final_t_s"], 0.0), "_t_s": done.copy(),
+                "gus_finished": info["final_gus_finished"], "_gus_finished": done.copy(),
+                "is_success": terminated.copy(), "_is_success": done.copy()}
+            infos["_final_info"] = done.copy()
         return obs, rewards, terminated, truncated, infos
 
 

@@ -101,19 +101,11 @@ impl PlannerArgs {
     /// The planner asked for, `default` if none was. `--policy` with another `--planner` is
     /// refused: one of the two would be silently ignored.
     pub fn choice(&self, default: PlannerKind) -> Result<PlannerChoice> {
-        if let (Some(k), Some(p)) = (self.planner, &self.policy)
-            && k != PlannerKind::Policy
-        {
-            anyhow::bail!(
-                "--policy {} flies a policy, but --planner {} asks for another planner: give one of the two",
-                p.display(),
-                agent::named::Named::name(k)
-            );
-        }
-        Ok(PlannerChoice::new(
-            self.planner.unwrap_or(default),
+        Ok(PlannerChoice::from_args(
+            self.planner,
             self.policy.as_deref(),
-        ))
+            default,
+        )?)
     }
 }
 

@@ -9,9 +9,9 @@ use anyhow::{Context, Result, bail};
 
 use models::ppo::config::PpoConfig;
 use models::ppo::session::TrainChannel;
-use planner::env::ModelError;
+use planner::layouts::LayoutConfig;
 use planner::mission::ACTION_DIM;
-use planner::vec_env::{random_layouts, training_layout_rng};
+use planner::vec_env::VecStep;
 
 use crate::world::load_world;
 
@@ -58,32 +58,32 @@ pub fn run(a: RolloutArgs) -> Result<()> {
     }
     let world = load_world(a.scenario.as_deref())?;
     let env_cfg = world.scenario.env;
+    // Environment 0 of `train-policy --seed SEED` with its default layouts, built by the
+    // trainer's own constructor.
     let cfg = PpoConfig {
         seed: a.seed,
         model_error_db: a.model_error_db,
+        n_envs: 1,
+        layouts: LayoutConfig::like(&world),
         ..PpoConfig::default()
     };
     let channel = a.channel.build(&world, env_cfg.max_gus)?;
-    let mut env = cfg.training_env(&world, env_cfg, channel, ModelError::TRAINING_LABEL, 0)?;
-    let sampler = random_layouts(&world, cfg.layouts);
-    let mut rng = training_layout_rng(cfg.seed, 0);
-    let mut obs = vec![0.0f32; env.spec().dim()];
+    let mut venv = cfg.training_vec_env(&world, env_cfg, |_| channel.clone())?;
+    let mut obs = vec![0.0f32; venv.obs_dim()];
+    let mut out = VecStep::default();
     let mut lines = vec![];
-    env.reset(sampler(&mut rng))?;
-    env.observe(&mut obs);
+    venv.observe(&mut obs);
     lines.push(serde_json::json!({ "obs": obs }));
     for act in &actions {
-        let tr = env.step(act)?;
-        env.observe(&mut obs);
+        venv.step(act, &mut obs, &mut out)?;
+        let done = out.terminated[0] || out.truncated[0];
         lines.push(serde_json::json!({
-            "obs": obs,
-            "reward": tr.reward,
-            "terminated": tr.terminated,
-            "truncated": tr.truncated,
+            "obs": if done { &out.final_obs } else { &obs },
+            "reward": out.rewards[0],
+            "terminated": out.terminated[0],
+            "truncated": out.truncated[0],
         }));
-        if tr.terminated || tr.truncated {
-            env.reset(sampler(&mut rng))?;
-            env.observe(&mut obs);
+        if done {
             lines.push(serde_json::json!({ "reset_obs": obs }));
         }
     }
