@@ -45,6 +45,10 @@ export PYO3_BUILD_EXTENSION_MODULE=1
 phase "clippy -D warnings + build of every target (cargo test --workspace --all-targets --no-run)"
 cargo test --workspace --all-targets --no-run
 
+# The same target set built as a build, not a test: it reuses every artifact above and adds what
+# only a build makes, the Python extension module (python/, a cdylib), in seconds.
+cargo build --workspace --all-targets
+
 phase "cargo test --workspace (the README's test command)"
 log=$(mktemp)
 trap 'rm -f "$log"' EXIT
@@ -62,9 +66,9 @@ if [ "$status" -ne 0 ]; then
 fi
 
 # The Python package (python/). Its extension module is the one the workspace build above made
-# (target/check/debug/lib_native.so, same flags and features): building it again through maturin
+# (target/check/debug/lib_native.so, same flags and features): building it through maturin
 # (`pip install ./python`) would resolve the dependencies' features for that one package and
-# rebuild tract and the rest (~7 min here). The package's metadata is checked by pip without a
+# rebuild tract and the rest (~7 min here; so would `cargo build -p ckmpilot-py`). The package's metadata is checked by pip without a
 # build; the module and python/python/ckmpilot go into a folder .venv sees through a .pth file.
 phase "python package: metadata (pip --dry-run) and this build's extension module into .venv"
 PATH="$PWD/.venv/bin:$PATH" .venv/bin/python -m pip install --quiet --disable-pip-version-check \
