@@ -90,12 +90,13 @@ def export(algo, out, channel, seed, steps, settings):
     dim = ckmpilot.MissionEnv().observation_space.shape[0]
     out.mkdir(parents=True, exist_ok=True)
     path = out / "policy.onnx"
-    torch.onnx.export(Deterministic(module), torch.zeros(1, dim), str(path),
-                      input_names=["obs"], output_names=["action"],
-                      dynamic_axes={"obs": {0: "batch"}, "action": {0: "batch"}})
+    # The TorchScript exporter (no onnxscript needed), opset 17: what tract runs.
+    torch.onnx.export(Deterministic(module).eval(), torch.zeros(1, dim), str(path),
+                      input_names=["obs"], output_names=["action"], opset_version=17,
+                      dynamic_axes={"obs": {0: "batch"}, "action": {0: "batch"}}, dynamo=False)
     n_params = sum(p.numel() for p in module.parameters())
     ckmpilot.write_policy_card(path, channel=channel, producer=f"ray-rllib {ray.__version__} PPO",
-                               seed=seed, hidden=[64, 64], params=n_params, global_steps=steps,
+                               seed=seed, hidden=[64, 64], params=n_params, global_steps=int(steps),
                                config=settings)
     return path
 
@@ -125,9 +126,11 @@ def main():
     steps = 0
     for i in range(a.iterations):
         r = algo.train()
-        steps = r["num_env_steps_sampled_lifetime"]
+        runners = r.get("env_runners", {})
+        steps = r.get("num_env_steps_sampled_lifetime",
+                      runners.get("num_env_steps_sampled_lifetime", steps))
         print(f"update {i + 1}: {steps} steps, mean return "
-              f"{r['env_runners'].get('episode_return_mean', float('nan')):.2f}")
+              f"{runners.get('episode_return_mean', float('nan')):.2f}")
     settings = {k: (str(v) if isinstance(v, Path) else v) for k, v in vars(a).items()}
     path = export(algo, a.out, a.channel, a.seed, steps, settings)
     summary = ckmpilot.plan(planner="policy", policy=path, channel=a.channel)
