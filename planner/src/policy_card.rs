@@ -292,42 +292,32 @@ mod tests {
     pub(crate) fn card() -> (PolicyCard, TrainedFor) {
         let world = Scenario::paper().build().expect("world");
         let p = MissionParams::from_world(&world);
-        let spec = ObsSpec::new(16);
-        let dim = spec.dim();
-        let tf = TrainedFor::of(&p, 30.0);
-        (
-            PolicyCard {
-                format: POLICY_CARD_FORMAT.into(),
-                card_version: POLICY_CARD_VERSION,
-                obs_spec: spec,
-                obs_names: spec.layout().into_iter().map(|f| f.name).collect(),
-                action_names: ACTION_NAMES.iter().map(|s| s.to_string()).collect(),
-                action_low: vec![-1.0; ACTION_DIM],
-                action_high: vec![1.0; ACTION_DIM],
-                actions: PolicyActions::default(),
-                channel: "a2g".into(),
-                trained_for: tf,
-                obs_norm: ObsNorm {
-                    mean: vec![0.0; dim],
-                    var: vec![1.0; dim],
-                    eps: 1e-8,
-                    clip: 10.0,
-                },
-                hidden: vec![64, 64],
-                params: 1,
-                provenance: PolicyProvenance {
-                    producer: "test".into(),
-                    seed: 1,
-                    scenario_sha256: String::new(),
-                    global_steps: 0,
-                    updates: 0,
-                    train_time_s: 0.0,
-                    ppo_config: serde_json::Value::Null,
-                },
-                evaluation: None,
+        let dim = ObsSpec::new(16).dim();
+        let card = PolicyCard::for_mission(
+            &p,
+            16,
+            30.0,
+            PolicyActions::default(),
+            "a2g".into(),
+            ObsNorm {
+                mean: vec![0.0; dim],
+                var: vec![1.0; dim],
+                eps: 1e-8,
+                clip: 10.0,
             },
-            tf,
-        )
+            vec![64, 64],
+            1,
+            PolicyProvenance {
+                producer: "test".into(),
+                seed: 1,
+                scenario_sha256: String::new(),
+                global_steps: 0,
+                updates: 0,
+                train_time_s: 0.0,
+                ppo_config: serde_json::Value::Null,
+            },
+        );
+        (card, TrainedFor::of(&p, 30.0))
     }
 
     #[test]
