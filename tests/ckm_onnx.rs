@@ -67,32 +67,41 @@ fn the_agent_loader_reproduces_the_burn_network_for_any_gu_count() -> Result<()>
         // Batch 15 (the paper's GU count); 40 GUs run as 15 + 15 + 10 (padded).
         let ckm = CkmModel::load(&onnx, t.world.site.clone(), &spec(&t.world), 15)?;
         assert_eq!(ckm.card(), &t.card);
-        let uav = Vector3::new(420.0, 610.0, 180.0);
-        let gus: Vec<Vector3<f64>> = (0..40)
+        let first: Vec<Vector3<f64>> = (0..40)
             .map(|k| Vector3::new(25.0 * k as f64, 990.0 - 23.0 * k as f64, 1.5))
             .collect();
-        let mut loss = vec![0.0; gus.len()];
-        ckm.loss_db_batch(&uav, &gus, &mut loss);
+        // The loader keeps each GU's surroundings between calls: a second call over other GUs
+        // (fewer, reordered, one moved) from another position must not reuse the first's.
+        let mut second: Vec<Vector3<f64>> = first.iter().rev().skip(3).copied().collect();
+        second[5].x += 40.0;
+        for (uav, gus) in [
+            (Vector3::new(420.0, 610.0, 180.0), &first),
+            (Vector3::new(700.0, 150.0, 120.0), &second),
+        ] {
+            let mut loss = vec![0.0; gus.len()];
+            ckm.loss_db_batch(&uav, gus, &mut loss);
 
-        let samples: Vec<Sample> = gus
-            .iter()
-            .map(|gu| Sample {
-                gu: *gu,
-                uav,
-                gain_db: 0.0,
-                group: 0,
-                split: models::dataset::Split::Test,
-            })
-            .collect();
-        let fc = t.world.scenario.radio.carrier_hz;
-        let d = CkmData::build(&t.world.site, &spec(&t.world), &t.world.a2g, fc, &samples);
-        let burn = predict_unit(&t.model.net, &d, &t.model.norm);
-        for (k, (l, b)) in loss.iter().zip(&burn).enumerate() {
-            let diff = (t.model.norm.to_unit(-l) - b).abs();
-            ensure!(
-                diff <= 1e-5,
-                "{v:?} GU {k}: loader {l} dB vs burn, |Δ| = {diff} (normalised)"
-            );
+            let samples: Vec<Sample> = gus
+                .iter()
+                .map(|gu| Sample {
+                    gu: *gu,
+                    uav,
+                    gain_db: 0.0,
+                    group: 0,
+                    split: models::dataset::Split::Test,
+                })
+                .collect();
+            let fc = t.world.scenario.radio.carrier_hz;
+            let d = CkmData::build(&t.world.site, &spec(&t.world), &t.world.a2g, fc, &samples);
+            let burn = predict_unit(&t.model.net, &d, &t.model.norm);
+            for (k, (l, b)) in loss.iter().zip(&burn).enumerate() {
+                let diff = (t.model.norm.to_unit(-l) - b).abs();
+                ensure!(
+                    diff <= 1e-5,
+                    "{v:?} GU {k} of {}: loader {l} dB vs burn, |Δ| = {diff} (normalised)",
+                    gus.len()
+                );
+            }
         }
     }
     Ok(())

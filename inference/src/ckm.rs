@@ -14,7 +14,9 @@ use nalgebra::Vector3;
 use tract_onnx::prelude::*;
 
 use planner::channel::ChannelModel;
-use planner::features::{CKM_FEATURES, FeatureSpec, ckm_features};
+use planner::features::{
+    CKM_FEATURES, FeatureSpec, GuSurroundings, ckm_features_around, gu_surroundings,
+};
 use planner::model_card::{CardError, CkmCard, INPUT_A2G_GAIN, INPUT_FEATURES, OUTPUT_GAIN};
 use planner::site::Site;
 
@@ -67,6 +69,9 @@ struct Runner {
     state: TypedSimpleState,
     features: Vec<f32>,
     prior: Vec<f32>,
+    /// The GU-only features of the GUs of the last call, by GU index: a mission's GUs stay put,
+    /// so each is computed again only when the GU at that index moved.
+    surroundings: Vec<(Vector3<f64>, GuSurroundings)>,
 }
 
 impl CkmModel {
@@ -114,6 +119,7 @@ impl CkmModel {
                 state,
                 features: vec![0.0; batch * CKM_FEATURES],
                 prior: vec![0.0; batch],
+                surroundings: Vec::new(),
             }),
         };
         model.probe(onnx, spec)?;
@@ -164,13 +170,26 @@ impl CkmModel {
             .lock()
             .map_err(|_| CkmError::Run("the inference state was poisoned by a panic".into()))?;
         let r = &mut *guard;
-        for (gus, out) in gus_enu_m
+        let spec = &self.card.feature_spec;
+        r.surroundings.truncate(gus_enu_m.len());
+        for (i, gu) in gus_enu_m.iter().enumerate() {
+            match r.surroundings.get_mut(i) {
+                Some((at, _)) if at == gu => {}
+                Some(slot) => *slot = (*gu, gu_surroundings(&self.site, spec, gu)),
+                None => r
+                    .surroundings
+                    .push((*gu, gu_surroundings(&self.site, spec, gu))),
+            }
+        }
+        for (c, (gus, out)) in gus_enu_m
             .chunks(self.batch)
             .zip(gain_db.chunks_mut(self.batch))
+            .enumerate()
         {
             for (k, gu) in gus.iter().enumerate() {
                 let row = &mut r.features[k * CKM_FEATURES..(k + 1) * CKM_FEATURES];
-                ckm_features(&self.site, &self.card.feature_spec, gu, uav_enu_m, row);
+                let around = &r.surroundings[c * self.batch + k].1;
+                ckm_features_around(&self.site, spec, gu, around, uav_enu_m, row);
                 r.prior[k] = -self
                     .card
                     .a2g

@@ -3,6 +3,7 @@
 //! # Layout
 //! Bottom up: each module uses only modules listed above it (and the `planner` and `inference`
 //! crates); `scripts/module-deps.py` checks there is no cycle.
+//! - [`activation`]: tanh as 2·σ(2x) − 1 (burn's flex tanh is libm's scalar tanhf, 3× slower).
 //! - [`plots`]: SVG pictures of plain series (the radar chart, the CKM and the PPO learning
 //!   curves) with a `thiserror` error; a leaf: callers convert their data to its series.
 //! - [`quality`]: fidelity of synthetic samples — KSComplement, CorrelationSimilarity and the
@@ -31,6 +32,7 @@
 //! The binary `ckmpilot-train` (`src/bin/ckmpilot-train/`, one file per subcommand) holds the
 //! command line: clap appears only there, and its defaults come from the `Default` impls here.
 
+pub mod activation;
 pub mod augment;
 pub mod augment_study;
 pub mod baselines;

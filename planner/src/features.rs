@@ -96,6 +96,51 @@ pub fn ckm_features(
     uav: &Vector3<f64>,
     out: &mut [f32],
 ) {
+    ckm_features_around(site, spec, gu, &gu_surroundings(site, spec, gu), uav, out);
+}
+
+/// The features that depend on the GU alone (the density disc around it, the last two), which a
+/// caller flying over fixed GUs can compute once per GU ([`ckm_features_around`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GuSurroundings {
+    built_up_fraction: f32,
+    mean_roof_height: f32,
+}
+
+/// The density disc around `gu`: an 8 × 8 lattice clipped to the disc of `density_radius_m`.
+pub fn gu_surroundings(site: &Site, spec: &FeatureSpec, gu: &Vector3<f64>) -> GuSurroundings {
+    let r = spec.density_radius_m;
+    let (mut inside, mut built, mut height) = (0usize, 0usize, 0.0f64);
+    for i in 0..8 {
+        for j in 0..8 {
+            let (ox, oy) = ((i as f64 + 0.5) / 4.0 - 1.0, (j as f64 + 0.5) / 4.0 - 1.0);
+            if ox * ox + oy * oy > 1.0 {
+                continue;
+            }
+            inside += 1;
+            let h = site.roof_height_at([gu.x + ox * r, gu.y + oy * r]);
+            if h > 0.0 {
+                built += 1;
+                height += h;
+            }
+        }
+    }
+    GuSurroundings {
+        built_up_fraction: (built as f64 / inside.max(1) as f64) as f32,
+        mean_roof_height: (height / inside.max(1) as f64 / HEIGHT_SCALE_M) as f32,
+    }
+}
+
+/// [`ckm_features`] with the GU's surroundings already computed by [`gu_surroundings`] for the
+/// same `gu`, `site` and `spec`: the same values, without the disc's 52 roof lookups.
+pub fn ckm_features_around(
+    site: &Site,
+    spec: &FeatureSpec,
+    gu: &Vector3<f64>,
+    around: &GuSurroundings,
+    uav: &Vector3<f64>,
+    out: &mut [f32],
+) {
     let x = spec.size_m;
     let dz_box = (spec.h_max_m - spec.h_min_m).max(1e-9);
     let d = uav - gu;
@@ -125,25 +170,8 @@ pub fn ckm_features(
         };
         out[8 + k] = c as f32;
     }
-    // Density disc: an 8 × 8 lattice clipped to the disc.
-    let r = spec.density_radius_m;
-    let (mut inside, mut built, mut height) = (0usize, 0usize, 0.0f64);
-    for i in 0..8 {
-        for j in 0..8 {
-            let (ox, oy) = ((i as f64 + 0.5) / 4.0 - 1.0, (j as f64 + 0.5) / 4.0 - 1.0);
-            if ox * ox + oy * oy > 1.0 {
-                continue;
-            }
-            inside += 1;
-            let h = site.roof_height_at([gu.x + ox * r, gu.y + oy * r]);
-            if h > 0.0 {
-                built += 1;
-                height += h;
-            }
-        }
-    }
-    out[8 + PROFILE_POINTS] = (built as f64 / inside.max(1) as f64) as f32;
-    out[9 + PROFILE_POINTS] = (height / inside.max(1) as f64 / HEIGHT_SCALE_M) as f32;
+    out[8 + PROFILE_POINTS] = around.built_up_fraction;
+    out[9 + PROFILE_POINTS] = around.mean_roof_height;
 }
 
 #[cfg(test)]

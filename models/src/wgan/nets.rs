@@ -18,8 +18,10 @@
 use burn::module::Module;
 use burn::nn::{Linear, LinearConfig};
 use burn::prelude::*;
-use burn::tensor::activation::{leaky_relu, relu, tanh};
+use burn::tensor::activation::{leaky_relu, relu};
 use serde::{Deserialize, Serialize};
+
+use crate::activation::tanh;
 
 /// Slope of the critic's LeakyReLU (CTGAN's and WGAN-GP's choice).
 pub const LEAKY_SLOPE: f64 = 0.2;
