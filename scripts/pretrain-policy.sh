@@ -1,9 +1,11 @@
 #!/usr/bin/env bash
 # The one command behind the shipped PPO policies in models/pretrained/:
-#   scripts/pretrain-policy.sh            (about 35 minutes on 2 cores)
+#   scripts/pretrain-policy.sh            (about 55 minutes on 2 cores)
 # Trains ckm-PPO (the shipped compact KD-CKM as planning channel) and a2g-PPO (the A2G model),
-# each with seeds 1, 2 and 3, starting from behaviour cloning of the closed-tour planner
-# (200 demonstration layouts, then PPO with the decaying cloning term), into
+# each with seeds 1, 2 and 3, both networks over the set encoder of the GU blocks (a shared
+# per-GU ReLU network 32-32, mean / max / attention pooling: models/src/ppo/set_encoder.rs),
+# starting from behaviour cloning of the closed-tour planner (200 demonstration layouts, then PPO
+# with the decaying cloning term), into
 # out/pretrain-policy/{ckm,a2g}-s{1,2,3}. Seed 1 of each channel is shipped (a fixed rule, not a
 # pick on the evaluation layouts): its policy and card go to models/pretrained/policy_{ckm,a2g}.*
 # with its train log, validation, learning curve, settings and bc.json. Then all six policies
@@ -18,7 +20,8 @@ work=out/pretrain-policy
 dest=models/pretrained
 for ch in ckm a2g; do
   for seed in 1 2 3; do
-    "$bin" train-policy --channel "$ch" --demos 200 --seed "$seed" --out "$work/$ch-s$seed" "$@"
+    "$bin" train-policy --channel "$ch" --demos 200 --encoder set:32-32 --seed "$seed" \
+      --out "$work/$ch-s$seed" "$@"
   done
   run="$work/$ch-s1"
   cp "$run/policy.onnx" "$dest/policy_$ch.onnx"

@@ -92,6 +92,16 @@ pub fn attr_int(name: &str, v: i64) -> pb::AttributeProto {
     }
 }
 
+/// An INTS attribute (axes of the Reduce ops that take them as attributes at opset 17).
+pub fn attr_ints(name: &str, v: &[i64]) -> pb::AttributeProto {
+    pb::AttributeProto {
+        name: name.into(),
+        r#type: pb::attribute_proto::AttributeType::Ints as i32,
+        ints: v.to_vec(),
+        ..Default::default()
+    }
+}
+
 impl GraphBuilder {
     fn fresh(&mut self, prefix: &str) -> String {
         self.next += 1;

@@ -34,6 +34,8 @@ impl ObsSpec {
     /// Scale of the `target_idle` feature, s.
     pub const IDLE_SCALE_S: f64 = 10.0;
     pub const GU_FEATURES: usize = 8;
+    /// Index of `gu*_mask` (1 if the GU exists, 0 in an empty slot) within a GU block.
+    pub const GU_MASK_FEATURE: usize = 7;
     /// Scale of the received-power margin features (`target_rx_margin`, `gu*_rx_margin`), dB.
     pub const RX_MARGIN_SCALE_DB: f64 = 40.0;
     /// Offset and scale of the `gu*_loss` features, dB.
@@ -216,6 +218,22 @@ pub fn build_observation(o: &ObsInput<'_>, out: &mut [f32]) {
         ];
         for (k, v) in f.into_iter().enumerate() {
             out[base + k] = v as f32;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_mask_index_names_the_mask_feature_of_every_block() {
+        let spec = ObsSpec::new(3);
+        let names = spec.layout();
+        assert_eq!(names.len(), spec.dim());
+        for i in 0..3 {
+            let k = ObsSpec::UAV_FEATURES + i * ObsSpec::GU_FEATURES + ObsSpec::GU_MASK_FEATURE;
+            assert_eq!(names[k].name, format!("gu{i}_mask"));
         }
     }
 }

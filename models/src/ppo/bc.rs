@@ -46,7 +46,7 @@ impl<C: ChannelModel> Trainer<C> {
             self.obs_dim()
         );
         anyhow::ensure!(self.cfg.bc.minibatch > 0, "the BC minibatch must be > 0");
-        self.obs_rms.update(&demos.obs);
+        self.update_obs_stats(&demos.obs);
         match &mut self.demos {
             Some(d) => d.extend(demos),
             None => self.demos = Some(demos),

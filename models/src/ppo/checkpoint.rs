@@ -45,13 +45,14 @@ pub(crate) fn save(
 }
 
 /// Reads the checkpoint in `dir` into `net` and `optim` (which give the network's shape), checking
-/// that it was written by a run with `hidden` widths over `obs_dim` inputs; returns the restored
+/// that it was written by a run with `cfg`'s network (hidden widths and encoder) over `obs_dim`
+/// inputs; returns the restored
 /// network, optimiser and state.
 pub(crate) fn load(
     dir: &Path,
     net: ActorCritic,
     optim: ModuleOptimizer,
-    hidden: &[usize],
+    cfg: &PpoConfig,
     obs_dim: usize,
 ) -> Result<(ActorCritic, ModuleOptimizer, CheckpointState)> {
     let path = dir.join("state.json");
@@ -60,13 +61,17 @@ pub(crate) fn load(
     let state: CheckpointState = serde_json::from_str(&text)
         .with_context(|| format!("{}: not a PPO checkpoint state", path.display()))?;
     anyhow::ensure!(
-        state.config.hidden == hidden && state.obs_rms.dim() == obs_dim,
-        "{}: the checkpoint's network (hidden {:?}, {} inputs) does not match this run's \
-         (hidden {:?}, {} inputs)",
+        state.config.hidden == cfg.hidden
+            && state.config.encoder == cfg.encoder
+            && state.obs_rms.dim() == obs_dim,
+        "{}: the checkpoint's network (hidden {:?}, encoder {}, {} inputs) does not match this \
+         run's (hidden {:?}, encoder {}, {} inputs)",
         path.display(),
         state.config.hidden,
+        state.config.encoder.label(),
         state.obs_rms.dim(),
-        hidden,
+        cfg.hidden,
+        cfg.encoder.label(),
         obs_dim
     );
     let rec = burn::store::ModuleRecord::load(dir.join("net.bpk"))

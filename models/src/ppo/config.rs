@@ -3,6 +3,8 @@
 use serde::{Deserialize, Serialize};
 
 use planner::channel::ChannelModel;
+
+use super::set_encoder::Encoder;
 use planner::env::{EnvConfig, EnvError, MissionEnv, ModelError};
 use planner::layouts::LayoutConfig;
 use planner::policy_actions::PolicyActions;
@@ -58,6 +60,9 @@ pub struct PpoConfig {
     pub normalize_reward: bool,
     /// Hidden-layer widths of the policy MLP and of the value MLP (both the same).
     pub hidden: Vec<usize>,
+    /// How both networks read the observation: whole (flat) or through a set encoder of the GU
+    /// blocks ([`super::set_encoder`]).
+    pub encoder: Encoder,
     /// Initial log σ of the Gaussian policy, every action dimension (σ in the units of the
     /// network's [−1, 1] action output).
     pub log_std_init: f32,
@@ -160,6 +165,7 @@ impl Default for PpoConfig {
             reward_clip: 10.0,
             normalize_reward: true,
             hidden: vec![64, 64],
+            encoder: Encoder::Flat,
             log_std_init: 0.0,
             seed: 1,
             layouts: LayoutConfig {

@@ -1,7 +1,8 @@
 //! The deterministic policy as ONNX plus its card ([`planner::policy_card`]).
 //!
 //! Graph: `obs [batch, D]` → `(x − μ)·(σ² + ε)^−½` → Clip(±clip) → (Gemm → Tanh)ⁿ → Gemm → Tanh
-//! → `action [batch, 4]`: the observation normalisation and the squashing are inside, so the
+//! → `action [batch, 4]` (with a set encoder, [`super::set_encoder`]'s nodes between the Clip
+//! and the first Gemm): the observation normalisation and the squashing are inside, so the
 //! onboard loader feeds the raw observation of [`planner::obs::build_observation`] and gets the
 //! action in [−1, 1]^4 that [`planner::mission::map_action`] interprets.
 
@@ -78,6 +79,9 @@ pub fn to_onnx(net: &ActorCritic, card: &PolicyCard) -> Result<Vec<u8>> {
     let x = g.affine_columns(INPUT_OBS, &offset, &scale);
     let clip = card.obs_norm.clip as f32;
     let mut h = g.clip(&x, -clip, clip);
+    if let Some(e) = &net.actor_encoder {
+        h = e.to_onnx(&mut g, &h)?;
+    }
     let layers = &net.actor.layers;
     for (k, l) in layers.iter().enumerate() {
         let [_, d_out] = l.weight.val().dims();
@@ -136,26 +140,13 @@ mod tests {
     use planner::scenario::Scenario;
     use rand::{Rng, SeedableRng, rngs::StdRng};
 
-    #[test]
-    fn exported_policy_matches_the_burn_forward_pass() {
+    /// Exports `net` with statistics `rms`, runs `n` observations `obs` through tract and
+    /// through burn, and checks they agree within 1e-5 and are spread out (not all near 0 or
+    /// saturated, so the check has teeth).
+    fn export_matches_burn(net: &ActorCritic, rms: &RunningMeanStd, obs: &[f32], n: usize) {
         let world = Scenario::paper().build().expect("world");
         let env = EnvConfig::default();
-        let dim = ObsSpec::new(env.max_gus).dim();
-        let device = Device::flex();
-        let net = crate::seeded::seeded(&device, 5, || {
-            ActorCritic::new(dim, &[32, 32], 0.0, &device)
-        });
-        // Non-trivial statistics and larger head weights, so the check is not near zero.
-        let mut rng = StdRng::seed_from_u64(3);
-        let mut rms = RunningMeanStd::new(dim);
-        let rows: Vec<f32> = (0..64 * dim).map(|_| rng.random_range(-2.0..3.0)).collect();
-        rms.update(&rows);
-        let mut net = net;
-        let last = net.actor.layers.len() - 1;
-        net.actor.layers[last].weight = net.actor.layers[last]
-            .weight
-            .clone()
-            .map(|w| w.mul_scalar(100.0));
+        let dim = rms.dim();
         let ppo = PpoConfig::default();
         let run = RunInfo {
             world: &world,
@@ -167,17 +158,15 @@ mod tests {
             train_time_s: 0.0,
             evaluation: None,
         };
-        let card = card(&net, &rms, &run);
-        let bytes = to_onnx(&net, &card).expect("export");
-        let n = 20;
-        let obs: Vec<f32> = (0..n * dim).map(|_| rng.random_range(-3.0..4.0)).collect();
+        let card = card(net, rms, &run);
+        let bytes = to_onnx(net, &card).expect("export");
         let runner = TractRunner::new(&bytes, &[dim], n).expect("tract");
-        let onnx = runner.run(&[&obs]).expect("run");
-        let mut norm = obs.clone();
+        let onnx = runner.run(&[obs]).expect("run");
+        let mut norm = obs.to_vec();
         for row in norm.chunks_mut(dim) {
             rms.normalize(row, ppo.obs_clip);
         }
-        let x = Tensor::<2>::from_data(TensorData::new(norm, [n, dim]), &device);
+        let x = Tensor::<2>::from_data(TensorData::new(norm, [n, dim]), &Device::flex());
         let burn = net
             .mean(x)
             .into_data()
@@ -191,11 +180,61 @@ mod tests {
             .map(|(a, b)| (a - b).abs())
             .fold(0.0f32, f32::max);
         assert!(worst <= 1e-5, "worst |onnx − burn| = {worst}");
-        // The test has teeth: the actions are spread out, not all ≈ 0 or saturated.
         let spread = burn
             .iter()
             .filter(|a| a.abs() > 0.05 && a.abs() < 0.95)
             .count();
         assert!(spread > burn.len() / 4, "{burn:?}");
+    }
+
+    /// Larger head weights, so the check is not near zero.
+    fn louder(mut net: ActorCritic) -> ActorCritic {
+        let last = net.actor.layers.len() - 1;
+        net.actor.layers[last].weight = net.actor.layers[last]
+            .weight
+            .clone()
+            .map(|w| w.mul_scalar(100.0));
+        net
+    }
+
+    #[test]
+    fn exported_policy_matches_the_burn_forward_pass() {
+        let dim = ObsSpec::new(EnvConfig::default().max_gus).dim();
+        let device = Device::flex();
+        let net = crate::seeded::seeded(&device, 5, || {
+            ActorCritic::new(dim, &[32, 32], 0.0, &device)
+        });
+        // Non-trivial statistics.
+        let mut rng = StdRng::seed_from_u64(3);
+        let mut rms = RunningMeanStd::new(dim);
+        let rows: Vec<f32> = (0..64 * dim).map(|_| rng.random_range(-2.0..3.0)).collect();
+        rms.update(&rows);
+        let n = 20;
+        let obs: Vec<f32> = (0..n * dim).map(|_| rng.random_range(-3.0..4.0)).collect();
+        export_matches_burn(&louder(net), &rms, &obs, n);
+    }
+
+    #[test]
+    fn exported_set_encoder_policy_matches_the_burn_forward_pass() {
+        use crate::ppo::set_encoder::{SlotLayout, tied_statistics};
+        let dim = ObsSpec::new(EnvConfig::default().max_gus).dim();
+        let layout = SlotLayout::for_obs_dim(dim).expect("the mission layout");
+        let device = Device::flex();
+        let net = crate::seeded::seeded(&device, 6, || {
+            ActorCritic::with_set_encoder(layout, &[16, 16], &[32, 32], 0.0, &device)
+        });
+        let mut rng = StdRng::seed_from_u64(4);
+        let n = 24;
+        // Random features, masks 0/1 with row r holding r % 17 present GUs (0 to 16).
+        let mut obs: Vec<f32> = (0..n * dim).map(|_| rng.random_range(-3.0..4.0)).collect();
+        for (r, row) in obs.chunks_mut(dim).enumerate() {
+            for i in 0..layout.slots {
+                row[layout.head + i * layout.block + layout.mask] = f32::from(u8::from(i < r % 17));
+            }
+        }
+        let mut rms = RunningMeanStd::new(dim);
+        rms.update(&obs);
+        let rms = tied_statistics(&rms, &layout);
+        export_matches_burn(&louder(net), &rms, &obs, n);
     }
 }

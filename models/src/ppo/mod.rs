@@ -4,7 +4,10 @@
 //! - [`gae`]: generalised advantage estimation over time-major rollouts, with truncation
 //!   bootstrapped from the value of the true next state.
 //! - [`normalize`]: running observation statistics, saved with the policy.
-//! - [`net`]: the Gaussian actor-critic (burn).
+//! - [`layer`]: the orthogonally initialised linear layer.
+//! - [`set_encoder`]: the permutation-invariant GU encoder (Deep Sets) and its tied
+//!   observation statistics.
+//! - [`net`]: the Gaussian actor-critic (burn), flat or over the set encoder.
 //! - [`tensors`]: host vectors to tensors and back, global gradient-norm clipping.
 //! - [`config`]: PPO's settings ([`config::PpoConfig`], CleanRL's defaults).
 //! - [`checkpoint`]: weights, Adam state and statistics saved and restored.
@@ -27,9 +30,11 @@ pub mod demos;
 pub mod eval;
 pub mod export;
 pub mod gae;
+pub mod layer;
 pub mod log;
 pub mod net;
 pub mod normalize;
 pub mod session;
+pub mod set_encoder;
 pub mod tensors;
 pub mod train;

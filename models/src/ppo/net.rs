@@ -11,23 +11,17 @@
 //! CleanRL.
 
 use burn::module::Param;
-use burn::nn::{Initializer, Linear, LinearConfig};
+use burn::nn::Linear;
 use burn::prelude::*;
-use burn::tensor::activation::tanh;
+
+use super::layer::layer;
+use super::set_encoder::{SetEncoder, SlotLayout};
+use crate::activation::tanh;
 
 use planner::mission::ACTION_DIM;
 
 /// ln √(2π), for the Gaussian log-density.
 const HALF_LN_2PI: f32 = 0.918_938_5;
-
-fn layer(d_in: usize, d_out: usize, gain: f64, device: &Device) -> Linear {
-    let mut l = LinearConfig::new(d_in, d_out)
-        .with_initializer(Initializer::Orthogonal { gain })
-        .with_bias(false)
-        .init(device);
-    l.bias = Some(Initializer::Zeros.init([d_out], device));
-    l
-}
 
 /// An MLP with tanh hidden layers and a linear output.
 #[derive(Module, Debug)]
@@ -65,10 +59,12 @@ impl Mlp {
     }
 }
 
-/// Policy and value networks.
+/// Policy and value networks, each over its own set encoder when there is one.
 #[derive(Module, Debug)]
 pub struct ActorCritic {
+    pub(crate) actor_encoder: Option<SetEncoder>,
     pub(crate) actor: Mlp,
+    pub(crate) critic_encoder: Option<SetEncoder>,
     pub(crate) critic: Mlp,
     /// log σ per action dimension (state independent).
     pub(crate) log_std: Param<Tensor<1>>,
@@ -89,21 +85,66 @@ impl ActorCritic {
     /// `hidden`: widths of the hidden layers (CleanRL: 64, 64); `log_std0`: initial log σ
     /// (CleanRL: 0).
     pub fn new(obs_dim: usize, hidden: &[usize], log_std0: f32, device: &Device) -> Self {
+        Self::build(obs_dim, None, hidden, log_std0, device)
+    }
+
+    /// Both networks over their own set encoder of φ widths `widths` ([`SetEncoder`]).
+    pub fn with_set_encoder(
+        layout: SlotLayout,
+        widths: &[usize],
+        hidden: &[usize],
+        log_std0: f32,
+        device: &Device,
+    ) -> Self {
+        let encoders = (
+            SetEncoder::new(layout, widths, device),
+            SetEncoder::new(layout, widths, device),
+        );
+        Self::build(layout.dim(), Some(encoders), hidden, log_std0, device)
+    }
+
+    fn build(
+        obs_dim: usize,
+        encoders: Option<(SetEncoder, SetEncoder)>,
+        hidden: &[usize],
+        log_std0: f32,
+        device: &Device,
+    ) -> Self {
+        let d_in = encoders.as_ref().map_or(obs_dim, |(a, _)| a.out_dim());
+        let (actor_encoder, critic_encoder) = encoders.unzip();
         ActorCritic {
-            actor: Mlp::new(obs_dim, hidden, ACTION_DIM, 0.01, device),
-            critic: Mlp::new(obs_dim, hidden, 1, 1.0, device),
+            actor_encoder,
+            actor: Mlp::new(d_in, hidden, ACTION_DIM, 0.01, device),
+            critic_encoder,
+            critic: Mlp::new(d_in, hidden, 1, 1.0, device),
             log_std: Param::from_tensor(Tensor::full([ACTION_DIM], log_std0, device)),
         }
     }
 
+    /// The actor's input: the observation itself or its set encoding.
+    fn actor_input(&self, obs: Tensor<2>) -> Tensor<2> {
+        match &self.actor_encoder {
+            Some(e) => e.forward(obs),
+            None => obs,
+        }
+    }
+
+    fn critic_forward(&self, obs: Tensor<2>) -> Tensor<2> {
+        let x = match &self.critic_encoder {
+            Some(e) => e.forward(obs),
+            None => obs,
+        };
+        self.critic.forward(x)
+    }
+
     /// The deterministic action μ(s) ∈ (−1, 1), `[n, ACTION_DIM]`, for normalised observations.
     pub fn mean(&self, obs: Tensor<2>) -> Tensor<2> {
-        tanh(self.actor.forward(obs))
+        tanh(self.actor.forward(self.actor_input(obs)))
     }
 
     /// V(s), `[n]`.
     pub fn value(&self, obs: Tensor<2>) -> Tensor<1> {
-        let v = self.critic.forward(obs);
+        let v = self.critic_forward(obs);
         let [n, _] = v.dims();
         v.reshape([n])
     }
@@ -128,7 +169,7 @@ impl ActorCritic {
             .add_scalar(0.5 + HALF_LN_2PI)
             .sum_dim(1)
             .reshape([n]);
-        let value = self.critic.forward(obs).reshape([n]);
+        let value = self.critic_forward(obs).reshape([n]);
         Evaluated {
             log_prob,
             entropy,

@@ -40,6 +40,7 @@ use super::gae::{StepRecord, gae};
 use super::log::UpdateLog;
 use super::net::ActorCritic;
 use super::normalize::{NORM_EPS, RunningMeanStd};
+use super::set_encoder::{Encoder, SlotLayout, tied_statistics};
 use super::tensors::{clip_global_norm, host, host2, tensor1, tensor2};
 
 /// A PPO run in progress over the planning channel `C`.
@@ -106,8 +107,27 @@ impl<C: ChannelModel> Trainer<C> {
         venv.observe(&mut obs);
         // Nothing above draws from the device's random state: the network is what the seed
         // alone makes it.
-        let net = crate::seeded::seeded(&device, cfg.seed, || {
-            ActorCritic::new(obs_dim, &cfg.hidden, cfg.log_std_init, &device)
+        let set = match &cfg.encoder {
+            Encoder::Flat => None,
+            Encoder::Set(widths) => {
+                let layout = SlotLayout::for_obs_dim(obs_dim).with_context(|| {
+                    format!(
+                        "a set encoder needs the mission observation's layout; {obs_dim} \
+                         features are not one"
+                    )
+                })?;
+                Some((layout, widths.clone()))
+            }
+        };
+        let net = crate::seeded::seeded(&device, cfg.seed, || match &set {
+            None => ActorCritic::new(obs_dim, &cfg.hidden, cfg.log_std_init, &device),
+            Some((layout, widths)) => ActorCritic::with_set_encoder(
+                *layout,
+                widths,
+                &cfg.hidden,
+                cfg.log_std_init,
+                &device,
+            ),
         });
         Ok(Trainer {
             optim: AdamConfig::new().with_epsilon(1e-5).init(),
@@ -156,6 +176,20 @@ impl<C: ChannelModel> Trainer<C> {
     /// The observation statistics the policy's inputs are normalised with.
     pub fn obs_rms(&self) -> &RunningMeanStd {
         &self.obs_rms
+    }
+
+    /// Merges `batch` (rows of observations) into the observation statistics; a set encoder's
+    /// are kept tied over the GU slots ([`super::set_encoder::tied_statistics`]). Merging tied
+    /// statistics slot by slot and tying again is the pooled merge: every slot column counts
+    /// the same rows.
+    pub(super) fn update_obs_stats(&mut self, batch: &[f32]) {
+        self.obs_rms.update(batch);
+        if let (Encoder::Set(_), Some(layout)) = (
+            &self.cfg.encoder,
+            SlotLayout::for_obs_dim(self.obs_rms.dim()),
+        ) {
+            self.obs_rms = tied_statistics(&self.obs_rms, &layout);
+        }
     }
 
     pub(super) fn normalized(&self, raw: &[f32]) -> Vec<f32> {
@@ -214,7 +248,7 @@ impl<C: ChannelModel> Trainer<C> {
         let std: Vec<f32> = host(policy.std());
         let log_std: Vec<f32> = std.iter().map(|s| s.ln()).collect();
         for _ in 0..t_len {
-            self.obs_rms.update(&self.obs);
+            self.update_obs_stats(&self.obs.clone());
             let o = self.normalized(&self.obs);
             let x = tensor2(o.clone(), n, d, &plain);
             let mean = host2(policy.mean(x.clone()));
@@ -497,7 +531,7 @@ impl<C: ChannelModel> Trainer<C> {
             dir,
             self.net.clone(),
             self.optim.clone(),
-            &self.cfg.hidden,
+            &self.cfg,
             self.obs_dim(),
         )?;
         self.net = net;

@@ -8,6 +8,7 @@ use anyhow::{Result, bail};
 
 use models::ppo::config::{BcConfig, Expert, PpoConfig};
 use models::ppo::session::{SessionConfig, TrainChannel};
+use models::ppo::set_encoder::Encoder;
 use planner::layouts::LayoutConfig;
 use planner::policy_actions::PolicyActions;
 use planner::scenario::World;
@@ -72,6 +73,11 @@ struct PpoArgs {
     /// Hidden widths of both MLPs, comma separated.
     #[arg(long, value_delimiter = ',', default_value = DEFAULT_HIDDEN.as_str())]
     hidden: Vec<usize>,
+    /// How both networks read the observation: `flat` (the whole observation into the MLP) or
+    /// `set:W1-W2` (a per-GU tanh network of those widths shared by the GU slots, masked mean and
+    /// max pooling: invariant to the GUs' order).
+    #[arg(long, default_value_t = PpoConfig::default().encoder.label())]
+    encoder: String,
     /// GUs per training layout: min and max (the scenario's count if omitted).
     #[arg(long)]
     min_gus: Option<usize>,
@@ -169,9 +175,13 @@ impl PpoArgs {
         Ok(())
     }
 
-    fn config(&self, world: &World) -> PpoConfig {
+    fn config(&self, world: &World) -> anyhow::Result<PpoConfig> {
         let n = world.gus_enu_m.len();
-        PpoConfig {
+        let encoder: Encoder = self
+            .encoder
+            .parse()
+            .map_err(|e: String| anyhow::anyhow!("--encoder: {e}"))?;
+        Ok(PpoConfig {
             total_steps: self.total_steps,
             n_envs: self.n_envs,
             n_steps: self.n_steps,
@@ -180,6 +190,7 @@ impl PpoArgs {
             lr: self.lr,
             ent_coef: self.ent_coef,
             hidden: self.hidden.clone(),
+            encoder,
             seed: self.seed,
             layouts: LayoutConfig {
                 min_gus: self.min_gus.unwrap_or(n),
@@ -205,7 +216,7 @@ impl PpoArgs {
                 ..BcConfig::default()
             },
             ..Default::default()
-        }
+        })
     }
 }
 
@@ -219,7 +230,7 @@ pub fn run(args: TrainPolicyArgs) -> Result<()> {
     } = args;
     let world = load_world(scenario.as_deref())?;
     ppo.check()?;
-    let cfg = ppo.config(&world);
+    let cfg = ppo.config(&world)?;
     let session = SessionConfig {
         channel: channel.label(),
         eval_every: ppo.eval_every,
@@ -316,7 +327,7 @@ mod tests {
         let cli = Cli::try_parse_from(["train-policy"]).expect("no flags");
         let ppo = cli.args.ppo;
         assert_eq!(
-            ppo.config(&world),
+            ppo.config(&world).expect("the default settings"),
             PpoConfig {
                 layouts: LayoutConfig::like(&world),
                 ..PpoConfig::default()
