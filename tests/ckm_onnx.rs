@@ -74,9 +74,11 @@ fn the_agent_loader_reproduces_the_burn_network_for_any_gu_count() -> Result<()>
         // (fewer, reordered, one moved) from another position must not reuse the first's.
         let mut second: Vec<Vector3<f64>> = first.iter().rev().skip(3).copied().collect();
         second[5].x += 40.0;
+        // A third call over the second's GUs from elsewhere reuses what the second computed.
         for (uav, gus) in [
             (Vector3::new(420.0, 610.0, 180.0), &first),
             (Vector3::new(700.0, 150.0, 120.0), &second),
+            (Vector3::new(90.0, 880.0, 240.0), &second),
         ] {
             let mut loss = vec![0.0; gus.len()];
             ckm.loss_db_batch(&uav, gus, &mut loss);

@@ -12,6 +12,7 @@ use agent::setup::PlannerChoice;
 use models::ppo::config::PpoConfig;
 use models::ppo::eval::BurnPolicy;
 use models::ppo::export::{RunInfo, card, write};
+use models::ppo::set_encoder::Encoder;
 use models::ppo::train::Trainer;
 use planner::channel::{A2gChannel, ChannelModel};
 use planner::env::{EnvConfig, MissionEnv};
@@ -35,8 +36,13 @@ fn a2g(world: &World) -> A2gChannel {
     }
 }
 
-/// Two short updates on the paper scenario, exported.
-fn exported() -> Result<Exported> {
+/// The networks the onboard tests fly: the flat MLP and a small set encoder.
+fn encoders() -> [Encoder; 2] {
+    [Encoder::Flat, Encoder::Set(vec![8, 8])]
+}
+
+/// Two short updates on the paper scenario with `encoder`, exported.
+fn exported(encoder: Encoder) -> Result<Exported> {
     let world = Scenario::paper().build()?;
     let cfg = PpoConfig {
         total_steps: 1024,
@@ -45,6 +51,7 @@ fn exported() -> Result<Exported> {
         minibatches: 4,
         epochs: 2,
         layouts: LayoutConfig::like(&world),
+        encoder,
         ..PpoConfig::default()
     };
     let ch = a2g(&world);
@@ -83,7 +90,15 @@ fn mission_of(world: &World) -> (ObsSpec, TrainedFor) {
 
 #[test]
 fn the_onboard_policy_matches_the_trainer_and_flies_the_control_loop() -> Result<()> {
-    let e = exported()?;
+    for encoder in encoders() {
+        onboard_matches_the_trainer(encoder)?;
+    }
+    Ok(())
+}
+
+fn onboard_matches_the_trainer(encoder: Encoder) -> Result<()> {
+    let label = encoder.label();
+    let e = exported(encoder)?;
     let path = e.dir.path().join("policy.onnx");
     let (spec, mission) = mission_of(&e.world);
     let mut onboard = PolicyModel::load(&path, spec, &mission).context("loading the policy")?;
@@ -106,7 +121,10 @@ fn the_onboard_policy_matches_the_trainer_and_flies_the_control_loop() -> Result
             break;
         }
     }
-    assert!(worst <= 1e-5, "worst |tract − burn| action = {worst}");
+    assert!(
+        worst <= 1e-5,
+        "{label}: worst |tract − burn| action = {worst}"
+    );
 
     // The agent's control loop flies it (in process, virtual clock): every step used it, and the
     // supervisor kept every setpoint within V_max.
@@ -128,7 +146,7 @@ fn the_onboard_policy_matches_the_trainer_and_flies_the_control_loop() -> Result
 
 #[test]
 fn a_policy_for_another_mission_or_a_ckm_is_refused_with_the_reason() -> Result<()> {
-    let e = exported()?;
+    let e = exported(Encoder::Flat)?;
     let path = e.dir.path().join("policy.onnx");
     let (spec, mut mission) = mission_of(&e.world);
     mission.v_max_mps = 15.0;
@@ -162,7 +180,14 @@ fn a_policy_for_another_mission_or_a_ckm_is_refused_with_the_reason() -> Result<
 
 #[test]
 fn onnxruntime_accepts_the_policy_graph_and_agrees_with_tract() -> Result<()> {
-    let e = exported()?;
+    for encoder in encoders() {
+        onnxruntime_agrees(encoder)?;
+    }
+    Ok(())
+}
+
+fn onnxruntime_agrees(encoder: Encoder) -> Result<()> {
+    let e = exported(encoder)?;
     let onnx = e.dir.path().join("policy.onnx");
     let dim = ObsSpec::new(e.world.scenario.env.max_gus).dim();
     // Observations along a flight, so every feature is in its real range.

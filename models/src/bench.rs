@@ -137,10 +137,11 @@ pub fn environment(world: &World, n_envs: usize, steps: usize, seed: u64) -> any
 }
 
 /// PPO training throughput: environment steps per second over `updates` whole updates (rollout +
-/// optimisation, CleanRL's defaults) with each planning channel.
+/// optimisation, CleanRL's defaults) with each planning channel and each encoder.
 pub fn ppo(
     world: &World,
     channels: &[crate::ppo::session::TrainChannel],
+    encoders: &[crate::ppo::set_encoder::Encoder],
     updates: usize,
     seed: u64,
 ) -> anyhow::Result<()> {
@@ -161,32 +162,36 @@ pub fn ppo(
             .join("-")
     );
     for ch in channels {
-        let cfg = PpoConfig {
-            total_steps: usize::MAX / 2,
-            seed,
-            layouts: planner::layouts::LayoutConfig::like(world),
-            ..PpoConfig::default()
-        };
-        let batch = world.scenario.env.max_gus;
-        let models = (0..cfg.n_envs)
-            .map(|_| ch.build(world, batch))
-            .collect::<anyhow::Result<Vec<_>>>()?;
-        let mut t = Trainer::new(world, world.scenario.env, cfg, |k| models[k].clone())?;
-        let (mut steps, mut roll, mut upd) = (0usize, 0.0, 0.0);
-        for _ in 0..updates.max(1) {
-            let log = t.step()?;
-            steps += t.config().batch();
-            roll += log.rollout_s;
-            upd += log.update_s;
+        for encoder in encoders {
+            let cfg = PpoConfig {
+                total_steps: usize::MAX / 2,
+                seed,
+                layouts: planner::layouts::LayoutConfig::like(world),
+                encoder: encoder.clone(),
+                ..PpoConfig::default()
+            };
+            let batch = world.scenario.env.max_gus;
+            let models = (0..cfg.n_envs)
+                .map(|_| ch.build(world, batch))
+                .collect::<anyhow::Result<Vec<_>>>()?;
+            let mut t = Trainer::new(world, world.scenario.env, cfg, |k| models[k].clone())?;
+            let (mut steps, mut roll, mut upd) = (0usize, 0.0, 0.0);
+            for _ in 0..updates.max(1) {
+                let log = t.step()?;
+                steps += t.config().batch();
+                roll += log.rollout_s;
+                upd += log.update_s;
+            }
+            println!(
+                "  {:<28} {:<10} {:>7.0} env steps/s (rollout {:>7.0} steps/s, update {:.2} s per {} steps)",
+                ch.label(),
+                encoder.label(),
+                steps as f64 / (roll + upd),
+                steps as f64 / roll,
+                upd / updates.max(1) as f64,
+                t.config().batch()
+            );
         }
-        println!(
-            "  {:<28} {:>7.0} env steps/s (rollout {:>7.0} steps/s, update {:.2} s per {} steps)",
-            ch.label(),
-            steps as f64 / (roll + upd),
-            steps as f64 / roll,
-            upd / updates.max(1) as f64,
-            t.config().batch()
-        );
     }
     Ok(())
 }

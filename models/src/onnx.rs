@@ -3,7 +3,8 @@
 //!
 //! Why a writer of our own rather than `burn-onnx`'s exporter: that exporter is experimental and
 //! moves a model's BatchNorm state when it runs; our graphs are a handful of standard ops (Gemm,
-//! Relu, Add, Sub, Mul, Slice, Concat, Tanh); folding BatchNorm into the preceding Gemm and putting
+//! Relu, Add, Sub, Mul, Slice, Concat, Tanh; the set encoder adds Reshape, MatMul, ReduceSum,
+//! ReduceMax, Max, Div, Softmax); folding BatchNorm into the preceding Gemm and putting
 //! the normalisation constants into the graph is simplest when we emit the nodes ourselves; and
 //! the prost types need no `protoc`. The graphs pass `onnx.checker.check_model(full_check=True)`
 //! and match onnxruntime (`scripts/onnx_interop.py`, run by `scripts/check.sh`).

@@ -214,11 +214,11 @@ pub fn build_observation(o: &ObsInput<'_>, out: &mut [f32]) {
                 .clamp(-ObsSpec::DB_FEATURE_CLAMP, ObsSpec::DB_FEATURE_CLAMP),
             remaining(i) / p.payload_bits,
             f64::from(u8::from(o.associated[i])),
-            1.0,
         ];
         for (k, v) in f.into_iter().enumerate() {
             out[base + k] = v as f32;
         }
+        out[base + ObsSpec::GU_MASK_FEATURE] = 1.0;
     }
 }
 

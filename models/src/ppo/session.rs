@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::Instant;
 
-use anyhow::{Context, Result, bail};
+use anyhow::{Context, Result};
 use serde::Serialize;
 
 use inference::channel::{ChannelChoice, planning_channel};
@@ -259,11 +259,9 @@ pub fn train_policy(
         .collect::<Result<Vec<_>>>()?;
     let mut t = Trainer::new(world, env_cfg, ppo.clone(), |k| channels[k].clone())?;
     if let Some(dir) = resume {
+        // The checkpoint is refused unless its network (widths, encoder) is this run's.
         t.load_checkpoint(dir)
             .with_context(|| format!("resuming from {}", dir.display()))?;
-        if t.config().hidden != ppo.hidden {
-            bail!("the checkpoint's network differs from --hidden");
-        }
     }
     let settings = serde_json::json!({
         "producer": format!("ckmpilot-train {}", env!("CARGO_PKG_VERSION")),

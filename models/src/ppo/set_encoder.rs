@@ -3,17 +3,21 @@
 //! max of its outputs over the present GUs, concatenated to the UAV features. What the MLP after
 //! it sees does not depend on the order of the GUs, nor on what an empty slot holds.
 //!
-//! Two things make that exact rather than approximate:
+//! Two things make that hold by construction rather than by training:
 //! - the GU columns are normalised with statistics shared by all slots, and the mask column not
 //!   at all ([`tied_statistics`]), so a GU's block normalises the same way in any slot and the
 //!   normalised mask is still 0 or 1;
-//! - absent slots are multiplied out of the sum and pushed below φ's range (ReLU ≥ 0) for
-//!   the max, and their scores 10⁴ below any present one for the softmax, so no pool can see them
-//!   (an all-empty set pools to zeros, −2 and zeros).
+//! - absent slots are multiplied out of the sum, pushed below φ's range (ReLU ≥ 0) for the max,
+//!   and their attention scores lowered by 10⁴ (softmax weight e^−10⁴ = 0 in f32), so no pool
+//!   can see what they hold (an all-empty set pools to zeros, −2 and zeros).
+//!
+//! Invariant exactly to what empty slots hold; to the order of the GUs up to the rounding of
+//! the sums over the slots (≤ 1e-6 in the tests).
 //!
 //! φ is ReLU, not tanh like the MLPs: it runs on every slot (16 × the rows), and burn's flex
-//! backend computes ReLU as a plain select but tanh through `expf`, twice (the backward pass
-//! recomputes it): with tanh φ the update took 1.7 s per 2,048 steps.
+//! backend computes ReLU as a plain select but tanh ([`crate::activation::tanh`]) through
+//! `expf`, twice (the backward pass recomputes it): with a tanh φ the update took 1.7 s per
+//! 2,048 steps.
 //!
 //! The same computation is written as ONNX by [`SetEncoder::to_onnx`] (MatMul over the slots,
 //! ReduceSum / ReduceMax over axis 1).
@@ -29,9 +33,11 @@ use planner::obs::ObsSpec;
 use super::normalize::{NORM_EPS, RunningMeanStd};
 use crate::onnx::GraphBuilder;
 
-/// How far below a present GU's attention score an empty slot's is put (softmax weight
-/// e^−10⁴ = 0).
+/// How far an empty slot's attention score is lowered (softmax weight e^−10⁴ = 0).
 const ABSENT_SCORE: f32 = 1e4;
+
+/// How far an empty slot's φ is lowered for the max pool: below ReLU's range [0, ∞).
+const ABSENT_MAX_SHIFT: f32 = 2.0;
 
 /// How the policy and value networks read the observation.
 #[derive(Debug, Clone, PartialEq, Eq, Default, Serialize, Deserialize)]
@@ -198,7 +204,9 @@ impl SetEncoder {
         let scores = scores + below.clone().mul_scalar(ABSENT_SCORE);
         let weights = softmax(scores, 1);
         let attn = (hm.clone() * weights).sum_dim(1).reshape([n, w]);
-        let max = (hm + below.mul_scalar(2.0)).max_dim(1).reshape([n, w]);
+        let max = (hm + below.mul_scalar(ABSENT_MAX_SHIFT))
+            .max_dim(1)
+            .reshape([n, w]);
         Tensor::cat(vec![uav, mean, max, attn], 1)
     }
 
@@ -233,8 +241,8 @@ impl SetEncoder {
         let count = g.node("ReduceSum", &[&mask, &axis1], vec![keep0()]);
         let count = g.node("Max", &[&count, &one], vec![]);
         let mean = g.node("Div", &[&sum, &count], vec![]);
-        let two = g.constant_f32("two", &[], &[2.0]);
-        let shifted = g.node("Mul", &[&below, &two], vec![]);
+        let shift = g.constant_f32("shift", &[], &[ABSENT_MAX_SHIFT]);
+        let shifted = g.node("Mul", &[&below, &shift], vec![]);
         let lowered = g.add(&hm, &shifted);
         let axes = crate::onnx::attr_ints("axes", &[1]);
         let max = g.node("ReduceMax", &[&lowered], vec![axes, keep0()]);

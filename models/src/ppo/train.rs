@@ -601,7 +601,7 @@ mod tests {
     }
 
     /// A trainer on the tiny world with `[total_steps, n_envs, n_steps, minibatches, epochs]`.
-    fn tiny_trainer(world: &World, sizes: [usize; 5]) -> Trainer<A2gChannel> {
+    fn tiny_trainer(world: &World, sizes: [usize; 5], encoder: Encoder) -> Trainer<A2gChannel> {
         let ch = A2gChannel {
             params: world.a2g,
             carrier_hz: world.scenario.radio.carrier_hz,
@@ -616,6 +616,7 @@ mod tests {
                 min_gus: 3,
                 max_gus: 3,
             },
+            encoder,
             ..PpoConfig::default()
         };
         Trainer::new(world, EnvConfig::default(), cfg, |_| ch).expect("trainer")
@@ -647,7 +648,7 @@ mod tests {
     #[test]
     fn a_short_run_raises_the_mean_return_on_a_tiny_scenario() {
         let world = tiny();
-        let mut t = tiny_trainer(&world, [6144, 8, 128, 8, 4]);
+        let mut t = tiny_trainer(&world, [6144, 8, 128, 8, 4], Encoder::Flat);
         let held_out = planner::layouts::held_out(&world, 6, 99).expect("layouts");
         // One rollout first, so the observation statistics are not the identity.
         let first = t.step().expect("update");
@@ -674,14 +675,29 @@ mod tests {
     }
 
     #[test]
-    fn a_checkpoint_restores_the_policy() {
+    fn a_checkpoint_restores_a_set_encoder_policy_and_refuses_another_network() {
         let world = tiny();
         let sizes = [2048, 4, 64, 4, 2];
-        let mut a = tiny_trainer(&world, sizes);
+        let set = Encoder::Set(vec![4]);
+        let mut a = tiny_trainer(&world, sizes, set.clone());
         a.step().expect("update");
+        // The rollout kept the statistics tied over the GU slots.
+        let l = SlotLayout::for_obs_dim(a.obs_dim()).expect("layout");
+        let rms = a.obs_rms();
+        for j in 0..l.block {
+            let col = |i: usize| l.head + i * l.block + j;
+            for i in 1..l.slots {
+                assert_eq!(
+                    (rms.mean[col(i)], rms.var[col(i)]),
+                    (rms.mean[col(0)], rms.var[col(0)]),
+                    "feature {j}, slot {i}"
+                );
+            }
+        }
+        assert_ne!(a.obs_rms().mean, RunningMeanStd::new(a.obs_dim()).mean);
         let dir = tempfile::tempdir().expect("tempdir");
         a.save_checkpoint(dir.path()).expect("save");
-        let mut b = tiny_trainer(&world, sizes);
+        let mut b = tiny_trainer(&world, sizes, set);
         b.load_checkpoint(dir.path()).expect("load");
         assert_eq!(b.updates_done(), 1);
         assert_eq!(b.global_step(), 256);
@@ -695,5 +711,14 @@ mod tests {
         // Both continue from the same Adam state.
         a.step().expect("a continues");
         b.step().expect("b continues");
+        // A run with another network refuses the checkpoint, naming both.
+        for other in [Encoder::Flat, Encoder::Set(vec![6])] {
+            let mut c = tiny_trainer(&world, sizes, other.clone());
+            let err = format!("{:#}", c.load_checkpoint(dir.path()).expect_err("refused"));
+            assert!(
+                err.contains("encoder set:4") && err.contains(&other.label()),
+                "{err}"
+            );
+        }
     }
 }

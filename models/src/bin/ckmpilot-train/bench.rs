@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use anyhow::Result;
 
 use models::ppo::session::TrainChannel;
+use models::ppo::set_encoder::Encoder;
 
 use crate::world::load_world;
 
@@ -25,7 +26,8 @@ pub struct BenchArgs {
     /// Seed of the random UAV positions and actions.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// PPO updates timed per planning channel (0: skip the PPO figures).
+    /// PPO updates timed per planning channel and encoder (flat, set:32-32; 0: skip the PPO
+    /// figures).
     #[arg(long, default_value_t = 3)]
     ppo_updates: usize,
     /// The CKM of the ckm channel's PPO figure.
@@ -50,6 +52,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         models::bench::ppo(
             &world,
             &[TrainChannel::A2g, TrainChannel::Ckm(ckm)],
+            &[Encoder::Flat, Encoder::Set(vec![32, 32])],
             ppo_updates,
             seed,
         )?;

@@ -74,8 +74,8 @@ struct PpoArgs {
     #[arg(long, value_delimiter = ',', default_value = DEFAULT_HIDDEN.as_str())]
     hidden: Vec<usize>,
     /// How both networks read the observation: `flat` (the whole observation into the MLP) or
-    /// `set:W1-W2` (a per-GU tanh network of those widths shared by the GU slots, masked mean and
-    /// max pooling: invariant to the GUs' order).
+    /// `set:W1-W2` (a per-GU ReLU network of those widths shared by the GU slots, masked mean,
+    /// max and attention pooling: invariant to the GUs' order and to empty slots).
     #[arg(long, default_value_t = PpoConfig::default().encoder.label())]
     encoder: String,
     /// GUs per training layout: min and max (the scenario's count if omitted).
