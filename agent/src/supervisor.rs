@@ -240,7 +240,9 @@ impl Supervisor {
         let mut clamps = Clamps::default();
         let mut v = p.vel_enu_mps;
         let v_max = c.limits.v_max_mps;
-        if v.norm() > v_max {
+        // A velocity built at exactly V_max (speed × a unit direction) can have a norm a few ulps
+        // above it: that is not a clamp.
+        if v.norm() > v_max * (1.0 + 1e-12) {
             v *= v_max / v.norm();
             clamps.speed = true;
         }
@@ -365,6 +367,40 @@ mod tests {
             Verdict::Abort { .. }
         ));
         assert_eq!(s.stats().holds, 4);
+    }
+
+    #[test]
+    fn a_velocity_at_exactly_v_max_in_any_direction_is_not_a_speed_clamp() {
+        let mut s = Supervisor::new(cfg());
+        let pos = Vector3::new(500.0, 500.0, 500.0);
+        let mut clamped = 0;
+        for k in 0..200 {
+            let (yaw, pitch) = (k as f64 * 0.37, (k as f64 * 0.11).sin() * 0.6);
+            let v = 50.0
+                * Vector3::new(
+                    pitch.cos() * yaw.cos(),
+                    pitch.cos() * yaw.sin(),
+                    pitch.sin(),
+                );
+            s.reset_to(v);
+            let Verdict::Fly(_, c) = s.check(&[0.0; 4], &sp(v.into()), &pos, &v, 1.0) else {
+                panic!("held");
+            };
+            clamped += usize::from(c.speed);
+        }
+        assert_eq!(clamped, 0);
+        // Above V_max by more than rounding is one.
+        s.reset_to(Vector3::new(50.5, 0.0, 0.0));
+        let Verdict::Fly(p, c) = s.check(
+            &[0.0; 4],
+            &sp([50.5, 0.0, 0.0]),
+            &pos,
+            &Vector3::zeros(),
+            1.0,
+        ) else {
+            panic!("held");
+        };
+        assert!(c.speed && (p.vel_enu_mps.norm() - 50.0).abs() < 1e-9);
     }
 
     #[test]
