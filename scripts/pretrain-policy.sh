@@ -1,9 +1,9 @@
 #!/usr/bin/env bash
 # The one command behind the shipped PPO policies in models/pretrained/:
-#   scripts/pretrain-policy.sh            (about 55 minutes on 2 cores)
+#   scripts/pretrain-policy.sh            (about 60 minutes on 2 cores)
 # Trains ckm-PPO (the shipped compact KD-CKM as planning channel) and a2g-PPO (the A2G model),
-# each with seeds 1, 2 and 3, both networks over the set encoder of the GU blocks (a shared
-# per-GU ReLU network 32-32, mean / max / attention pooling: models/src/ppo/set_encoder.rs),
+# each with seeds 1, 2 and 3, both networks over the (default) set encoder of the GU blocks (a
+# shared per-GU ReLU network 32-32, mean / max / attention pooling: models/src/ppo/set_encoder.rs),
 # starting from behaviour cloning of the closed-tour planner (200 demonstration layouts, then PPO
 # with the decaying cloning term), into
 # out/pretrain-policy/{ckm,a2g}-s{1,2,3}. Seed 1 of each channel is shipped (a fixed rule, not a
@@ -20,8 +20,7 @@ work=out/pretrain-policy
 dest=models/pretrained
 for ch in ckm a2g; do
   for seed in 1 2 3; do
-    "$bin" train-policy --channel "$ch" --demos 200 --encoder set:32-32 --seed "$seed" \
-      --out "$work/$ch-s$seed" "$@"
+    "$bin" train-policy --channel "$ch" --demos 200 --seed "$seed" --out "$work/$ch-s$seed" "$@"
   done
   run="$work/$ch-s1"
   cp "$run/policy.onnx" "$dest/policy_$ch.onnx"

@@ -61,7 +61,9 @@ pub struct PpoConfig {
     /// Hidden-layer widths of the policy MLP and of the value MLP (both the same).
     pub hidden: Vec<usize>,
     /// How both networks read the observation: whole (flat) or through a set encoder of the GU
-    /// blocks ([`super::set_encoder`]).
+    /// blocks ([`super::set_encoder`]); by default the set encoder 32-32. Absent from a settings
+    /// file or checkpoint it reads as flat: what every run before the set encoder was.
+    #[serde(default)]
     pub encoder: Encoder,
     /// Initial log σ of the Gaussian policy, every action dimension (σ in the units of the
     /// network's [−1, 1] action output).
@@ -165,7 +167,7 @@ impl Default for PpoConfig {
             reward_clip: 10.0,
             normalize_reward: true,
             hidden: vec![64, 64],
-            encoder: Encoder::Flat,
+            encoder: Encoder::Set(vec![32, 32]),
             log_std_init: 0.0,
             seed: 1,
             layouts: LayoutConfig {
@@ -228,5 +230,22 @@ impl PpoConfig {
             k,
         );
         MissionEnv::for_training(world, channel, env_cfg, self.actions, error)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn settings_written_before_the_set_encoder_read_as_flat_and_new_ones_round_trip() {
+        let mut old = serde_json::to_value(PpoConfig::default()).expect("json");
+        old.as_object_mut().expect("object").remove("encoder");
+        let read: PpoConfig = serde_json::from_value(old).expect("old settings");
+        assert_eq!(read.encoder, Encoder::Flat);
+        assert_eq!(PpoConfig::default().encoder, Encoder::Set(vec![32, 32]));
+        let text = serde_json::to_string(&PpoConfig::default()).expect("json");
+        let back: PpoConfig = serde_json::from_str(&text).expect("round trip");
+        assert_eq!(back, PpoConfig::default());
     }
 }

@@ -4,6 +4,7 @@ use std::path::PathBuf;
 
 use anyhow::Result;
 
+use models::ppo::config::PpoConfig;
 use models::ppo::session::TrainChannel;
 use models::ppo::set_encoder::Encoder;
 
@@ -26,7 +27,7 @@ pub struct BenchArgs {
     /// Seed of the random UAV positions and actions.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// PPO updates timed per planning channel and encoder (flat, set:32-32; 0: skip the PPO
+    /// PPO updates timed per planning channel and encoder (flat and the default set:32-32; 0: skip the PPO
     /// figures).
     #[arg(long, default_value_t = 3)]
     ppo_updates: usize,
@@ -52,7 +53,7 @@ pub fn run(args: BenchArgs) -> Result<()> {
         models::bench::ppo(
             &world,
             &[TrainChannel::A2g, TrainChannel::Ckm(ckm)],
-            &[Encoder::Flat, Encoder::Set(vec![32, 32])],
+            &[Encoder::Flat, PpoConfig::default().encoder],
             ppo_updates,
             seed,
         )?;
