@@ -177,6 +177,16 @@ impl GraphBuilder {
         Ok(self.dense(x, &w, &b, d_in, d_out))
     }
 
+    /// A burn Dense layer as MatMul + Add, for inputs of any rank (`[..., d_in]`; Gemm takes
+    /// 2-D ones only).
+    pub fn linear_any_rank(&mut self, x: &str, l: &burn::nn::Linear) -> anyhow::Result<String> {
+        let (w, b, d_in, d_out) = linear_params(l)?;
+        let w = self.constant_f32("w", &[d_in as i64, d_out as i64], &w);
+        let b = self.constant_f32("b", &[d_out as i64], &b);
+        let z = self.node("MatMul", &[x, &w], vec![]);
+        Ok(self.add(&z, &b))
+    }
+
     pub fn relu(&mut self, x: &str) -> String {
         self.node("Relu", &[x], vec![])
     }

@@ -37,6 +37,15 @@ pub fn min_travel_time_s(distance_m: f64, v_max_mps: f64, a_max_mps2: f64) -> f6
     }
 }
 
+/// The velocity `V·(cos ψ cos θ, sin ψ cos θ, −sin θ)` (ENU m/s) of speed `speed_mps` along
+/// heading ψ at pitch θ, the DCM convention above with roll 0 ([`UavState::vel_enu_mps`]); the
+/// inverse of [`heading_pitch_of`].
+pub fn velocity_of(speed_mps: f64, heading_rad: f64, pitch_rad: f64) -> Vector3<f64> {
+    let (ps, pc) = pitch_rad.sin_cos();
+    let (hs, hc) = heading_rad.sin_cos();
+    speed_mps * Vector3::new(hc * pc, hs * pc, -ps)
+}
+
 /// Heading and pitch of a velocity in the DCM convention above: `v = V·(cos ψ cos θ, sin ψ cos θ,
 /// −sin θ)` gives `ψ = atan2(v_y, v_x)` and `θ = −atan2(v_z, |v_xy|)` (a climb is a negative
 /// pitch). The one inverse of the velocity every caller uses; below some speed the angles are
@@ -281,6 +290,14 @@ mod tests {
         assert!(
             (v - Vector3::new(0.0, 40.0 * 0.866_025_4, 20.0)).norm() < 1e-5,
             "{v:?}"
+        );
+        // The velocity of a heading and pitch is the state's, and heading_pitch_of inverts it.
+        let w = velocity_of(40.0, FRAC_PI_2, -PI / 6.0);
+        assert!((w - v).norm() < 1e-9, "{w:?} vs {v:?}");
+        let (h, p) = heading_pitch_of(&velocity_of(12.0, -2.5, 0.4));
+        assert!(
+            (h + 2.5).abs() < 1e-12 && (p - 0.4).abs() < 1e-12,
+            "{h} {p}"
         );
     }
 

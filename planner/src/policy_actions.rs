@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::FRAC_PI_4;
 use std::f64::consts::PI;
 
-use crate::kinematics::{UavState, heading_pitch_of, max_approach_speed_mps, wrap_pi};
+use crate::kinematics::{UavState, heading_pitch_of, max_approach_speed_mps, velocity_of, wrap_pi};
 use crate::manoeuvre::fly_towards;
 use crate::mission::{
     ACTION_DIM, MissionParams, PlannerInput, action_from_physical, all_gus_finished, map_action,
@@ -137,15 +137,13 @@ fn brake_for_fence(
 ) -> [f64; ACTION_DIM] {
     let (v_max, a_max) = (p.limits.v_max_mps, p.limits.a_max_mps2);
     let act = map_action(a, v_max, p.p_max_dbm, 0.0);
-    let (ps, pc) = act.pitch_rad.sin_cos();
-    let (hs, hc) = act.heading_rad.sin_cos();
     // The speed the kinematics will reach this step, not the one asked for.
     let dv = a_max * p.dt_s;
     let slowest = (state.speed_mps - dv).max(0.0);
     let speed = act
         .speed_mps
         .clamp(slowest, (state.speed_mps + dv).min(v_max));
-    let v = speed * Vector3::new(hc * pc, hs * pc, -ps);
+    let v = velocity_of(speed, act.heading_rad, act.pitch_rad);
     let (lo_box, hi_box) = fence_velocity_box(state, p);
     let cap = |k: usize, toward_max: bool| if toward_max { hi_box[k] } else { -lo_box[k] };
     let clamp = |x: f64, k: usize| x.clamp(-cap(k, false), cap(k, true));
@@ -255,9 +253,8 @@ pub fn limit_velocity_change(
 ) -> [f64; ACTION_DIM] {
     let v_max = p.limits.v_max_mps;
     let act = map_action(a, v_max, p.p_max_dbm, 0.0);
-    let (ps, pc) = act.pitch_rad.sin_cos();
-    let (hs, hc) = act.heading_rad.sin_cos();
-    let mut want = act.speed_mps * Vector3::new(hc * pc, hs * pc, -ps);
+    let asked = velocity_of(act.speed_mps, act.heading_rad, act.pitch_rad);
+    let mut want = asked;
     let now = state.vel_enu_mps();
     let mut from = now;
     if fence {
@@ -268,7 +265,7 @@ pub fn limit_velocity_change(
     }
     let reach = p.limits.a_max_mps2 * p.dt_s;
     let v = if (want - now).norm() <= reach {
-        if want == act.speed_mps * Vector3::new(hc * pc, hs * pc, -ps) {
+        if want == asked {
             return *a;
         }
         want
@@ -458,9 +455,7 @@ mod tests {
             }
             let velocity = |a: &[f64; ACTION_DIM]| {
                 let m = map_action(a, p.limits.v_max_mps, p.p_max_dbm, 0.0);
-                let (ps, pc) = m.pitch_rad.sin_cos();
-                let (hs, hc) = m.heading_rad.sin_cos();
-                m.speed_mps * Vector3::new(hc * pc, hs * pc, -ps)
+                velocity_of(m.speed_mps, m.heading_rad, m.pitch_rad)
             };
             let reach = p.limits.a_max_mps2 * p.dt_s;
             let out = pa.to_planner_action(&raw, &state, p);

@@ -20,10 +20,15 @@ pub fn layout_rng(seed: u64) -> StdRng {
     StdRng::seed_from_u64(splitmix64(seed))
 }
 
+/// The layout stream of environment `k` of a vector environment seeded `seed` ([`VecEnv::new`]).
+pub fn member_layout_rng(seed: u64, k: usize) -> StdRng {
+    layout_rng(seed ^ splitmix64(k as u64))
+}
+
 /// The layout stream of environment `k` of a training run seeded `run_seed` (the trainer's
 /// environments; the Python package's environment seeded `run_seed` is environment 0).
 pub fn training_layout_rng(run_seed: u64, k: usize) -> StdRng {
-    layout_rng(crate::seed::derive_seed(run_seed, "ppo-layouts") ^ splitmix64(k as u64))
+    member_layout_rng(crate::seed::derive_seed(run_seed, "ppo-layouts"), k)
 }
 
 /// Random layouts of `cfg` in `world` (the scenario's own layout where the site has no room,
@@ -68,7 +73,7 @@ impl<C> std::fmt::Debug for VecEnv<C> {
 }
 
 impl<C: ChannelModel> VecEnv<C> {
-    /// Environment `k`'s layouts come from its own RNG, [`layout_rng`]`(seed ^ splitmix64(k))`.
+    /// Environment `k`'s layouts come from its own RNG, [`member_layout_rng`]`(seed, k)`.
     pub fn new(
         envs: Vec<MissionEnv<C>>,
         sampler: Box<LayoutSampler>,
@@ -77,7 +82,7 @@ impl<C: ChannelModel> VecEnv<C> {
         let pairs = envs
             .into_iter()
             .enumerate()
-            .map(|(k, e)| (e, layout_rng(seed ^ splitmix64(k as u64))))
+            .map(|(k, e)| (e, member_layout_rng(seed, k)))
             .collect();
         VecEnv::with_rngs(pairs, sampler)
     }

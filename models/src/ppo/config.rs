@@ -3,13 +3,13 @@
 use serde::{Deserialize, Serialize};
 
 use planner::channel::ChannelModel;
-
-use super::set_encoder::Encoder;
 use planner::env::{EnvConfig, EnvError, MissionEnv, ModelError};
 use planner::layouts::LayoutConfig;
 use planner::policy_actions::PolicyActions;
 use planner::scenario::World;
 use planner::vec_env::{VecEnv, random_layouts, training_layout_rng};
+
+use super::set_encoder::Encoder;
 
 /// PPO settings; defaults are CleanRL's continuous-action ones where they exist.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

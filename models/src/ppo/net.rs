@@ -59,6 +59,14 @@ impl Mlp {
     }
 }
 
+/// The observation itself, or its set encoding when there is an encoder.
+fn encoded(encoder: &Option<SetEncoder>, obs: Tensor<2>) -> Tensor<2> {
+    match encoder {
+        Some(e) => e.forward(obs),
+        None => obs,
+    }
+}
+
 /// Policy and value networks, each over its own set encoder when there is one.
 #[derive(Module, Debug)]
 pub struct ActorCritic {
@@ -121,25 +129,14 @@ impl ActorCritic {
         }
     }
 
-    /// The actor's input: the observation itself or its set encoding.
-    fn actor_input(&self, obs: Tensor<2>) -> Tensor<2> {
-        match &self.actor_encoder {
-            Some(e) => e.forward(obs),
-            None => obs,
-        }
-    }
-
+    /// The critic's output `[n, 1]`, through its encoder if it has one.
     fn critic_forward(&self, obs: Tensor<2>) -> Tensor<2> {
-        let x = match &self.critic_encoder {
-            Some(e) => e.forward(obs),
-            None => obs,
-        };
-        self.critic.forward(x)
+        self.critic.forward(encoded(&self.critic_encoder, obs))
     }
 
     /// The deterministic action μ(s) ∈ (−1, 1), `[n, ACTION_DIM]`, for normalised observations.
     pub fn mean(&self, obs: Tensor<2>) -> Tensor<2> {
-        tanh(self.actor.forward(self.actor_input(obs)))
+        tanh(self.actor.forward(encoded(&self.actor_encoder, obs)))
     }
 
     /// V(s), `[n]`.

@@ -1,7 +1,9 @@
 //! A permutation-invariant encoder of the observation's GU blocks (Deep Sets, Zaheer et al.
-//! 2017): one small ReLU network φ shared by every GU slot, then the masked mean and the masked
-//! max of its outputs over the present GUs, concatenated to the UAV features. What the MLP after
-//! it sees does not depend on the order of the GUs, nor on what an empty slot holds.
+//! 2017): one small ReLU network φ shared by every GU slot, then three pools of its outputs over
+//! the present GUs — the masked mean, the masked max and an attention pool (softmax over the
+//! slots of a learned score of each φ output, which lets the policy single out one GU, such as
+//! the next to visit) — concatenated to the UAV features. What the MLP after it sees does not
+//! depend on the order of the GUs, nor on what an empty slot holds.
 //!
 //! Two things make that hold by construction rather than by training:
 //! - the GU columns are normalised with statistics shared by all slots, and the mask column not
@@ -20,7 +22,7 @@
 //! 2,048 steps.
 //!
 //! The same computation is written as ONNX by [`SetEncoder::to_onnx`] (MatMul over the slots,
-//! ReduceSum / ReduceMax over axis 1).
+//! ReduceSum / ReduceMax / Softmax over axis 1).
 
 use burn::module::Module;
 use burn::nn::Linear;
@@ -225,11 +227,7 @@ impl SetEncoder {
         let mask = g.node("Slice", &[&gus, &m0, &m1, &axis2], vec![]);
         let mut h = gus;
         for layer in &self.phi {
-            let (w, b, d_in, d_out) = crate::onnx::linear_params(layer)?;
-            let w = g.constant_f32("w", &[d_in as i64, d_out as i64], &w);
-            let b = g.constant_f32("b", &[d_out as i64], &b);
-            let z = g.node("MatMul", &[&h, &w], vec![]);
-            let z = g.add(&z, &b);
+            let z = g.linear_any_rank(&h, layer)?;
             h = g.relu(&z);
         }
         let hm = g.node("Mul", &[&h, &mask], vec![]);
@@ -246,11 +244,7 @@ impl SetEncoder {
         let lowered = g.add(&hm, &shifted);
         let axes = crate::onnx::attr_ints("axes", &[1]);
         let max = g.node("ReduceMax", &[&lowered], vec![axes, keep0()]);
-        let (w, b, d_in, _) = crate::onnx::linear_params(&self.score)?;
-        let w = g.constant_f32("w", &[d_in as i64, 1], &w);
-        let b = g.constant_f32("b", &[1], &b);
-        let scores = g.node("MatMul", &[&h, &w], vec![]);
-        let scores = g.add(&scores, &b);
+        let scores = g.linear_any_rank(&h, &self.score)?;
         let big = g.constant_f32("absent", &[], &[ABSENT_SCORE]);
         let penalty = g.node("Mul", &[&below, &big], vec![]);
         let scores = g.add(&scores, &penalty);

@@ -50,6 +50,8 @@ pub struct Trainer<C> {
     pub(super) net: ActorCritic,
     optim: ModuleOptimizer,
     pub(super) obs_rms: RunningMeanStd,
+    /// With a set encoder, the GU slots its observation statistics are tied over.
+    tied_slots: Option<SlotLayout>,
     ret_rms: RunningMeanStd,
     venv: VecEnv<C>,
     /// Raw observations of the current states.
@@ -71,6 +73,15 @@ impl<C> std::fmt::Debug for Trainer<C> {
             .field("global_step", &self.global_step)
             .field("cfg", &self.cfg)
             .finish_non_exhaustive()
+    }
+}
+
+/// [`Trainer::update_obs_stats`] on the statistics themselves (the rollout merges the trainer's
+/// own observation buffer).
+fn merge_obs_stats(rms: &mut RunningMeanStd, tied_slots: Option<&SlotLayout>, batch: &[f32]) {
+    rms.update(batch);
+    if let Some(layout) = tied_slots {
+        *rms = tied_statistics(rms, layout);
     }
 }
 
@@ -119,6 +130,7 @@ impl<C: ChannelModel> Trainer<C> {
                 Some((layout, widths.clone()))
             }
         };
+        let tied_slots = set.as_ref().map(|(layout, _)| *layout);
         let net = crate::seeded::seeded(&device, cfg.seed, || match &set {
             None => ActorCritic::new(obs_dim, &cfg.hidden, cfg.log_std_init, &device),
             Some((layout, widths)) => ActorCritic::with_set_encoder(
@@ -133,6 +145,7 @@ impl<C: ChannelModel> Trainer<C> {
             optim: AdamConfig::new().with_epsilon(1e-5).init(),
             net,
             obs_rms: RunningMeanStd::new(obs_dim),
+            tied_slots,
             ret_rms: RunningMeanStd::new(1),
             disc_return: vec![0.0; cfg.n_envs],
             ep_return: vec![0.0; cfg.n_envs],
@@ -183,13 +196,7 @@ impl<C: ChannelModel> Trainer<C> {
     /// statistics slot by slot and tying again is the pooled merge: every slot column counts
     /// the same rows.
     pub(super) fn update_obs_stats(&mut self, batch: &[f32]) {
-        self.obs_rms.update(batch);
-        if let (Encoder::Set(_), Some(layout)) = (
-            &self.cfg.encoder,
-            SlotLayout::for_obs_dim(self.obs_rms.dim()),
-        ) {
-            self.obs_rms = tied_statistics(&self.obs_rms, &layout);
-        }
+        merge_obs_stats(&mut self.obs_rms, self.tied_slots.as_ref(), batch);
     }
 
     pub(super) fn normalized(&self, raw: &[f32]) -> Vec<f32> {
@@ -248,7 +255,7 @@ impl<C: ChannelModel> Trainer<C> {
         let std: Vec<f32> = host(policy.std());
         let log_std: Vec<f32> = std.iter().map(|s| s.ln()).collect();
         for _ in 0..t_len {
-            self.update_obs_stats(&self.obs.clone());
+            merge_obs_stats(&mut self.obs_rms, self.tied_slots.as_ref(), &self.obs);
             let o = self.normalized(&self.obs);
             let x = tensor2(o.clone(), n, d, &plain);
             let mean = host2(policy.mean(x.clone()));

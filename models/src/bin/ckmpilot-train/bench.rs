@@ -27,8 +27,8 @@ pub struct BenchArgs {
     /// Seed of the random UAV positions and actions.
     #[arg(long, default_value_t = 1)]
     seed: u64,
-    /// PPO updates timed per planning channel and encoder (flat and the default set:32-32; 0: skip the PPO
-    /// figures).
+    /// PPO updates timed per planning channel and encoder (flat and the default set:32-32; 0:
+    /// skip the PPO figures).
     #[arg(long, default_value_t = 3)]
     ppo_updates: usize,
     /// The CKM of the ckm channel's PPO figure.
