@@ -26,7 +26,7 @@ use crate::fly::FlyConfig;
 use crate::link::LinkError;
 use crate::setup::{ChoiceError, PlannerChoice};
 use crate::stats::Percentiles;
-use crate::supervisor::{Supervisor, SupervisorConfig};
+use crate::supervisor::{Supervisor, SupervisorConfig, keep_out_of};
 
 /// Why the benchmark could not run.
 #[derive(Debug, thiserror::Error)]
@@ -93,18 +93,19 @@ pub fn control_step(
     }
     let planner = choice.build(world, planning.as_ref())?;
     let planner_name = planner.name().to_owned();
+    // The flight's supervisor, except that bad outputs never abort the timing run.
+    let mut sup = Supervisor::new(SupervisorConfig {
+        max_bad_outputs: u32::MAX,
+        ..FlyConfig::default().supervisor(&params, &world.scenario.env)
+    });
     let mut ctl = MissionController::new(
         planner,
         planning.clone(),
         params.clone(),
         world.scenario.env,
         world.gus_enu_m.clone(),
-    );
-    // The flight's supervisor, except that bad outputs never abort the timing run.
-    let mut sup = Supervisor::new(SupervisorConfig {
-        max_bad_outputs: u32::MAX,
-        ..FlyConfig::default().supervisor(&params, &world.scenario.env)
-    });
+    )
+    .with_keep_out(keep_out_of(sup.config()));
     let mut loss = vec![0.0; world.gus_enu_m.len()];
     let (mut step_us, mut channel_us) = (vec![], vec![]);
     for k in 0..steps + 20 {

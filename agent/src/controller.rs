@@ -6,7 +6,8 @@
 //! the training environment builds ([`planner::obs::build_observation`]), asks the planner for an
 //! action in [−1, 1]^4 and turns speed + heading + pitch into a velocity through the DCM
 //! (`v = C_BN·(V, 0, 0)`). Once every GU has its payload it flies back to the start
-//! ([`planner::manoeuvre::fly_towards`]) and reports `Arrived` once back at the start
+//! ([`MissionController::home_target`], [`planner::manoeuvre::fly_towards`], braked the
+//! supervisor's way) and reports `Arrived` once back at the start
 //! ([`planner::mission::is_home`]) and slower than [`ARRIVED_MAX_SPEED_MPS`].
 
 use std::sync::Arc;
@@ -22,6 +23,7 @@ use planner::mission::{
     ACTION_DIM, MissionParams, Planner, PlannerInput, gu_finished, is_home, map_action,
 };
 use planner::obs::{ObsInput, ObsSpec, build_observation};
+use planner::policy_actions::{FenceKeepOut, FenceRule, limit_velocity_change};
 
 use crate::supervisor::Setpoint;
 
@@ -90,6 +92,8 @@ pub struct MissionController {
     pitch_rad: f64,
     phase: Phase,
     steps: u64,
+    /// The supervisor's fence margin and lag, which the way home brakes by.
+    keep_out: FenceKeepOut,
 }
 
 impl std::fmt::Debug for MissionController {
@@ -131,7 +135,41 @@ impl MissionController {
             pitch_rad: 0.0,
             phase: Phase::Serving,
             steps: 0,
+            keep_out: FenceKeepOut::ONBOARD,
         }
+    }
+
+    /// The supervisor's fence margin and response lag (default [`FenceKeepOut::ONBOARD`]), which
+    /// the way home brakes by so that the supervisor has nothing to clamp.
+    pub fn with_keep_out(mut self, keep_out: FenceKeepOut) -> Self {
+        self.keep_out = keep_out;
+        self
+    }
+
+    /// Where the way home ends: the start moved into the fence less the supervisor's margin.
+    /// A start on a wall (the paper's is on a corner of the box, at H_min) cannot be reached:
+    /// the supervisor lets the UAV near that wall ever slower and the approach never ends.
+    /// The point is within `√3·margin` of the start (3.5 m for the default 2 m margin, inside
+    /// the scenarios' return radius; a test pins that it counts as home).
+    pub fn home_target(&self) -> Vector3<f64> {
+        self.params
+            .fence
+            .inset(self.keep_out.margin_m)
+            .clamp(&self.params.start_enu_m)
+    }
+
+    /// The way home: [`fly_towards`] the [`home_target`](Self::home_target), its velocity moved
+    /// by at most a_max·dt as a vector and braked for the fence by the supervisor's rule
+    /// ([`limit_velocity_change`] with the keep-out), so the supervisor passes it unclamped.
+    fn return_action(&self, state: &UavState) -> [f64; ACTION_DIM] {
+        let p = &self.params;
+        let rule = FenceRule::KeepOut(self.keep_out);
+        limit_velocity_change(
+            &fly_towards(state, &self.home_target(), p),
+            state,
+            p,
+            Some(rule),
+        )
     }
 
     /// Goes on from a journaled mission: `delivered_bits` already acknowledged (clamped to the
@@ -260,7 +298,7 @@ impl MissionController {
                     params: &self.params,
                 })
             }
-            Phase::Returning => fly_towards(&state, &self.params.start_enu_m, &self.params),
+            Phase::Returning => self.return_action(&state),
             Phase::Arrived => hover(&state),
         };
         let act = map_action(
@@ -388,7 +426,7 @@ mod tests {
         });
         assert_eq!(out.phase, Phase::Returning);
         let dir = out.setpoint.vel_enu_mps.normalize();
-        let want = (p.start_enu_m - away).normalize();
+        let want = (c.home_target() - away).normalize();
         assert!((dir - want).norm() < 1e-6, "{dir:?} vs {want:?}");
         let home = c.step(&VehicleView {
             t_s: 30.0,
@@ -397,5 +435,61 @@ mod tests {
         });
         assert_eq!(home.phase, Phase::Arrived);
         assert_eq!(home.setpoint.vel_enu_mps.norm(), 0.0);
+    }
+
+    /// The way home, flown by a vehicle that tracks its setpoints exactly, passes the flight's
+    /// supervisor without a clamp (before, aiming at the paper's start on a corner of the fence
+    /// was clamped for the fence on every one of its last seven steps) and ends at home, slow.
+    #[test]
+    fn the_way_home_passes_the_supervisor_unclamped_and_arrives() {
+        use crate::fly::FlyConfig;
+        use crate::supervisor::{Clamps, Supervisor, Verdict, keep_out_of};
+        let (c, p) = controller();
+        let env = c.env;
+        let mut sup = Supervisor::new(FlyConfig::default().supervisor(&p, &env));
+        let mut c = c.with_keep_out(keep_out_of(sup.config()));
+        let target = c.home_target();
+        assert!(is_home(&target, &p.start_enu_m, env.return_radius_m));
+        assert!(p.fence.inset(sup.config().margin_m).contains(&target));
+        let n = c.gus().len();
+        c.record_delivery(&DeliveryReport {
+            delivered_bits: vec![p.payload_bits; n],
+            associated: vec![false; n],
+        });
+        // Far out and flying away from home.
+        let (mut pos, mut vel) = (
+            Vector3::new(700.0, 650.0, 700.0),
+            Vector3::new(20.0, 35.0, 8.0),
+        );
+        sup.reset_to(vel);
+        let mut t_s = 0.0;
+        let arrived = loop {
+            let out = c.step(&VehicleView {
+                t_s,
+                pos_enu_m: pos,
+                vel_enu_mps: vel,
+            });
+            if out.phase == Phase::Arrived {
+                break t_s;
+            }
+            assert_eq!(out.phase, Phase::Returning);
+            let Verdict::Fly(sp, clamps) =
+                sup.check(&out.action, &out.setpoint, &pos, &vel, p.dt_s)
+            else {
+                panic!("held at {t_s} s");
+            };
+            assert_eq!(
+                clamps,
+                Clamps::default(),
+                "at {t_s} s, {pos:?} {vel:?} → {sp:?}"
+            );
+            pos += sp.vel_enu_mps * p.dt_s;
+            vel = sp.vel_enu_mps;
+            t_s += p.dt_s;
+            assert!(t_s < 120.0, "still flying at {pos:?}");
+        };
+        assert!(is_home(&pos, &p.start_enu_m, env.return_radius_m));
+        // The straight line is 1,140 m: 23 s at V_max, plus turning round and braking.
+        assert!(arrived <= 40.0, "arrived after {arrived} s");
     }
 }

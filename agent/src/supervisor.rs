@@ -19,6 +19,7 @@ use nalgebra::Vector3;
 use serde::Serialize;
 
 use planner::kinematics::{FlightBox, KinematicLimits, max_speed_towards_wall, wrap_pi};
+use planner::policy_actions::FenceKeepOut;
 
 use crate::response::AchievedAccel;
 
@@ -66,6 +67,18 @@ pub struct SupervisorConfig {
     /// The airframe's own acceleration limit (its autopilot's parameters), if known and lower
     /// than a_max: the fence never brakes by more, m/s².
     pub airframe_a_max_mps2: Option<f64>,
+}
+
+/// A fence clamp that moves a velocity component by less than this is not counted, m/s.
+pub const CLAMP_TOLERANCE_MPS: f64 = 1e-9;
+
+/// The fence margin and response lag `cfg` rules by, for the planners' fence braking
+/// ([`planner::policy_actions::FenceKeepOut`]).
+pub fn keep_out_of(cfg: &SupervisorConfig) -> FenceKeepOut {
+    FenceKeepOut {
+        margin_m: cfg.margin_m,
+        lag_s: cfg.lag_s,
+    }
 }
 
 /// Which limits changed a setpoint.
@@ -258,11 +271,14 @@ impl Supervisor {
             hi[k] = max_speed_towards_wall(d_hi, t, brake);
             lo[k] = -max_speed_towards_wall(d_lo, t, brake);
         }
+        // A velocity built at a wall's cap (by a planner braking the same way) can lie a few
+        // ulps beyond it once turned into an action and back: moving it by less than
+        // `CLAMP_TOLERANCE_MPS` is not a clamp.
         let into_box = |v: &mut Vector3<f64>| {
             let mut changed = false;
             for k in 0..3 {
                 let x = v[k].clamp(lo[k], hi[k]);
-                changed |= x != v[k];
+                changed |= (x - v[k]).abs() > CLAMP_TOLERANCE_MPS;
                 v[k] = x;
             }
             changed
@@ -449,6 +465,54 @@ mod tests {
                 }
                 last = v;
             }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig::with_cases(512))]
+        /// A policy's velocity, braked by the default keep-out (the margin and lag the flight's
+        /// supervisor defaults to) and moved within a_max·dt (`feasible_accel`), passes the
+        /// supervisor unclamped, wherever the UAV is in the box and however it moves, unless
+        /// even the nearest fence-safe velocity is beyond that reach (flying fast at a wall it is
+        /// already too near, which the keep-out itself never lets happen).
+        #[test]
+        fn the_keep_out_policy_velocity_is_never_clamped(
+            frac in prop::array::uniform3(0.0f64..1.0),
+            speed_frac in 0.0f64..1.0, yaw in -3.2f64..3.2, pitch in -1.5f64..1.5,
+            raw in prop::array::uniform4(-1.0f64..1.0),
+        ) {
+            use planner::kinematics::UavState;
+            use planner::mission::{MissionParams, map_action};
+            use planner::policy_actions::{PolicyActions, fence_velocity_box};
+            let world = planner::scenario::Scenario::paper().build().expect("world");
+            let p = MissionParams::from_world(&world);
+            let pa = PolicyActions { feasible_accel: true, ..PolicyActions::default() };
+            let f = p.fence;
+            let pos = Vector3::from_fn(|k, _| f.min_enu_m[k] + frac[k] * (f.max_enu_m[k] - f.min_enu_m[k]));
+            let state = UavState {
+                pos_enu_m: pos,
+                speed_mps: speed_frac * p.limits.v_max_mps,
+                roll_rad: 0.0,
+                pitch_rad: pitch,
+                yaw_rad: yaw,
+            };
+            let now = state.vel_enu_mps();
+            let (lo, hi) = fence_velocity_box(&state, &p, pa.fence_rule().expect("fence"));
+            let safe = Vector3::from_fn(|k, _| now[k].clamp(lo[k], hi[k]));
+            prop_assume!((safe - now).norm() < p.limits.a_max_mps2 * p.dt_s);
+            let a = pa.to_planner_action(&raw, &state, &p);
+            let act = map_action(&a, p.limits.v_max_mps, p.p_max_dbm, world.scenario.env.power_range_db);
+            let proposed = Setpoint {
+                vel_enu_mps: planner::kinematics::velocity_of(act.speed_mps, act.heading_rad, act.pitch_rad),
+                heading_enu_rad: act.heading_rad,
+                tx_power_dbm: act.tx_power_dbm,
+            };
+            let mut sup = Supervisor::new(crate::fly::FlyConfig::default().supervisor(&p, &world.scenario.env));
+            sup.reset_to(now);
+            let Verdict::Fly(_, clamps) = sup.check(&raw, &proposed, &pos, &now, p.dt_s) else {
+                panic!("not flown");
+            };
+            prop_assert_eq!(clamps, Clamps::default());
         }
     }
 }

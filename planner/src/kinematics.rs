@@ -120,6 +120,21 @@ impl FlightBox {
     pub fn clamp(&self, p: &Vector3<f64>) -> Vector3<f64> {
         Vector3::from_fn(|k, _| p[k].clamp(self.min_enu_m[k], self.max_enu_m[k]))
     }
+
+    /// The box `margin_m` inside this one on every side; an axis thinner than twice the margin
+    /// shrinks to its middle.
+    pub fn inset(&self, margin_m: f64) -> FlightBox {
+        let (mut min_enu_m, mut max_enu_m) = (self.min_enu_m, self.max_enu_m);
+        for k in 0..3 {
+            let (lo, hi) = (min_enu_m[k] + margin_m, max_enu_m[k] - margin_m);
+            let mid = 0.5 * (min_enu_m[k] + max_enu_m[k]);
+            (min_enu_m[k], max_enu_m[k]) = if lo <= hi { (lo, hi) } else { (mid, mid) };
+        }
+        FlightBox {
+            min_enu_m,
+            max_enu_m,
+        }
+    }
 }
 
 /// The UAV's kinematic state.
@@ -254,6 +269,19 @@ mod tests {
         let v = max_speed_towards_wall(100.0, 1.0, 20.0);
         assert!((v * 1.0 + v * v / 40.0 - 100.0).abs() < 1e-9, "{v}");
         assert_eq!(max_speed_towards_wall(-3.0, 1.0, 20.0), 0.0);
+    }
+
+    #[test]
+    fn inset_shrinks_every_side_and_a_thin_axis_to_its_middle() {
+        let b = FlightBox {
+            min_enu_m: [0.0, 0.0, 250.0],
+            max_enu_m: [1000.0, 3.0, 750.0],
+        };
+        let i = b.inset(2.0);
+        assert_eq!(i.min_enu_m, [2.0, 1.5, 252.0]);
+        assert_eq!(i.max_enu_m, [998.0, 1.5, 748.0]);
+        let start = Vector3::new(0.0, 0.0, 250.0);
+        assert_eq!(i.clamp(&start), Vector3::new(2.0, 1.5, 252.0));
     }
 
     #[test]

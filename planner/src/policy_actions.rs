@@ -8,7 +8,10 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::FRAC_PI_4;
 use std::f64::consts::PI;
 
-use crate::kinematics::{UavState, heading_pitch_of, max_approach_speed_mps, velocity_of, wrap_pi};
+use crate::kinematics::{
+    UavState, heading_pitch_of, max_approach_speed_mps, max_speed_towards_wall, velocity_of,
+    wrap_pi,
+};
 use crate::manoeuvre::fly_towards;
 use crate::mission::{
     ACTION_DIM, MissionParams, PlannerInput, action_from_physical, all_gus_finished, map_action,
@@ -32,6 +35,12 @@ pub struct PolicyActions {
     /// the flown speed faster than a_max, which the evaluation counts as a violation).
     #[serde(default)]
     pub fence_braking: bool,
+    /// With `fence_braking`: brake by the onboard supervisor's rule, keeping its margin from the
+    /// walls and allowing for the autopilot's lag ([`FenceKeepOut`]), so the supervisor passes
+    /// the policy's velocities unchanged; `None` (cards written before it): stop at the walls
+    /// themselves in discrete steps ([`max_approach_speed_mps`]).
+    #[serde(default)]
+    pub fence_keep_out: Option<FenceKeepOut>,
     /// Move the commanded velocity (speed and direction together) from the current one by at
     /// most a_max·dt per step ([`limit_velocity_change`]), so the step can be flown by an
     /// autopilot whose acceleration is limited as a vector (the supervisor's rule), not only
@@ -52,10 +61,52 @@ impl Default for PolicyActions {
             max_turn_rad: Some(std::f64::consts::FRAC_PI_4),
             auto_return: true,
             fence_braking: true,
+            fence_keep_out: Some(FenceKeepOut::ONBOARD),
             feasible_accel: false,
             stall_rescue_s: Some(5.0),
         }
     }
+}
+
+/// How far from the walls the fence braking stops: the onboard supervisor's rule
+/// (`agent::supervisor`). Per axis, the velocity `v` towards a wall `d` away, with the current
+/// velocity `u` towards it, must satisfy `v·T + v²/(2a) ≤ d − margin − u·lag` with the
+/// look-ahead `T = dt + lag` ([`max_speed_towards_wall`]): flown for a step plus the lag and
+/// then braked at a_max, the UAV stops `margin_m` inside the box. It is a continuous-braking
+/// rule, stricter than the discrete one, and a velocity that meets it at one step can still
+/// be braked within a_max·dt at the next (`T ≥ dt/2` and a change of at most a_max·dt).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FenceKeepOut {
+    /// Distance kept from each wall, m.
+    pub margin_m: f64,
+    /// The autopilot's velocity response lag allowed for, s.
+    pub lag_s: f64,
+}
+
+impl FenceKeepOut {
+    /// The onboard supervisor's defaults (the agent's flight configuration takes its fence
+    /// margin and response lag from here).
+    pub const ONBOARD: FenceKeepOut = FenceKeepOut {
+        margin_m: 2.0,
+        lag_s: 0.5,
+    };
+
+    /// The fastest velocity towards a wall `d_m` away, for a UAV moving `u_mps` towards it now.
+    pub fn max_speed_mps(&self, d_m: f64, u_mps: f64, p: &MissionParams) -> f64 {
+        let room = d_m - self.margin_m - u_mps.max(0.0) * self.lag_s;
+        let v = max_speed_towards_wall(room, p.dt_s + self.lag_s, p.limits.a_max_mps2);
+        v.min(p.limits.v_max_mps)
+    }
+}
+
+/// Which braking rule keeps the UAV inside the fence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum FenceRule {
+    /// Stop at the walls in discrete steps at a_max ([`max_approach_speed_mps`]).
+    Discrete,
+    /// Stop a margin inside them, the supervisor's way ([`FenceKeepOut`]).
+    KeepOut(FenceKeepOut),
 }
 
 impl PolicyActions {
@@ -64,9 +115,18 @@ impl PolicyActions {
         max_turn_rad: None,
         auto_return: false,
         fence_braking: false,
+        fence_keep_out: None,
         feasible_accel: false,
         stall_rescue_s: None,
     };
+
+    /// The fence braking in use, if any.
+    pub fn fence_rule(&self) -> Option<FenceRule> {
+        self.fence_braking.then(|| {
+            self.fence_keep_out
+                .map_or(FenceRule::Discrete, FenceRule::KeepOut)
+        })
+    }
 
     /// The policy action `a` as a planner action (absolute heading) from `state`.
     pub fn to_planner_action(
@@ -85,9 +145,9 @@ impl PolicyActions {
             out[1] = wrap_pi(state.yaw_rad + a1 * turn) / PI;
         }
         if self.feasible_accel {
-            out = limit_velocity_change(&out, state, p, self.fence_braking);
-        } else if self.fence_braking {
-            out = brake_for_fence(&out, state, p);
+            out = limit_velocity_change(&out, state, p, self.fence_rule());
+        } else if let Some(rule) = self.fence_rule() {
+            out = brake_for_fence(&out, state, p, rule);
         }
         out
     }
@@ -113,20 +173,29 @@ impl PolicyActions {
 }
 
 /// The velocities (per axis, ENU m/s) from which the UAV at `state` can still stop before each
-/// wall of the flight box ([`max_approach_speed_mps`]): `(lowest, highest)` per axis.
-pub fn fence_velocity_box(state: &UavState, p: &MissionParams) -> (Vector3<f64>, Vector3<f64>) {
+/// wall of the flight box by `rule`: `(lowest, highest)` per axis.
+pub fn fence_velocity_box(
+    state: &UavState,
+    p: &MissionParams,
+    rule: FenceRule,
+) -> (Vector3<f64>, Vector3<f64>) {
     let (v_max, a_max) = (p.limits.v_max_mps, p.limits.a_max_mps2);
     let q = state.pos_enu_m;
+    let u = state.vel_enu_mps();
     let f = &p.fence;
-    let cap = |room: f64| max_approach_speed_mps(room, a_max, p.dt_s, v_max);
+    // `room` to the wall, `towards` the current velocity towards it.
+    let cap = |room: f64, towards: f64| match rule {
+        FenceRule::Discrete => max_approach_speed_mps(room, a_max, p.dt_s, v_max),
+        FenceRule::KeepOut(k) => k.max_speed_mps(room, towards, p),
+    };
     (
-        Vector3::from_fn(|k, _| -cap(q[k] - f.min_enu_m[k])),
-        Vector3::from_fn(|k, _| cap(f.max_enu_m[k] - q[k])),
+        Vector3::from_fn(|k, _| -cap(q[k] - f.min_enu_m[k], -u[k])),
+        Vector3::from_fn(|k, _| cap(f.max_enu_m[k] - q[k], u[k])),
     )
 }
 
 /// `a` with its velocity `V·(cos ψ cos θ, sin ψ cos θ, −sin θ)` capped per axis at the speed
-/// from which the UAV can still stop before that axis's wall ([`max_approach_speed_mps`]).
+/// from which the UAV can still stop before that axis's wall by `rule` ([`fence_velocity_box`]).
 /// The speed cannot drop by more than `a_max·dt` in one step, so when the capped velocity is
 /// slower than that, the missing speed goes to the axes still free (the UAV turns along the
 /// wall rather than into it).
@@ -134,6 +203,7 @@ fn brake_for_fence(
     a: &[f64; ACTION_DIM],
     state: &UavState,
     p: &MissionParams,
+    rule: FenceRule,
 ) -> [f64; ACTION_DIM] {
     let (v_max, a_max) = (p.limits.v_max_mps, p.limits.a_max_mps2);
     let act = map_action(a, v_max, p.p_max_dbm, 0.0);
@@ -144,7 +214,7 @@ fn brake_for_fence(
         .speed_mps
         .clamp(slowest, (state.speed_mps + dv).min(v_max));
     let v = velocity_of(speed, act.heading_rad, act.pitch_rad);
-    let (lo_box, hi_box) = fence_velocity_box(state, p);
+    let (lo_box, hi_box) = fence_velocity_box(state, p, rule);
     let cap = |k: usize, toward_max: bool| if toward_max { hi_box[k] } else { -lo_box[k] };
     let clamp = |x: f64, k: usize| x.clamp(-cap(k, false), cap(k, true));
     let mut w = Vector3::from_fn(|k, _| clamp(v[k], k));
@@ -240,8 +310,8 @@ fn action_of_velocity(
 
 /// `a` (a planner action) with its velocity `V·(cos ψ cos θ, sin ψ cos θ, −sin θ)` moved from
 /// the current one towards it by at most a_max·dt (inside that reach, `a` unchanged): speed and
-/// direction change together within the acceleration limit. With `fence`, the velocity also
-/// stays where the UAV can still stop before every wall ([`fence_velocity_box`]): from the
+/// direction change together within the acceleration limit. With a `fence` rule, the velocity
+/// also stays where the UAV can still stop before every wall ([`fence_velocity_box`]): from the
 /// fence-safe velocity nearest the current one as far towards the (fence-capped) wanted one as
 /// the reach allows; if even that nearest safe velocity is beyond the reach (heading fast into a
 /// wall or corner), the fence wins: [`brake_for_fence`].
@@ -249,7 +319,7 @@ pub fn limit_velocity_change(
     a: &[f64; ACTION_DIM],
     state: &UavState,
     p: &MissionParams,
-    fence: bool,
+    fence: Option<FenceRule>,
 ) -> [f64; ACTION_DIM] {
     let v_max = p.limits.v_max_mps;
     let act = map_action(a, v_max, p.p_max_dbm, 0.0);
@@ -257,8 +327,8 @@ pub fn limit_velocity_change(
     let mut want = asked;
     let now = state.vel_enu_mps();
     let mut from = now;
-    if fence {
-        let (lo, hi) = fence_velocity_box(state, p);
+    if let Some(rule) = fence {
+        let (lo, hi) = fence_velocity_box(state, p, rule);
         let inside = |v: Vector3<f64>| Vector3::from_fn(|k, _| v[k].clamp(lo[k], hi[k]));
         want = inside(want);
         from = inside(now);
@@ -273,7 +343,7 @@ pub fn limit_velocity_change(
         // Beyond the reach even to stay safe: the fence wins, and the speed may not drop by
         // more than a_max·dt in one step (the kinematics), so brake the way the fence braking
         // does (turning along the walls).
-        return brake_for_fence(a, state, p);
+        return fence.map_or(*a, |rule| brake_for_fence(a, state, p, rule));
     } else {
         // The largest λ ∈ [0, 1] with |from + λ·d − now| = reach, d = want − from (`from` is
         // within reach, `want` beyond it; both are fence-safe, so is the segment between).
@@ -402,6 +472,43 @@ mod tests {
         P.get_or_init(|| {
             MissionParams::from_world(&crate::scenario::Scenario::paper().build().expect("paper"))
         })
+    }
+
+    /// New policies brake the supervisor's way; a card written before the keep-out reads as
+    /// the discrete rule it was trained with.
+    #[test]
+    fn cards_without_a_keep_out_keep_the_discrete_fence_rule() {
+        let d = PolicyActions::default();
+        assert_eq!(
+            d.fence_rule(),
+            Some(FenceRule::KeepOut(FenceKeepOut::ONBOARD))
+        );
+        let old: PolicyActions = serde_json::from_str(
+            r#"{"max_turn_rad": 0.785, "auto_return": true, "fence_braking": true,
+                "feasible_accel": false, "stall_rescue_s": 5.0}"#,
+        )
+        .expect("old card");
+        assert_eq!(old.fence_rule(), Some(FenceRule::Discrete));
+        assert_eq!(PolicyActions::PLANNER.fence_rule(), None);
+    }
+
+    /// The keep-out is the supervisor's inequality `v·T + v²/(2a) = d − margin − u·lag` at its
+    /// cap, `T = dt + lag`.
+    #[test]
+    fn the_keep_out_cap_solves_the_supervisors_inequality() {
+        let p = params();
+        let k = FenceKeepOut::ONBOARD;
+        let (a, t) = (p.limits.a_max_mps2, p.dt_s + k.lag_s);
+        for (d, u) in [(40.0, 10.0), (100.0, -5.0), (25.0, 30.0)] {
+            let v = k.max_speed_mps(d, u, p);
+            let room = d - k.margin_m - f64::max(u, 0.0) * k.lag_s;
+            assert!(
+                (v * t + v * v / (2.0 * a) - room).abs() < 1e-9,
+                "d {d} u {u}: {v}"
+            );
+        }
+        assert_eq!(k.max_speed_mps(1.5, 0.0, p), 0.0, "inside the margin");
+        assert_eq!(k.max_speed_mps(1e6, 0.0, p), p.limits.v_max_mps);
     }
 
     proptest! {

@@ -237,6 +237,19 @@ impl PolicyCard {
                 msg: format!("{s}, expected a positive number of seconds"),
             });
         }
+        if let Some(k) = self.actions.fence_keep_out {
+            for (field, v) in [
+                ("actions.fence_keep_out.margin_m", k.margin_m),
+                ("actions.fence_keep_out.lag_s", k.lag_s),
+            ] {
+                if !(v.is_finite() && v >= 0.0) {
+                    return Err(PolicyCardError::Field {
+                        field,
+                        msg: format!("{v}, expected a finite number ≥ 0"),
+                    });
+                }
+            }
+        }
         if self.action_names != ACTION_NAMES {
             return Err(PolicyCardError::Field {
                 field: "action_names",
@@ -352,6 +365,16 @@ mod tests {
         let e = v.validate().expect_err("zero stall time").to_string();
         assert!(
             e.contains("stall_rescue_s") && e.contains("positive"),
+            "{e}"
+        );
+        let mut v = c.clone();
+        v.actions.fence_keep_out = Some(crate::policy_actions::FenceKeepOut {
+            margin_m: 2.0,
+            lag_s: f64::NAN,
+        });
+        let e = v.validate().expect_err("NaN lag").to_string();
+        assert!(
+            e.contains("fence_keep_out.lag_s") && e.contains("NaN"),
             "{e}"
         );
         let mut v = c.clone();

@@ -11,6 +11,7 @@ use planner::env::EnvConfig;
 use planner::geodesy::GeoPoint;
 use planner::mission::MissionParams;
 use planner::mission::Planner;
+use planner::policy_actions::FenceKeepOut;
 
 use crate::flavour::{Flavour, Mode};
 use crate::link::{Identity, Msg, PeerPolicy};
@@ -213,8 +214,9 @@ impl Default for FlyConfig {
             takeoff_timeout_s: 180.0,
             mission_overrun_s: 120.0,
             land_timeout_s: 240.0,
-            response_lag_s: 0.5,
-            fence_margin_m: 2.0,
+            // The policies' fence braking is trained with the same keep-out.
+            response_lag_s: FenceKeepOut::ONBOARD.lag_s,
+            fence_margin_m: FenceKeepOut::ONBOARD.margin_m,
             max_bad_outputs: 3,
             autopilot_system_id: None,
             implausible_speed_mps: 150.0,

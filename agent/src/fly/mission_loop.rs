@@ -12,7 +12,7 @@ use crate::controller::{DeliveryReport, MissionController, Phase, VehicleView};
 use crate::link::VehicleLink;
 use crate::mavmsg;
 use crate::radio::Radio;
-use crate::supervisor::{Clamps, Supervisor, Verdict};
+use crate::supervisor::{Clamps, Supervisor, Verdict, keep_out_of};
 
 use super::authority::Authority;
 use super::config::Mission;
@@ -51,7 +51,8 @@ impl<L: VehicleLink> Flight<L> {
             mission.params.clone(),
             mission.env,
             mission.gus_enu_m.clone(),
-        );
+        )
+        .with_keep_out(keep_out_of(sup.config()));
         if let Some((delivered, t_s)) = &resumed {
             ctl.resume(delivered, *t_s);
             let gus_done = ctl.gus_done();

@@ -332,6 +332,7 @@ fn relative_heading_turns_from_the_current_heading_across_the_seam() {
         max_turn_rad: Some(FRAC_PI_2),
         auto_return: false,
         fence_braking: true,
+        fence_keep_out: PolicyActions::default().fence_keep_out,
         feasible_accel: false,
         stall_rescue_s: None,
     };
@@ -470,7 +471,8 @@ proptest! {
         let mut before = Vector3::zeros();
         for a in actions {
             let s = *env.state();
-            let (lo, hi) = crate::policy_actions::fence_velocity_box(&s, &p);
+            let rule = pa.fence_rule().expect("fence braking");
+            let (lo, hi) = crate::policy_actions::fence_velocity_box(&s, &p, rule);
             let now = s.vel_enu_mps();
             let safe = Vector3::from_fn(|k, _| now[k].clamp(lo[k], hi[k]));
             let fence_first = (safe - now).norm() >= reach;
@@ -482,6 +484,43 @@ proptest! {
             );
             prop_assert!(!tr.info.fence_contact, "at {:?}", env.state().pos_enu_m);
             before = tr.info.flown_vel_enu_mps;
+            if tr.terminated || tr.truncated { break; }
+        }
+    }
+}
+
+proptest! {
+    #![proptest_config(ProptestConfig::with_cases(256))]
+    /// With the supervisor's keep-out (the default), a UAV that is more than the margin inside
+    /// a wall never comes nearer to it than the margin, with or without `feasible_accel`: the
+    /// supervisor, which keeps the same margin, has nothing to clamp for the fence.
+    #[test]
+    fn the_keep_out_holds_the_supervisors_margin(
+        actions in prop::collection::vec(prop::array::uniform4(-1.0f64..1.0), 1..120),
+        feasible in any::<bool>(),
+    ) {
+        let pa = PolicyActions {
+            feasible_accel: feasible,
+            auto_return: false,
+            stall_rescue_s: None,
+            ..PolicyActions::default()
+        };
+        let margin = pa.fence_keep_out.expect("default keep-out").margin_m;
+        let mut env = fspl_env([500.0, 500.0], 1e12).with_policy_actions(pa);
+        let f = env.params().fence;
+        let room = |q: &Vector3<f64>| {
+            [0, 1, 2].map(|k| (q[k] - f.min_enu_m[k], f.max_enu_m[k] - q[k]))
+        };
+        // Per wall: whether the UAV has been more than the margin inside it.
+        let mut clear = [(false, false); 3];
+        for a in actions {
+            let Ok(tr) = env.step(&a) else { break };
+            for (k, (lo, hi)) in room(&env.state().pos_enu_m).into_iter().enumerate() {
+                prop_assert!(!clear[k].0 || lo >= margin - 1e-6, "axis {k}: {lo} m from the low wall");
+                prop_assert!(!clear[k].1 || hi >= margin - 1e-6, "axis {k}: {hi} m from the high wall");
+                clear[k].0 |= lo > margin;
+                clear[k].1 |= hi > margin;
+            }
             if tr.terminated || tr.truncated { break; }
         }
     }

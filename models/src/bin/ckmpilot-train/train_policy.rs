@@ -10,7 +10,7 @@ use models::ppo::config::{BcConfig, Expert, PpoConfig};
 use models::ppo::session::{SessionConfig, TrainChannel};
 use models::ppo::set_encoder::Encoder;
 use planner::layouts::LayoutConfig;
-use planner::policy_actions::PolicyActions;
+use planner::policy_actions::{FenceKeepOut, PolicyActions};
 use planner::scenario::World;
 
 use crate::world::load_world;
@@ -105,6 +105,11 @@ struct PpoArgs {
     /// so every step is flyable under a vector acceleration limit (the supervisor's).
     #[arg(long)]
     feasible_accel: bool,
+    /// Brake for the fence the old way, stopping at the walls themselves in discrete steps,
+    /// instead of the onboard supervisor's way (2 m margin, 0.5 s response lag); the supervisor
+    /// then clamps the policy wherever it comes nearer than that.
+    #[arg(long)]
+    discrete_fence: bool,
     /// Validate on held-out layouts every this many updates.
     #[arg(long, default_value_t = SessionConfig::default().eval_every)]
     eval_every: usize,
@@ -200,6 +205,7 @@ impl PpoArgs {
                 max_turn_rad: (self.max_turn_deg > 0.0).then(|| self.max_turn_deg.to_radians()),
                 auto_return: !self.policy_flies_home,
                 fence_braking: true,
+                fence_keep_out: (!self.discrete_fence).then_some(FenceKeepOut::ONBOARD),
                 feasible_accel: self.feasible_accel,
                 stall_rescue_s: (self.stall_rescue_s > 0.0).then_some(self.stall_rescue_s),
             },
