@@ -5,7 +5,8 @@
 # each with seeds 1, 2 and 3, both networks over the (default) set encoder of the GU blocks (a
 # shared per-GU ReLU network 32-32, mean / max / attention pooling: models/src/ppo/set_encoder.rs),
 # starting from behaviour cloning of the closed-tour planner (200 demonstration layouts, then PPO
-# with the decaying cloning term), into
+# with the decaying cloning term), with the default actions (relative heading, velocity changes
+# within a_max·dt as a vector, fence braking the onboard supervisor's way), into
 # out/pretrain-policy/{ckm,a2g}-s{1,2,3}. Seed 1 of each channel is shipped (a fixed rule, not a
 # pick on the evaluation layouts): its policy and card go to models/pretrained/policy_{ckm,a2g}.*
 # with its train log, validation, learning curve, settings and bc.json. Then all six policies
@@ -35,3 +36,9 @@ done
   --ckm-policy "$work/ckm-s1/policy.onnx,$work/ckm-s2/policy.onnx,$work/ckm-s3/policy.onnx" \
   --a2g-policy "$work/a2g-s1/policy.onnx,$work/a2g-s2/policy.onnx,$work/a2g-s3/policy.onnx" \
   --layouts 20 --seed 2026 --out "$dest"
+# The same evaluation of each run's best-validated policy (picked on the validation layouts, which
+# the evaluation never uses), for the comparison in models/pretrained/README.md.
+"$bin" eval-policy \
+  --ckm-policy "$work/ckm-s1/policy_best.onnx,$work/ckm-s2/policy_best.onnx,$work/ckm-s3/policy_best.onnx" \
+  --a2g-policy "$work/a2g-s1/policy_best.onnx,$work/a2g-s2/policy_best.onnx,$work/a2g-s3/policy_best.onnx" \
+  --layouts 20 --seed 2026 --out "$work/eval-best"

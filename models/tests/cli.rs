@@ -110,3 +110,73 @@ fn quality_judges_one_dataset_against_another_and_names_a_missing_file() -> Resu
     );
     Ok(())
 }
+
+/// A run writes its last policy and, beside it, the one with the best validation (mean time with
+/// failures at T_max), whose card records that validation.
+#[test]
+fn train_policy_keeps_the_best_validated_policy_beside_the_last() -> Result<()> {
+    let dir = tempfile::tempdir()?;
+    let run = Command::new(env!("CARGO_BIN_EXE_ckmpilot-train"))
+        .args([
+            "train-policy",
+            "--channel",
+            "a2g",
+            "--encoder",
+            "flat",
+            "--total-steps",
+            "1536",
+            "--n-envs",
+            "2",
+            "--n-steps",
+            "256",
+            "--eval-every",
+            "1",
+            "--eval-layouts",
+            "2",
+            // Cloned from a few demonstrations, this seed's first validation is its best
+            // (183 s against 251 and 205.5 s when written), so picking the last would fail.
+            "--demos",
+            "4",
+            "--seed",
+            "4",
+            "--out",
+        ])
+        .arg(dir.path())
+        .output()
+        .context("running ckmpilot-train")?;
+    ensure!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let read = |name: &str| -> Result<serde_json::Value> {
+        let path = dir.path().join(name);
+        let text = std::fs::read_to_string(&path).with_context(|| path.display().to_string())?;
+        Ok(serde_json::from_str(&text)?)
+    };
+    let vals = read("validation.json")?;
+    let vals = vals.as_array().context("validation.json is a list")?;
+    ensure!(vals.len() == 3, "one validation per update: {vals:?}");
+    let score = |v: &serde_json::Value| v["mean_time_at_t_max_s"].as_f64().unwrap_or(f64::NAN);
+    let best = vals.iter().map(score).fold(f64::INFINITY, f64::min);
+    ensure!(best.is_finite(), "{vals:?}");
+    let card = read("policy_best.json")?;
+    let picked = &card["evaluation"]["validation"];
+    ensure!(score(picked) == best, "picked {picked} of {vals:?}");
+    // Of equal scores the later validation wins.
+    let want = vals
+        .iter()
+        .rposition(|v| score(v) == best)
+        .context("a best")?;
+    ensure!(
+        picked == &vals[want],
+        "picked {picked}, not validation {want} of {vals:?}"
+    );
+    let last = read("policy.json")?;
+    ensure!(
+        last["evaluation"]["validation"] == vals[2],
+        "the last policy's card records the last validation"
+    );
+    ensure!(dir.path().join("policy_best.onnx").exists());
+    Ok(())
+}

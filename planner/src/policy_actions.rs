@@ -62,7 +62,7 @@ impl Default for PolicyActions {
             auto_return: true,
             fence_braking: true,
             fence_keep_out: Some(FenceKeepOut::ONBOARD),
-            feasible_accel: false,
+            feasible_accel: true,
             stall_rescue_s: Some(5.0),
         }
     }
@@ -519,7 +519,7 @@ mod tests {
             a0 in -1.0f64..1.0, a1 in -1.0f64..1.0, a2 in -1.0f64..1.0, a3 in -1.0f64..1.0,
             yaw in -PI..PI,
         ) {
-            let pa = PolicyActions { fence_braking: false, ..PolicyActions::default() };
+            let pa = PolicyActions { fence_braking: false, feasible_accel: false, ..PolicyActions::default() };
             let state = UavState { yaw_rad: yaw, ..UavState::at_rest(Vector3::new(500.0, 500.0, 300.0)) };
             let a = [a0, a1, a2, a3];
             let (raw, exact) = pa.raw_for_planner_action(&a, &state);

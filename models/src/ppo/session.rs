@@ -21,6 +21,8 @@ use super::config::PpoConfig;
 use super::eval::{BurnPolicy, run_episode};
 use super::export::{RunInfo, write};
 use super::log::{UpdateLog, read_learning_curve};
+use super::net::ActorCritic;
+use super::normalize::RunningMeanStd;
 use super::train::Trainer;
 
 /// The default CKM a `ckm` channel means: the shipped compact KD-CKM.
@@ -118,6 +120,10 @@ pub struct Validation {
     pub mean_return: f64,
     pub success_rate: f64,
     pub mean_mission_time_s: Option<f64>,
+    /// Mean mission time with every failed mission counted at T_max, s: the one number the
+    /// best validated policy is picked by.
+    #[serde(default)]
+    pub mean_time_at_t_max_s: f64,
     pub mean_delivered_fraction: f64,
 }
 
@@ -139,6 +145,7 @@ pub fn validate<C: ChannelModel>(
         .collect::<Result<Vec<_>, _>>()?;
     let n = eps.len().max(1) as f64;
     let times: Vec<f64> = eps.iter().filter(|e| e.success).map(|e| e.time_s).collect();
+    let t_max_s = env.params().t_max_s;
     Ok(Validation {
         update: t.updates_done(),
         global_step: t.global_step(),
@@ -146,6 +153,11 @@ pub fn validate<C: ChannelModel>(
         success_rate: times.len() as f64 / n,
         mean_mission_time_s: (!times.is_empty())
             .then(|| times.iter().sum::<f64>() / times.len() as f64),
+        mean_time_at_t_max_s: eps
+            .iter()
+            .map(|e| if e.success { e.time_s } else { t_max_s })
+            .sum::<f64>()
+            / n,
         mean_delivered_fraction: eps.iter().map(|e| e.delivered_fraction).sum::<f64>() / n,
     })
 }
@@ -312,6 +324,8 @@ pub fn train_policy(
         .has_headers(!append)
         .from_writer(file);
     let mut vals: Vec<Validation> = vec![];
+    // The best validated policy so far: its network, statistics and validation.
+    let mut best: Option<(ActorCritic, RunningMeanStd, Validation)> = None;
     let t0 = Instant::now();
     let mut last = None;
     while !t.is_finished() {
@@ -323,6 +337,12 @@ pub fn train_policy(
         let val = if (session.eval_every > 0 && u % session.eval_every == 0) || t.is_finished() {
             let v = validate(world, env_cfg, &t, val_channel.clone(), &val_layouts)?;
             vals.push(v);
+            if best
+                .as_ref()
+                .is_none_or(|b| v.mean_time_at_t_max_s <= b.2.mean_time_at_t_max_s)
+            {
+                best = Some((t.policy(), t.obs_rms().clone(), v));
+            }
             Some(v)
         } else {
             None
@@ -339,7 +359,7 @@ pub fn train_policy(
         .with_context(|| format!("writing {}", vpath.display()))?;
 
     let net = t.policy();
-    let run = RunInfo {
+    let run = |v: Option<&Validation>| RunInfo {
         world,
         env: env_cfg,
         ppo: t.config(),
@@ -347,12 +367,17 @@ pub fn train_policy(
         global_steps: t.global_step(),
         updates: t.updates_done(),
         train_time_s,
-        evaluation: vals
-            .last()
+        evaluation: v
             .map(|v| serde_json::json!({ "validation": v, "layouts": session.eval_layouts })),
     };
-    let card = super::export::card(&net, t.obs_rms(), &run);
+    let card = super::export::card(&net, t.obs_rms(), &run(vals.last()));
     let (policy, card_path) = write(out, "policy", &net, &card)?;
+    // Beside the last policy, the one with the best validation (picked on the validation
+    // layouts, which no evaluation uses).
+    if let Some((net, rms, v)) = &best {
+        let card = super::export::card(net, rms, &run(Some(v)));
+        write(out, "policy_best", net, &card)?;
+    }
     let rows = read_learning_curve(&log_path)?;
     let val_points: Vec<ValidationPoint> = vals
         .iter()

@@ -363,7 +363,11 @@ fn relative_heading_turns_from_the_current_heading_across_the_seam() {
 #[test]
 fn fence_braking_slides_along_the_floor_instead_of_stopping_at_it() {
     let p = MissionParams::from_world(&Scenario::paper().build().expect("world"));
-    let pa = PolicyActions::default();
+    // The fence braking alone (the feasible mapping goes straight to 20 m/s level east).
+    let pa = PolicyActions {
+        feasible_accel: false,
+        ..PolicyActions::default()
+    };
     // At the start (on the floor, H_min): full speed east, 30° nose down.
     let s = UavState::at_rest(p.start_enu_m);
     let a = pa.to_planner_action(&[1.0, 0.0, 1.0 / 3.0, 1.0], &s, &p);

@@ -101,10 +101,11 @@ struct PpoArgs {
     /// over it at H_min until it receives data, in training as in flight (0: off).
     #[arg(long, default_value_t = PolicyActions::default().stall_rescue_s.unwrap_or(0.0))]
     stall_rescue_s: f64,
-    /// Move the commanded velocity (speed and direction together) by at most a_max·dt per step,
-    /// so every step is flyable under a vector acceleration limit (the supervisor's).
+    /// Limit only the speed's change to a_max·dt per step, as the paper's kinematics do (the
+    /// heading may jump), instead of the velocity's change as a vector, which is what the
+    /// supervisor and an autopilot allow; the supervisor then clamps such turns in flight.
     #[arg(long)]
-    feasible_accel: bool,
+    speed_only_accel: bool,
     /// Brake for the fence the old way, stopping at the walls themselves in discrete steps,
     /// instead of the onboard supervisor's way (2 m margin, 0.5 s response lag); the supervisor
     /// then clamps the policy wherever it comes nearer than that.
@@ -206,7 +207,7 @@ impl PpoArgs {
                 auto_return: !self.policy_flies_home,
                 fence_braking: true,
                 fence_keep_out: (!self.discrete_fence).then_some(FenceKeepOut::ONBOARD),
-                feasible_accel: self.feasible_accel,
+                feasible_accel: !self.speed_only_accel,
                 stall_rescue_s: (self.stall_rescue_s > 0.0).then_some(self.stall_rescue_s),
             },
             model_error_db: self.model_error_db,
