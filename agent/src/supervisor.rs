@@ -10,7 +10,8 @@
 //!   has been seen to achieve, [`crate::response::AchievedAccel`], at most a_max), after the distance the vehicle
 //!   still covers while its measured velocity `u` towards the wall settles (`u·lag_s`):
 //!   `v·T + v²/(2a) ≤ d − u·lag`, i.e. `v ≤ a·(√(T² + 2d'/a) − T)`
-//!   ([`planner::kinematics::max_speed_towards_wall`], beside the planner's discrete rule). The
+//!   ([`planner::policy_actions::FenceKeepOut::wall_speed_mps`], which the policies' fence
+//!   braking uses too; [`planner::kinematics::max_speed_towards_wall`] solves it). The
 //!   box's floor is H_min, so the mission never descends below it; outside the box only motion
 //!   back inwards is allowed.
 //! - Transmit power is clamped to the radio's range.
@@ -18,7 +19,7 @@
 use nalgebra::Vector3;
 use serde::Serialize;
 
-use planner::kinematics::{FlightBox, KinematicLimits, max_speed_towards_wall, wrap_pi};
+use planner::kinematics::{FlightBox, KinematicLimits, wrap_pi};
 use planner::policy_actions::FenceKeepOut;
 
 use crate::response::AchievedAccel;
@@ -261,15 +262,12 @@ impl Supervisor {
         }
         // The fence-feasible box of velocities at this position.
         let (mut lo, mut hi) = ([0.0; 3], [0.0; 3]);
-        let t = c.horizon_s + c.lag_s;
+        let keep = keep_out_of(c);
         for k in 0..3 {
             let brake = self.response.estimate_mps2(k == 2);
-            let wall_lo = c.fence.min_enu_m[k] + c.margin_m;
-            let wall_hi = c.fence.max_enu_m[k] - c.margin_m;
-            let d_hi = wall_hi - pos[k] - vel[k].max(0.0) * c.lag_s;
-            let d_lo = pos[k] - wall_lo - (-vel[k]).max(0.0) * c.lag_s;
-            hi[k] = max_speed_towards_wall(d_hi, t, brake);
-            lo[k] = -max_speed_towards_wall(d_lo, t, brake);
+            let f = &c.fence;
+            hi[k] = keep.wall_speed_mps(f.max_enu_m[k] - pos[k], vel[k], c.horizon_s, brake);
+            lo[k] = -keep.wall_speed_mps(pos[k] - f.min_enu_m[k], -vel[k], c.horizon_s, brake);
         }
         // A velocity built at a wall's cap (by a planner braking the same way) can lie a few
         // ulps beyond it once turned into an action and back: moving it by less than

@@ -92,11 +92,19 @@ impl FenceKeepOut {
         lag_s: 0.5,
     };
 
-    /// The fastest velocity towards a wall `d_m` away, for a UAV moving `u_mps` towards it now.
-    pub fn max_speed_mps(&self, d_m: f64, u_mps: f64, p: &MissionParams) -> f64 {
+    /// The rule itself, for the supervisor and the planners alike: the fastest velocity
+    /// towards a wall `d_m` away, for a UAV moving `u_mps` towards it now, held for `horizon_s`
+    /// plus the lag and then braked at `a_mps2` ([`max_speed_towards_wall`]).
+    pub fn wall_speed_mps(&self, d_m: f64, u_mps: f64, horizon_s: f64, a_mps2: f64) -> f64 {
         let room = d_m - self.margin_m - u_mps.max(0.0) * self.lag_s;
-        let v = max_speed_towards_wall(room, p.dt_s + self.lag_s, p.limits.a_max_mps2);
-        v.min(p.limits.v_max_mps)
+        max_speed_towards_wall(room, horizon_s + self.lag_s, a_mps2)
+    }
+
+    /// [`FenceKeepOut::wall_speed_mps`] for a planner step of the mission `p` at its a_max, at
+    /// most V_max.
+    pub fn max_speed_mps(&self, d_m: f64, u_mps: f64, p: &MissionParams) -> f64 {
+        self.wall_speed_mps(d_m, u_mps, p.dt_s, p.limits.a_max_mps2)
+            .min(p.limits.v_max_mps)
     }
 }
 
