@@ -94,6 +94,8 @@ pub struct MissionController {
     steps: u64,
     /// The supervisor's fence margin and lag, which the way home brakes by.
     keep_out: FenceKeepOut,
+    /// The velocity of the last setpoint the supervisor passed ([`MissionController::ruled`]).
+    commanded_vel_enu_mps: Option<Vector3<f64>>,
 }
 
 impl std::fmt::Debug for MissionController {
@@ -136,14 +138,23 @@ impl MissionController {
             phase: Phase::Serving,
             steps: 0,
             keep_out: FenceKeepOut::ONBOARD,
+            commanded_vel_enu_mps: None,
         }
     }
 
     /// The supervisor's fence margin and response lag (default [`FenceKeepOut::ONBOARD`]), which
-    /// the way home brakes by so that the supervisor has nothing to clamp.
+    /// the way home brakes by, and the planner too if it brakes the supervisor's way
+    /// ([`Planner::supervised_by`]), so that the supervisor has nothing to clamp.
     pub fn with_keep_out(mut self, keep_out: FenceKeepOut) -> Self {
         self.keep_out = keep_out;
+        self.planner.supervised_by(keep_out);
         self
+    }
+
+    /// The setpoint the supervisor passed for the last step: the next step's velocity change
+    /// is limited from it, as the supervisor limits it.
+    pub fn ruled(&mut self, setpoint: &Setpoint) {
+        self.commanded_vel_enu_mps = Some(setpoint.vel_enu_mps);
     }
 
     /// Where the way home ends: the start moved into the fence less the supervisor's margin.
@@ -164,12 +175,8 @@ impl MissionController {
     fn return_action(&self, state: &UavState) -> [f64; ACTION_DIM] {
         let p = &self.params;
         let rule = FenceRule::KeepOut(self.keep_out);
-        limit_velocity_change(
-            &fly_towards(state, &self.home_target(), p),
-            state,
-            p,
-            Some(rule),
-        )
+        let home = fly_towards(state, &self.home_target(), p);
+        limit_velocity_change(&home, state, self.commanded_vel_enu_mps, p, Some(rule))
     }
 
     /// Goes on from a journaled mission: `delivered_bits` already acknowledged (clamped to the
@@ -296,6 +303,7 @@ impl MissionController {
                     gus_enu_m: &self.gus,
                     delivered_bits: &self.delivered,
                     params: &self.params,
+                    commanded_vel_enu_mps: self.commanded_vel_enu_mps,
                 })
             }
             Phase::Returning => self.return_action(&state),

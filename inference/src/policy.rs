@@ -118,6 +118,10 @@ impl Planner for PolicyModel {
     /// On an inference error the action is NaN (and the error is logged): the trait is
     /// infallible, and NaN is what the safety supervisor turns into a hold (and, repeated, an
     /// abort).
+    fn supervised_by(&mut self, keep_out: planner::kinematics::FenceKeepOut) {
+        self.driver.supervised_by(keep_out);
+    }
+
     fn rescue_steps(&self) -> u64 {
         self.driver.rescue_steps()
     }

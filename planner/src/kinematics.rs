@@ -98,6 +98,40 @@ pub fn max_speed_towards_wall(d_m: f64, horizon_s: f64, a_max_mps2: f64) -> f64 
     a * ((t * t + 2.0 * d_m / a).sqrt() - t)
 }
 
+/// How far from the walls the fence braking stops: the onboard supervisor's rule
+/// (`agent::supervisor`; the policies' fence braking in
+/// [`crate::policy_actions`]). Per axis, the velocity `v` towards a wall `d` away, with the current
+/// velocity `u` towards it, must satisfy `v·T + v²/(2a) ≤ d − margin − u·lag` with the
+/// look-ahead `T = dt + lag` ([`max_speed_towards_wall`]): flown for a step plus the lag and
+/// then braked at a_max, the UAV stops `margin_m` inside the box. It is a continuous-braking
+/// rule, stricter than the discrete one, and a velocity that meets it at one step can still
+/// be braked within a_max·dt at the next (`T ≥ dt/2` and a change of at most a_max·dt).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FenceKeepOut {
+    /// Distance kept from each wall, m.
+    pub margin_m: f64,
+    /// The autopilot's velocity response lag allowed for, s.
+    pub lag_s: f64,
+}
+
+impl FenceKeepOut {
+    /// The onboard supervisor's defaults (the agent's flight configuration takes its fence
+    /// margin and response lag from here).
+    pub const ONBOARD: FenceKeepOut = FenceKeepOut {
+        margin_m: 2.0,
+        lag_s: 0.5,
+    };
+
+    /// The rule itself, for the supervisor and the planners alike: the fastest velocity
+    /// towards a wall `d_m` away, for a UAV moving `u_mps` towards it now, held for `horizon_s`
+    /// plus the lag and then braked at `a_mps2` ([`max_speed_towards_wall`]).
+    pub fn wall_speed_mps(&self, d_m: f64, u_mps: f64, horizon_s: f64, a_mps2: f64) -> f64 {
+        let room = d_m - self.margin_m - u_mps.max(0.0) * self.lag_s;
+        max_speed_towards_wall(room, horizon_s + self.lag_s, a_mps2)
+    }
+}
+
 /// Speed and acceleration limits (13f, 13g).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct KinematicLimits {

@@ -14,7 +14,7 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use crate::a2g::received_power_dbm;
-use crate::kinematics::{FlightBox, KinematicLimits, UavState};
+use crate::kinematics::{FenceKeepOut, FlightBox, KinematicLimits, UavState};
 use crate::service::equal_share_rate_bps;
 
 /// Action dimensions: target speed, heading, pitch, transmit power, each in [−1, 1].
@@ -195,6 +195,10 @@ pub struct PlannerInput<'a> {
     pub gus_enu_m: &'a [Vector3<f64>],
     pub delivered_bits: &'a [f64],
     pub params: &'a MissionParams,
+    /// The velocity the last step commanded, as the onboard supervisor passed it: what the
+    /// supervisor limits this step's change from, ENU m/s. `None` where the state's velocity is
+    /// that velocity (the environment flies each command exactly).
+    pub commanded_vel_enu_mps: Option<Vector3<f64>>,
 }
 
 /// A planner: one action in [−1, 1]^4 per step ([`map_action`]).
@@ -213,6 +217,11 @@ pub trait Planner: Send {
     fn planning_report(&self) -> Option<serde_json::Value> {
         None
     }
+
+    /// The fence margin and response lag of the supervisor that rules this planner's output in
+    /// flight (the link's round trip included), for a planner that brakes for the fence the
+    /// supervisor's way (a learned policy's keep-out); others ignore it.
+    fn supervised_by(&mut self, _keep_out: FenceKeepOut) {}
 }
 
 #[cfg(test)]

@@ -8,10 +8,8 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::FRAC_PI_4;
 use std::f64::consts::PI;
 
-use crate::kinematics::{
-    UavState, heading_pitch_of, max_approach_speed_mps, max_speed_towards_wall, velocity_of,
-    wrap_pi,
-};
+pub use crate::kinematics::FenceKeepOut;
+use crate::kinematics::{UavState, heading_pitch_of, max_approach_speed_mps, velocity_of, wrap_pi};
 use crate::manoeuvre::fly_towards;
 use crate::mission::{
     ACTION_DIM, MissionParams, PlannerInput, action_from_physical, all_gus_finished, map_action,
@@ -68,38 +66,7 @@ impl Default for PolicyActions {
     }
 }
 
-/// How far from the walls the fence braking stops: the onboard supervisor's rule
-/// (`agent::supervisor`). Per axis, the velocity `v` towards a wall `d` away, with the current
-/// velocity `u` towards it, must satisfy `v·T + v²/(2a) ≤ d − margin − u·lag` with the
-/// look-ahead `T = dt + lag` ([`max_speed_towards_wall`]): flown for a step plus the lag and
-/// then braked at a_max, the UAV stops `margin_m` inside the box. It is a continuous-braking
-/// rule, stricter than the discrete one, and a velocity that meets it at one step can still
-/// be braked within a_max·dt at the next (`T ≥ dt/2` and a change of at most a_max·dt).
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct FenceKeepOut {
-    /// Distance kept from each wall, m.
-    pub margin_m: f64,
-    /// The autopilot's velocity response lag allowed for, s.
-    pub lag_s: f64,
-}
-
 impl FenceKeepOut {
-    /// The onboard supervisor's defaults (the agent's flight configuration takes its fence
-    /// margin and response lag from here).
-    pub const ONBOARD: FenceKeepOut = FenceKeepOut {
-        margin_m: 2.0,
-        lag_s: 0.5,
-    };
-
-    /// The rule itself, for the supervisor and the planners alike: the fastest velocity
-    /// towards a wall `d_m` away, for a UAV moving `u_mps` towards it now, held for `horizon_s`
-    /// plus the lag and then braked at `a_mps2` ([`max_speed_towards_wall`]).
-    pub fn wall_speed_mps(&self, d_m: f64, u_mps: f64, horizon_s: f64, a_mps2: f64) -> f64 {
-        let room = d_m - self.margin_m - u_mps.max(0.0) * self.lag_s;
-        max_speed_towards_wall(room, horizon_s + self.lag_s, a_mps2)
-    }
-
     /// [`FenceKeepOut::wall_speed_mps`] for a planner step of the mission `p` at its a_max, at
     /// most V_max.
     pub fn max_speed_mps(&self, d_m: f64, u_mps: f64, p: &MissionParams) -> f64 {
@@ -143,6 +110,18 @@ impl PolicyActions {
         state: &UavState,
         p: &MissionParams,
     ) -> [f64; ACTION_DIM] {
+        self.to_planner_action_from(a, state, None, p)
+    }
+
+    /// [`PolicyActions::to_planner_action`], with the feasible velocity change measured from
+    /// `commanded` (the supervisor's last setpoint) where given, else from the state's velocity.
+    pub fn to_planner_action_from(
+        &self,
+        a: &[f64; ACTION_DIM],
+        state: &UavState,
+        commanded: Option<Vector3<f64>>,
+        p: &MissionParams,
+    ) -> [f64; ACTION_DIM] {
         let mut out = *a;
         if let Some(turn) = self.max_turn_rad {
             let a1 = if a[1].is_finite() {
@@ -153,7 +132,7 @@ impl PolicyActions {
             out[1] = wrap_pi(state.yaw_rad + a1 * turn) / PI;
         }
         if self.feasible_accel {
-            out = limit_velocity_change(&out, state, p, self.fence_rule());
+            out = limit_velocity_change(&out, state, commanded, p, self.fence_rule());
         } else if let Some(rule) = self.fence_rule() {
             out = brake_for_fence(&out, state, p, rule);
         }
@@ -317,7 +296,8 @@ fn action_of_velocity(
 }
 
 /// `a` (a planner action) with its velocity `V·(cos ψ cos θ, sin ψ cos θ, −sin θ)` moved from
-/// the current one towards it by at most a_max·dt (inside that reach, `a` unchanged): speed and
+/// the current one (`commanded`, the supervisor's last setpoint, where given; else the state's)
+/// towards it by at most a_max·dt (inside that reach, `a` unchanged): speed and
 /// direction change together within the acceleration limit. With a `fence` rule, the velocity
 /// also stays where the UAV can still stop before every wall ([`fence_velocity_box`]): from the
 /// fence-safe velocity nearest the current one as far towards the (fence-capped) wanted one as
@@ -326,6 +306,7 @@ fn action_of_velocity(
 pub fn limit_velocity_change(
     a: &[f64; ACTION_DIM],
     state: &UavState,
+    commanded: Option<Vector3<f64>>,
     p: &MissionParams,
     fence: Option<FenceRule>,
 ) -> [f64; ACTION_DIM] {
@@ -333,7 +314,9 @@ pub fn limit_velocity_change(
     let act = map_action(a, v_max, p.p_max_dbm, 0.0);
     let asked = velocity_of(act.speed_mps, act.heading_rad, act.pitch_rad);
     let mut want = asked;
-    let now = state.vel_enu_mps();
+    let now = commanded
+        .filter(|v| v.iter().all(|x| x.is_finite()))
+        .unwrap_or_else(|| state.vel_enu_mps());
     let mut from = now;
     if let Some(rule) = fence {
         let (lo, hi) = fence_velocity_box(state, p, rule);
@@ -407,8 +390,20 @@ impl PolicyDriver {
         {
             return a;
         }
-        self.actions
-            .to_planner_action(raw, input.state, input.params)
+        self.actions.to_planner_action_from(
+            raw,
+            input.state,
+            input.commanded_vel_enu_mps,
+            input.params,
+        )
+    }
+
+    /// Brakes for the fence by the supervisor's margin and lag from now on, if the card's rule
+    /// is the keep-out (a policy trained with the discrete rule keeps it).
+    pub fn supervised_by(&mut self, keep_out: FenceKeepOut) {
+        if self.actions.fence_keep_out.is_some() {
+            self.actions.fence_keep_out = Some(keep_out);
+        }
     }
 }
 
@@ -581,6 +576,30 @@ mod tests {
             if (velocity(&free) - state.vel_enu_mps()).norm() <= reach {
                 prop_assert!(out.iter().zip(free).all(|(x, y)| *x == y || (x.is_nan() && y.is_nan())));
             }
+        }
+
+        /// In flight the reach is measured from the setpoint the supervisor last passed, which a
+        /// lagging vehicle has not quite reached: the change from it stays within a_max·dt.
+        #[test]
+        fn feasible_actions_are_limited_from_the_commanded_velocity(
+            raw in prop::array::uniform4(-1.0f64..1.0),
+            speed in 0.0f64..50.0, yaw in -PI..PI, pitch in -FRAC_PI_2..FRAC_PI_2,
+            lag in prop::array::uniform3(-3.0f64..3.0),
+        ) {
+            let p = params();
+            let pa = PolicyActions { fence_braking: false, ..PolicyActions::default() };
+            let state = UavState {
+                speed_mps: speed,
+                yaw_rad: yaw,
+                pitch_rad: pitch,
+                ..UavState::at_rest(Vector3::new(500.0, 500.0, 300.0))
+            };
+            let commanded = state.vel_enu_mps() + Vector3::from(lag);
+            let out = pa.to_planner_action_from(&raw, &state, Some(commanded), p);
+            let m = map_action(&out, p.limits.v_max_mps, p.p_max_dbm, 0.0);
+            let dv = (velocity_of(m.speed_mps, m.heading_rad, m.pitch_rad) - commanded).norm();
+            let reach = p.limits.a_max_mps2 * p.dt_s;
+            prop_assert!(dv <= reach * (1.0 + 1e-9) + 1e-9, "Δv {dv} > {reach}");
         }
     }
 }

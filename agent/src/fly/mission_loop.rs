@@ -296,6 +296,7 @@ impl Brain {
             Verdict::Hold { setpoint, reason } => (setpoint, Clamps::default(), Some(reason)),
             Verdict::Abort { reason } => return Thought::Abort { reason },
         };
+        self.ctl.ruled(&sp);
         self.radio.set_tx_power(sp.tx_power_dbm);
         Thought::Fly {
             step: FlownStep {

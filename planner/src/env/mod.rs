@@ -277,6 +277,7 @@ impl<C: ChannelModel> MissionEnv<C> {
             gus_enu_m: &self.gus,
             delivered_bits: &self.delivered,
             params: &self.params,
+            commanded_vel_enu_mps: None,
         }
     }
 
@@ -371,6 +372,7 @@ impl<C: ChannelModel> MissionEnv<C> {
                     gus_enu_m: &self.gus,
                     delivered_bits: &self.delivered,
                     params: &self.params,
+                    commanded_vel_enu_mps: None,
                 },
             ),
             None => a,
