@@ -288,6 +288,16 @@ pub fn compare(
     Ok(c)
 }
 
+/// The mean of mission times with every failed mission (`None`) counted at `t_max_s`; 0 for
+/// no missions. The evaluation and the training's validation score by it.
+pub fn mean_time_failures_at_t_max_s(
+    times_s: impl ExactSizeIterator<Item = Option<f64>>,
+    t_max_s: f64,
+) -> f64 {
+    let n = times_s.len().max(1) as f64;
+    times_s.map(|t| t.unwrap_or(t_max_s)).sum::<f64>() / n
+}
+
 fn summarise(m: &Method, mine: &[LayoutResult], t_max_s: f64) -> MethodSummary {
     let n = mine.len().max(1) as f64;
     let ok: Vec<&LayoutResult> = mine.iter().filter(|r| r.success).collect();
@@ -300,11 +310,10 @@ fn summarise(m: &Method, mine: &[LayoutResult], t_max_s: f64) -> MethodSummary {
         success_rate: ok.len() as f64 / n,
         mean_mission_time_s: mean(times.iter().copied()),
         std_mission_time_s: std(&times),
-        mean_time_failures_at_t_max_s: mine
-            .iter()
-            .map(|r| r.mission_time_s.unwrap_or(t_max_s))
-            .sum::<f64>()
-            / n,
+        mean_time_failures_at_t_max_s: mean_time_failures_at_t_max_s(
+            mine.iter().map(|r| r.mission_time_s),
+            t_max_s,
+        ),
         mean_throughput_bps: mean(rates.iter().copied()),
         std_throughput_bps: std(&rates),
         mean_ratio_to_bound: mean(mine.iter().filter_map(|r| r.ratio_to_bound)),

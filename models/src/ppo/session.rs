@@ -17,6 +17,7 @@ use planner::seed::derive_seed;
 
 use crate::plots::{ValidationPoint, policy_curves_svg};
 
+use super::compare::mean_time_failures_at_t_max_s;
 use super::config::PpoConfig;
 use super::eval::{BurnPolicy, run_episode};
 use super::export::{RunInfo, write};
@@ -121,8 +122,7 @@ pub struct Validation {
     pub success_rate: f64,
     pub mean_mission_time_s: Option<f64>,
     /// Mean mission time with every failed mission counted at T_max, s: the one number the
-    /// best validated policy is picked by.
-    #[serde(default)]
+    /// best validated policy is picked by ([`mean_time_failures_at_t_max_s`]).
     pub mean_time_at_t_max_s: f64,
     pub mean_delivered_fraction: f64,
 }
@@ -153,11 +153,10 @@ pub fn validate<C: ChannelModel>(
         success_rate: times.len() as f64 / n,
         mean_mission_time_s: (!times.is_empty())
             .then(|| times.iter().sum::<f64>() / times.len() as f64),
-        mean_time_at_t_max_s: eps
-            .iter()
-            .map(|e| if e.success { e.time_s } else { t_max_s })
-            .sum::<f64>()
-            / n,
+        mean_time_at_t_max_s: mean_time_failures_at_t_max_s(
+            eps.iter().map(|e| e.success.then_some(e.time_s)),
+            t_max_s,
+        ),
         mean_delivered_fraction: eps.iter().map(|e| e.delivered_fraction).sum::<f64>() / n,
     })
 }
