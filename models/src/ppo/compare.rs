@@ -2,6 +2,11 @@
 //! in the mission environment with its own planning channel (what it observes and plans with)
 //! while the ground truth decides delivery, and the trajectory is scored under the truth against
 //! the layout's lower bound ([`planner::bounds::mission_lower_bound`]).
+//!
+//! [`Judge::Planning`] scores each method under its own planning channel instead: delivery, the
+//! score and the bound all by what the method believed. Against the truth's score that splits a
+//! method's mission time into what its planning costs in the world it modelled and what the
+//! model's errors add.
 
 use std::path::Path;
 use std::sync::Arc;
@@ -65,6 +70,38 @@ pub fn policy_maker(world: &World, path: &Path) -> Result<Box<MakePlanner>> {
     Ok(Box::new(move |_gus: &[Vector3<f64>]| {
         Ok(Box::new(PolicyModel::load(&path, spec, &mission)?) as Box<dyn Planner>)
     }))
+}
+
+/// Which channel decides delivery and scores the trajectories.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Judge {
+    /// The site's ground truth (the record).
+    #[default]
+    Truth,
+    /// Each method's own planning channel: how it does in the world it believes.
+    Planning,
+}
+
+impl Judge {
+    /// What the report's title says the trajectories were scored under.
+    pub fn describe(self) -> &'static str {
+        match self {
+            Judge::Truth => "scored under the ground truth",
+            Judge::Planning => "scored under each method's own planning channel (not the truth)",
+        }
+    }
+}
+
+impl std::str::FromStr for Judge {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "truth" => Ok(Judge::Truth),
+            "planning" => Ok(Judge::Planning),
+            _ => Err(format!("{s:?} is not a judge: use truth or planning")),
+        }
+    }
 }
 
 /// One contender.
@@ -141,6 +178,8 @@ pub struct MethodSummary {
 /// The whole comparison.
 #[derive(Debug, Clone, Serialize)]
 pub struct Comparison {
+    /// What decided delivery and scored the trajectories.
+    pub judge: Judge,
     pub layouts: usize,
     pub layout_seed: u64,
     pub t_max_s: f64,
@@ -166,7 +205,8 @@ pub(crate) fn std(v: &[f64]) -> Option<f64> {
 /// Flies every method on every layout (`layouts` from [`planner::layouts::held_out`] with
 /// `layout_seed`), layouts in parallel (the results do not depend on the thread count: each
 /// layout has its own environment and planner). A planner that fails to plan counts as a
-/// failed mission, with the reason; `keep_tracks` keeps every flown track.
+/// failed mission, with the reason; `keep_tracks` keeps every flown track. Scored under the
+/// ground truth: [`compare_judged`] with [`Judge::Truth`].
 pub fn compare(
     world: &World,
     layouts: &[Vec<Vector3<f64>>],
@@ -174,25 +214,67 @@ pub fn compare(
     methods: &[Method],
     keep_tracks: bool,
 ) -> Result<Comparison> {
-    let params = MissionParams::from_world(world);
-    let env_cfg = world.scenario.env;
-    let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
-    let bounds: Vec<f64> = layouts
+    compare_judged(
+        world,
+        layouts,
+        layout_seed,
+        methods,
+        keep_tracks,
+        Judge::Truth,
+    )
+}
+
+/// The layouts' lower bounds under `channel`.
+fn lower_bounds(
+    params: &MissionParams,
+    layouts: &[Vec<Vector3<f64>>],
+    channel: &dyn ChannelModel,
+    return_radius_m: f64,
+) -> Vec<f64> {
+    layouts
         .par_iter()
         .map(|gus| {
             mission_lower_bound(
-                &params,
+                params,
                 gus,
-                truth.as_ref(),
-                env_cfg.return_radius_m,
+                channel,
+                return_radius_m,
                 BoundConfig::default(),
             )
             .mission_s
         })
-        .collect();
+        .collect()
+}
+
+/// [`compare`] with `judge` deciding delivery and scoring (the bounds too, so each ratio is
+/// to the bound in the judged world; the report's mean bound is the truth's).
+pub fn compare_judged(
+    world: &World,
+    layouts: &[Vec<Vector3<f64>>],
+    layout_seed: u64,
+    methods: &[Method],
+    keep_tracks: bool,
+    judge: Judge,
+) -> Result<Comparison> {
+    let params = MissionParams::from_world(world);
+    let env_cfg = world.scenario.env;
+    let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
+    let truth_bounds = lower_bounds(&params, layouts, truth.as_ref(), env_cfg.return_radius_m);
     let mut rows = vec![];
     let mut methods_out = vec![];
     for m in methods {
+        let (judge_ch, bounds) = match judge {
+            Judge::Truth => (truth.clone(), truth_bounds.clone()),
+            Judge::Planning => (
+                m.planning.clone(),
+                lower_bounds(
+                    &params,
+                    layouts,
+                    m.planning.as_ref(),
+                    env_cfg.return_radius_m,
+                ),
+            ),
+        };
         let mine: Vec<LayoutResult> = layouts
             .par_iter()
             .enumerate()
@@ -224,7 +306,7 @@ pub fn compare(
                 };
                 let mut env = MissionEnv::new(world, m.planning.clone(), env_cfg)
                     .context("the evaluation environment")?
-                    .with_delivery_channel(truth.clone());
+                    .with_delivery_channel(judge_ch.clone());
                 env.reset(gus.clone())?;
                 let log = run_mission(&mut env, planner.as_mut())
                     .with_context(|| format!("{} on layout {k}", m.name))?;
@@ -232,7 +314,7 @@ pub fn compare(
                     &log.trajectory,
                     &params,
                     gus,
-                    truth.as_ref(),
+                    judge_ch.as_ref(),
                     env_cfg.return_radius_m,
                 );
                 let time = e.mission_time_s.filter(|_| e.success);
@@ -276,10 +358,11 @@ pub fn compare(
         rows.extend(mine);
     }
     let mut c = Comparison {
+        judge,
         layouts: layouts.len(),
         layout_seed,
         t_max_s: params.t_max_s,
-        mean_lower_bound_s: mean(bounds.iter().copied()).unwrap_or(f64::NAN),
+        mean_lower_bound_s: mean(truth_bounds.iter().copied()).unwrap_or(f64::NAN),
         methods: methods_out,
         seed_groups: vec![],
         rows,
@@ -329,11 +412,19 @@ fn summarise(m: &Method, mine: &[LayoutResult], t_max_s: f64) -> MethodSummary {
 pub fn render(c: &Comparison) -> String {
     let f = |v: Option<f64>, p: usize| v.map_or("–".to_string(), |x| format!("{x:.p$}"));
     let mut s = format!(
-        "# Held-out comparison: {} layouts (seed {}), scored under the ground truth\n\n\
-         Mean lower bound {:.1} s; failures count as T_max = {:.0} s in the second time column.\n\n\
+        "# Held-out comparison: {} layouts (seed {}), {}\n\n\
+         Mean lower bound {:.1} s{}; failures count as T_max = {:.0} s in the second time column.\n\n\
          | method | planning channel | success | mean mission time (s) | mean time, failures at T_max (s) | mean ratio to bound | stall guard: missions, share of steps |\n\
          |---|---|---|---|---|---|---|\n",
-        c.layouts, c.layout_seed, c.mean_lower_bound_s, c.t_max_s
+        c.layouts,
+        c.layout_seed,
+        c.judge.describe(),
+        c.mean_lower_bound_s,
+        match c.judge {
+            Judge::Truth => "",
+            Judge::Planning => " (under the truth; each ratio is to the bound in its judged world)",
+        },
+        c.t_max_s
     );
     for m in &c.methods {
         s.push_str(&format!(
@@ -446,6 +537,7 @@ mod seed_tests {
     #[test]
     fn seeds_are_summarised_as_mean_and_std_of_their_means() {
         let c = Comparison {
+            judge: Judge::Truth,
             layouts: 20,
             layout_seed: 1,
             t_max_s: 300.0,
@@ -472,5 +564,45 @@ mod seed_tests {
             ..c
         };
         assert!(render(&c).contains("| ckm-PPO | 3 | 97 % | 80.0 ± 10.0 | 87.0 ±"));
+    }
+
+    /// The judge decides delivery and the score: the heuristic planned with the A2G model is
+    /// scored under the truth by default and under the A2G model with `Judge::Planning` (the
+    /// model is optimistic on this site, so it believes it flies faster), and a method planning
+    /// with the truth itself scores the same either way.
+    #[test]
+    fn the_judge_decides_delivery_and_score() -> Result<()> {
+        let world = planner::scenario::Scenario::paper().build()?;
+        let layouts = planner::layouts::held_out(&world, 2, 7).context("held-out layouts")?;
+        let a2g: Arc<dyn ChannelModel> = Arc::new(world.a2g_channel());
+        let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
+        let methods = [
+            Method {
+                name: "heuristic (A2G)".into(),
+                planning: a2g.clone(),
+                make: heuristic_maker(&world, a2g),
+            },
+            Method {
+                name: "heuristic (truth)".into(),
+                planning: truth.clone(),
+                make: heuristic_maker(&world, truth),
+            },
+        ];
+        let by_truth = compare(&world, &layouts, 7, &methods, false)?;
+        let by_plan = compare_judged(&world, &layouts, 7, &methods, false, Judge::Planning)?;
+        assert_eq!(
+            (by_truth.judge, by_plan.judge),
+            (Judge::Truth, Judge::Planning)
+        );
+        let time = |c: &Comparison, k: usize| c.methods[k].mean_time_failures_at_t_max_s;
+        assert!(
+            time(&by_plan, 0) < time(&by_truth, 0) - 1.0,
+            "A2G-judged {} s, truth-judged {} s",
+            time(&by_plan, 0),
+            time(&by_truth, 0)
+        );
+        assert_eq!(time(&by_plan, 1), time(&by_truth, 1));
+        assert!(render(&by_plan).contains("each method's own planning channel"));
+        Ok(())
     }
 }

@@ -6,7 +6,7 @@ use std::sync::Arc;
 
 use anyhow::{Context, Result};
 
-use models::ppo::compare::{Comparison, Method};
+use models::ppo::compare::{Comparison, Judge, Method};
 use models::ppo::session::TrainChannel;
 use planner::channel::ChannelModel;
 use planner::scenario::World;
@@ -34,6 +34,11 @@ pub struct EvalPolicyArgs {
     /// Seed of the held-out layouts.
     #[arg(long, default_value_t = planner::layouts::EVAL_LAYOUT_SEED)]
     seed: u64,
+    /// What decides delivery and scores the missions: `truth` (the site's ground truth, the
+    /// record) or `planning` (each method's own planning channel, the world it believes: the
+    /// difference to `truth` is what the model's errors cost).
+    #[arg(long, default_value = "truth")]
+    judge: Judge,
     #[arg(long, default_value = "out/eval-policy")]
     out: PathBuf,
 }
@@ -46,10 +51,11 @@ pub fn run(args: EvalPolicyArgs) -> Result<()> {
         ckm,
         layouts,
         seed,
+        judge,
         out,
     } = args;
     let world = load_world(scenario.as_deref())?;
-    let c = eval_policies(&world, &ckm_policy, &a2g_policy, &ckm, layouts, seed)?;
+    let c = eval_policies(&world, &ckm_policy, &a2g_policy, &ckm, layouts, seed, judge)?;
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let json = out.join("eval.json");
     std::fs::write(&json, serde_json::to_string_pretty(&c)?)
@@ -70,6 +76,7 @@ fn eval_policies(
     ckm: &Path,
     layouts: usize,
     seed: u64,
+    judge: Judge,
 ) -> Result<Comparison> {
     anyhow::ensure!(layouts >= 1, "--layouts must be at least 1");
     let held =
@@ -108,5 +115,5 @@ fn eval_policies(
             make: closed(ch.clone()),
         });
     }
-    models::ppo::compare::compare(world, &held, seed, &methods, false)
+    models::ppo::compare::compare_judged(world, &held, seed, &methods, false, judge)
 }
