@@ -6,7 +6,8 @@
 # shared per-GU ReLU network 32-32, mean / max / attention pooling: models/src/ppo/set_encoder.rs),
 # starting from behaviour cloning of the closed-tour planner (200 demonstration layouts, then PPO
 # with the decaying cloning term), with the default actions (relative heading, velocity changes
-# within a_max·dt as a vector, fence braking the onboard supervisor's way), into
+# within a_max·dt as a vector, fence braking the onboard supervisor's way) and the channel's
+# default model error in training (3 dB with the CKM, 6 dB with A2G: model_error_experiment.md), into
 # out/pretrain-policy/{ckm,a2g}-s{1,2,3}. Seed 1 of each channel is shipped (a fixed rule, not a
 # pick on the evaluation layouts): its policy and card go to models/pretrained/policy_{ckm,a2g}.*
 # with its train log, validation, learning curve, settings and bc.json. Then all six policies

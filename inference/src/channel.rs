@@ -5,6 +5,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use planner::channel::ChannelModel;
+use planner::env::ModelError;
 use planner::features::FeatureSpec;
 use planner::scenario::World;
 
@@ -19,6 +20,18 @@ pub enum ChannelChoice {
     Truth,
     /// An exported CKM in this ONNX file, run by tract.
     Ckm(PathBuf),
+}
+
+impl ChannelChoice {
+    /// The σ of the planning channel's error that training draws by default with this channel,
+    /// dB ([`ModelError`]): [`ModelError::TRAINING_SIGMA_CKM_DB`] for a CKM,
+    /// [`ModelError::TRAINING_SIGMA_DB`] otherwise.
+    pub fn training_model_error_db(&self) -> f64 {
+        match self {
+            ChannelChoice::Ckm(_) => ModelError::TRAINING_SIGMA_CKM_DB,
+            ChannelChoice::A2g | ChannelChoice::Truth => ModelError::TRAINING_SIGMA_DB,
+        }
+    }
 }
 
 /// Why a planning channel could not be built.

@@ -168,6 +168,7 @@ pub fn ppo(
                 seed,
                 layouts: planner::layouts::LayoutConfig::like(world),
                 encoder: encoder.clone(),
+                model_error_db: ch.choice().training_model_error_db(),
                 ..PpoConfig::default()
             };
             let batch = world.scenario.env.max_gus;

@@ -100,14 +100,14 @@ impl Env {
 #[pymethods]
 impl Env {
     #[new]
-    #[pyo3(signature = (scenario=None, channel="a2g", ckm=None, layouts="random", seed=0, model_error_db=planner::env::ModelError::TRAINING_SIGMA_DB, gus=None))]
+    #[pyo3(signature = (scenario=None, channel="a2g", ckm=None, layouts="random", seed=0, model_error_db=None, gus=None))]
     fn new(
         scenario: Option<&str>,
         channel: &str,
         ckm: Option<&str>,
         layouts: &str,
         seed: u64,
-        model_error_db: f64,
+        model_error_db: Option<f64>,
         gus: Option<(usize, usize)>,
     ) -> PyResult<Self> {
         let settings = Settings::new(scenario, channel, ckm, layouts, gus, model_error_db)?;
@@ -300,7 +300,7 @@ impl VecEnv {
 #[pymethods]
 impl VecEnv {
     #[new]
-    #[pyo3(signature = (num_envs, scenario=None, channel="a2g", ckm=None, layouts="random", seed=0, model_error_db=planner::env::ModelError::TRAINING_SIGMA_DB, gus=None))]
+    #[pyo3(signature = (num_envs, scenario=None, channel="a2g", ckm=None, layouts="random", seed=0, model_error_db=None, gus=None))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         num_envs: usize,
@@ -309,7 +309,7 @@ impl VecEnv {
         ckm: Option<&str>,
         layouts: &str,
         seed: u64,
-        model_error_db: f64,
+        model_error_db: Option<f64>,
         gus: Option<(usize, usize)>,
     ) -> PyResult<Self> {
         if num_envs == 0 {

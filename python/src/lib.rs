@@ -27,6 +27,10 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
         "TRAINING_SIGMA_DB",
         planner::env::ModelError::TRAINING_SIGMA_DB,
     )?;
+    m.add(
+        "TRAINING_SIGMA_CKM_DB",
+        planner::env::ModelError::TRAINING_SIGMA_CKM_DB,
+    )?;
     m.add_function(wrap_pyfunction!(api::scenario_toml, m)?)?;
     m.add("EVAL_LAYOUT_SEED", planner::layouts::EVAL_LAYOUT_SEED)?;
     m.add("OBS_SPEC_VERSION", planner::obs::OBS_SPEC_VERSION)?;

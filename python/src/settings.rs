@@ -132,7 +132,8 @@ pub struct Settings {
     /// does: a CKM instance is not shared between threads).
     pub channel_choice: ChannelChoice,
     pub layouts: Layouts,
-    /// The trainer's model error ([`ModelError::training`]); 0 for none.
+    /// The trainer's model error ([`ModelError::training`]); 0 for none (by default the
+    /// trainer's for the channel, [`ChannelChoice::training_model_error_db`]).
     pub model_error_db: f64,
 }
 
@@ -154,15 +155,20 @@ impl Settings {
         ckm: Option<&str>,
         layouts: &str,
         gus: Option<(usize, usize)>,
-        model_error_db: f64,
+        model_error_db: Option<f64>,
     ) -> PyResult<Self> {
-        if !(model_error_db.is_finite() && model_error_db >= 0.0) {
+        if let Some(db) = model_error_db
+            && !(db.is_finite() && db >= 0.0)
+        {
             return Err(PyValueError::new_err(format!(
-                "model_error_db={model_error_db}: expected a finite number of dB >= 0"
+                "model_error_db={db}: expected a finite number of dB >= 0"
             )));
         }
         let world = world(scenario)?;
         let channel_choice = channel_choice(channel_name, ckm)?;
+        // None: the trainer's default for this channel.
+        let model_error_db =
+            model_error_db.unwrap_or_else(|| channel_choice.training_model_error_db());
         let channel = build(&world, &channel_choice)?;
         let layouts = Layouts::parse(&world, layouts, gus)?;
         Ok(Settings {

@@ -87,8 +87,14 @@ pub struct ModelError {
 impl ModelError {
     /// Random Fourier features per field.
     const FEATURES: usize = 32;
-    /// The trainer's default error, dB (about the shipped CKM's RMSE against measurements).
+    /// The trainer's default error with the A2G model (and the truth), dB.
     pub const TRAINING_SIGMA_DB: f64 = 6.0;
+    /// The trainer's default error with a CKM, dB. Less than the shipped CKM's RMSE against
+    /// measurements (6.4 dB), chosen by measurement: on the 20 held-out layouts under the truth,
+    /// ckm-PPO took 62.8 ± 0.7 s trained with 3 dB against 64.5 ± 0.5 s with 6 dB (seeds 1–3,
+    /// `models/pretrained/model_error_experiment.md`). The bigger error makes the policy wait
+    /// for links the model promises more than the truth then costs.
+    pub const TRAINING_SIGMA_CKM_DB: f64 = 3.0;
     /// The label of the training environments' error seed ([`ModelError::training`]).
     pub const TRAINING_LABEL: &'static str = "model-error";
     /// The trainer's default decorrelation distances over the GU and the UAV position, m.

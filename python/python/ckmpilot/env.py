@@ -28,7 +28,9 @@ ENV_ID = "ckmpilot/Mission-v0"
 
 
 ACTION_DIM = _native.ACTION_DIM
+# The trainer's default model error (dB) with the A2G model or the truth, and with a CKM.
 TRAINING_SIGMA_DB = _native.TRAINING_SIGMA_DB
+TRAINING_SIGMA_CKM_DB = _native.TRAINING_SIGMA_CKM_DB
 
 
 def _spaces(dim):
@@ -78,7 +80,7 @@ def _core_args(scenario, channel, ckm, layouts, seed, model_error_db, gus):
         raise TypeError("channel and layouts are names (str)")
     seed = _entropy_seed() if seed is None else _int(seed, "seed")
     return (_path_or_none(scenario, "scenario"), channel, _path_or_none(ckm, "ckm"), layouts,
-            seed, float(model_error_db), _gus(gus))
+            seed, None if model_error_db is None else float(model_error_db), _gus(gus))
 
 
 class MissionEnv(gymnasium.Env):
@@ -91,7 +93,9 @@ class MissionEnv(gymnasium.Env):
         layouts: "random" (a new GU layout each episode) or "fixed" (the scenario's own).
         seed: the layout and model-error stream before any ``reset(seed=...)`` (None: from the
             OS, as gymnasium does for an unseeded environment).
-        model_error_db: the planning channel's error in training (the trainer's 6 dB); 0: none.
+        model_error_db: the planning channel's error in training, dB; 0: none; None: the
+            trainer's for the channel (TRAINING_SIGMA_CKM_DB = 3 with a CKM, TRAINING_SIGMA_DB = 6
+            otherwise).
         gus: (min, max) GUs per random layout (default: the scenario's count).
         render_mode: None or "rgb_array" (the top view).
     """
@@ -100,7 +104,7 @@ class MissionEnv(gymnasium.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 1}
 
     def __init__(self, scenario=None, channel="a2g", ckm=None, layouts="random", seed=None,
-                 model_error_db=TRAINING_SIGMA_DB, gus=None, render_mode=None):
+                 model_error_db=None, gus=None, render_mode=None):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r}: expected None or 'rgb_array'")
         self._core = _native.Env(*_core_args(scenario, channel, ckm, layouts, seed,
@@ -153,7 +157,7 @@ class MissionVectorEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, num_envs, scenario=None, channel="a2g", ckm=None, layouts="random",
-                 seed=None, model_error_db=TRAINING_SIGMA_DB, gus=None):
+                 seed=None, model_error_db=None, gus=None):
         n = _int(num_envs, "num_envs", lo=1, hi=100_000)
         self._core = _native.VecEnv(n, *_core_args(scenario, channel, ckm, layouts, seed,
                                                    model_error_db, gus))

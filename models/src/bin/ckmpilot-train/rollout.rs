@@ -26,9 +26,10 @@ pub struct RolloutArgs {
     /// The run's seed: the environment is environment 0 of `train-policy --seed SEED`.
     #[arg(long, default_value_t = PpoConfig::default().seed)]
     seed: u64,
-    /// The planning channel's error in training, dB (0: none).
-    #[arg(long, default_value_t = PpoConfig::default().model_error_db)]
-    model_error_db: f64,
+    /// The planning channel's error in training, dB (0: none; default: train-policy's for the
+    /// channel, 3 dB with a CKM, 6 dB with the A2G model).
+    #[arg(long)]
+    model_error_db: Option<f64>,
     /// JSON file: a list of actions, each 4 numbers in [-1, 1] (speed, heading, pitch,
     /// tx_power).
     #[arg(long)]
@@ -62,7 +63,9 @@ pub fn run(a: RolloutArgs) -> Result<()> {
     // trainer's own constructor.
     let cfg = PpoConfig {
         seed: a.seed,
-        model_error_db: a.model_error_db,
+        model_error_db: a
+            .model_error_db
+            .unwrap_or_else(|| a.channel.choice().training_model_error_db()),
         n_envs: 1,
         layouts: LayoutConfig::like(&world),
         ..PpoConfig::default()

@@ -94,9 +94,10 @@ struct PpoArgs {
     /// σ of the planning channel's error in training, dB: delivery is decided by the planning
     /// loss plus a correlated random field of this deviation (40 m over the GU, 120 m over the
     /// UAV), drawn anew each episode, so the policy learns to act on the association it observes
-    /// rather than trust the model blindly (0: off).
-    #[arg(long, default_value_t = PpoConfig::default().model_error_db)]
-    model_error_db: f64,
+    /// rather than trust the model blindly (0: off). Default: 3 dB with a CKM, 6 dB with the A2G
+    /// model (`ChannelChoice::training_model_error_db`).
+    #[arg(long)]
+    model_error_db: Option<f64>,
     /// Stall guard, s: after this long slower than V_max/5 without data to the target GU, fly
     /// over it at H_min until it receives data, in training as in flight (0: off).
     #[arg(long, default_value_t = PolicyActions::default().stall_rescue_s.unwrap_or(0.0))]
@@ -151,11 +152,10 @@ struct PpoArgs {
 impl PpoArgs {
     /// Fails naming the flag and its value if one is out of range.
     fn check(&self) -> Result<()> {
-        if !(self.model_error_db >= 0.0 && self.model_error_db.is_finite()) {
-            bail!(
-                "--model-error-db {} is out of range: use 0 (off) or more dB",
-                self.model_error_db
-            );
+        if let Some(db) = self.model_error_db
+            && !(db >= 0.0 && db.is_finite())
+        {
+            bail!("--model-error-db {db} is out of range: use 0 (off) or more dB");
         }
         if !(self.stall_rescue_s >= 0.0 && self.stall_rescue_s.is_finite()) {
             bail!(
@@ -181,7 +181,8 @@ impl PpoArgs {
         Ok(())
     }
 
-    fn config(&self, world: &World) -> anyhow::Result<PpoConfig> {
+    /// The run's settings for `world`, training with `channel`.
+    fn config(&self, world: &World, channel: &TrainChannel) -> anyhow::Result<PpoConfig> {
         let n = world.gus_enu_m.len();
         let encoder: Encoder = self
             .encoder
@@ -210,7 +211,9 @@ impl PpoArgs {
                 feasible_accel: !self.speed_only_accel,
                 stall_rescue_s: (self.stall_rescue_s > 0.0).then_some(self.stall_rescue_s),
             },
-            model_error_db: self.model_error_db,
+            model_error_db: self
+                .model_error_db
+                .unwrap_or_else(|| channel.choice().training_model_error_db()),
             bc: BcConfig {
                 demo_layouts: self.demos,
                 expert: self.expert,
@@ -237,7 +240,7 @@ pub fn run(args: TrainPolicyArgs) -> Result<()> {
     } = args;
     let world = load_world(scenario.as_deref())?;
     ppo.check()?;
-    let cfg = ppo.config(&world)?;
+    let cfg = ppo.config(&world, &channel)?;
     let session = SessionConfig {
         channel: channel.label(),
         eval_every: ppo.eval_every,
@@ -333,13 +336,24 @@ mod tests {
             .expect("paper world");
         let cli = Cli::try_parse_from(["train-policy"]).expect("no flags");
         let ppo = cli.args.ppo;
+        // The default channel is the shipped CKM, trained with the CKM's model error.
         assert_eq!(
-            ppo.config(&world).expect("the default settings"),
+            ppo.config(&world, &cli.args.channel)
+                .expect("the default settings"),
             PpoConfig {
                 layouts: LayoutConfig::like(&world),
+                model_error_db: planner::env::ModelError::TRAINING_SIGMA_CKM_DB,
                 ..PpoConfig::default()
             }
         );
+        let a2g = ppo.config(&world, &TrainChannel::A2g).expect("a2g");
+        assert_eq!(a2g.model_error_db, PpoConfig::default().model_error_db);
+        let mut given = Cli::try_parse_from(["train-policy", "--model-error-db", "4.5"])
+            .expect("an error given")
+            .args;
+        given.channel = TrainChannel::A2g;
+        let cfg = given.ppo.config(&world, &given.channel).expect("given");
+        assert_eq!(cfg.model_error_db, 4.5);
         let session = SessionConfig::default();
         assert_eq!(
             [ppo.eval_every, ppo.eval_layouts, ppo.checkpoint_every],
