@@ -37,6 +37,21 @@ fn bad_train_policy_settings_fail_naming_the_flag_and_value() -> Result<()> {
 }
 
 #[test]
+fn rollout_refuses_a_bad_model_error_naming_the_flag() -> Result<()> {
+    let run = Command::new(env!("CARGO_BIN_EXE_ckmpilot-train"))
+        .args(["rollout", "--model-error-db=NaN", "--actions", "none.json"])
+        .output()
+        .context("running ckmpilot-train")?;
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    ensure!(!run.status.success(), "--model-error-db NaN must fail");
+    ensure!(
+        stderr.contains("--model-error-db NaN is out of range"),
+        "{stderr}"
+    );
+    Ok(())
+}
+
+#[test]
 fn train_policy_help_shows_the_default_values() -> Result<()> {
     let run = Command::new(env!("CARGO_BIN_EXE_ckmpilot-train"))
         .args(["train-policy", "--help"])
@@ -49,7 +64,7 @@ fn train_policy_help_shows_the_default_values() -> Result<()> {
         "[default: 0.0003]",
         "[default: 64,64]",
         "[default: 45]",
-        "[default: 6]",
+        "Default: 3 dB with a CKM, 6 dB with a2g",
         "[default: 5]",
         "[default: ckm]",
     ] {

@@ -158,7 +158,7 @@ impl Settings {
         model_error_db: Option<f64>,
     ) -> PyResult<Self> {
         if let Some(db) = model_error_db
-            && !(db.is_finite() && db >= 0.0)
+            && !ModelError::is_valid_sigma_db(db)
         {
             return Err(PyValueError::new_err(format!(
                 "model_error_db={db}: expected a finite number of dB >= 0"

@@ -127,10 +127,10 @@ pub struct LayoutResult {
     pub layout: usize,
     pub method: String,
     pub success: bool,
-    /// Under the ground truth; `None` if the mission did not complete.
+    /// Under the judge (the ground truth by default); `None` if the mission did not complete.
     pub mission_time_s: Option<f64>,
     pub payload_complete_s: Option<f64>,
-    /// Delivered bits over the mission time, under the truth (the paper's "throughput").
+    /// Delivered bits over the mission time, under the judge (the paper's "throughput").
     pub mean_throughput_bps: f64,
     pub lower_bound_s: f64,
     pub ratio_to_bound: Option<f64>,
@@ -602,6 +602,10 @@ mod seed_tests {
             time(&by_truth, 0)
         );
         assert_eq!(time(&by_plan, 1), time(&by_truth, 1));
+        // The bounds are the judge's too (29.9 s under the A2G model, 28.6 s under the truth
+        // on this layout).
+        let bound = |c: &Comparison| c.rows[0].lower_bound_s;
+        assert!((bound(&by_plan) - bound(&by_truth)).abs() > 0.1);
         assert!(render(&by_plan).contains("each method's own planning channel"));
         Ok(())
     }

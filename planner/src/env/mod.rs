@@ -76,7 +76,8 @@ impl Default for EnvConfig {
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct ModelError {
-    /// Standard deviation of the error, dB (the channel's RMSE against measurements).
+    /// Standard deviation of the error, dB (by default [`Self::TRAINING_SIGMA_DB`] or, with a
+    /// CKM, [`Self::TRAINING_SIGMA_CKM_DB`]).
     pub sigma_db: f64,
     /// Decorrelation distances of the field over the GU and the UAV position, m.
     pub decorrelation_gu_m: f64,
@@ -99,6 +100,12 @@ impl ModelError {
     pub const TRAINING_LABEL: &'static str = "model-error";
     /// The trainer's default decorrelation distances over the GU and the UAV position, m.
     pub const TRAINING_DECORRELATION_M: [f64; 2] = [40.0, 120.0];
+
+    /// Whether `sigma_db` is a usable error σ: finite and ≥ 0 (0: no error). Every setting of
+    /// it (the CLIs, the Python environments) is checked by this.
+    pub fn is_valid_sigma_db(sigma_db: f64) -> bool {
+        sigma_db.is_finite() && sigma_db >= 0.0
+    }
 
     /// The error of training environment `k` of a run seeded `seed`: its field seed drawn from
     /// the seed labelled `label` and `k`; `None` when `sigma_db` ≤ 0 (no error).

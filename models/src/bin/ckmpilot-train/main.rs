@@ -68,7 +68,8 @@ enum Command {
     /// resolved settings (settings.json, scenario.toml).
     TrainPolicy(train_policy::TrainPolicyArgs),
     /// Evaluate policies against the heuristic planner on held-out GU layouts of the scenario
-    /// (never seen in training), scored under the ground truth; writes eval.json and eval.md.
+    /// (never seen in training), scored under the ground truth (or, with `--judge planning`,
+    /// under each method's own planning channel); writes eval.json and eval.md.
     EvalPolicy(eval_policy::EvalPolicyArgs),
     /// Judge one channel dataset against another (synthetic against real): KSComplement per
     /// column, CorrelationSimilarity, a logistic detection score, and the RMSE of the synthetic

@@ -42,6 +42,11 @@ pub struct RolloutArgs {
 }
 
 pub fn run(a: RolloutArgs) -> Result<()> {
+    if let Some(db) = a.model_error_db
+        && !planner::env::ModelError::is_valid_sigma_db(db)
+    {
+        bail!("--model-error-db {db} is out of range: use 0 (off) or more dB");
+    }
     let text = std::fs::read_to_string(&a.actions)
         .with_context(|| format!("reading {}", a.actions.display()))?;
     let actions: Vec<Vec<f64>> = serde_json::from_str(&text)

@@ -94,8 +94,7 @@ struct PpoArgs {
     /// σ of the planning channel's error in training, dB: delivery is decided by the planning
     /// loss plus a correlated random field of this deviation (40 m over the GU, 120 m over the
     /// UAV), drawn anew each episode, so the policy learns to act on the association it observes
-    /// rather than trust the model blindly (0: off). Default: 3 dB with a CKM, 6 dB with the A2G
-    /// model (`ChannelChoice::training_model_error_db`).
+    /// rather than trust the model blindly (0: off). Default: 3 dB with a CKM, 6 dB with a2g.
     #[arg(long)]
     model_error_db: Option<f64>,
     /// Stall guard, s: after this long slower than V_max/5 without data to the target GU, fly
@@ -153,7 +152,7 @@ impl PpoArgs {
     /// Fails naming the flag and its value if one is out of range.
     fn check(&self) -> Result<()> {
         if let Some(db) = self.model_error_db
-            && !(db >= 0.0 && db.is_finite())
+            && !planner::env::ModelError::is_valid_sigma_db(db)
         {
             bail!("--model-error-db {db} is out of range: use 0 (off) or more dB");
         }
