@@ -20,10 +20,11 @@ use planner::env::EnvConfig;
 use planner::kinematics::{UavState, heading_pitch_of};
 use planner::manoeuvre::{fly_towards, hover};
 use planner::mission::{
-    ACTION_DIM, MissionParams, Planner, PlannerInput, gu_finished, is_home, map_action,
+    ACTION_DIM, MissionParams, Planner, PlannerInput, TargetRule, gu_finished, is_home, map_action,
 };
 use planner::obs::{ObsInput, ObsSpec, build_observation};
 use planner::policy_actions::{FenceKeepOut, FenceRule, limit_velocity_change};
+use planner::tour::visit_ranks;
 
 use crate::supervisor::Setpoint;
 
@@ -78,6 +79,8 @@ pub struct MissionController {
     params: MissionParams,
     env: EnvConfig,
     spec: ObsSpec,
+    /// Each GU's visit rank for the planner's target rule, planned at the start.
+    visit_rank: Vec<usize>,
     gus: Vec<Vector3<f64>>,
     delivered: Vec<f64>,
     /// Mission time each GU last acknowledged data (the observation's `target_idle`), s.
@@ -118,7 +121,14 @@ impl MissionController {
         gus_enu_m: Vec<Vector3<f64>>,
     ) -> Self {
         let n = gus_enu_m.len();
-        let spec = ObsSpec::new(env.max_gus);
+        // The observation the planner was trained on: its target rule, and for the tour
+        // target the tour through the GUs planned now (as the environment does at reset).
+        let rule = planner.target_rule();
+        let spec = ObsSpec::with_target(env.max_gus, rule);
+        let visit_rank = match rule {
+            TargetRule::Nearest => vec![],
+            TargetRule::Tour => visit_ranks(&params, &gus_enu_m),
+        };
         MissionController {
             planner,
             channel,
@@ -127,6 +137,7 @@ impl MissionController {
             env,
             obs: vec![0.0; spec.dim()],
             spec,
+            visit_rank,
             gus: gus_enu_m,
             delivered: vec![0.0; n],
             last_progress_s: vec![0.0; n],
@@ -293,6 +304,7 @@ impl MissionController {
                         loss_db: &self.loss_db,
                         associated: &self.associated,
                         last_tx_dbm: self.last_tx_dbm,
+                        visit_rank: &self.visit_rank,
                     },
                     &mut self.obs,
                 );
@@ -304,6 +316,7 @@ impl MissionController {
                     delivered_bits: &self.delivered,
                     params: &self.params,
                     commanded_vel_enu_mps: self.commanded_vel_enu_mps,
+                    visit_rank: &self.visit_rank,
                 })
             }
             Phase::Returning => self.return_action(&state),
@@ -393,6 +406,62 @@ mod tests {
         fn act(&mut self, _: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
             self.0
         }
+    }
+
+    /// A planner trained with the tour target that keeps the observation it is given.
+    struct TourRecorder(Arc<std::sync::Mutex<Vec<f32>>>);
+
+    impl Planner for TourRecorder {
+        fn name(&self) -> &str {
+            "tour-recorder"
+        }
+        fn target_rule(&self) -> TargetRule {
+            TargetRule::Tour
+        }
+        fn act(&mut self, i: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
+            if let Ok(mut seen) = self.0.lock() {
+                *seen = i.obs.to_vec();
+            }
+            [-1.0, 0.0, 0.0, 1.0]
+        }
+    }
+
+    #[test]
+    fn a_tour_target_planner_sees_the_training_environments_observation() {
+        use planner::env::MissionEnv;
+        let world = Scenario::paper().build().expect("world");
+        let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
+        let params = MissionParams::from_world(&world);
+        let observe = |gus: &[Vector3<f64>], rule| {
+            let mut env = MissionEnv::new(&world, truth.clone(), world.scenario.env)
+                .expect("env")
+                .with_target_rule(rule);
+            env.reset(gus.to_vec()).expect("reset");
+            let mut obs = vec![0.0; env.spec().dim()];
+            env.observe(&mut obs);
+            obs
+        };
+        // A layout whose tour does not start at the nearest GU, so the rules differ at once.
+        let gus = planner::layouts::held_out(&world, 50, 1)
+            .expect("layouts")
+            .into_iter()
+            .find(|g| observe(g, TargetRule::Tour) != observe(g, TargetRule::Nearest))
+            .expect("a layout that tells the rules apart");
+        let seen = Arc::new(std::sync::Mutex::new(vec![]));
+        let mut c = MissionController::new(
+            Box::new(TourRecorder(seen.clone())),
+            truth.clone(),
+            params.clone(),
+            world.scenario.env,
+            gus.clone(),
+        );
+        c.step(&VehicleView {
+            t_s: 0.0,
+            pos_enu_m: params.start_enu_m,
+            vel_enu_mps: Vector3::zeros(),
+        });
+        let got = seen.lock().expect("lock").clone();
+        assert_eq!(got, observe(&gus, TargetRule::Tour));
     }
 
     #[test]

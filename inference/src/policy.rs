@@ -126,6 +126,11 @@ impl Planner for PolicyModel {
         self.driver.rescue_steps()
     }
 
+    /// The card's: a validated card's observation version names one.
+    fn target_rule(&self) -> planner::mission::TargetRule {
+        self.card.obs_spec.target_rule().unwrap_or_default()
+    }
+
     fn act(&mut self, input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
         match self.action(input.obs) {
             Ok(a) => self.driver.act(&a, input),

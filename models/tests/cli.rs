@@ -67,6 +67,7 @@ fn train_policy_help_shows_the_default_values() -> Result<()> {
         "Default: 3 dB with a CKM, 6 dB with a2g",
         "[default: 5]",
         "[default: ckm]",
+        "[default: nearest]",
     ] {
         ensure!(help.contains(shown), "{shown} missing from:\n{help}");
     }
@@ -193,5 +194,63 @@ fn train_policy_keeps_the_best_validated_policy_beside_the_last() -> Result<()> 
         "the last policy's card records the last validation"
     );
     ensure!(dir.path().join("policy_best.onnx").exists());
+    Ok(())
+}
+
+/// `--target tour` trains with the tour target and its card says so (observation version 3);
+/// resuming that run with the other target is refused naming the flag.
+#[test]
+fn the_target_rule_reaches_the_card_and_a_resume_must_keep_it() -> Result<()> {
+    let dir = tempfile::tempdir()?;
+    let train = |target: &str, out: &std::path::Path, resume: Option<&std::path::Path>| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_ckmpilot-train"));
+        cmd.args([
+            "train-policy",
+            "--channel",
+            "a2g",
+            "--encoder",
+            "flat",
+            "--total-steps",
+            "512",
+            "--n-envs",
+            "2",
+            "--n-steps",
+            "256",
+            "--eval-layouts",
+            "1",
+            "--target",
+            target,
+            "--out",
+        ])
+        .arg(out);
+        if let Some(r) = resume {
+            cmd.arg("--resume").arg(r);
+        }
+        cmd.output().context("running ckmpilot-train")
+    };
+    let first = dir.path().join("tour");
+    let run = train("tour", &first, None)?;
+    ensure!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    let card: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(first.join("policy.json"))?)?;
+    ensure!(card["obs_spec"]["version"] == 3, "{}", card["obs_spec"]);
+    let run = train(
+        "nearest",
+        &dir.path().join("again"),
+        Some(&first.join("checkpoint")),
+    )?;
+    let stderr = String::from_utf8_lossy(&run.stderr);
+    ensure!(
+        !run.status.success(),
+        "resuming with another target must fail"
+    );
+    ensure!(
+        stderr.contains("tour target") && stderr.contains("--target tour"),
+        "{stderr}"
+    );
     Ok(())
 }

@@ -527,7 +527,7 @@ mod tests {
     fn brute_force_s(
         world: &crate::scenario::World,
         clear: &GroundTruth,
-        plans: &[Vec<crate::planners::heuristic::Stop>],
+        plans: &[Vec<crate::tour::Stop>],
     ) -> f64 {
         use crate::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
         use rayon::prelude::*;
@@ -561,8 +561,8 @@ mod tests {
     /// A GU associates only within about 300 m, so reaching it costs flight time.
     const P_MIN_LOCAL_DBM: f64 = -56.0;
 
-    fn stop(x: f64, y: f64, z: f64, gus: Vec<usize>) -> crate::planners::heuristic::Stop {
-        crate::planners::heuristic::Stop {
+    fn stop(x: f64, y: f64, z: f64, gus: Vec<usize>) -> crate::tour::Stop {
+        crate::tour::Stop {
             pos_enu_m: Vector3::new(x, y, z),
             gus,
         }

@@ -32,7 +32,9 @@
 //!   the planner contract ([`mission::Planner`]), and the rules "a GU is finished"
 //!   ([`mission::gu_finished`], its tolerance [`mission::PAYLOAD_TOLERANCE_BITS`]), "back at
 //!   the start" ([`mission::is_home`]), "mission complete" ([`mission::mission_complete`]) and
-//!   "the target" ([`mission::nearest_unfinished_gu`]).
+//!   "the target" ([`mission::target_gu`], by a [`mission::TargetRule`]).
+//! - [`tour`]: service points covering the GUs and the tour through them (the hover-and-fly
+//!   planners' geometry), and the visit ranks the tour target follows.
 //! - [`trajectory`]: a trajectory, one point per step.
 //! - [`manoeuvre`]: fly to a point and stop there ([`manoeuvre::fly_towards`]), hover.
 //! - [`obs`]: the observation layout ([`obs::ObsSpec`], versioned) and its one builder.
@@ -81,6 +83,7 @@ pub mod seed;
 pub mod service;
 pub mod shadowing;
 pub mod site;
+pub mod tour;
 pub mod trajectory;
 pub mod truth;
 pub mod vec_env;

@@ -7,7 +7,8 @@
 //!   the payload), with [`remaining_bits`] and [`all_gus_finished`];
 //! - "back at the start": [`is_home`] (within the return radius);
 //! - "the mission is complete": [`mission_complete`] (every GU finished and back at the start);
-//! - "the target": [`nearest_unfinished_gu`].
+//! - "the target": [`target_gu`], under one of two [`TargetRule`]s (the nearest unfinished GU,
+//!   or the first unfinished one in the planned tour).
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -87,22 +88,63 @@ pub fn mission_complete(
         && is_home(pos_enu_m, start_enu_m, return_radius_m)
 }
 
-/// The unfinished GU ([`gu_finished`] false) horizontally nearest `pos_enu_m`,
-/// with that distance in metres; the first of equals. The one definition of "the target" that
-/// the shaping, the observation's target features and the stall guard must agree on.
-pub fn nearest_unfinished_gu(
+/// How "the target" is picked: the GU the shaping leads to, the observation's target features
+/// describe and the stall guard watches. A policy is trained with one and must fly with it, so
+/// the observation version records it ([`crate::obs::ObsSpec::target_rule`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TargetRule {
+    /// The unfinished GU horizontally nearest the UAV (greedy: the way home is left to the end).
+    #[default]
+    Nearest,
+    /// The unfinished GU that comes first in the closed tour through the GUs planned at the
+    /// mission's start ([`crate::tour::visit_ranks`]): an order that ends near home.
+    Tour,
+}
+
+impl TargetRule {
+    pub fn name(self) -> &'static str {
+        match self {
+            TargetRule::Nearest => "nearest",
+            TargetRule::Tour => "tour",
+        }
+    }
+}
+
+impl std::str::FromStr for TargetRule {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        match s {
+            "nearest" => Ok(TargetRule::Nearest),
+            "tour" => Ok(TargetRule::Tour),
+            _ => Err(format!("{s:?} is not a target rule: use nearest or tour")),
+        }
+    }
+}
+
+/// The target: among the unfinished GUs ([`gu_finished`] false), the one with the lowest
+/// `visit_rank` and, among equals, the one horizontally nearest `pos_enu_m` (the first of
+/// equals), with that distance in metres. An empty `visit_rank` ranks every GU equal: the
+/// nearest unfinished GU ([`TargetRule::Nearest`]). The one definition of "the target" that the
+/// shaping, the observation's target features and the stall guard must agree on.
+pub fn target_gu(
     pos_enu_m: &Vector3<f64>,
     gus_enu_m: &[Vector3<f64>],
     delivered_bits: &[f64],
     payload_bits: f64,
+    visit_rank: &[usize],
 ) -> Option<(usize, f64)> {
     gus_enu_m
         .iter()
         .zip(delivered_bits)
         .enumerate()
         .filter(|(_, (_, d))| !gu_finished(**d, payload_bits))
-        .map(|(i, (g, _))| (i, (g - pos_enu_m).xy().norm()))
-        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map(|(i, (g, _))| {
+            let rank = visit_rank.get(i).copied().unwrap_or(0);
+            (i, rank, (g - pos_enu_m).xy().norm())
+        })
+        .min_by(|a, b| a.1.cmp(&b.1).then(a.2.total_cmp(&b.2)))
+        .map(|(i, _, d)| (i, d))
 }
 
 /// An action in physical units.
@@ -199,12 +241,20 @@ pub struct PlannerInput<'a> {
     /// supervisor limits this step's change from, ENU m/s. `None` where the state's velocity is
     /// that velocity (the environment flies each command exactly).
     pub commanded_vel_enu_mps: Option<Vector3<f64>>,
+    /// Each GU's visit rank for the target rule ([`target_gu`]); empty for the nearest GU.
+    pub visit_rank: &'a [usize],
 }
 
 /// A planner: one action in [−1, 1]^4 per step ([`map_action`]).
 pub trait Planner: Send {
     fn name(&self) -> &str;
     fn act(&mut self, input: &PlannerInput<'_>) -> [f64; ACTION_DIM];
+
+    /// The target rule the observation must follow for this planner (a learned policy's, from
+    /// its card); [`TargetRule::Nearest`] for planners that do not read the observation.
+    fn target_rule(&self) -> TargetRule {
+        TargetRule::Nearest
+    }
 
     /// Steps of this mission that a fixed rule flew instead of the planner's own decision (a
     /// learned policy's stall guard); 0 for planners without one.
@@ -265,15 +315,32 @@ mod tests {
         ];
         let q = Vector3::new(0.0, 0.0, 500.0);
         let p = 1e6;
+        assert_eq!(target_gu(&q, &gus, &[0.0; 3], p, &[]), Some((0, 10.0)));
+        assert_eq!(target_gu(&q, &gus, &[p, 0.0, 0.0], p, &[]), Some((1, 20.0)));
+        assert_eq!(target_gu(&q, &gus, &[p; 3], p, &[]), None);
+    }
+
+    #[test]
+    fn the_tour_target_follows_the_visit_rank_then_the_distance() {
+        let gus = [
+            Vector3::new(10.0, 0.0, 0.0),
+            Vector3::new(20.0, 0.0, 0.0),
+            Vector3::new(0.0, 30.0, 0.0),
+            Vector3::new(0.0, 25.0, 0.0),
+        ];
+        let q = Vector3::new(0.0, 0.0, 500.0);
+        let p = 1e6;
+        let rank = [1, 1, 0, 0];
+        assert_eq!(target_gu(&q, &gus, &[0.0; 4], p, &rank), Some((3, 25.0)));
         assert_eq!(
-            nearest_unfinished_gu(&q, &gus, &[0.0; 3], p),
+            target_gu(&q, &gus, &[0.0, 0.0, 0.0, p], p, &rank),
+            Some((2, 30.0))
+        );
+        assert_eq!(
+            target_gu(&q, &gus, &[0.0, 0.0, p, p], p, &rank),
             Some((0, 10.0))
         );
-        assert_eq!(
-            nearest_unfinished_gu(&q, &gus, &[p, 0.0, 0.0], p),
-            Some((1, 20.0))
-        );
-        assert_eq!(nearest_unfinished_gu(&q, &gus, &[p; 3], p), None);
+        assert_eq!(target_gu(&q, &gus, &[p; 4], p, &rank), None);
     }
 
     proptest! {

@@ -8,11 +8,13 @@ use std::f64::consts::FRAC_PI_2;
 
 use crate::a2g::received_power_dbm;
 use crate::kinematics::UavState;
-use crate::mission::{MissionParams, gu_finished, nearest_unfinished_gu, remaining_bits};
+use crate::mission::{MissionParams, TargetRule, gu_finished, remaining_bits, target_gu};
 
-/// Version of the observation layout; bump it whenever [`ObsSpec::layout`] changes, since exported
-/// policies bake the layout in.
-pub const OBS_SPEC_VERSION: u32 = 2;
+/// The newest version of the observation layout; bump it whenever [`ObsSpec::layout`] or the
+/// meaning of a feature changes, since exported policies bake them in. This build reads
+/// versions 2 and 3 ([`ObsSpec::target_rule`]): the same features, with the target picked by
+/// [`TargetRule::Nearest`] (2) or [`TargetRule::Tour`] (3).
+pub const OBS_SPEC_VERSION: u32 = 3;
 
 /// The fixed-size observation layout: UAV features, then `max_gus` blocks of GU features (a
 /// block is all zeros, mask included, for an absent GU).
@@ -44,10 +46,26 @@ impl ObsSpec {
     /// The dB features are clamped to ± this (in scaled units).
     pub const DB_FEATURE_CLAMP: f64 = 5.0;
 
+    /// The layout for `max_gus` GU slots with the nearest-GU target (version 2).
     pub fn new(max_gus: usize) -> Self {
-        ObsSpec {
-            version: OBS_SPEC_VERSION,
-            max_gus,
+        Self::with_target(max_gus, TargetRule::Nearest)
+    }
+
+    /// The layout for `max_gus` GU slots with the target picked by `rule`.
+    pub fn with_target(max_gus: usize, rule: TargetRule) -> Self {
+        let version = match rule {
+            TargetRule::Nearest => 2,
+            TargetRule::Tour => 3,
+        };
+        ObsSpec { version, max_gus }
+    }
+
+    /// The target rule of this version; `None` for a version this build does not read.
+    pub fn target_rule(&self) -> Option<TargetRule> {
+        match self.version {
+            2 => Some(TargetRule::Nearest),
+            3 => Some(TargetRule::Tour),
+            _ => None,
         }
     }
 
@@ -72,7 +90,7 @@ impl ObsSpec {
             f("time_used", "t / T_max"),
             f("dist_to_start", "|q − q0| / X"),
             f("fraction_done", "GUs complete / GUs present"),
-            // The shaping target (nearest unfinished GU, else the start) in the heading frame:
+            // The shaping target (by the version's rule, else the start) in the heading frame:
             // what a relative-heading policy steers by, without learning atan2 and its ±π seam.
             f("target_fwd", "along the heading / X"),
             f("target_left", "left of the heading / X"),
@@ -125,6 +143,8 @@ pub struct ObsInput<'a> {
     pub associated: &'a [bool],
     /// Transmit power of the last step, dBm.
     pub last_tx_dbm: f64,
+    /// Each GU's visit rank for the target rule ([`target_gu`]); empty for the nearest GU.
+    pub visit_rank: &'a [usize],
 }
 
 /// `(P_r − P_min) / 40 dB`, clamped: how far above (or below) association a link is.
@@ -159,9 +179,15 @@ pub fn build_observation(o: &ObsInput<'_>, out: &mut [f32]) {
         (q - p.start_enu_m).norm() / x_m,
         done as f64 / n.max(1) as f64,
     ];
-    // The shaping target of the environment: nearest unfinished GU horizontally, else the start.
-    let target =
-        nearest_unfinished_gu(&q, o.gus_enu_m, o.delivered_bits, p.payload_bits).map(|(i, _)| i);
+    // The shaping target of the environment ([`target_gu`]), else the start.
+    let target = target_gu(
+        &q,
+        o.gus_enu_m,
+        o.delivered_bits,
+        p.payload_bits,
+        o.visit_rank,
+    )
+    .map(|(i, _)| i);
     let (cy, sy) = (s.yaw_rad.cos(), s.yaw_rad.sin());
     let body = |d: Vector3<f64>| ((d.x * cy + d.y * sy) / x_m, (-d.x * sy + d.y * cy) / x_m);
     let (start_fwd, start_left) = body(p.start_enu_m - q);
@@ -234,6 +260,29 @@ mod tests {
         for i in 0..3 {
             let k = ObsSpec::UAV_FEATURES + i * ObsSpec::GU_FEATURES + ObsSpec::GU_MASK_FEATURE;
             assert_eq!(names[k].name, format!("gu{i}_mask"));
+        }
+    }
+
+    #[test]
+    fn each_version_this_build_reads_names_its_target_rule() {
+        for rule in [TargetRule::Nearest, TargetRule::Tour] {
+            assert_eq!(ObsSpec::with_target(4, rule).target_rule(), Some(rule));
+        }
+        assert_eq!(ObsSpec::new(4).target_rule(), Some(TargetRule::Nearest));
+        let newest = ObsSpec {
+            version: OBS_SPEC_VERSION,
+            max_gus: 4,
+        };
+        assert!(newest.target_rule().is_some());
+        for version in [1, OBS_SPEC_VERSION + 1] {
+            assert_eq!(
+                ObsSpec {
+                    version,
+                    max_gus: 4
+                }
+                .target_rule(),
+                None
+            );
         }
     }
 }

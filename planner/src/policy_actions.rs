@@ -13,7 +13,7 @@ use crate::kinematics::{UavState, heading_pitch_of, max_approach_speed_mps, velo
 use crate::manoeuvre::fly_towards;
 use crate::mission::{
     ACTION_DIM, MissionParams, PlannerInput, action_from_physical, all_gus_finished, map_action,
-    nearest_unfinished_gu,
+    target_gu,
 };
 
 /// How a learned policy's action is read and what is left to a fixed rule; recorded in the
@@ -429,11 +429,12 @@ impl StallGuard {
         let dt = input.params.dt_s;
         self.last_t_s = input.t_s;
         let p = input.params;
-        let target = nearest_unfinished_gu(
+        let target = target_gu(
             &input.state.pos_enu_m,
             input.gus_enu_m,
             input.delivered_bits,
             p.payload_bits,
+            input.visit_rank,
         );
         let Some((i, _)) = target else {
             self.target = None;

@@ -141,7 +141,7 @@ pub enum PolicyCardError {
     #[error("card_version {found} is not supported (this build reads {POLICY_CARD_VERSION})")]
     Version { found: u32 },
     #[error(
-        "observation spec version {found} does not match this build's observation builder ({OBS_SPEC_VERSION}); retrain the policy"
+        "observation spec version {found} is not one this build reads (2: the nearest-GU target, {OBS_SPEC_VERSION}: the tour target); retrain the policy"
     )]
     ObsVersion { found: u32 },
     #[error("field {field}: {msg}")]
@@ -157,14 +157,14 @@ pub enum PolicyCardError {
 }
 
 impl PolicyCard {
-    /// The card of a policy for the mission `params` (observation layout of `max_gus` GU slots,
-    /// power range `power_range_db`), read as `actions`: every field the loader checks comes
+    /// The card of a policy for the mission `params` (observation layout `obs_spec`, power
+    /// range `power_range_db`), read as `actions`: every field the loader checks comes
     /// from here; the rest is the producer's record. The Rust exporter and the Python package's
     /// card writer both build theirs with it.
     #[allow(clippy::too_many_arguments)]
     pub fn for_mission(
         params: &MissionParams,
-        max_gus: usize,
+        obs_spec: ObsSpec,
         power_range_db: f64,
         actions: PolicyActions,
         channel: String,
@@ -173,7 +173,7 @@ impl PolicyCard {
         n_params: usize,
         provenance: PolicyProvenance,
     ) -> PolicyCard {
-        let spec = ObsSpec::new(max_gus);
+        let spec = obs_spec;
         PolicyCard {
             format: POLICY_CARD_FORMAT.into(),
             card_version: POLICY_CARD_VERSION,
@@ -203,7 +203,7 @@ impl PolicyCard {
                 found: self.card_version,
             });
         }
-        if self.obs_spec.version != OBS_SPEC_VERSION {
+        if self.obs_spec.target_rule().is_none() {
             return Err(PolicyCardError::ObsVersion {
                 found: self.obs_spec.version,
             });
@@ -300,6 +300,7 @@ impl PolicyCard {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::mission::TargetRule;
     use crate::scenario::Scenario;
 
     pub(crate) fn card() -> (PolicyCard, TrainedFor) {
@@ -308,7 +309,7 @@ mod tests {
         let dim = ObsSpec::new(16).dim();
         let card = PolicyCard::for_mission(
             &p,
-            16,
+            ObsSpec::new(16),
             30.0,
             PolicyActions::default(),
             "a2g".into(),
@@ -341,6 +342,16 @@ mod tests {
         let back: PolicyCard =
             serde_json::from_str(&serde_json::to_string(&c).expect("json")).expect("parse");
         assert_eq!(back, c);
+    }
+
+    #[test]
+    fn cards_of_either_target_rule_validate_and_name_it() {
+        let (c, _) = card();
+        assert_eq!(c.obs_spec.target_rule(), Some(TargetRule::Nearest));
+        let mut t = c.clone();
+        t.obs_spec = ObsSpec::with_target(16, TargetRule::Tour);
+        t.validate().expect("a tour-target card");
+        assert_eq!(t.obs_spec.target_rule(), Some(TargetRule::Tour));
     }
 
     #[test]

@@ -36,11 +36,15 @@ pub fn dry_run(
     run_mission(&mut env, planner)
 }
 
-/// Runs `planner` through `env` from its current state until the episode ends.
+/// Runs `planner` through `env` from its current state until the episode ends, with the
+/// target rule the planner asks for ([`Planner::target_rule`]).
 pub fn run_mission<C: ChannelModel>(
     env: &mut MissionEnv<C>,
     planner: &mut dyn Planner,
 ) -> Result<MissionLog, EnvError> {
+    if env.target_rule() != planner.target_rule() {
+        env.set_target_rule(planner.target_rule());
+    }
     let mut obs = vec![0.0f32; env.spec().dim()];
     let mut log = MissionLog {
         trajectory: Trajectory {

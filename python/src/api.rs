@@ -16,7 +16,7 @@ use inference::policy::PolicyModel;
 use planner::export::summary::{HeldOutLayout, PlanSummary, score, score_plan};
 use planner::kinematics::heading_pitch_of;
 use planner::layouts::EVAL_LAYOUT_SEED;
-use planner::mission::MissionParams;
+use planner::mission::{MissionParams, TargetRule};
 use planner::named::Named;
 use planner::obs::ObsSpec;
 use planner::policy_actions::PolicyActions;
@@ -150,9 +150,10 @@ pub fn evaluate(
 
 /// The policy card for a policy trained on `scenario`'s mission (the paper's if None) with the
 /// project's observation and action reading, as JSON. `obs_mean`/`obs_var`/`obs_clip`: the
-/// normalisation the graph holds, for the record (identity and no clipping if None).
+/// normalisation the graph holds, for the record (identity and no clipping if None). `target`:
+/// the target rule the policy was trained with, "nearest" or "tour" (its observation version).
 #[pyfunction]
-#[pyo3(signature = (scenario=None, channel="a2g", producer="python", seed=0, hidden=vec![], params=0, global_steps=0, updates=0, train_time_s=0.0, config="{}", obs_mean=None, obs_var=None, obs_eps=0.0, obs_clip=None))]
+#[pyo3(signature = (scenario=None, channel="a2g", producer="python", seed=0, hidden=vec![], params=0, global_steps=0, updates=0, train_time_s=0.0, config="{}", obs_mean=None, obs_var=None, obs_eps=0.0, obs_clip=None, target="nearest"))]
 #[allow(clippy::too_many_arguments)]
 pub fn policy_card(
     scenario: Option<&str>,
@@ -169,7 +170,11 @@ pub fn policy_card(
     obs_var: Option<Vec<f64>>,
     obs_eps: f64,
     obs_clip: Option<f64>,
+    target: &str,
 ) -> PyResult<String> {
+    let target: TargetRule = target
+        .parse()
+        .map_err(|e: String| PyValueError::new_err(format!("target: {e}")))?;
     for (field, v) in [("train_time_s", train_time_s), ("obs_eps", obs_eps)]
         .into_iter()
         .chain(obs_clip.map(|c| ("obs_clip", c)))
@@ -203,7 +208,7 @@ pub fn policy_card(
     };
     let card = PolicyCard::for_mission(
         &MissionParams::from_world(&world),
-        env.max_gus,
+        ObsSpec::with_target(env.max_gus, target),
         env.power_range_db,
         PolicyActions::default(),
         channel.to_owned(),

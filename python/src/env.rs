@@ -19,7 +19,6 @@ use std::sync::Arc;
 use planner::channel::ChannelModel;
 use planner::env::EnvError;
 use planner::mission::ACTION_DIM;
-use planner::obs::OBS_SPEC_VERSION;
 use planner::vec_env::{LayoutSampler, VecStep};
 
 use crate::errors::{runtime, value};
@@ -92,7 +91,7 @@ impl Env {
         d.set_item("associated", PyArray1::from_slice(py, e.associated()))?;
         d.set_item("gus_finished", e.gus_finished())?;
         d.set_item("n_gus", e.gus().len())?;
-        d.set_item("obs_spec_version", OBS_SPEC_VERSION)?;
+        d.set_item("obs_spec_version", e.spec().version)?;
         Ok(d)
     }
 }
@@ -100,7 +99,7 @@ impl Env {
 #[pymethods]
 impl Env {
     #[new]
-    #[pyo3(signature = (scenario=None, channel="a2g", ckm=None, layouts="random", seed=0, model_error_db=None, gus=None))]
+    #[pyo3(signature = (scenario=None, channel="a2g", ckm=None, layouts="random", seed=0, model_error_db=None, gus=None, target="nearest"))]
     fn new(
         scenario: Option<&str>,
         channel: &str,
@@ -109,8 +108,9 @@ impl Env {
         seed: u64,
         model_error_db: Option<f64>,
         gus: Option<(usize, usize)>,
+        target: &str,
     ) -> PyResult<Self> {
-        let settings = Settings::new(scenario, channel, ckm, layouts, gus, model_error_db)?;
+        let settings = Settings::new(scenario, channel, ckm, layouts, gus, model_error_db, target)?;
         let (env, rng) = settings.env(seed, settings.channel.clone())?;
         let dim = env.spec().dim();
         Ok(Env {
@@ -300,7 +300,7 @@ impl VecEnv {
 #[pymethods]
 impl VecEnv {
     #[new]
-    #[pyo3(signature = (num_envs, scenario=None, channel="a2g", ckm=None, layouts="random", seed=0, model_error_db=None, gus=None))]
+    #[pyo3(signature = (num_envs, scenario=None, channel="a2g", ckm=None, layouts="random", seed=0, model_error_db=None, gus=None, target="nearest"))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         num_envs: usize,
@@ -311,11 +311,12 @@ impl VecEnv {
         seed: u64,
         model_error_db: Option<f64>,
         gus: Option<(usize, usize)>,
+        target: &str,
     ) -> PyResult<Self> {
         if num_envs == 0 {
             return Err(PyValueError::new_err("num_envs must be at least 1"));
         }
-        let settings = Settings::new(scenario, channel, ckm, layouts, gus, model_error_db)?;
+        let settings = Settings::new(scenario, channel, ckm, layouts, gus, model_error_db, target)?;
         let channels = std::iter::once(Ok(settings.channel.clone()))
             .chain((1..num_envs).map(|_| settings.new_channel()))
             .collect::<PyResult<Vec<_>>>()?;
@@ -424,6 +425,16 @@ impl VecEnv {
         d.set_item("t_s", PyArray1::from_vec(py, t))?;
         d.set_item("gus_finished", PyArray1::from_vec(py, g))?;
         Ok(d)
+    }
+
+    /// The observation's version (2: nearest-GU target, 3: tour target).
+    #[getter]
+    fn obs_spec_version(&self) -> u32 {
+        planner::obs::ObsSpec::with_target(
+            self.settings.world.scenario.env.max_gus,
+            self.settings.target,
+        )
+        .version
     }
 
     #[getter]

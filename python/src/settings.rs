@@ -16,6 +16,7 @@ use inference::ckm::DEFAULT_CKM;
 use planner::channel::ChannelModel;
 use planner::env::{MissionEnv, ModelError};
 use planner::layouts::LayoutConfig;
+use planner::mission::TargetRule;
 use planner::named::Named;
 use planner::policy_actions::PolicyActions;
 use planner::scenario::{Scenario, World};
@@ -135,6 +136,8 @@ pub struct Settings {
     /// The trainer's model error ([`ModelError::training`]); 0 for none (by default the
     /// trainer's for the channel, [`ChannelChoice::training_model_error_db`]).
     pub model_error_db: f64,
+    /// The target rule ([`TargetRule`]): what the observation's target features describe.
+    pub target: TargetRule,
 }
 
 impl std::fmt::Debug for Settings {
@@ -144,6 +147,7 @@ impl std::fmt::Debug for Settings {
             .field("channel", &self.channel.name())
             .field("layouts", &self.layouts)
             .field("model_error_db", &self.model_error_db)
+            .field("target", &self.target.name())
             .finish()
     }
 }
@@ -156,7 +160,11 @@ impl Settings {
         layouts: &str,
         gus: Option<(usize, usize)>,
         model_error_db: Option<f64>,
+        target: &str,
     ) -> PyResult<Self> {
+        let target: TargetRule = target
+            .parse()
+            .map_err(|e: String| PyValueError::new_err(format!("target: {e}")))?;
         if let Some(db) = model_error_db
             && !ModelError::is_valid_sigma_db(db)
         {
@@ -177,6 +185,7 @@ impl Settings {
             channel_choice,
             layouts,
             model_error_db,
+            target,
         })
     }
 
@@ -214,7 +223,8 @@ impl Settings {
             PolicyActions::default(),
             error,
         )
-        .map_err(value)?;
+        .map_err(value)?
+        .with_target_rule(self.target);
         Ok((env, training_layout_rng(seed, 0)))
     }
 }

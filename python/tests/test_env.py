@@ -22,7 +22,9 @@ def test_gymnasium_env_checker_passes():
     check_env(env.unwrapped)
     obs, info = env.reset(seed=3)
     assert obs.shape == (146,) and obs.dtype == np.float32
-    assert info["obs_spec_version"] == ckmpilot.OBS_SPEC_VERSION
+    assert info["obs_spec_version"] == 2, "the nearest-GU target by default"
+    _, info = ckmpilot.MissionEnv(target="tour").reset(seed=3)
+    assert info["obs_spec_version"] == ckmpilot.OBS_SPEC_VERSION == 3
     assert env.action_space.shape == (4,)
     assert (env.action_space.low == -1).all() and (env.action_space.high == 1).all()
 
@@ -35,15 +37,17 @@ def test_make_vec_uses_the_rust_vector_env():
     assert obs.shape == (3, 146)
 
 
-@pytest.mark.parametrize("channel,steps", [("a2g", 700), ("ckm", 120)])
-def test_trajectory_equals_the_rust_training_env(bins, tmp_path, channel, steps):
+@pytest.mark.parametrize("channel,steps,target",
+                         [("a2g", 700, "nearest"), ("ckm", 120, "nearest"), ("a2g", 700, "tour")])
+def test_trajectory_equals_the_rust_training_env(bins, tmp_path, channel, steps, target):
     seed = 5
     actions = random_actions(steps, 42)
     path = tmp_path / "actions.json"
     path.write_text(json.dumps(actions.tolist()))
     lines = [json.loads(x) for x in bins("ckmpilot-train", "rollout", "--seed", seed, "--channel",
-                                         channel, "--actions", path).splitlines()]
-    env = MissionEnv(channel=channel, seed=seed)
+                                         channel, "--target", target, "--actions",
+                                         path).splitlines()]
+    env = MissionEnv(channel=channel, seed=seed, target=target)
     obs, _ = env.reset()
     np.testing.assert_array_equal(obs, np.float32(lines[0]["obs"]))
     k, episodes = 1, 0

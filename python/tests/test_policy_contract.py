@@ -38,7 +38,11 @@ def test_a_python_policy_runs_in_tract_as_in_numpy(tmp_path):
     w, b = linear_tanh_policy(path, env.observation_space.shape[0])
     card_path = ckmpilot.write_policy_card(path, producer="pytest", hidden=[], params=w.size + 4)
     card = json.loads(card_path.read_text())
-    assert card["format"] == "ckmpilot-policy" and card["obs_spec"]["version"] == ckmpilot.OBS_SPEC_VERSION
+    assert card["format"] == "ckmpilot-policy" and card["obs_spec"]["version"] == 2
+    tour = ckmpilot.policy_card(target="tour")
+    assert tour["obs_spec"]["version"] == ckmpilot.OBS_SPEC_VERSION == 3
+    with pytest.raises(ValueError, match="target"):
+        ckmpilot.policy_card(target="farthest")
     assert card["obs_names"] == list(env.obs_names)
     obs, _ = env.reset(seed=0)
     for _ in range(5):

@@ -74,6 +74,26 @@ pub(crate) fn load(
         cfg.encoder.label(),
         obs_dim
     );
+    // The same features mean another GU under another target rule.
+    anyhow::ensure!(
+        state.config.target == cfg.target,
+        "{}: the checkpoint was trained with the {} target, this run asks for the {} target \
+         (--target {})",
+        path.display(),
+        state.config.target.name(),
+        cfg.target.name(),
+        state.config.target.name()
+    );
+    if state.config.model_error_db != cfg.model_error_db {
+        tracing::warn!(
+            "{}: the checkpoint trained with {} dB of model error, this run goes on with {} dB \
+             (--model-error-db {} keeps the checkpoint's)",
+            path.display(),
+            state.config.model_error_db,
+            cfg.model_error_db,
+            state.config.model_error_db
+        );
+    }
     let rec = burn::store::ModuleRecord::load(dir.join("net.bpk"))
         .map_err(|e| anyhow::anyhow!("reading {}: {e}", dir.join("net.bpk").display()))?;
     let net = net.load_record(rec);

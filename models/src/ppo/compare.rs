@@ -260,19 +260,35 @@ pub fn compare_judged(
     let env_cfg = world.scenario.env;
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
     let truth_bounds = lower_bounds(&params, layouts, truth.as_ref(), env_cfg.return_radius_m);
-    let mut rows = vec![];
-    let mut methods_out = vec![];
-    for m in methods {
-        let (judge_ch, bounds) = match judge {
-            Judge::Truth => (truth.clone(), truth_bounds.clone()),
-            Judge::Planning => (
-                m.planning.clone(),
-                lower_bounds(
+    // Under each method's own channel, the bounds once per channel (methods share the `Arc`).
+    let mut planning_bounds: Vec<(Arc<dyn ChannelModel>, Vec<f64>)> = vec![];
+    if judge == Judge::Planning {
+        for m in methods {
+            if !planning_bounds
+                .iter()
+                .any(|(c, _)| Arc::ptr_eq(c, &m.planning))
+            {
+                let b = lower_bounds(
                     &params,
                     layouts,
                     m.planning.as_ref(),
                     env_cfg.return_radius_m,
-                ),
+                );
+                planning_bounds.push((m.planning.clone(), b));
+            }
+        }
+    }
+    let mut rows = vec![];
+    let mut methods_out = vec![];
+    for m in methods {
+        let (judge_ch, bounds): (_, &[f64]) = match judge {
+            Judge::Truth => (truth.clone(), &truth_bounds),
+            Judge::Planning => (
+                m.planning.clone(),
+                planning_bounds
+                    .iter()
+                    .find(|(c, _)| Arc::ptr_eq(c, &m.planning))
+                    .map_or(&truth_bounds, |(_, b)| b),
             ),
         };
         let mine: Vec<LayoutResult> = layouts

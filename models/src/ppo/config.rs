@@ -5,6 +5,7 @@ use serde::{Deserialize, Serialize};
 use planner::channel::ChannelModel;
 use planner::env::{EnvConfig, EnvError, MissionEnv, ModelError};
 use planner::layouts::LayoutConfig;
+use planner::mission::TargetRule;
 use planner::policy_actions::PolicyActions;
 use planner::scenario::World;
 use planner::vec_env::{VecEnv, random_layouts, training_layout_rng};
@@ -83,6 +84,11 @@ pub struct PpoConfig {
     pub model_error_decorrelation_m: [f64; 2],
     /// Behaviour cloning from an expert planner before and beside PPO (off by default).
     pub bc: BcConfig,
+    /// How the target (shaping, observation, stall guard) is picked; recorded in the policy's
+    /// observation version. Absent from a settings file or checkpoint it reads as the nearest
+    /// GU: what every run before the tour target was.
+    #[serde(default)]
+    pub target: TargetRule,
 }
 
 /// The planner demonstrations come from ([`super::demos`]).
@@ -178,6 +184,7 @@ impl Default for PpoConfig {
             model_error_db: ModelError::TRAINING_SIGMA_DB,
             model_error_decorrelation_m: ModelError::TRAINING_DECORRELATION_M,
             bc: BcConfig::default(),
+            target: TargetRule::Nearest,
         }
     }
 }
@@ -229,7 +236,10 @@ impl PpoConfig {
             error_label,
             k,
         );
-        MissionEnv::for_training(world, channel, env_cfg, self.actions, error)
+        Ok(
+            MissionEnv::for_training(world, channel, env_cfg, self.actions, error)?
+                .with_target_rule(self.target),
+        )
     }
 }
 

@@ -6,7 +6,7 @@ use burn::prelude::*;
 use planner::channel::ChannelModel;
 use planner::env::{EnvError, MissionEnv};
 use planner::mission::ACTION_DIM;
-use planner::mission::{Planner, PlannerInput};
+use planner::mission::{Planner, PlannerInput, TargetRule};
 use planner::policy_actions::PolicyDriver;
 use planner::rollout::run_mission;
 
@@ -22,6 +22,7 @@ pub struct BurnPolicy<'a> {
     pub obs_rms: &'a RunningMeanStd,
     pub obs_clip: f64,
     pub driver: PolicyDriver,
+    pub target: TargetRule,
 }
 
 impl<'a> BurnPolicy<'a> {
@@ -32,6 +33,7 @@ impl<'a> BurnPolicy<'a> {
             obs_rms,
             obs_clip: cfg.obs_clip,
             driver: PolicyDriver::new(cfg.actions),
+            target: cfg.target,
         }
     }
 }
@@ -43,6 +45,10 @@ impl Planner for BurnPolicy<'_> {
 
     fn rescue_steps(&self) -> u64 {
         self.driver.rescue_steps()
+    }
+
+    fn target_rule(&self) -> TargetRule {
+        self.target
     }
 
     fn act(&mut self, input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {

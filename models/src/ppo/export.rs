@@ -12,6 +12,7 @@ use anyhow::{Context, Result, ensure};
 
 use planner::env::EnvConfig;
 use planner::mission::{ACTION_DIM, MissionParams};
+use planner::obs::ObsSpec;
 use planner::policy_card::{INPUT_OBS, OUTPUT_ACTION, ObsNorm, PolicyCard, PolicyProvenance};
 use planner::scenario::World;
 
@@ -38,7 +39,7 @@ pub struct RunInfo<'a> {
 pub fn card(net: &ActorCritic, rms: &RunningMeanStd, run: &RunInfo<'_>) -> PolicyCard {
     let mut card = PolicyCard::for_mission(
         &MissionParams::from_world(run.world),
-        run.env.max_gus,
+        ObsSpec::with_target(run.env.max_gus, run.ppo.target),
         run.env.power_range_db,
         run.ppo.actions,
         run.channel.clone(),

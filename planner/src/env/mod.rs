@@ -35,14 +35,15 @@ use crate::a2g::elevation_deg;
 use crate::channel::ChannelModel;
 use crate::kinematics::{KinematicCommand, UavState, min_travel_time_s, step};
 use crate::mission::{
-    ACTION_DIM, MissionParams, PhysicalAction, PlannerInput, all_gus_finished, deliver_step,
-    gu_finished, is_home, map_action, nearest_unfinished_gu, remaining_bits,
+    ACTION_DIM, MissionParams, PhysicalAction, PlannerInput, TargetRule, all_gus_finished,
+    deliver_step, gu_finished, is_home, map_action, remaining_bits, target_gu,
 };
 use crate::obs::{ObsInput, ObsSpec, build_observation};
 use crate::policy_actions::{PolicyActions, PolicyDriver};
 use crate::reward::{RewardTerms, RewardWeights, potential, step_reward};
 use crate::seed::splitmix64;
 use crate::shadowing::ShadowingField;
+use crate::tour::visit_ranks;
 
 /// Environment settings beyond the scenario.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -163,6 +164,9 @@ pub struct MissionEnv<C> {
     /// Set in training: how the policy's actions are read ([`PolicyActions`]), with the
     /// stall guard's state.
     policy_actions: Option<PolicyDriver>,
+    target_rule: TargetRule,
+    /// Each GU's visit rank under the target rule, planned at reset ([`target_gu`]).
+    visit_rank: Vec<usize>,
     gus: Vec<Vector3<f64>>,
     state: UavState,
     t_s: f64,
@@ -195,6 +199,8 @@ impl<C: ChannelModel> MissionEnv<C> {
             delivery_loss_db: vec![],
             policy_actions: None,
             model_error: None,
+            target_rule: TargetRule::Nearest,
+            visit_rank: vec![],
             gus: vec![],
             state: UavState::at_rest(start),
             t_s: 0.0,
@@ -221,6 +227,36 @@ impl<C: ChannelModel> MissionEnv<C> {
     pub fn with_policy_actions(mut self, pa: PolicyActions) -> Self {
         self.policy_actions = Some(PolicyDriver::new(pa));
         self
+    }
+
+    /// Picks the target (shaping, observation, stall guard) by `rule`; with
+    /// [`TargetRule::Tour`] the tour through the GUs is planned now and at every reset.
+    pub fn with_target_rule(mut self, rule: TargetRule) -> Self {
+        self.set_target_rule(rule);
+        self
+    }
+
+    /// [`Self::with_target_rule`] in place (the observation's version follows the rule).
+    pub fn set_target_rule(&mut self, rule: TargetRule) {
+        self.target_rule = rule;
+        self.spec = ObsSpec::with_target(self.cfg.max_gus, rule);
+        self.plan_visits();
+    }
+
+    pub fn target_rule(&self) -> TargetRule {
+        self.target_rule
+    }
+
+    /// Each GU's visit rank under the target rule (empty for the nearest GU).
+    pub fn visit_rank(&self) -> &[usize] {
+        &self.visit_rank
+    }
+
+    fn plan_visits(&mut self) {
+        self.visit_rank = match self.target_rule {
+            TargetRule::Nearest => vec![],
+            TargetRule::Tour => visit_ranks(&self.params, &self.gus),
+        };
     }
 
     /// Lets the planning channel plus `err` decide delivery (training; ignored when a delivery
@@ -291,6 +327,7 @@ impl<C: ChannelModel> MissionEnv<C> {
             delivered_bits: &self.delivered,
             params: &self.params,
             commanded_vel_enu_mps: None,
+            visit_rank: &self.visit_rank,
         }
     }
 
@@ -336,6 +373,7 @@ impl<C: ChannelModel> MissionEnv<C> {
         }
         self.channel
             .loss_db_batch(&self.state.pos_enu_m, &self.gus, &mut self.loss_db);
+        self.plan_visits();
         Ok(())
     }
 
@@ -343,20 +381,21 @@ impl<C: ChannelModel> MissionEnv<C> {
         remaining_bits(self.delivered[i], self.params.payload_bits)
     }
 
-    /// The unfinished GU horizontally nearest the UAV, with that distance in metres.
-    fn nearest_unfinished(&self) -> Option<(usize, f64)> {
-        nearest_unfinished_gu(
+    /// The target ([`target_gu`]), with its horizontal distance in metres.
+    fn target(&self) -> Option<(usize, f64)> {
+        target_gu(
             &self.state.pos_enu_m,
             &self.gus,
             &self.delivered,
             self.params.payload_bits,
+            &self.visit_rank,
         )
     }
 
-    /// Φ(s) ([`potential`]) to the shaping target: the nearest unfinished GU (horizontally), or
-    /// the start once every GU is finished.
-    fn potential(&self, nearest: Option<(usize, f64)>) -> f64 {
-        let d = match nearest {
+    /// Φ(s) ([`potential`]) to the shaping target ([`Self::target`]), or the start once every
+    /// GU is finished.
+    fn potential(&self, target: Option<(usize, f64)>) -> f64 {
+        let d = match target {
             Some((_, d)) => d,
             None => (self.state.pos_enu_m - self.params.start_enu_m).norm(),
         };
@@ -386,6 +425,7 @@ impl<C: ChannelModel> MissionEnv<C> {
                     delivered_bits: &self.delivered,
                     params: &self.params,
                     commanded_vel_enu_mps: None,
+                    visit_rank: &self.visit_rank,
                 },
             ),
             None => a,
@@ -396,7 +436,7 @@ impl<C: ChannelModel> MissionEnv<C> {
             p.p_max_dbm,
             self.cfg.power_range_db,
         );
-        let phi_before = self.potential(self.nearest_unfinished());
+        let phi_before = self.potential(self.target());
         let accel = (act.speed_mps - self.state.speed_mps) / p.dt_s;
         let out = step(
             &self.state,
@@ -451,8 +491,8 @@ impl<C: ChannelModel> MissionEnv<C> {
         self.associated = associated.clone();
 
         let pos = self.state.pos_enu_m;
-        let nearest = self.nearest_unfinished();
-        let low_elevation = nearest
+        let target = self.target();
+        let low_elevation = target
             .is_some_and(|(i, _)| elevation_deg(&pos, &self.gus[i]) < w.elevation_threshold_deg);
         let all = all_gus_finished(&self.delivered, p.payload_bits);
         let home = is_home(&pos, &p.start_enu_m, self.cfg.return_radius_m);
@@ -466,7 +506,7 @@ impl<C: ChannelModel> MissionEnv<C> {
         let phi_after = if terminated {
             0.0
         } else {
-            self.potential(nearest)
+            self.potential(target)
         };
         // With the return left to `fly_towards`, its shortest time is charged at termination.
         let return_s = if terminated && !home {
@@ -527,6 +567,7 @@ impl<C: ChannelModel> MissionEnv<C> {
                 loss_db: &self.loss_db,
                 associated: &self.associated,
                 last_tx_dbm: self.last_tx_dbm,
+                visit_rank: &self.visit_rank,
             },
             out,
         );

@@ -529,3 +529,57 @@ proptest! {
         }
     }
 }
+
+#[test]
+fn the_tour_target_is_planned_at_reset_and_is_what_the_target_features_point_at() {
+    let world = Scenario::paper().build().expect("world");
+    let mut env = MissionEnv::new(&world, world.truth.clone(), EnvConfig::default())
+        .expect("env")
+        .with_target_rule(TargetRule::Tour);
+    assert_eq!(env.spec().target_rule(), Some(TargetRule::Tour));
+    let payload = env.params().payload_bits;
+    let q = env.state().pos_enu_m;
+    let params = env.params().clone();
+    // A layout on which the tour does not start at the nearest GU (2-opt turned it round).
+    let targets = |gus: &[Vector3<f64>]| {
+        let rank = crate::tour::visit_ranks(&params, gus);
+        let none = vec![0.0; gus.len()];
+        let first = target_gu(&q, gus, &none, payload, &rank).map(|t| t.0);
+        let nearest = target_gu(&q, gus, &none, payload, &[]).map(|t| t.0);
+        (first, nearest)
+    };
+    let layout = crate::layouts::held_out(&world, 50, 1)
+        .expect("layouts")
+        .into_iter()
+        .find(|g| {
+            let (a, b) = targets(g);
+            a != b
+        })
+        .expect("a layout that tells the rules apart");
+    env.reset(layout.clone()).expect("reset");
+    let rank = crate::tour::visit_ranks(env.params(), &layout);
+    assert_eq!(env.visit_rank(), rank.as_slice());
+    let first = targets(&layout).0.expect("a target");
+    let mut obs = vec![0.0f32; env.spec().dim()];
+    env.observe(&mut obs);
+    // At rest heading east: target_fwd, target_left are the GU's (dx, dy) / X.
+    let x_m = env.params().side_m();
+    let d = env.gus()[first] - q;
+    assert!(
+        (f64::from(obs[10]) - d.x / x_m).abs() < 1e-6
+            && (f64::from(obs[11]) - d.y / x_m).abs() < 1e-6,
+        "{:?} against {d:?}",
+        &obs[10..12]
+    );
+    // A new layout is planned anew.
+    let mut moved: Vec<Vector3<f64>> = env.gus().to_vec();
+    moved.reverse();
+    moved.truncate(5);
+    env.reset(moved.clone()).expect("reset");
+    let again = crate::tour::visit_ranks(env.params(), &moved);
+    assert_eq!(env.visit_rank(), again.as_slice());
+    // The nearest rule plans nothing.
+    env.set_target_rule(TargetRule::Nearest);
+    assert!(env.visit_rank().is_empty());
+    assert_eq!(env.spec().target_rule(), Some(TargetRule::Nearest));
+}

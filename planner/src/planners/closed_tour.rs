@@ -21,8 +21,9 @@ use crate::channel::ChannelModel;
 use crate::env::{EnvConfig, MissionEnv};
 use crate::manoeuvre::fly_towards;
 use crate::mission::MissionParams;
-use crate::planners::heuristic::{HeuristicConfig, HeuristicPlanner, Stop, cover, order_stops};
+use crate::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use crate::rollout::run_mission;
+use crate::tour::{Stop, cover, order_stops};
 
 /// Settings of the closed-tour rule.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -118,7 +119,11 @@ pub fn plan(
     cfg: ClosedTourConfig,
 ) -> HeuristicPlanner {
     let h = cfg.heuristic;
-    let tour = order_stops(params, &params.start_enu_m, cover(params, gus, channel, &h));
+    let tour = order_stops(
+        params,
+        &params.start_enu_m,
+        cover(params, gus, channel, &h.cover_grid()),
+    );
     let name = format!("closed-tour[{}]", channel.name());
     let build = |tour: Vec<Stop>| {
         let credit = way_home_bits(params, gus, channel, &tour, h.arrive_m);

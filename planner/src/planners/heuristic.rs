@@ -1,12 +1,10 @@
 //! A hover-and-fly planner in the spirit of Zeng, Xu & Zhang's completion-time minimisation
 //! (TSP with neighbourhoods): the reference every learned planner must beat.
 //!
-//! 1. **Service points**: candidates on a grid over the flight box (several altitudes) plus the
-//!    point straight above each GU at H_min. A candidate covers a GU when the planning channel
-//!    predicts `P_max − L ≥ P_min + margin`. Greedy set cover: repeatedly take the candidate that
-//!    covers the most uncovered GUs, ties broken by the shortest shared service time for them.
-//! 2. **Order**: nearest neighbour from the start by rest-to-rest flight time, then 2-opt on the
-//!    closed tour.
+//! 1. **Service points** ([`crate::tour::cover`]): greedy set cover of the GUs by candidate
+//!    points on a grid over the flight box, by the planning channel's predicted received power.
+//! 2. **Order** ([`crate::tour::order_stops`]): nearest neighbour from the start by rest-to-rest
+//!    flight time, then 2-opt on the closed tour.
 //! 3. **Flight**: fly each leg at V_max within a_max ([`crate::manoeuvre::fly_towards`]), hover at full
 //!    power until the stop's GUs have their payload (as acknowledged), then go on. If a stop makes
 //!    no progress for `stall_s` (the planning channel was wrong there), its unfinished GUs are
@@ -16,14 +14,12 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use crate::a2g::received_power_dbm;
 use crate::channel::ChannelModel;
-use crate::kinematics::min_travel_time_s;
 use crate::manoeuvre::{fly_towards, hover};
 use crate::mission::{
     ACTION_DIM, MissionParams, Planner, PlannerInput, gu_finished, remaining_bits,
 };
-use crate::service::shared_service_time_s;
+use crate::tour::{CoverGrid, Stop, cover, order_stops, overhead};
 
 /// Settings of the heuristic planner.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -43,22 +39,26 @@ pub struct HeuristicConfig {
 
 impl Default for HeuristicConfig {
     fn default() -> Self {
+        let g = CoverGrid::default();
         HeuristicConfig {
-            grid_m: 50.0,
-            altitude_levels: 5,
-            margin_db: 3.0,
+            grid_m: g.grid_m,
+            altitude_levels: g.altitude_levels,
+            margin_db: g.margin_db,
             stall_s: 3.0,
             arrive_m: 1.0,
         }
     }
 }
 
-/// One planned stop.
-#[derive(Debug, Clone, PartialEq, Serialize)]
-pub struct Stop {
-    pub pos_enu_m: Vector3<f64>,
-    /// GUs this stop is meant to serve.
-    pub gus: Vec<usize>,
+impl HeuristicConfig {
+    /// The service-point candidates and cover margin of these settings.
+    pub fn cover_grid(&self) -> CoverGrid {
+        CoverGrid {
+            grid_m: self.grid_m,
+            altitude_levels: self.altitude_levels,
+            margin_db: self.margin_db,
+        }
+    }
 }
 
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -99,7 +99,7 @@ impl HeuristicPlanner {
         let stops = order_stops(
             params,
             &params.start_enu_m,
-            cover(params, gus, channel, &cfg),
+            cover(params, gus, channel, &cfg.cover_grid()),
         );
         HeuristicPlanner {
             cfg,
@@ -180,15 +180,6 @@ impl HeuristicPlanner {
     }
 }
 
-/// The point straight above `gu` at altitude `h_m`, inside the fence.
-pub(crate) fn overhead(
-    gu: &Vector3<f64>,
-    h_m: f64,
-    fence: &crate::kinematics::FlightBox,
-) -> Vector3<f64> {
-    fence.clamp(&Vector3::new(gu.x, gu.y, h_m))
-}
-
 impl Planner for HeuristicPlanner {
     fn name(&self) -> &str {
         &self.name
@@ -264,160 +255,6 @@ impl Planner for HeuristicPlanner {
     }
 }
 
-/// Greedy set cover over the candidate service points.
-pub(crate) fn cover(
-    params: &MissionParams,
-    gus: &[Vector3<f64>],
-    channel: &dyn ChannelModel,
-    cfg: &HeuristicConfig,
-) -> Vec<Stop> {
-    let f = &params.fence;
-    let n_xy = ((f.max_enu_m[0] - f.min_enu_m[0]) / cfg.grid_m).floor() as usize + 1;
-    let levels = cfg.altitude_levels.max(1);
-    let mut candidates: Vec<Vector3<f64>> = vec![];
-    for l in 0..levels {
-        let z = if levels == 1 {
-            f.min_enu_m[2]
-        } else {
-            f.min_enu_m[2] + (f.max_enu_m[2] - f.min_enu_m[2]) * l as f64 / (levels - 1) as f64
-        };
-        for j in 0..n_xy {
-            for k in 0..n_xy {
-                candidates.push(Vector3::new(
-                    f.min_enu_m[0] + k as f64 * cfg.grid_m,
-                    f.min_enu_m[1] + j as f64 * cfg.grid_m,
-                    z,
-                ));
-            }
-        }
-    }
-    candidates.extend(gus.iter().map(|g| overhead(g, f.min_enu_m[2], f)));
-    // Predicted received power at P_max from every candidate to every GU.
-    let mut loss = vec![0.0; gus.len()];
-    let rx: Vec<Vec<f64>> = candidates
-        .iter()
-        .map(|c| {
-            channel.loss_db_batch(c, gus, &mut loss);
-            loss.iter()
-                .map(|l| received_power_dbm(params.p_max_dbm, *l))
-                .collect()
-        })
-        .collect();
-    let threshold = params.p_min_dbm + cfg.margin_db;
-    let mut uncovered: Vec<bool> = vec![true; gus.len()];
-    let mut stops = vec![];
-    while uncovered.iter().any(|u| *u) {
-        let mut best: Option<(usize, f64, usize)> = None; // (count, -service, candidate)
-        for (c, row) in rx.iter().enumerate() {
-            let served: Vec<f64> = (0..gus.len())
-                .filter(|&g| uncovered[g] && row[g] >= threshold)
-                .map(|g| row[g])
-                .collect();
-            if served.is_empty() {
-                continue;
-            }
-            let service = shared_service_time_s(
-                &served,
-                params.p_min_dbm,
-                params.bandwidth_hz,
-                params.noise_figure_db,
-                params.payload_bits,
-            )
-            .unwrap_or(f64::INFINITY);
-            if best.is_none_or(|(n, s, _)| (served.len(), -service) > (n, s)) {
-                best = Some((served.len(), -service, c));
-            }
-        }
-        let Some((_, _, c)) = best else {
-            // The planning channel predicts no point serves these GUs: send the UAV above each.
-            for (g, u) in uncovered.iter_mut().enumerate() {
-                if *u {
-                    stops.push(Stop {
-                        pos_enu_m: overhead(&gus[g], f.min_enu_m[2], f),
-                        gus: vec![g],
-                    });
-                    *u = false;
-                }
-            }
-            break;
-        };
-        let served: Vec<usize> = (0..gus.len())
-            .filter(|&g| uncovered[g] && rx[c][g] >= threshold)
-            .collect();
-        for &g in &served {
-            uncovered[g] = false;
-        }
-        stops.push(Stop {
-            pos_enu_m: candidates[c],
-            gus: served,
-        });
-    }
-    stops
-}
-
-/// Nearest neighbour from `from`, then 2-opt, on the path `from` → stops → start (the mission
-/// always ends at the start), with rest-to-rest flight time as the metric.
-pub(crate) fn order_stops(
-    params: &MissionParams,
-    from: &Vector3<f64>,
-    stops: Vec<Stop>,
-) -> Vec<Stop> {
-    let t = |a: &Vector3<f64>, b: &Vector3<f64>| {
-        min_travel_time_s(
-            (a - b).norm(),
-            params.limits.v_max_mps,
-            params.limits.a_max_mps2,
-        )
-    };
-    let (start, end) = (*from, params.start_enu_m);
-    let mut pending = stops;
-    let mut tour: Vec<Stop> = vec![];
-    let mut here = start;
-    while !pending.is_empty() {
-        let (k, _) = pending
-            .iter()
-            .enumerate()
-            .map(|(k, s)| (k, t(&here, &s.pos_enu_m)))
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .unwrap_or((0, 0.0));
-        let s = pending.swap_remove(k);
-        here = s.pos_enu_m;
-        tour.push(s);
-    }
-    // 2-opt over the path [from, tour..., start].
-    let pos = |tour: &[Stop], k: usize| {
-        if k == 0 {
-            start
-        } else if k == tour.len() + 1 {
-            end
-        } else {
-            tour[k - 1].pos_enu_m
-        }
-    };
-    let mut improved = true;
-    while improved {
-        improved = false;
-        let m = tour.len();
-        for a in 0..m {
-            for b in a + 1..m {
-                // Reverse tour[a..=b]: edges (a, a+1) and (b+1, b+2) in path indices.
-                let (p0, p1, p2, p3) = (
-                    pos(&tour, a),
-                    pos(&tour, a + 1),
-                    pos(&tour, b + 1),
-                    pos(&tour, b + 2),
-                );
-                let delta = t(&p0, &p2) + t(&p1, &p3) - t(&p0, &p1) - t(&p2, &p3);
-                if delta < -1e-9 {
-                    tour[a..=b].reverse();
-                    improved = true;
-                }
-            }
-        }
-    }
-    tour
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -427,40 +264,6 @@ mod tests {
     use crate::rollout::run_mission;
     use crate::scenario::Scenario;
     use std::sync::Arc;
-
-    #[test]
-    fn two_opt_untangles_a_crossed_tour() {
-        let world = Scenario::paper().build().expect("world");
-        let env = MissionEnv::new(
-            &world,
-            A2gChannel {
-                params: world.a2g,
-                carrier_hz: 2e9,
-            },
-            EnvConfig::default(),
-        )
-        .expect("env");
-        let p = env.params();
-        let stop = |x: f64, y: f64| Stop {
-            pos_enu_m: Vector3::new(x, y, 250.0),
-            gus: vec![],
-        };
-        // Corners of a square: any crossing order is longer than the perimeter.
-        let tour = order_stops(
-            p,
-            &p.start_enu_m,
-            vec![stop(0.0, 800.0), stop(800.0, 0.0), stop(800.0, 800.0)],
-        );
-        let order: Vec<(f64, f64)> = tour
-            .iter()
-            .map(|s| (s.pos_enu_m.x, s.pos_enu_m.y))
-            .collect();
-        assert!(
-            order == vec![(0.0, 800.0), (800.0, 800.0), (800.0, 0.0)]
-                || order == vec![(800.0, 0.0), (800.0, 800.0), (0.0, 800.0)],
-            "{order:?}"
-        );
-    }
 
     #[test]
     fn completes_the_paper_mission_under_the_truth() {

@@ -74,11 +74,12 @@ def held_out_layouts(n, scenario=None, seed=EVAL_LAYOUT_SEED):
 
 def policy_card(scenario=None, channel="a2g", producer="python", seed=0, hidden=(), params=0,
                 global_steps=0, updates=0, train_time_s=0.0, config=None, obs_mean=None,
-                obs_var=None, obs_eps=0.0, obs_clip=None):
+                obs_var=None, obs_eps=0.0, obs_clip=None, target="nearest"):
     """The policy card (a dict) for a policy trained on ``scenario``'s mission with this
     package's environment: observation layout, action reading and mission constants from the
     Rust core; the rest (producer, seed, sizes, the training config, the normalisation the graph
-    holds) is your record."""
+    holds) is your record. ``target``: the environment's target rule the policy was trained
+    with ("nearest" or "tour"), which fixes the observation version the card records."""
     return json.loads(_native.policy_card(
         _path(scenario), channel, producer, _int(seed, "seed"),
         [_int(h, "hidden[]", lo=1, hi=2**32) for h in hidden], _int(params, "params"),
@@ -86,7 +87,7 @@ def policy_card(scenario=None, channel="a2g", producer="python", seed=0, hidden=
         json.dumps(config or {}),
         None if obs_mean is None else [float(x) for x in obs_mean],
         None if obs_var is None else [float(x) for x in obs_var], float(obs_eps),
-        None if obs_clip is None else float(obs_clip)))
+        None if obs_clip is None else float(obs_clip), str(target)))
 
 
 def write_policy_card(onnx, **kwargs):

@@ -32,15 +32,17 @@ def main(argv=None):
     p.add_argument("--updates", type=int, default=0)
     p.add_argument("--train-time-s", type=float, default=0.0)
     p.add_argument("--config", help="JSON file with the training settings, kept in the card")
+    p.add_argument("--target", default="nearest", choices=["nearest", "tour"],
+                   help="the environment's target rule it was trained with (MissionEnv(target=...))")
     a = p.parse_args(argv)
     config = json.load(open(a.config)) if a.config else {}
     hidden = [int(h) for h in a.hidden.split(",") if h.strip()]
     path = write_policy_card(a.onnx, scenario=a.scenario, channel=a.channel,
                              producer=a.producer, seed=a.seed, hidden=hidden, params=a.params,
                              global_steps=a.global_steps, updates=a.updates,
-                             train_time_s=a.train_time_s, config=config)
+                             train_time_s=a.train_time_s, config=config, target=a.target)
     # Load it as the agent does and run it once on a real observation.
-    obs, _ = MissionEnv(scenario=a.scenario, layouts="fixed").reset(seed=0)
+    obs, _ = MissionEnv(scenario=a.scenario, layouts="fixed", target=a.target).reset(seed=0)
     act = policy_action(a.onnx, obs, scenario=a.scenario)
     if act.shape != (4,) or not np.all(np.isfinite(act)):
         sys.exit(f"{a.onnx}: the policy gave {act} for a valid observation")

@@ -75,12 +75,12 @@ def _gus(gus):
     return _int(lo, "gus[0]"), _int(hi, "gus[1]")
 
 
-def _core_args(scenario, channel, ckm, layouts, seed, model_error_db, gus):
-    if not isinstance(channel, str) or not isinstance(layouts, str):
-        raise TypeError("channel and layouts are names (str)")
+def _core_args(scenario, channel, ckm, layouts, seed, model_error_db, gus, target):
+    if not all(isinstance(v, str) for v in (channel, layouts, target)):
+        raise TypeError("channel, layouts and target are names (str)")
     seed = _entropy_seed() if seed is None else _int(seed, "seed")
     return (_path_or_none(scenario, "scenario"), channel, _path_or_none(ckm, "ckm"), layouts,
-            seed, None if model_error_db is None else float(model_error_db), _gus(gus))
+            seed, None if model_error_db is None else float(model_error_db), _gus(gus), target)
 
 
 class MissionEnv(gymnasium.Env):
@@ -97,6 +97,10 @@ class MissionEnv(gymnasium.Env):
             trainer's for the channel (TRAINING_SIGMA_CKM_DB = 3 with a CKM, TRAINING_SIGMA_DB = 6
             otherwise).
         gus: (min, max) GUs per random layout (default: the scenario's count).
+        target: what the observation's target features describe (and the shaping leads to):
+            "nearest" (the nearest unfinished GU, observation version 2) or "tour" (the first
+            unfinished GU of the closed tour through the GUs planned at each reset, version 3),
+            as ``ckmpilot-train train-policy --target``.
         render_mode: None or "rgb_array" (the top view).
     """
 
@@ -104,11 +108,11 @@ class MissionEnv(gymnasium.Env):
     metadata = {"render_modes": ["rgb_array"], "render_fps": 1}
 
     def __init__(self, scenario=None, channel="a2g", ckm=None, layouts="random", seed=None,
-                 model_error_db=None, gus=None, render_mode=None):
+                 model_error_db=None, gus=None, render_mode=None, target="nearest"):
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode {render_mode!r}: expected None or 'rgb_array'")
         self._core = _native.Env(*_core_args(scenario, channel, ckm, layouts, seed,
-                                             model_error_db, gus))
+                                             model_error_db, gus, target))
         self.observation_space, self.action_space = _spaces(self._core.obs_dim)
         self.render_mode = render_mode
         self.obs_names = tuple(self._core.obs_names)
@@ -157,10 +161,10 @@ class MissionVectorEnv(VectorEnv):
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
 
     def __init__(self, num_envs, scenario=None, channel="a2g", ckm=None, layouts="random",
-                 seed=None, model_error_db=None, gus=None):
+                 seed=None, model_error_db=None, gus=None, target="nearest"):
         n = _int(num_envs, "num_envs", lo=1, hi=100_000)
         self._core = _native.VecEnv(n, *_core_args(scenario, channel, ckm, layouts, seed,
-                                                   model_error_db, gus))
+                                                   model_error_db, gus, target))
         self.num_envs = n
         self.single_observation_space, self.single_action_space = _spaces(self._core.obs_dim)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
@@ -172,7 +176,7 @@ class MissionVectorEnv(VectorEnv):
         every = np.ones(n, dtype=bool)
         return {"t_s": info["t_s"], "_t_s": every, "gus_finished": info["gus_finished"],
                 "_gus_finished": every.copy(),
-                "obs_spec_version": np.full(n, _native.OBS_SPEC_VERSION),
+                "obs_spec_version": np.full(n, self._core.obs_spec_version),
                 "_obs_spec_version": every.copy()}
 
     def reset(self, *, seed=None, options=None):

@@ -10,7 +10,7 @@ use anyhow::{Context, Result, bail};
 use models::ppo::config::PpoConfig;
 use models::ppo::session::TrainChannel;
 use planner::layouts::LayoutConfig;
-use planner::mission::ACTION_DIM;
+use planner::mission::{ACTION_DIM, TargetRule};
 use planner::vec_env::VecStep;
 
 use crate::world::load_world;
@@ -30,6 +30,9 @@ pub struct RolloutArgs {
     /// channel, 3 dB with a CKM, 6 dB with the A2G model).
     #[arg(long)]
     model_error_db: Option<f64>,
+    /// The target rule (train-policy's --target): nearest or tour.
+    #[arg(long, default_value = "nearest")]
+    target: TargetRule,
     /// JSON file: a list of actions, each 4 numbers in [-1, 1] (speed, heading, pitch,
     /// tx_power).
     #[arg(long)]
@@ -71,6 +74,7 @@ pub fn run(a: RolloutArgs) -> Result<()> {
         model_error_db: a
             .model_error_db
             .unwrap_or_else(|| a.channel.choice().training_model_error_db()),
+        target: a.target,
         n_envs: 1,
         layouts: LayoutConfig::like(&world),
         ..PpoConfig::default()

@@ -10,6 +10,7 @@ use models::ppo::config::{BcConfig, Expert, PpoConfig};
 use models::ppo::session::{SessionConfig, TrainChannel};
 use models::ppo::set_encoder::Encoder;
 use planner::layouts::LayoutConfig;
+use planner::mission::TargetRule;
 use planner::policy_actions::{FenceKeepOut, PolicyActions};
 use planner::scenario::World;
 
@@ -97,6 +98,13 @@ struct PpoArgs {
     /// rather than trust the model blindly (0: off). Default: 3 dB with a CKM, 6 dB with a2g.
     #[arg(long)]
     model_error_db: Option<f64>,
+    /// The target the shaping leads to, the observation's target features describe and the
+    /// stall guard watches: `nearest` (the nearest unfinished GU) or `tour` (the first
+    /// unfinished GU of the closed tour through the GUs from the start, nearest neighbour and
+    /// 2-opt, planned at each episode's start). Recorded in the policy's observation version
+    /// (2 or 3); onboard the same rule is applied.
+    #[arg(long, default_value = "nearest")]
+    target: TargetRule,
     /// Stall guard, s: after this long slower than V_max/5 without data to the target GU, fly
     /// over it at H_min until it receives data, in training as in flight (0: off).
     #[arg(long, default_value_t = PolicyActions::default().stall_rescue_s.unwrap_or(0.0))]
@@ -213,6 +221,7 @@ impl PpoArgs {
             model_error_db: self
                 .model_error_db
                 .unwrap_or_else(|| channel.choice().training_model_error_db()),
+            target: self.target,
             bc: BcConfig {
                 demo_layouts: self.demos,
                 expert: self.expert,

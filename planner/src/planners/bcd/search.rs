@@ -15,7 +15,7 @@ use super::kinematic::{Discretised, Violations};
 use super::rate::{BITS_PER_MBIT, RateModel};
 use crate::channel::A2gChannel;
 use crate::mission::MissionParams;
-use crate::planners::heuristic::overhead;
+use crate::tour::overhead;
 
 /// One mission time the search tried.
 #[derive(Debug, Clone, PartialEq, Serialize)]
