@@ -18,7 +18,7 @@ use planner::channel::{A2gChannel, ChannelModel};
 use planner::env::{EnvConfig, MissionEnv};
 use planner::layouts::LayoutConfig;
 use planner::mission::MissionParams;
-use planner::mission::Planner;
+use planner::mission::{Planner, TargetRule};
 use planner::obs::ObsSpec;
 use planner::policy_card::TrainedFor;
 use planner::scenario::{Scenario, World};
@@ -43,6 +43,11 @@ fn encoders() -> [Encoder; 2] {
 
 /// Two short updates on the paper scenario with `encoder`, exported.
 fn exported(encoder: Encoder) -> Result<Exported> {
+    exported_with(encoder, TargetRule::Nearest)
+}
+
+/// [`exported`] trained with the target rule `target`.
+fn exported_with(encoder: Encoder, target: TargetRule) -> Result<Exported> {
     let world = Scenario::paper().build()?;
     let cfg = PpoConfig {
         total_steps: 1024,
@@ -52,6 +57,7 @@ fn exported(encoder: Encoder) -> Result<Exported> {
         epochs: 2,
         layouts: LayoutConfig::like(&world),
         encoder,
+        target,
         ..PpoConfig::default()
     };
     let ch = a2g(&world);
@@ -91,23 +97,32 @@ fn mission_of(world: &World) -> (ObsSpec, TrainedFor) {
 #[test]
 fn the_onboard_policy_matches_the_trainer_and_flies_the_control_loop() -> Result<()> {
     for encoder in encoders() {
-        onboard_matches_the_trainer(encoder)?;
+        onboard_matches_the_trainer(encoder, TargetRule::Nearest)?;
     }
-    Ok(())
+    // A policy trained with the tour target flies with it: its card says so and the onboard
+    // loader, the evaluation and the control loop take the rule from the card.
+    onboard_matches_the_trainer(Encoder::Flat, TargetRule::Tour)
 }
 
-fn onboard_matches_the_trainer(encoder: Encoder) -> Result<()> {
-    let label = encoder.label();
-    let e = exported(encoder)?;
+fn onboard_matches_the_trainer(encoder: Encoder, target: TargetRule) -> Result<()> {
+    let label = format!("{} with the {} target", encoder.label(), target.name());
+    let e = exported_with(encoder, target)?;
     let path = e.dir.path().join("policy.onnx");
     let (spec, mission) = mission_of(&e.world);
     let mut onboard = PolicyModel::load(&path, spec, &mission).context("loading the policy")?;
     assert_eq!(onboard.name(), "ppo-a2g");
+    assert_eq!(onboard.target_rule(), Some(target), "{label}");
 
-    // The same action from the same observations along a flight of the onboard policy.
+    // The same action from the same observations along a flight of the onboard policy, in the
+    // environment as `run_mission` sets it up for the onboard policy.
     let net = e.trainer.policy();
     let mut burn = BurnPolicy::new(&net, e.trainer.obs_rms(), e.trainer.config());
+    assert_eq!(burn.target_rule(), Some(target), "{label}");
     let mut env = MissionEnv::new(&e.world, a2g(&e.world), EnvConfig::default())?;
+    if let Some(rule) = onboard.target_rule() {
+        env.set_target_rule(rule);
+    }
+    assert_eq!(env.spec().target_rule(), Some(target), "{label}");
     let mut obs = vec![0.0f32; env.spec().dim()];
     let mut worst = 0.0f64;
     for _ in 0..60 {

@@ -123,7 +123,7 @@ impl MissionController {
         let n = gus_enu_m.len();
         // The observation the planner was trained on: its target rule, and for the tour
         // target the tour through the GUs planned now (as the environment does at reset).
-        let rule = planner.target_rule();
+        let rule = planner.target_rule().unwrap_or_default();
         let spec = ObsSpec::with_target(env.max_gus, rule);
         let visit_rank = match rule {
             TargetRule::Nearest => vec![],
@@ -415,8 +415,8 @@ mod tests {
         fn name(&self) -> &str {
             "tour-recorder"
         }
-        fn target_rule(&self) -> TargetRule {
-            TargetRule::Tour
+        fn target_rule(&self) -> Option<TargetRule> {
+            Some(TargetRule::Tour)
         }
         fn act(&mut self, i: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
             if let Ok(mut seen) = self.0.lock() {

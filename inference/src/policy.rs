@@ -126,9 +126,9 @@ impl Planner for PolicyModel {
         self.driver.rescue_steps()
     }
 
-    /// The card's: a validated card's observation version names one.
-    fn target_rule(&self) -> planner::mission::TargetRule {
-        self.card.obs_spec.target_rule().unwrap_or_default()
+    /// The card's (a validated card's observation version names one).
+    fn target_rule(&self) -> Option<planner::mission::TargetRule> {
+        self.card.obs_spec.target_rule()
     }
 
     fn act(&mut self, input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {

@@ -134,6 +134,7 @@ pub fn target_gu(
     payload_bits: f64,
     visit_rank: &[usize],
 ) -> Option<(usize, f64)> {
+    debug_assert!(visit_rank.is_empty() || visit_rank.len() == gus_enu_m.len());
     gus_enu_m
         .iter()
         .zip(delivered_bits)
@@ -251,9 +252,10 @@ pub trait Planner: Send {
     fn act(&mut self, input: &PlannerInput<'_>) -> [f64; ACTION_DIM];
 
     /// The target rule the observation must follow for this planner (a learned policy's, from
-    /// its card); [`TargetRule::Nearest`] for planners that do not read the observation.
-    fn target_rule(&self) -> TargetRule {
-        TargetRule::Nearest
+    /// its card); `None` for planners that do not read the observation (the environment keeps
+    /// its own).
+    fn target_rule(&self) -> Option<TargetRule> {
+        None
     }
 
     /// Steps of this mission that a fixed rule flew instead of the planner's own decision (a

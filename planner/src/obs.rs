@@ -10,11 +10,14 @@ use crate::a2g::received_power_dbm;
 use crate::kinematics::UavState;
 use crate::mission::{MissionParams, TargetRule, gu_finished, remaining_bits, target_gu};
 
-/// The newest version of the observation layout; bump it whenever [`ObsSpec::layout`] or the
-/// meaning of a feature changes, since exported policies bake them in. This build reads
-/// versions 2 and 3 ([`ObsSpec::target_rule`]): the same features, with the target picked by
-/// [`TargetRule::Nearest`] (2) or [`TargetRule::Tour`] (3).
-pub const OBS_SPEC_VERSION: u32 = 3;
+/// The observation version of the layout with the nearest-GU target ([`TargetRule::Nearest`]).
+pub const NEAREST_TARGET_VERSION: u32 = 2;
+/// The same features with the tour target ([`TargetRule::Tour`]).
+pub const TOUR_TARGET_VERSION: u32 = 3;
+/// The newest observation version this build writes. Exported policies bake the layout and the
+/// meaning of its features in, so a change to either needs a new version (and a new arm in
+/// [`ObsSpec::with_target`] and [`ObsSpec::target_rule`]); this build reads versions 2 and 3.
+pub const OBS_SPEC_VERSION: u32 = TOUR_TARGET_VERSION;
 
 /// The fixed-size observation layout: UAV features, then `max_gus` blocks of GU features (a
 /// block is all zeros, mask included, for an absent GU).
@@ -54,8 +57,8 @@ impl ObsSpec {
     /// The layout for `max_gus` GU slots with the target picked by `rule`.
     pub fn with_target(max_gus: usize, rule: TargetRule) -> Self {
         let version = match rule {
-            TargetRule::Nearest => 2,
-            TargetRule::Tour => 3,
+            TargetRule::Nearest => NEAREST_TARGET_VERSION,
+            TargetRule::Tour => TOUR_TARGET_VERSION,
         };
         ObsSpec { version, max_gus }
     }
@@ -63,8 +66,8 @@ impl ObsSpec {
     /// The target rule of this version; `None` for a version this build does not read.
     pub fn target_rule(&self) -> Option<TargetRule> {
         match self.version {
-            2 => Some(TargetRule::Nearest),
-            3 => Some(TargetRule::Tour),
+            NEAREST_TARGET_VERSION => Some(TargetRule::Nearest),
+            TOUR_TARGET_VERSION => Some(TargetRule::Tour),
             _ => None,
         }
     }
@@ -180,6 +183,11 @@ pub fn build_observation(o: &ObsInput<'_>, out: &mut [f32]) {
         done as f64 / n.max(1) as f64,
     ];
     // The shaping target of the environment ([`target_gu`]), else the start.
+    debug_assert_eq!(
+        o.spec.target_rule() == Some(TargetRule::Tour),
+        !o.visit_rank.is_empty() || n == 0,
+        "the visit ranks must follow the observation version's rule"
+    );
     let target = target_gu(
         &q,
         o.gus_enu_m,

@@ -408,7 +408,7 @@ impl PolicyDriver {
 }
 
 /// The stall guard of [`PolicyActions::stall_rescue_s`]. Its target is the GU the observation
-/// points at (the nearest unfinished one, horizontally).
+/// points at ([`target_gu`] under the observation's rule); only data to it counts as progress.
 #[derive(Debug, Clone, Default)]
 pub struct StallGuard {
     target: Option<usize>,

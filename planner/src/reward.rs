@@ -21,12 +21,12 @@ pub struct RewardWeights {
     /// r4: time-out penalty, scaled by the fraction of all payload still missing (plus the same
     /// again if the payload is complete but the UAV is not back).
     pub timeout_penalty: f64,
-    /// Penalty per second while the elevation angle to the nearest unfinished GU is below
+    /// Penalty per second while the elevation angle to the target GU is below
     /// `elevation_threshold_deg` (the paper's elevation penalty: low angles mean NLoS).
     pub low_elevation_per_s: f64,
     pub elevation_threshold_deg: f64,
     /// Potential-based shaping `γΦ(s') − Φ(s)` with
-    /// `Φ = −(per_gu · unfinished GUs + distance / X)`: distance to the nearest unfinished GU
+    /// `Φ = −(per_gu · unfinished GUs + distance / X)`: distance to the target GU
     /// while serving, to the start once every GU is complete (the return leg); Φ = 0 at success.
     pub shaping: f64,
     /// Φ's term per unfinished GU. It must exceed the largest jump in distance when the target
@@ -55,7 +55,8 @@ impl Default for RewardWeights {
 }
 
 /// Φ(s) = −(per_gu · unfinished GUs + distance / X), the distance being to the shaping target
-/// (the nearest unfinished GU horizontally, or the start once every GU is finished).
+/// (the target GU, [`crate::mission::target_gu`], horizontally; the start once every GU is
+/// finished).
 pub fn potential(w: &RewardWeights, unfinished_gus: usize, distance_m: f64, side_m: f64) -> f64 {
     -(w.shaping_per_gu * unfinished_gus as f64 + distance_m / side_m)
 }

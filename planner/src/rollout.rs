@@ -37,13 +37,15 @@ pub fn dry_run(
 }
 
 /// Runs `planner` through `env` from its current state until the episode ends, with the
-/// target rule the planner asks for ([`Planner::target_rule`]).
+/// target rule the planner asks for, if it asks ([`Planner::target_rule`]).
 pub fn run_mission<C: ChannelModel>(
     env: &mut MissionEnv<C>,
     planner: &mut dyn Planner,
 ) -> Result<MissionLog, EnvError> {
-    if env.target_rule() != planner.target_rule() {
-        env.set_target_rule(planner.target_rule());
+    if let Some(rule) = planner.target_rule()
+        && rule != env.target_rule()
+    {
+        env.set_target_rule(rule);
     }
     let mut obs = vec![0.0f32; env.spec().dim()];
     let mut log = MissionLog {

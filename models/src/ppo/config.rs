@@ -248,11 +248,18 @@ mod tests {
     use super::*;
 
     #[test]
-    fn settings_written_before_the_set_encoder_read_as_flat_and_new_ones_round_trip() {
+    fn settings_written_before_the_set_encoder_and_the_tour_target_read_as_before_and_new_ones_round_trip()
+     {
         let mut old = serde_json::to_value(PpoConfig::default()).expect("json");
         old.as_object_mut().expect("object").remove("encoder");
+        old.as_object_mut().expect("object").remove("target");
         let read: PpoConfig = serde_json::from_value(old).expect("old settings");
         assert_eq!(read.encoder, Encoder::Flat);
+        assert_eq!(
+            read.target,
+            TargetRule::Nearest,
+            "runs before the tour target"
+        );
         assert_eq!(PpoConfig::default().encoder, Encoder::Set(vec![32, 32]));
         let text = serde_json::to_string(&PpoConfig::default()).expect("json");
         let back: PpoConfig = serde_json::from_str(&text).expect("round trip");

@@ -47,8 +47,8 @@ impl Planner for BurnPolicy<'_> {
         self.driver.rescue_steps()
     }
 
-    fn target_rule(&self) -> TargetRule {
-        self.target
+    fn target_rule(&self) -> Option<TargetRule> {
+        Some(self.target)
     }
 
     fn act(&mut self, input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {

@@ -1,8 +1,8 @@
 """The gymnasium environments over the Rust core.
 
 ``MissionEnv`` is the Rust trainer's environment (``ckmpilot-train train-policy``): the same
-observation (``planner::obs``, its version in ``info["obs_spec_version"]`` and
-``ckmpilot.OBS_SPEC_VERSION``), the same action reading (4 numbers in [-1, 1]: speed, heading change,
+observation (``planner::obs``, its version in ``info["obs_spec_version"]``: 2 with the default
+nearest-GU target, 3 = ``ckmpilot.OBS_SPEC_VERSION`` with ``target="tour"``), the same action reading (4 numbers in [-1, 1]: speed, heading change,
 pitch, transmit power; see docs/policy-contract.md), the same reward, termination (every payload
 delivered; the way home is charged its shortest time, as the onboard controller flies it) and
 truncation (T_max), the same model error on the planning channel. Seeded ``seed``, its episodes
