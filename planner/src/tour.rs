@@ -236,23 +236,12 @@ pub fn visit_ranks(params: &MissionParams, gus: &[Vector3<f64>]) -> Vec<usize> {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::channel::A2gChannel;
-    use crate::env::{EnvConfig, MissionEnv};
     use crate::scenario::Scenario;
 
     #[test]
     fn two_opt_untangles_a_crossed_tour() {
         let world = Scenario::paper().build().expect("world");
-        let env = MissionEnv::new(
-            &world,
-            A2gChannel {
-                params: world.a2g,
-                carrier_hz: 2e9,
-            },
-            EnvConfig::default(),
-        )
-        .expect("env");
-        let p = env.params();
+        let p = &MissionParams::from_world(&world);
         let stop = |x: f64, y: f64| Stop {
             pos_enu_m: Vector3::new(x, y, 250.0),
             gus: vec![],
@@ -277,8 +266,7 @@ mod tests {
     #[test]
     fn visit_ranks_follow_a_closed_tour_through_the_gus() {
         let world = Scenario::paper().build().expect("world");
-        let env = MissionEnv::new(&world, world.truth.clone(), EnvConfig::default()).expect("env");
-        let p = env.params();
+        let p = &MissionParams::from_world(&world);
         // Three GUs on a square's corners from the start at the origin; and the start's.
         let gus = [
             Vector3::new(800.0, 0.0, 1.5),
