@@ -183,9 +183,8 @@ pub fn build_observation(o: &ObsInput<'_>, out: &mut [f32]) {
         done as f64 / n.max(1) as f64,
     ];
     // The shaping target of the environment ([`target_gu`]), else the start.
-    debug_assert_eq!(
-        o.spec.target_rule() == Some(TargetRule::Tour),
-        !o.visit_rank.is_empty() || n == 0,
+    debug_assert!(
+        n == 0 || (o.spec.target_rule() == Some(TargetRule::Tour)) != o.visit_rank.is_empty(),
         "the visit ranks must follow the observation version's rule"
     );
     let target = target_gu(
