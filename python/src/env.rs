@@ -100,6 +100,7 @@ impl Env {
 impl Env {
     #[new]
     #[pyo3(signature = (scenario=None, channel="a2g", ckm=None, layouts="random", seed=0, model_error_db=None, gus=None, target="nearest"))]
+    #[allow(clippy::too_many_arguments)]
     fn new(
         scenario: Option<&str>,
         channel: &str,
