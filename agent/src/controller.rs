@@ -20,11 +20,11 @@ use planner::env::EnvConfig;
 use planner::kinematics::{UavState, heading_pitch_of};
 use planner::manoeuvre::{fly_towards, hover};
 use planner::mission::{
-    ACTION_DIM, MissionParams, Planner, PlannerInput, TargetRule, gu_finished, is_home, map_action,
+    ACTION_DIM, MissionParams, Planner, PlannerInput, gu_finished, is_home, map_action,
 };
 use planner::obs::{ObsInput, ObsSpec, build_observation};
 use planner::policy_actions::{FenceKeepOut, FenceRule, limit_velocity_change};
-use planner::tour::visit_ranks;
+use planner::tour::visit_ranks_for;
 
 use crate::supervisor::Setpoint;
 
@@ -125,10 +125,7 @@ impl MissionController {
         // target the tour through the GUs planned now (as the environment does at reset).
         let rule = planner.target_rule().unwrap_or_default();
         let spec = ObsSpec::with_target(env.max_gus, rule);
-        let visit_rank = match rule {
-            TargetRule::Nearest => vec![],
-            TargetRule::Tour => visit_ranks(&params, &gus_enu_m),
-        };
+        let visit_rank = visit_ranks_for(rule, &params, &gus_enu_m);
         MissionController {
             planner,
             channel,
@@ -368,6 +365,7 @@ impl MissionController {
 mod tests {
     use super::*;
     use planner::channel::A2gChannel;
+    use planner::mission::TargetRule;
     use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
     use planner::scenario::Scenario;
 

@@ -204,6 +204,19 @@ pub fn order_stops(params: &MissionParams, from: &Vector3<f64>, stops: Vec<Stop>
     tour
 }
 
+/// The visit ranks `rule` picks its target by ([`crate::mission::target_gu`]): [`visit_ranks`]
+/// for the tour target, none (every GU equal) for the nearest GU.
+pub fn visit_ranks_for(
+    rule: crate::mission::TargetRule,
+    params: &MissionParams,
+    gus: &[Vector3<f64>],
+) -> Vec<usize> {
+    match rule {
+        crate::mission::TargetRule::Nearest => vec![],
+        crate::mission::TargetRule::Tour => visit_ranks(params, gus),
+    }
+}
+
 /// For every GU, its place in the closed tour through the GUs themselves: a stop straight
 /// above each GU at H_min, ordered by [`order_stops`] from the start back to the start (0 for the
 /// first). The visit order the tour target ([`crate::mission::TargetRule::Tour`]) follows.

@@ -43,7 +43,7 @@ use crate::policy_actions::{PolicyActions, PolicyDriver};
 use crate::reward::{RewardTerms, RewardWeights, potential, step_reward};
 use crate::seed::splitmix64;
 use crate::shadowing::ShadowingField;
-use crate::tour::visit_ranks;
+use crate::tour::visit_ranks_for;
 
 /// Environment settings beyond the scenario.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -164,7 +164,6 @@ pub struct MissionEnv<C> {
     /// Set in training: how the policy's actions are read ([`PolicyActions`]), with the
     /// stall guard's state.
     policy_actions: Option<PolicyDriver>,
-    target_rule: TargetRule,
     /// Each GU's visit rank under the target rule, planned at reset ([`target_gu`]).
     visit_rank: Vec<usize>,
     gus: Vec<Vector3<f64>>,
@@ -199,7 +198,6 @@ impl<C: ChannelModel> MissionEnv<C> {
             delivery_loss_db: vec![],
             policy_actions: None,
             model_error: None,
-            target_rule: TargetRule::Nearest,
             visit_rank: vec![],
             gus: vec![],
             state: UavState::at_rest(start),
@@ -238,13 +236,13 @@ impl<C: ChannelModel> MissionEnv<C> {
 
     /// [`Self::with_target_rule`] in place (the observation's version follows the rule).
     pub fn set_target_rule(&mut self, rule: TargetRule) {
-        self.target_rule = rule;
         self.spec = ObsSpec::with_target(self.cfg.max_gus, rule);
         self.plan_visits();
     }
 
+    /// The target rule, as the observation's version names it.
     pub fn target_rule(&self) -> TargetRule {
-        self.target_rule
+        self.spec.target_rule().unwrap_or_default()
     }
 
     /// Each GU's visit rank under the target rule (empty for the nearest GU).
@@ -253,10 +251,7 @@ impl<C: ChannelModel> MissionEnv<C> {
     }
 
     fn plan_visits(&mut self) {
-        self.visit_rank = match self.target_rule {
-            TargetRule::Nearest => vec![],
-            TargetRule::Tour => visit_ranks(&self.params, &self.gus),
-        };
+        self.visit_rank = visit_ranks_for(self.target_rule(), &self.params, &self.gus);
     }
 
     /// Lets the planning channel plus `err` decide delivery (training; ignored when a delivery
