@@ -314,6 +314,7 @@ impl MissionController {
                     params: &self.params,
                     commanded_vel_enu_mps: self.commanded_vel_enu_mps,
                     visit_rank: &self.visit_rank,
+                    way_home: Some((self.channel.as_ref(), self.env.return_radius_m)),
                 })
             }
             Phase::Returning => self.return_action(&state),

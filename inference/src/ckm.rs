@@ -69,10 +69,17 @@ struct Runner {
     state: TypedSimpleState,
     features: Vec<f32>,
     prior: Vec<f32>,
-    /// The GU-only features of the GUs of the last call, by GU index: a mission's GUs stay put,
-    /// so each is computed again only when the GU at that index moved.
+    /// The GU-only features of the GUs seen lately, found by position: a mission's GUs stay
+    /// put, and a caller may ask for some of them (the rehearsal of the way home asks only for
+    /// the unfinished ones) without the others being computed again. Cleared when it outgrows
+    /// [`SURROUNDINGS_PER_BATCH`] batches (a new layout).
     surroundings: Vec<(Vector3<f64>, GuSurroundings)>,
+    /// For each GU of the current call, its entry in `surroundings`.
+    slots: Vec<usize>,
 }
+
+/// The surroundings cache holds at most this many batches of GUs before it starts again.
+const SURROUNDINGS_PER_BATCH: usize = 4;
 
 impl CkmModel {
     /// Loads `onnx` (and its card beside it, if present) for a scene described by `spec`,
@@ -120,6 +127,7 @@ impl CkmModel {
                 features: vec![0.0; batch * CKM_FEATURES],
                 prior: vec![0.0; batch],
                 surroundings: Vec::new(),
+                slots: Vec::new(),
             }),
         };
         model.probe(onnx, spec)?;
@@ -171,15 +179,22 @@ impl CkmModel {
             .map_err(|_| CkmError::Run("the inference state was poisoned by a panic".into()))?;
         let r = &mut *guard;
         let spec = &self.card.feature_spec;
-        r.surroundings.truncate(gus_enu_m.len());
-        for (i, gu) in gus_enu_m.iter().enumerate() {
-            match r.surroundings.get_mut(i) {
-                Some((at, _)) if at == gu => {}
-                Some(slot) => *slot = (*gu, gu_surroundings(&self.site, spec, gu)),
-                None => r
-                    .surroundings
-                    .push((*gu, gu_surroundings(&self.site, spec, gu))),
-            }
+        if r.surroundings.len() + gus_enu_m.len()
+            > SURROUNDINGS_PER_BATCH * self.batch.max(gus_enu_m.len())
+        {
+            r.surroundings.clear();
+        }
+        r.slots.clear();
+        for gu in gus_enu_m {
+            let slot = match r.surroundings.iter().position(|(at, _)| at == gu) {
+                Some(k) => k,
+                None => {
+                    r.surroundings
+                        .push((*gu, gu_surroundings(&self.site, spec, gu)));
+                    r.surroundings.len() - 1
+                }
+            };
+            r.slots.push(slot);
         }
         for (c, (gus, out)) in gus_enu_m
             .chunks(self.batch)
@@ -188,7 +203,7 @@ impl CkmModel {
         {
             for (k, gu) in gus.iter().enumerate() {
                 let row = &mut r.features[k * CKM_FEATURES..(k + 1) * CKM_FEATURES];
-                let around = &r.surroundings[c * self.batch + k].1;
+                let around = &r.surroundings[r.slots[c * self.batch + k]].1;
                 ckm_features_around(&self.site, spec, gu, around, uav_enu_m, row);
                 r.prior[k] = -self
                     .card

@@ -12,8 +12,8 @@ use tract_onnx::prelude::*;
 use planner::mission::ACTION_DIM;
 use planner::mission::{Planner, PlannerInput};
 use planner::obs::ObsSpec;
-use planner::policy_actions::PolicyDriver;
 use planner::policy_card::{INPUT_OBS, OUTPUT_ACTION, PolicyCard, PolicyCardError, TrainedFor};
+use planner::policy_driver::PolicyDriver;
 
 use crate::model_file::{self, ModelFileError};
 

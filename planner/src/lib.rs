@@ -37,10 +37,13 @@
 //!   planners' geometry), and the visit ranks the tour target follows.
 //! - [`trajectory`]: a trajectory, one point per step.
 //! - [`manoeuvre`]: fly to a point and stop there ([`manoeuvre::fly_towards`]), hover.
+//! - [`homeward`]: would the flight home, without hovering, deliver the rest
+//!   ([`homeward::way_home_finishes`])?
 //! - [`obs`]: the observation layout ([`obs::ObsSpec`], versioned) and its one builder.
 //! - [`reward`]: the reward weights, the shaping potential and the per-step reward (r1–r4).
 //! - [`policy_actions`]: how a learned policy's action is read (relative heading, fence braking,
-//!   stall guard, automatic return), for training, evaluation and flight.
+//!   stall guard, automatic and early return), for training, evaluation and flight;
+//!   [`policy_driver`]: the runner that applies it step by step, with the stall guard.
 //! - [`env`]: the mission MDP (state, step, termination) over any planning channel.
 //! - [`vec_env`]: many environments stepped together with rayon.
 //! - [`layouts`]: random GU layouts on the site (training) and held-out ones (evaluation).
@@ -66,6 +69,7 @@ pub mod evaluate;
 pub mod export;
 pub mod features;
 pub mod geodesy;
+pub mod homeward;
 pub mod kinematics;
 pub mod layouts;
 pub mod manoeuvre;
@@ -76,6 +80,7 @@ pub mod obs;
 pub mod planners;
 pub mod policy_actions;
 pub mod policy_card;
+pub mod policy_driver;
 pub mod reward;
 pub mod rollout;
 pub mod scenario;

@@ -15,7 +15,10 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::{FRAC_PI_2, PI};
 
 use crate::a2g::received_power_dbm;
-use crate::kinematics::{FenceKeepOut, FlightBox, KinematicLimits, UavState};
+use crate::channel::ChannelModel;
+use crate::kinematics::{
+    FenceKeepOut, FlightBox, KinematicCommand, KinematicLimits, StepOutcome, UavState, step,
+};
 use crate::service::equal_share_rate_bps;
 
 /// Action dimensions: target speed, heading, pitch, transmit power, each in [−1, 1].
@@ -203,6 +206,31 @@ pub fn action_from_physical(
     ]
 }
 
+/// One step of the mission's kinematics under the planner action `action`: [`map_action`], then
+/// the speed change over dt with the heading and pitch as the command (13a–13g). The one place
+/// an action is flown, for the environment and the rehearsal of the way home.
+pub fn fly_action(
+    state: &UavState,
+    action: &[f64],
+    p: &MissionParams,
+    power_range_db: f64,
+) -> (PhysicalAction, StepOutcome) {
+    let act = map_action(action, p.limits.v_max_mps, p.p_max_dbm, power_range_db);
+    let out = step(
+        state,
+        &KinematicCommand {
+            accel_mps2: (act.speed_mps - state.speed_mps) / p.dt_s,
+            roll_rad: 0.0,
+            pitch_rad: act.pitch_rad,
+            yaw_rad: act.heading_rad,
+        },
+        &p.limits,
+        &p.fence,
+        p.dt_s,
+    );
+    (act, out)
+}
+
 /// The association and delivery rule of one step, shared by the environment and by
 /// [`crate::evaluate`]: GU `i` associates iff it still needs data and `P_T − L_i ≥ P_min`
 /// (13i–13j); the associated GUs split the bandwidth equally; each receives
@@ -229,7 +257,7 @@ pub fn deliver_step(
 }
 
 /// What a planner sees at one step: what the UAV knows onboard.
-#[derive(Debug, Clone, Copy)]
+#[derive(Clone, Copy)]
 pub struct PlannerInput<'a> {
     /// The normalised observation ([`crate::obs::ObsSpec`]).
     pub obs: &'a [f32],
@@ -244,6 +272,28 @@ pub struct PlannerInput<'a> {
     pub commanded_vel_enu_mps: Option<Vector3<f64>>,
     /// Each GU's visit rank for the target rule ([`target_gu`]); empty for the nearest GU.
     pub visit_rank: &'a [usize],
+    /// The planning channel and the return radius, m, for rules that rehearse the way home
+    /// ([`crate::homeward::way_home_finishes`]); `None` where there is no channel to ask.
+    pub way_home: Option<(&'a dyn ChannelModel, f64)>,
+}
+
+impl std::fmt::Debug for PlannerInput<'_> {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("PlannerInput")
+            .field("obs", &self.obs)
+            .field("state", self.state)
+            .field("t_s", &self.t_s)
+            .field("gus_enu_m", &self.gus_enu_m)
+            .field("delivered_bits", &self.delivered_bits)
+            .field("params", self.params)
+            .field("commanded_vel_enu_mps", &self.commanded_vel_enu_mps)
+            .field("visit_rank", &self.visit_rank)
+            .field(
+                "way_home",
+                &self.way_home.map(|(c, r)| (c.name().to_owned(), r)),
+            )
+            .finish()
+    }
 }
 
 /// A planner: one action in [−1, 1]^4 per step ([`map_action`]).

@@ -1,6 +1,7 @@
 //! How a learned policy's actions become planner actions, in one place for training, evaluation
-//! and flight: [`PolicyActions`] (what the policy card records), [`PolicyDriver`] (relative
-//! heading, fence braking, the stall guard, the automatic return) and the fence braking rule.
+//! and flight: [`PolicyActions`] (what the policy card records: relative heading, fence
+//! braking, the stall guard, the automatic and early return) and the fence braking rule; run by
+//! [`crate::policy_driver::PolicyDriver`].
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -8,17 +9,16 @@ use serde::{Deserialize, Serialize};
 use std::f64::consts::FRAC_PI_4;
 use std::f64::consts::PI;
 
+use crate::homeward::way_home_finishes;
 pub use crate::kinematics::FenceKeepOut;
 use crate::kinematics::{UavState, heading_pitch_of, max_approach_speed_mps, velocity_of, wrap_pi};
-use crate::manoeuvre::fly_towards;
 use crate::mission::{
     ACTION_DIM, MissionParams, PlannerInput, action_from_physical, all_gus_finished, map_action,
-    target_gu,
 };
 
 /// How a learned policy's action is read and what is left to a fixed rule; recorded in the
 /// policy card, applied by the training environment ([`crate::env::MissionEnv::with_policy_actions`]) and
-/// by [`PolicyDriver`] wherever the policy flies.
+/// by [`crate::policy_driver::PolicyDriver`] wherever the policy flies.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct PolicyActions {
@@ -45,12 +45,20 @@ pub struct PolicyActions {
     /// along the path as in the DCM kinematics, where the heading may jump.
     #[serde(default)]
     pub feasible_accel: bool,
-    /// A deadlock breaker ([`StallGuard`]): after this long slower than
+    /// A deadlock breaker ([`crate::policy_driver::StallGuard`]): after this long slower than
     /// V_max/5 without data to the target GU, fly to the point above it at H_min (a vertical path
     /// from a street is never blocked) until it receives data again. A deterministic policy can
     /// otherwise wait for ever where its channel model promised a link the real one does not give.
     #[serde(default)]
     pub stall_rescue_s: Option<f64>,
+    /// `Some(margin_db)`, with `auto_return`: hand the mission to the return leg as soon as the
+    /// planning channel, its loss raised by `margin_db`, predicts that the flight home without
+    /// hovering delivers the rest of every payload ([`way_home_finishes`]), not only once every
+    /// payload is in. Asked again each step, so the policy gets the mission back if the data
+    /// falls short. Training episodes end there, charged the shortest return time and credited
+    /// the predicted rest. `None` (off) in cards written before it.
+    #[serde(default)]
+    pub early_return_margin_db: Option<f64>,
 }
 
 impl Default for PolicyActions {
@@ -62,6 +70,7 @@ impl Default for PolicyActions {
             fence_keep_out: Some(FenceKeepOut::ONBOARD),
             feasible_accel: true,
             stall_rescue_s: Some(5.0),
+            early_return_margin_db: None,
         }
     }
 }
@@ -93,7 +102,34 @@ impl PolicyActions {
         fence_keep_out: None,
         feasible_accel: false,
         stall_rescue_s: None,
+        early_return_margin_db: None,
     };
+
+    /// Whether the return leg flies this step instead of the policy: with `auto_return`, once
+    /// every payload is in, or with `early_return_margin_db` once the way home delivers the rest
+    /// (asked of `input.way_home`'s channel; never without one).
+    pub fn returns_home(&self, input: &PlannerInput<'_>) -> bool {
+        if !self.auto_return {
+            return false;
+        }
+        if all_gus_finished(input.delivered_bits, input.params.payload_bits) {
+            return true;
+        }
+        let (Some(margin_db), Some((channel, return_radius_m))) =
+            (self.early_return_margin_db, input.way_home)
+        else {
+            return false;
+        };
+        way_home_finishes(
+            input.params,
+            input.state,
+            input.gus_enu_m,
+            input.delivered_bits,
+            channel,
+            margin_db,
+            return_radius_m,
+        )
+    }
 
     /// The fence braking in use, if any.
     pub fn fence_rule(&self) -> Option<FenceRule> {
@@ -349,120 +385,6 @@ pub fn limit_velocity_change(
         from + d * lambda
     };
     action_of_velocity(&v, act.heading_rad, a[3], v_max)
-}
-
-/// Runs a learned policy's raw actions under its [`PolicyActions`]: relative heading made
-/// absolute, fence braking, the stall guard, and with `auto_return` the return leg flown by
-/// [`crate::manoeuvre::fly_towards`] once every payload is acknowledged (as the onboard controller does). The one
-/// place this happens, for the training environment, tract onboard and in evaluation, and burn in
-/// validation; one driver per mission (it resets itself when the mission clock goes back).
-#[derive(Debug, Clone)]
-pub struct PolicyDriver {
-    actions: PolicyActions,
-    guard: StallGuard,
-}
-
-impl PolicyDriver {
-    pub fn new(actions: PolicyActions) -> Self {
-        PolicyDriver {
-            actions,
-            guard: StallGuard::default(),
-        }
-    }
-
-    pub fn actions(&self) -> &PolicyActions {
-        &self.actions
-    }
-
-    /// How many steps the stall guard has flown in this mission.
-    pub fn rescue_steps(&self) -> u64 {
-        self.guard.rescue_steps
-    }
-
-    /// The planner action for the policy's raw action `raw` at `input`.
-    pub fn act(&mut self, raw: &[f64; ACTION_DIM], input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
-        let payload = input.params.payload_bits;
-        if self.actions.auto_return && all_gus_finished(input.delivered_bits, payload) {
-            return fly_towards(input.state, &input.params.start_enu_m, input.params);
-        }
-        if let Some(stall_s) = self.actions.stall_rescue_s
-            && let Some(a) = self.guard.step(stall_s, input)
-        {
-            return a;
-        }
-        self.actions.to_planner_action_from(
-            raw,
-            input.state,
-            input.commanded_vel_enu_mps,
-            input.params,
-        )
-    }
-
-    /// Brakes for the fence by the supervisor's margin and lag from now on, if the card's rule
-    /// is the keep-out (a policy trained with the discrete rule keeps it).
-    pub fn supervised_by(&mut self, keep_out: FenceKeepOut) {
-        if self.actions.fence_keep_out.is_some() {
-            self.actions.fence_keep_out = Some(keep_out);
-        }
-    }
-}
-
-/// The stall guard of [`PolicyActions::stall_rescue_s`]. Its target is the GU the observation
-/// points at ([`target_gu`] under the observation's rule); only data to it counts as progress.
-#[derive(Debug, Clone, Default)]
-pub struct StallGuard {
-    target: Option<usize>,
-    /// The target's acknowledged bits at the last step.
-    last_bits: f64,
-    slow_idle_s: f64,
-    engaged: bool,
-    last_t_s: f64,
-    rescue_steps: u64,
-}
-
-impl StallGuard {
-    /// The rescue action, if the guard flies this step.
-    fn step(&mut self, stall_s: f64, input: &PlannerInput<'_>) -> Option<[f64; ACTION_DIM]> {
-        if input.t_s < self.last_t_s {
-            *self = StallGuard::default();
-        }
-        let dt = input.params.dt_s;
-        self.last_t_s = input.t_s;
-        let p = input.params;
-        let target = target_gu(
-            &input.state.pos_enu_m,
-            input.gus_enu_m,
-            input.delivered_bits,
-            p.payload_bits,
-            input.visit_rank,
-        );
-        let Some((i, _)) = target else {
-            self.target = None;
-            return None;
-        };
-        let bits = input.delivered_bits[i];
-        if self.target != Some(i) || bits > self.last_bits {
-            // A new target, or data flowing: the policy has it in hand.
-            self.target = Some(i);
-            self.slow_idle_s = 0.0;
-            self.engaged = false;
-        } else if input.state.speed_mps < p.limits.v_max_mps / 5.0 {
-            self.slow_idle_s += dt;
-        } else if !self.engaged {
-            self.slow_idle_s = 0.0;
-        }
-        self.last_bits = bits;
-        if self.slow_idle_s >= stall_s - 1e-9 {
-            self.engaged = true;
-        }
-        if !self.engaged {
-            return None;
-        }
-        self.rescue_steps += 1;
-        let g = input.gus_enu_m[i];
-        let above = Vector3::new(g.x, g.y, p.fence.min_enu_m[2]);
-        Some(fly_towards(input.state, &above, p))
-    }
 }
 
 #[cfg(test)]

@@ -118,7 +118,7 @@ pub struct PolicyCard {
     pub action_low: Vec<f64>,
     pub action_high: Vec<f64>,
     /// How the actions are read and what a fixed rule flies instead
-    /// ([`crate::policy_actions::PolicyDriver`]).
+    /// ([`crate::policy_driver::PolicyDriver`]).
     pub actions: PolicyActions,
     /// The planning channel it was trained with: `a2g`, or `ckm:<file>` with the CKM's file name.
     pub channel: String,
@@ -235,6 +235,14 @@ impl PolicyCard {
             return Err(PolicyCardError::Field {
                 field: "actions.stall_rescue_s",
                 msg: format!("{s}, expected a positive number of seconds"),
+            });
+        }
+        if let Some(m) = self.actions.early_return_margin_db
+            && !(m.is_finite() && m >= 0.0)
+        {
+            return Err(PolicyCardError::Field {
+                field: "actions.early_return_margin_db",
+                msg: format!("{m}, expected a finite margin ≥ 0 dB"),
             });
         }
         if let Some(k) = self.actions.fence_keep_out {
@@ -376,6 +384,13 @@ mod tests {
         let e = v.validate().expect_err("zero stall time").to_string();
         assert!(
             e.contains("stall_rescue_s") && e.contains("positive"),
+            "{e}"
+        );
+        let mut v = c.clone();
+        v.actions.early_return_margin_db = Some(-3.0);
+        let e = v.validate().expect_err("negative margin").to_string();
+        assert!(
+            e.contains("early_return_margin_db") && e.contains("-3"),
             "{e}"
         );
         let mut v = c.clone();

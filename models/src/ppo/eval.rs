@@ -7,7 +7,7 @@ use planner::channel::ChannelModel;
 use planner::env::{EnvError, MissionEnv};
 use planner::mission::ACTION_DIM;
 use planner::mission::{Planner, PlannerInput, TargetRule};
-use planner::policy_actions::PolicyDriver;
+use planner::policy_driver::PolicyDriver;
 use planner::rollout::run_mission;
 
 use super::config::PpoConfig;

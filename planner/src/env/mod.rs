@@ -24,22 +24,25 @@
 //! # Learned policies ([`PolicyActions`])
 //! A policy's action is read the planner way (absolute heading; the policy flies home itself)
 //! unless the environment is built [`MissionEnv::with_policy_actions`]: then a1 turns the heading
-//! relative to the current one, and with `auto_return` the episode ends once every payload is in,
-//! charged the shortest return time, because a fixed rule flies the return leg
-//! ([`PolicyDriver`] in evaluation, the onboard controller in flight).
+//! relative to the current one, and with `auto_return` the episode ends once every payload is in
+//! (with `early_return_margin_db`, once the planning channel predicts that the flight home delivers the
+//! rest, which is credited: [`crate::homeward`]), charged the shortest return time, because a
+//! fixed rule flies the return leg ([`PolicyDriver`] in evaluation, the onboard controller in
+//! flight).
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
 use crate::a2g::elevation_deg;
 use crate::channel::ChannelModel;
-use crate::kinematics::{KinematicCommand, UavState, min_travel_time_s, step};
+use crate::kinematics::{UavState, min_travel_time_s};
 use crate::mission::{
     ACTION_DIM, MissionParams, PhysicalAction, PlannerInput, TargetRule, all_gus_finished,
-    deliver_step, gu_finished, is_home, map_action, remaining_bits, target_gu,
+    deliver_step, fly_action, gu_finished, is_home, remaining_bits, target_gu,
 };
 use crate::obs::{ObsInput, ObsSpec, build_observation};
-use crate::policy_actions::{PolicyActions, PolicyDriver};
+use crate::policy_actions::PolicyActions;
+use crate::policy_driver::PolicyDriver;
 use crate::reward::{RewardTerms, RewardWeights, potential, step_reward};
 use crate::seed::splitmix64;
 use crate::shadowing::ShadowingField;
@@ -323,6 +326,7 @@ impl<C: ChannelModel> MissionEnv<C> {
             params: &self.params,
             commanded_vel_enu_mps: None,
             visit_rank: &self.visit_rank,
+            way_home: Some((&self.channel, self.cfg.return_radius_m)),
         }
     }
 
@@ -421,30 +425,13 @@ impl<C: ChannelModel> MissionEnv<C> {
                     params: &self.params,
                     commanded_vel_enu_mps: None,
                     visit_rank: &self.visit_rank,
+                    way_home: Some((&self.channel, self.cfg.return_radius_m)),
                 },
             ),
             None => a,
         };
-        let act = map_action(
-            &action,
-            p.limits.v_max_mps,
-            p.p_max_dbm,
-            self.cfg.power_range_db,
-        );
         let phi_before = self.potential(self.target());
-        let accel = (act.speed_mps - self.state.speed_mps) / p.dt_s;
-        let out = step(
-            &self.state,
-            &KinematicCommand {
-                accel_mps2: accel,
-                roll_rad: 0.0,
-                pitch_rad: act.pitch_rad,
-                yaw_rad: act.heading_rad,
-            },
-            &p.limits,
-            &p.fence,
-            p.dt_s,
-        );
+        let (act, out) = fly_action(&self.state, &action, p, self.cfg.power_range_db);
         self.state = out.state;
         self.t_s += p.dt_s;
         self.last_tx_dbm = act.tx_power_dbm;
@@ -491,11 +478,27 @@ impl<C: ChannelModel> MissionEnv<C> {
             .is_some_and(|(i, _)| elevation_deg(&pos, &self.gus[i]) < w.elevation_threshold_deg);
         let all = all_gus_finished(&self.delivered, p.payload_bits);
         let home = is_home(&pos, &p.start_enu_m, self.cfg.return_radius_m);
-        let auto_return = self
-            .policy_actions
-            .as_ref()
-            .is_some_and(|d| d.actions().auto_return);
-        let terminated = all && (home || auto_return);
+        // With the return left to a fixed rule, the episode ends where that rule takes over.
+        let hand_over = self.policy_actions.as_ref().is_some_and(|d| {
+            d.actions().returns_home(&PlannerInput {
+                obs: &[],
+                state: &self.state,
+                t_s: self.t_s,
+                gus_enu_m: &self.gus,
+                delivered_bits: &self.delivered,
+                params: &self.params,
+                commanded_vel_enu_mps: None,
+                visit_rank: &self.visit_rank,
+                way_home: Some((&self.channel, self.cfg.return_radius_m)),
+            })
+        });
+        let terminated = (all && home) || hand_over;
+        // An early hand-over leaves data to the way home: credit it as delivered there.
+        let credited_bits = if terminated && !all {
+            (0..n).map(|i| self.remaining(i)).sum::<f64>()
+        } else {
+            0.0
+        };
         let truncated = !terminated && self.t_s >= p.t_max_s - 1e-9;
         // Φ = 0 in the success state, so the completion bonus is the whole reward for finishing.
         let phi_after = if terminated {
@@ -518,7 +521,7 @@ impl<C: ChannelModel> MissionEnv<C> {
             &RewardTerms {
                 dt_s: p.dt_s,
                 fence_contact: out.fence_contact,
-                delivered_bits: delivered_now.iter().sum::<f64>(),
+                delivered_bits: delivered_now.iter().sum::<f64>() + credited_bits,
                 payload_bits: p.payload_bits,
                 low_elevation,
                 phi_before,

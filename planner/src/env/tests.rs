@@ -2,6 +2,7 @@
 use super::*;
 use crate::a2g::{A2gParams, fspl_db};
 use crate::channel::A2gChannel;
+use crate::mission::map_action;
 use crate::scenario::Scenario;
 use proptest::prelude::*;
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -335,6 +336,7 @@ fn relative_heading_turns_from_the_current_heading_across_the_seam() {
         fence_keep_out: PolicyActions::default().fence_keep_out,
         feasible_accel: false,
         stall_rescue_s: None,
+        early_return_margin_db: None,
     };
     let p = MissionParams::from_world(&Scenario::paper().build().expect("world"));
     let at = |yaw_rad: f64| UavState {
@@ -582,4 +584,61 @@ fn the_tour_target_is_planned_at_reset_and_is_what_the_target_features_point_at(
     env.set_target_rule(TargetRule::Nearest);
     assert!(env.visit_rank().is_empty());
     assert_eq!(env.spec().target_rule(), Some(TargetRule::Nearest));
+}
+
+#[test]
+fn the_early_return_ends_the_episode_where_the_way_home_delivers_the_rest_and_credits_it() {
+    use crate::homeward::way_home_finishes;
+    let payload = 100e6;
+    let pa = PolicyActions {
+        early_return_margin_db: Some(3.0),
+        stall_rescue_s: None,
+        ..PolicyActions::default()
+    };
+    // Out east at full speed over a GU 100 m from the start (a1 = 0 keeps the heading).
+    let east = [1.0, 0.0, 0.0, 1.0];
+    let env_with = |early: Option<f64>, data_per_payload: f64| {
+        let mut env = fspl_env([100.0, 0.0], payload).with_policy_actions(PolicyActions {
+            early_return_margin_db: early,
+            ..pa
+        });
+        env.cfg.reward.data_per_payload = data_per_payload;
+        env
+    };
+    let (mut early, mut doubled, mut late) = (
+        env_with(Some(3.0), 1.0),
+        env_with(Some(3.0), 2.0),
+        env_with(None, 1.0),
+    );
+    let mut ended = false;
+    for _ in 0..60 {
+        let (te, td, tl) = (
+            early.step(&east).expect("step"),
+            doubled.step(&east).expect("step"),
+            late.step(&east).expect("step"),
+        );
+        assert_eq!(early.delivered_bits(), late.delivered_bits());
+        let p = early.params().clone();
+        let finishes = way_home_finishes(
+            &p,
+            early.state(),
+            early.gus(),
+            early.delivered_bits(),
+            early.channel(),
+            3.0,
+            early.config().return_radius_m,
+        );
+        assert_eq!(te.terminated, finishes, "at {:?}", early.state().pos_enu_m);
+        if te.terminated {
+            let rest = remaining_bits(early.delivered_bits()[0], payload);
+            assert!(rest > 1e6, "ended with {rest} bits left to the way home");
+            assert!(!tl.terminated, "without the early return it flies on");
+            // The data term of the last step counts this step's bits and the credited rest.
+            let data = te.info.delivered_bits[0] + rest;
+            assert!(((td.reward - te.reward) - data / payload).abs() < 1e-9);
+            ended = true;
+            break;
+        }
+    }
+    assert!(ended, "the way home never sufficed");
 }

@@ -92,6 +92,13 @@ struct PpoArgs {
     /// is flown straight to the start at V_max, as onboard, and training episodes end there).
     #[arg(long)]
     policy_flies_home: bool,
+    /// Hand the mission to the return leg as soon as the planning channel, its loss raised by
+    /// this margin (dB), predicts that the flight home without hovering delivers the rest of
+    /// every payload (with at most two GUs unfinished), not only once every payload is in;
+    /// asked each step again, in training, in evaluation and onboard. Training episodes end
+    /// there, credited the predicted rest. Off if omitted.
+    #[arg(long, conflicts_with = "policy_flies_home")]
+    early_return_margin_db: Option<f64>,
     /// σ of the planning channel's error in training, dB: delivery is decided by the planning
     /// loss plus a correlated random field of this deviation (40 m over the GU, 120 m over the
     /// UAV), drawn anew each episode, so the policy learns to act on the association it observes
@@ -164,6 +171,11 @@ impl PpoArgs {
         {
             bail!("--model-error-db {db} is out of range: use 0 (off) or more dB");
         }
+        if let Some(db) = self.early_return_margin_db
+            && !(db >= 0.0 && db.is_finite())
+        {
+            bail!("--early-return-margin-db {db} is out of range: use 0 or more dB");
+        }
         if !(self.stall_rescue_s >= 0.0 && self.stall_rescue_s.is_finite()) {
             bail!(
                 "--stall-rescue-s {} is out of range: use 0 (off) or more seconds",
@@ -217,6 +229,7 @@ impl PpoArgs {
                 fence_keep_out: (!self.discrete_fence).then_some(FenceKeepOut::ONBOARD),
                 feasible_accel: !self.speed_only_accel,
                 stall_rescue_s: (self.stall_rescue_s > 0.0).then_some(self.stall_rescue_s),
+                early_return_margin_db: self.early_return_margin_db,
             },
             model_error_db: self
                 .model_error_db

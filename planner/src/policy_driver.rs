@@ -1,0 +1,186 @@
+//! The runner of a learned policy's actions ([`PolicyDriver`]): what [`PolicyActions`] records,
+//! applied step by step, and the stall guard ([`StallGuard`]), the one stateful rule.
+
+use nalgebra::Vector3;
+
+use crate::kinematics::FenceKeepOut;
+use crate::manoeuvre::fly_towards;
+use crate::mission::{ACTION_DIM, PlannerInput, target_gu};
+use crate::policy_actions::PolicyActions;
+
+/// Runs a learned policy's raw actions under its [`PolicyActions`]: relative heading made
+/// absolute, fence braking, the stall guard, and with `auto_return` the return leg flown by
+/// [`crate::manoeuvre::fly_towards`] once every payload is acknowledged (with `early_return_margin_db`,
+/// once the way home is predicted to deliver the rest), as the onboard controller does. The one
+/// place this happens, for the training environment, tract onboard and in evaluation, and burn in
+/// validation; one driver per mission (it resets itself when the mission clock goes back).
+#[derive(Debug, Clone)]
+pub struct PolicyDriver {
+    actions: PolicyActions,
+    guard: StallGuard,
+}
+
+impl PolicyDriver {
+    pub fn new(actions: PolicyActions) -> Self {
+        PolicyDriver {
+            actions,
+            guard: StallGuard::default(),
+        }
+    }
+
+    pub fn actions(&self) -> &PolicyActions {
+        &self.actions
+    }
+
+    /// How many steps the stall guard has flown in this mission.
+    pub fn rescue_steps(&self) -> u64 {
+        self.guard.rescue_steps
+    }
+
+    /// The planner action for the policy's raw action `raw` at `input`.
+    pub fn act(&mut self, raw: &[f64; ACTION_DIM], input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
+        if self.actions.returns_home(input) {
+            return fly_towards(input.state, &input.params.start_enu_m, input.params);
+        }
+        if let Some(stall_s) = self.actions.stall_rescue_s
+            && let Some(a) = self.guard.step(stall_s, input)
+        {
+            return a;
+        }
+        self.actions.to_planner_action_from(
+            raw,
+            input.state,
+            input.commanded_vel_enu_mps,
+            input.params,
+        )
+    }
+
+    /// Brakes for the fence by the supervisor's margin and lag from now on, if the card's rule
+    /// is the keep-out (a policy trained with the discrete rule keeps it).
+    pub fn supervised_by(&mut self, keep_out: FenceKeepOut) {
+        if self.actions.fence_keep_out.is_some() {
+            self.actions.fence_keep_out = Some(keep_out);
+        }
+    }
+}
+
+/// The stall guard of [`PolicyActions::stall_rescue_s`]. Its target is the GU the observation
+/// points at ([`target_gu`] under the observation's rule); only data to it counts as progress.
+#[derive(Debug, Clone, Default)]
+pub struct StallGuard {
+    target: Option<usize>,
+    /// The target's acknowledged bits at the last step.
+    last_bits: f64,
+    slow_idle_s: f64,
+    engaged: bool,
+    last_t_s: f64,
+    rescue_steps: u64,
+}
+
+impl StallGuard {
+    /// The rescue action, if the guard flies this step.
+    fn step(&mut self, stall_s: f64, input: &PlannerInput<'_>) -> Option<[f64; ACTION_DIM]> {
+        if input.t_s < self.last_t_s {
+            *self = StallGuard::default();
+        }
+        let dt = input.params.dt_s;
+        self.last_t_s = input.t_s;
+        let p = input.params;
+        let target = target_gu(
+            &input.state.pos_enu_m,
+            input.gus_enu_m,
+            input.delivered_bits,
+            p.payload_bits,
+            input.visit_rank,
+        );
+        let Some((i, _)) = target else {
+            self.target = None;
+            return None;
+        };
+        let bits = input.delivered_bits[i];
+        if self.target != Some(i) || bits > self.last_bits {
+            // A new target, or data flowing: the policy has it in hand.
+            self.target = Some(i);
+            self.slow_idle_s = 0.0;
+            self.engaged = false;
+        } else if input.state.speed_mps < p.limits.v_max_mps / 5.0 {
+            self.slow_idle_s += dt;
+        } else if !self.engaged {
+            self.slow_idle_s = 0.0;
+        }
+        self.last_bits = bits;
+        if self.slow_idle_s >= stall_s - 1e-9 {
+            self.engaged = true;
+        }
+        if !self.engaged {
+            return None;
+        }
+        self.rescue_steps += 1;
+        let g = input.gus_enu_m[i];
+        let above = Vector3::new(g.x, g.y, p.fence.min_enu_m[2]);
+        Some(fly_towards(input.state, &above, p))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::homeward::way_home_finishes;
+    use crate::kinematics::UavState;
+    use crate::mission::MissionParams;
+    use crate::scenario::Scenario;
+
+    /// With the early return the driver flies home exactly where the way home delivers the rest
+    /// (and only then, while GUs are unfinished); without a channel to ask, never.
+    #[test]
+    fn the_early_return_flies_home_where_the_way_home_delivers_the_rest() {
+        let world = Scenario::paper().build().expect("world");
+        let p = MissionParams::from_world(&world);
+        let ch = world.a2g_channel();
+        let gus = [Vector3::new(300.0, 300.0, 1.5)];
+        let state = UavState::at_rest(Vector3::new(800.0, 600.0, 200.0));
+        let actions = PolicyActions {
+            early_return_margin_db: Some(3.0),
+            stall_rescue_s: None,
+            ..PolicyActions::default()
+        };
+        let home = fly_towards(&state, &p.start_enu_m, &p);
+        let raw = [0.3, 0.5, 0.0, 0.2];
+        let mut seen = [false; 2];
+        for missing in [1e5, 1e7, 1e8, 1e9, 1e10] {
+            let delivered = [p.payload_bits - missing];
+            let input = |way_home| PlannerInput {
+                obs: &[],
+                state: &state,
+                t_s: 10.0,
+                gus_enu_m: &gus,
+                delivered_bits: &delivered,
+                params: &p,
+                commanded_vel_enu_mps: None,
+                visit_rank: &[],
+                way_home,
+            };
+            let finishes = way_home_finishes(&p, &state, &gus, &delivered, &ch, 3.0, 25.0);
+            seen[usize::from(finishes)] = true;
+            let mut driver = PolicyDriver::new(actions);
+            let a = driver.act(&raw, &input(Some((&ch, 25.0))));
+            assert_eq!(a == home, finishes, "missing {missing} bits");
+            let mut driver = PolicyDriver::new(actions);
+            assert_ne!(
+                driver.act(&raw, &input(None)),
+                home,
+                "no channel: the policy flies"
+            );
+            let mut off = PolicyDriver::new(PolicyActions {
+                early_return_margin_db: None,
+                ..actions
+            });
+            assert_ne!(
+                off.act(&raw, &input(Some((&ch, 25.0)))),
+                home,
+                "off: the policy flies"
+            );
+        }
+        assert_eq!(seen, [true, true], "both answers occur");
+    }
+}
