@@ -5,7 +5,8 @@
 //! batched call for every GU) for the loss at the current position, builds the same observation
 //! the training environment builds ([`planner::obs::build_observation`]), asks the planner for an
 //! action in [−1, 1]^4 and turns speed + heading + pitch into a velocity through the DCM
-//! (`v = C_BN·(V, 0, 0)`). Once every GU has its payload it flies back to the start
+//! (`v = C_BN·(V, 0, 0)`). Once every GU has its payload (or, for a policy with the early
+//! return, once the way home is predicted to deliver the rest) it flies back to the start
 //! ([`MissionController::home_target`], [`planner::manoeuvre::fly_towards`], braked the
 //! supervisor's way) and reports `Arrived` once back at the start
 //! ([`planner::mission::is_home`]) and slower than [`ARRIVED_MAX_SPEED_MPS`].
@@ -34,7 +35,8 @@ use crate::supervisor::Setpoint;
 pub enum Phase {
     /// Delivering payloads: the planner flies.
     Serving,
-    /// Every payload delivered (or T_max reached): flying back to the start.
+    /// Every payload delivered (or T_max reached, or a learned policy's early return: the way
+    /// home is predicted to deliver the rest): flying back to the start.
     Returning,
     /// Back within the return radius.
     Arrived,
@@ -280,8 +282,27 @@ impl MissionController {
             &self.params.start_enu_m,
             self.env.return_radius_m,
         );
-        if self.phase == Phase::Serving && (all_done || view.t_s >= self.params.t_max_s) {
+        let timed_out = view.t_s >= self.params.t_max_s;
+        // A learned policy's early return: the way home is predicted to deliver the rest. Asked
+        // again on the way, so the policy gets the mission back where the data falls short
+        // (and at the start, where there is no way home left to deliver on).
+        let early = !all_done
+            && !timed_out
+            && self.planner.returns_home(&PlannerInput {
+                obs: &[],
+                state: &state,
+                t_s: view.t_s,
+                gus_enu_m: &self.gus,
+                delivered_bits: &self.delivered,
+                params: &self.params,
+                commanded_vel_enu_mps: self.commanded_vel_enu_mps,
+                visit_rank: &self.visit_rank,
+                way_home: Some((self.channel.as_ref(), self.env.return_radius_m)),
+            });
+        if self.phase == Phase::Serving && (all_done || timed_out || early) {
             self.phase = Phase::Returning;
+        } else if self.phase == Phase::Returning && !(all_done || timed_out || early) {
+            self.phase = Phase::Serving;
         }
         if self.phase == Phase::Returning && home && view.vel_enu_mps.norm() < ARRIVED_MAX_SPEED_MPS
         {
@@ -461,6 +482,86 @@ mod tests {
         });
         let got = seen.lock().expect("lock").clone();
         assert_eq!(got, observe(&gus, TargetRule::Tour));
+    }
+
+    /// A planner that keeps what it was given to rehearse the way home with.
+    struct WayHomeRecorder(Arc<std::sync::Mutex<Option<(String, f64)>>>);
+
+    impl Planner for WayHomeRecorder {
+        fn name(&self) -> &str {
+            "way-home-recorder"
+        }
+        fn act(&mut self, i: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
+            if let Ok(mut seen) = self.0.lock() {
+                *seen = i.way_home.map(|(c, r)| (c.name().to_owned(), r));
+            }
+            [-1.0, 0.0, 0.0, 1.0]
+        }
+    }
+
+    /// The early return asks the onboard CKM with the mission's return radius, as in training.
+    #[test]
+    fn the_planner_may_rehearse_the_way_home_with_the_onboard_channel() {
+        let (c, p) = controller();
+        let seen = Arc::new(std::sync::Mutex::new(None));
+        let mut c = MissionController {
+            planner: Box::new(WayHomeRecorder(seen.clone())),
+            ..c
+        };
+        c.step(&VehicleView {
+            t_s: 0.0,
+            pos_enu_m: p.start_enu_m,
+            vel_enu_mps: Vector3::zeros(),
+        });
+        let radius_m = c.env.return_radius_m;
+        assert_eq!(*seen.lock().expect("lock"), Some(("a2g".into(), radius_m)));
+    }
+
+    /// A planner whose early return is switched from outside.
+    struct Early(Arc<std::sync::atomic::AtomicBool>);
+
+    impl Planner for Early {
+        fn name(&self) -> &str {
+            "early"
+        }
+        fn act(&mut self, _: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
+            [0.0, 0.0, 0.0, 1.0]
+        }
+        fn returns_home(&self, _: &PlannerInput<'_>) -> bool {
+            self.0.load(std::sync::atomic::Ordering::Relaxed)
+        }
+    }
+
+    /// The early return flies the controller's own way home, and gives the mission back to the
+    /// planner when the prediction no longer holds (never at the start with data missing).
+    #[test]
+    fn the_early_return_flies_home_and_gives_the_mission_back_when_it_falls_short() {
+        let (c, p) = controller();
+        let flag = Arc::new(std::sync::atomic::AtomicBool::new(false));
+        let mut c = MissionController {
+            planner: Box::new(Early(flag.clone())),
+            ..c
+        };
+        let away = Vector3::new(600.0, 400.0, 200.0);
+        let mut step = |early: bool, t_s: f64| {
+            flag.store(early, std::sync::atomic::Ordering::Relaxed);
+            c.step(&VehicleView {
+                t_s,
+                pos_enu_m: away,
+                vel_enu_mps: Vector3::zeros(),
+            })
+        };
+        assert_eq!(step(false, 0.0).phase, Phase::Serving);
+        let out = step(true, 1.0);
+        assert_eq!(out.phase, Phase::Returning);
+        assert_ne!(
+            out.action,
+            [0.0, 0.0, 0.0, 1.0],
+            "the way home, not the planner"
+        );
+        assert!(out.setpoint.vel_enu_mps.dot(&(p.start_enu_m - away)) > 0.0);
+        assert_eq!(step(true, 2.0).phase, Phase::Returning);
+        assert_eq!(step(false, 3.0).phase, Phase::Serving);
     }
 
     #[test]

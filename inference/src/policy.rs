@@ -126,6 +126,10 @@ impl Planner for PolicyModel {
         self.driver.rescue_steps()
     }
 
+    fn returns_home(&self, input: &planner::mission::PlannerInput<'_>) -> bool {
+        self.driver.actions().returns_home(input)
+    }
+
     /// The card's (a validated card's observation version names one).
     fn target_rule(&self) -> Option<planner::mission::TargetRule> {
         self.card.obs_spec.target_rule()

@@ -308,6 +308,13 @@ pub trait Planner: Send {
         None
     }
 
+    /// Whether a fixed rule flies the way home at `input` instead of the planner (a learned
+    /// policy's automatic or early return, by its card); the onboard controller flies its own
+    /// return phase then. `false` for planners that fly home themselves.
+    fn returns_home(&self, _input: &PlannerInput<'_>) -> bool {
+        false
+    }
+
     /// Steps of this mission that a fixed rule flew instead of the planner's own decision (a
     /// learned policy's stall guard); 0 for planners without one.
     fn rescue_steps(&self) -> u64 {
