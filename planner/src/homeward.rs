@@ -2,9 +2,9 @@
 //! GU still needs? ([`way_home_finishes`]). The closed-tour planner wins its time this way, by
 //! hovering only for what the way back will not deliver
 //! ([`crate::planners::closed_tour`]); a learned policy with
-//! [`crate::policy_actions::PolicyActions::early_return_margin_db`] hands the mission to the return leg
-//! as soon as this holds, in training, in evaluation and onboard, asked each step again (so a
-//! channel that delivers less than predicted gives the mission back to the policy).
+//! [`crate::policy_actions::PolicyActions::early_return_margin_db`] hands the mission to the
+//! return leg as soon as this holds, in training, in evaluation and onboard, asked each step
+//! again (so a channel that delivers less than predicted gives the mission back to the policy).
 
 use nalgebra::Vector3;
 
@@ -19,9 +19,10 @@ use crate::mission::{MissionParams, deliver_step, fly_action, is_home, remaining
 pub const MAX_GUS: usize = 2;
 
 /// Whether flying home from `state` by [`fly_towards`] (full power, the mission's kinematics)
-/// until within `return_radius_m` of the start delivers, under `channel` with its loss raised by
-/// `margin_db` and the delivery rule ([`deliver_step`]), the rest of every unfinished GU's payload. True when nothing is left;
-/// false with more than [`MAX_GUS`] unfinished GUs, or at the start with data left.
+/// until within `return_radius_m` of the start delivers, under `channel` with its loss raised
+/// by `margin_db` and the delivery rule ([`deliver_step`]), the rest of every unfinished GU's
+/// payload. True when nothing is left; false with more than [`MAX_GUS`] unfinished GUs, or at
+/// the start with data left.
 pub fn way_home_finishes(
     params: &MissionParams,
     state: &UavState,
