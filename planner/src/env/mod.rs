@@ -413,21 +413,13 @@ impl<C: ChannelModel> MissionEnv<C> {
         for (a, v) in a.iter_mut().zip(action) {
             *a = *v;
         }
-        let action = match &mut self.policy_actions {
-            Some(driver) => driver.act(
-                &a,
-                &PlannerInput {
-                    obs: &[],
-                    state: &self.state,
-                    t_s: self.t_s,
-                    gus_enu_m: &self.gus,
-                    delivered_bits: &self.delivered,
-                    params: &self.params,
-                    commanded_vel_enu_mps: None,
-                    visit_rank: &self.visit_rank,
-                    way_home: Some((&self.channel, self.cfg.return_radius_m)),
-                },
-            ),
+        // The driver is taken out while it reads the environment's own planner input.
+        let action = match self.policy_actions.take() {
+            Some(mut driver) => {
+                let act = driver.act(&a, &self.planner_input(&[]));
+                self.policy_actions = Some(driver);
+                act
+            }
             None => a,
         };
         let phi_before = self.potential(self.target());
@@ -479,19 +471,10 @@ impl<C: ChannelModel> MissionEnv<C> {
         let all = all_gus_finished(&self.delivered, p.payload_bits);
         let home = is_home(&pos, &p.start_enu_m, self.cfg.return_radius_m);
         // With the return left to a fixed rule, the episode ends where that rule takes over.
-        let hand_over = self.policy_actions.as_ref().is_some_and(|d| {
-            d.actions().returns_home(&PlannerInput {
-                obs: &[],
-                state: &self.state,
-                t_s: self.t_s,
-                gus_enu_m: &self.gus,
-                delivered_bits: &self.delivered,
-                params: &self.params,
-                commanded_vel_enu_mps: None,
-                visit_rank: &self.visit_rank,
-                way_home: Some((&self.channel, self.cfg.return_radius_m)),
-            })
-        });
+        let hand_over = self
+            .policy_actions
+            .as_ref()
+            .is_some_and(|d| d.actions().returns_home(&self.planner_input(&[])));
         let terminated = (all && home) || hand_over;
         // An early hand-over leaves data to the way home: credit it as delivered there.
         let credited_bits = if terminated && !all {
