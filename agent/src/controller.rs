@@ -200,6 +200,11 @@ impl MissionController {
         self.last_progress_s.fill(t_s.max(0.0));
     }
 
+    /// The planner's name.
+    pub fn planner_name(&self) -> &str {
+        self.planner.name()
+    }
+
     pub fn gus(&self) -> &[Vector3<f64>] {
         &self.gus
     }
@@ -283,22 +288,23 @@ impl MissionController {
             self.env.return_radius_m,
         );
         let timed_out = view.t_s >= self.params.t_max_s;
+        // What the planner is given this step; the observation is filled in only if it flies.
+        let input = PlannerInput {
+            obs: &[],
+            state: &state,
+            t_s: view.t_s,
+            gus_enu_m: &self.gus,
+            delivered_bits: &self.delivered,
+            params: &self.params,
+            commanded_vel_enu_mps: self.commanded_vel_enu_mps,
+            visit_rank: &self.visit_rank,
+            way_home: Some((self.channel.as_ref(), self.env.return_radius_m)),
+        };
         // A learned policy's early return: the way home is predicted to deliver the rest. Asked
         // again on the way, so the policy gets the mission back where the data falls short
-        // (and at the start, where there is no way home left to deliver on).
-        let early = !all_done
-            && !timed_out
-            && self.planner.returns_home(&PlannerInput {
-                obs: &[],
-                state: &state,
-                t_s: view.t_s,
-                gus_enu_m: &self.gus,
-                delivered_bits: &self.delivered,
-                params: &self.params,
-                commanded_vel_enu_mps: self.commanded_vel_enu_mps,
-                visit_rank: &self.visit_rank,
-                way_home: Some((self.channel.as_ref(), self.env.return_radius_m)),
-            });
+        // (and at the start, where there is no way home left to deliver on). The one place
+        // onboard this is asked: the planner's own `act` does not ask again.
+        let early = !all_done && !timed_out && self.planner.returns_home(&input);
         if self.phase == Phase::Serving && (all_done || timed_out || early) {
             self.phase = Phase::Returning;
         } else if self.phase == Phase::Returning && !(all_done || timed_out || early) {
@@ -328,14 +334,7 @@ impl MissionController {
                 );
                 self.planner.act(&PlannerInput {
                     obs: &self.obs,
-                    state: &state,
-                    t_s: view.t_s,
-                    gus_enu_m: &self.gus,
-                    delivered_bits: &self.delivered,
-                    params: &self.params,
-                    commanded_vel_enu_mps: self.commanded_vel_enu_mps,
-                    visit_rank: &self.visit_rank,
-                    way_home: Some((self.channel.as_ref(), self.env.return_radius_m)),
+                    ..input
                 })
             }
             Phase::Returning => self.return_action(&state),

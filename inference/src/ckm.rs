@@ -6,6 +6,8 @@
 //! format, versions, feature layout), the scene geometry the model was trained for, and the
 //! graph's input names and shapes. Shapes are fixed at load (`[batch, 26]`, `[batch, 1]`) and
 //! the plan is optimised once; calls with more GUs than `batch` run in chunks, fewer are padded.
+//! Links from many UAV positions (a rehearsed flight) fill the same batches
+//! ([`CkmModel::gain_db_links`]).
 
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex};
@@ -173,6 +175,34 @@ impl CkmModel {
         gus_enu_m: &[Vector3<f64>],
         gain_db: &mut [f64],
     ) -> Result<(), CkmError> {
+        self.gain_db_rows(Uavs::One(uav_enu_m), gus_enu_m, gain_db)
+    }
+
+    /// Predicted gains (dB) of each link `k`, from `uavs_enu_m[k]` to `gus_enu_m[k]`: many UAV
+    /// positions in as few tract calls as the batch allows.
+    pub fn gain_db_links(
+        &self,
+        uavs_enu_m: &[Vector3<f64>],
+        gus_enu_m: &[Vector3<f64>],
+        gain_db: &mut [f64],
+    ) -> Result<(), CkmError> {
+        if uavs_enu_m.len() != gus_enu_m.len() || gain_db.len() != gus_enu_m.len() {
+            return Err(CkmError::Run(format!(
+                "{} UAV positions, {} GUs and {} outputs: a link needs one of each",
+                uavs_enu_m.len(),
+                gus_enu_m.len(),
+                gain_db.len()
+            )));
+        }
+        self.gain_db_rows(Uavs::Each(uavs_enu_m), gus_enu_m, gain_db)
+    }
+
+    fn gain_db_rows(
+        &self,
+        uavs: Uavs<'_>,
+        gus_enu_m: &[Vector3<f64>],
+        gain_db: &mut [f64],
+    ) -> Result<(), CkmError> {
         let mut guard = self
             .state
             .lock()
@@ -202,9 +232,11 @@ impl CkmModel {
             .enumerate()
         {
             for (k, gu) in gus.iter().enumerate() {
-                let row = &mut r.features[k * CKM_FEATURES..(k + 1) * CKM_FEATURES];
-                let around = &r.surroundings[r.slots[c * self.batch + k]].1;
-                ckm_features_around(&self.site, spec, gu, around, uav_enu_m, row);
+                let row = c * self.batch + k;
+                let uav_enu_m = uavs.at(row);
+                let features = &mut r.features[k * CKM_FEATURES..(k + 1) * CKM_FEATURES];
+                let around = &r.surroundings[r.slots[row]].1;
+                ckm_features_around(&self.site, spec, gu, around, uav_enu_m, features);
                 r.prior[k] = -self
                     .card
                     .a2g
@@ -242,6 +274,22 @@ impl CkmModel {
     }
 }
 
+/// The UAV end of each row: one position for all, or one per row.
+#[derive(Clone, Copy)]
+enum Uavs<'a> {
+    One(&'a Vector3<f64>),
+    Each(&'a [Vector3<f64>]),
+}
+
+impl<'a> Uavs<'a> {
+    fn at(self, row: usize) -> &'a Vector3<f64> {
+        match self {
+            Uavs::One(p) => p,
+            Uavs::Each(ps) => &ps[row],
+        }
+    }
+}
+
 impl ChannelModel for CkmModel {
     fn name(&self) -> &str {
         &self.name
@@ -262,5 +310,68 @@ impl ChannelModel for CkmModel {
                 loss_db.fill(f64::NAN);
             }
         }
+    }
+    fn loss_db_links(
+        &self,
+        uavs_enu_m: &[Vector3<f64>],
+        gus_enu_m: &[Vector3<f64>],
+        loss_db: &mut [f64],
+    ) {
+        match self.gain_db_links(uavs_enu_m, gus_enu_m, loss_db) {
+            Ok(()) => loss_db.iter_mut().for_each(|l| *l = -*l),
+            Err(e) => {
+                tracing::error!("{e}");
+                loss_db.fill(f64::NAN);
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use planner::scenario::Scenario;
+
+    /// Links from many UAV positions, batched across positions, give what one call per
+    /// position gives; lengths that do not pair up are refused, and the trait's links are the
+    /// negated gains.
+    #[test]
+    fn links_from_many_positions_match_one_call_per_position() {
+        let world = Scenario::paper().build().expect("paper world");
+        let a = &world.scenario.area;
+        let spec = FeatureSpec::new(a.size_m, a.h_min_m, a.h_max_m);
+        let onnx = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("..")
+            .join(DEFAULT_CKM);
+        let ckm = CkmModel::load(&onnx, world.site.clone(), &spec, 4).expect("shipped CKM");
+        let gus = [
+            Vector3::new(120.0, 830.0, 1.5),
+            Vector3::new(640.0, 210.0, 1.5),
+        ];
+        // 9 positions × 2 GUs = 18 links: 5 batches of 4, the last padded.
+        let path: Vec<Vector3<f64>> = (0..9)
+            .map(|k| Vector3::new(900.0 - 80.0 * k as f64, 100.0 + 60.0 * k as f64, 150.0))
+            .collect();
+        let (uavs, ends): (Vec<_>, Vec<_>) = path
+            .iter()
+            .flat_map(|u| gus.iter().map(move |g| (*u, *g)))
+            .unzip();
+        let mut linked = vec![0.0; uavs.len()];
+        ckm.gain_db_links(&uavs, &ends, &mut linked).expect("links");
+        for (k, u) in path.iter().enumerate() {
+            let mut one = [0.0; 2];
+            ckm.gain_db_batch(u, &gus, &mut one).expect("batch");
+            for (j, g) in one.iter().enumerate() {
+                let l = linked[2 * k + j];
+                assert!((l - g).abs() <= 1e-4, "position {k} GU {j}: {l} vs {g} dB");
+            }
+        }
+        let mut loss = vec![0.0; uavs.len()];
+        ckm.loss_db_links(&uavs, &ends, &mut loss);
+        assert!(loss.iter().zip(&linked).all(|(l, g)| *l == -*g));
+        let e = ckm
+            .gain_db_links(&uavs[1..], &ends, &mut linked)
+            .expect_err("unpaired");
+        assert!(e.to_string().contains("17 UAV positions, 18 GUs"), "{e}");
     }
 }

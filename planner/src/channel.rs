@@ -22,6 +22,22 @@ pub trait ChannelModel: Send + Sync {
         gus_enu_m: &[Vector3<f64>],
         loss_db: &mut [f64],
     );
+
+    /// Writes the loss in dB of each link `k`, from `uavs_enu_m[k]` to `gus_enu_m[k]`, into
+    /// `loss_db[k]` (all three the same length): many UAV positions in one call, for a
+    /// rehearsed flight ([`crate::homeward::way_home_finishes`]). The default asks
+    /// [`Self::loss_db_batch`] once per link; a model with a fixed cost per call (the CKM)
+    /// batches them.
+    fn loss_db_links(
+        &self,
+        uavs_enu_m: &[Vector3<f64>],
+        gus_enu_m: &[Vector3<f64>],
+        loss_db: &mut [f64],
+    ) {
+        for ((u, g), l) in uavs_enu_m.iter().zip(gus_enu_m).zip(loss_db.iter_mut()) {
+            self.loss_db_batch(u, std::slice::from_ref(g), std::slice::from_mut(l));
+        }
+    }
 }
 
 /// The probabilistic A2G model of eq. (3) as a channel.
@@ -78,6 +94,15 @@ impl<T: ChannelModel + ?Sized> ChannelModel for Arc<T> {
     ) {
         (**self).loss_db_batch(uav_enu_m, gus_enu_m, loss_db)
     }
+
+    fn loss_db_links(
+        &self,
+        uavs_enu_m: &[Vector3<f64>],
+        gus_enu_m: &[Vector3<f64>],
+        loss_db: &mut [f64],
+    ) {
+        (**self).loss_db_links(uavs_enu_m, gus_enu_m, loss_db)
+    }
 }
 
 impl<T: ChannelModel + ?Sized> ChannelModel for &T {
@@ -92,5 +117,14 @@ impl<T: ChannelModel + ?Sized> ChannelModel for &T {
         loss_db: &mut [f64],
     ) {
         (**self).loss_db_batch(uav_enu_m, gus_enu_m, loss_db)
+    }
+
+    fn loss_db_links(
+        &self,
+        uavs_enu_m: &[Vector3<f64>],
+        gus_enu_m: &[Vector3<f64>],
+        loss_db: &mut [f64],
+    ) {
+        (**self).loss_db_links(uavs_enu_m, gus_enu_m, loss_db)
     }
 }

@@ -14,8 +14,9 @@ use crate::manoeuvre::fly_towards;
 use crate::mission::{MissionParams, deliver_step, fly_action, is_home, remaining_bits};
 
 /// The most unfinished GUs the way home is rehearsed for; with more, the answer is no. The
-/// rehearsal costs one channel call per step home for these GUs only, so the check stays cheap
-/// where it can matter (the last GUs of a mission) and costs nothing before.
+/// rehearsal asks the channel about every step home for these GUs only (one batched call), so
+/// the check stays cheap where it can matter (the last GUs of a mission) and costs nothing
+/// before.
 pub const MAX_GUS: usize = 2;
 
 /// Whether flying home from `state` by [`fly_towards`] (full power, the mission's kinematics)
@@ -41,22 +42,31 @@ pub fn way_home_finishes(
     if unfinished.len() > MAX_GUS {
         return false;
     }
-    // Only the unfinished GUs: finished ones never associate, so they take no share of the band.
-    let gus: Vec<Vector3<f64>> = unfinished.iter().map(|&i| gus_enu_m[i]).collect();
-    let mut delivered: Vec<f64> = unfinished.iter().map(|&i| delivered_bits[i]).collect();
-    let mut loss = vec![0.0; gus.len()];
+    // The flight home does not depend on the channel: fly it first, then ask the channel
+    // about every (position, GU) link of it in one call ([`ChannelModel::loss_db_links`]).
+    let mut path = Vec::new();
     let mut s = *state;
     let max_steps = (params.t_max_s / params.dt_s).ceil() as usize;
-    for _ in 0..max_steps {
-        if is_home(&s.pos_enu_m, &params.start_enu_m, return_radius_m) {
-            return false;
-        }
+    while path.len() < max_steps && !is_home(&s.pos_enu_m, &params.start_enu_m, return_radius_m) {
         let action = fly_towards(&s, &params.start_enu_m, params);
         let (act, out) = fly_action(&s, &action, params, 0.0);
         s = out.state;
-        channel.loss_db_batch(&s.pos_enu_m, &gus, &mut loss);
-        loss.iter_mut().for_each(|l| *l += margin_db);
-        let (_, bits) = deliver_step(params, act.tx_power_dbm, &loss, &delivered);
+        path.push((s.pos_enu_m, act.tx_power_dbm));
+    }
+    // Only the unfinished GUs: finished ones never associate, so they take no share of the band.
+    let gus: Vec<Vector3<f64>> = unfinished.iter().map(|&i| gus_enu_m[i]).collect();
+    let n = gus.len();
+    let uavs: Vec<Vector3<f64>> = path
+        .iter()
+        .flat_map(|(p, _)| std::iter::repeat_n(*p, n))
+        .collect();
+    let ends: Vec<Vector3<f64>> = path.iter().flat_map(|_| gus.iter().copied()).collect();
+    let mut loss = vec![0.0; uavs.len()];
+    channel.loss_db_links(&uavs, &ends, &mut loss);
+    loss.iter_mut().for_each(|l| *l += margin_db);
+    let mut delivered: Vec<f64> = unfinished.iter().map(|&i| delivered_bits[i]).collect();
+    for ((_, tx_power_dbm), loss) in path.iter().zip(loss.chunks(n)) {
+        let (_, bits) = deliver_step(params, *tx_power_dbm, loss, &delivered);
         for (d, b) in delivered.iter_mut().zip(&bits) {
             *d += b;
         }

@@ -9,11 +9,10 @@ use crate::mission::{ACTION_DIM, PlannerInput, target_gu};
 use crate::policy_actions::PolicyActions;
 
 /// Runs a learned policy's raw actions under its [`PolicyActions`]: relative heading made
-/// absolute, fence braking, the stall guard, and with `auto_return` the return leg flown by
-/// [`crate::manoeuvre::fly_towards`] once every payload is acknowledged (with `early_return_margin_db`,
-/// once the way home is predicted to deliver the rest), as the onboard controller does. The one
-/// place this happens, for the training environment, tract onboard and in evaluation, and burn in
-/// validation; one driver per mission (it resets itself when the mission clock goes back).
+/// absolute, fence braking and the stall guard. The one place this happens, for the training
+/// environment, tract onboard and in evaluation, and burn in validation; one driver per mission
+/// (it resets itself when the mission clock goes back). The way home (with `auto_return`) is
+/// the runner's: see [`PolicyDriver::act`].
 #[derive(Debug, Clone)]
 pub struct PolicyDriver {
     actions: PolicyActions,
@@ -37,11 +36,12 @@ impl PolicyDriver {
         self.guard.rescue_steps
     }
 
-    /// The planner action for the policy's raw action `raw` at `input`.
+    /// The planner action for the policy's raw action `raw` at `input`, while the policy flies.
+    /// Whether it does is not asked here: the return rule ([`PolicyActions::returns_home`]) is
+    /// asked once per step by whoever runs the policy (the environment ends the episode there,
+    /// [`crate::rollout::planned_action`] and the onboard controller fly the way home), so the
+    /// way home is not rehearsed twice at one input.
     pub fn act(&mut self, raw: &[f64; ACTION_DIM], input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
-        if self.actions.returns_home(input) {
-            return fly_towards(input.state, &input.params.start_enu_m, input.params);
-        }
         if let Some(stall_s) = self.actions.stall_rescue_s
             && let Some(a) = self.guard.step(stall_s, input)
         {
@@ -119,68 +119,5 @@ impl StallGuard {
         let g = input.gus_enu_m[i];
         let above = Vector3::new(g.x, g.y, p.fence.min_enu_m[2]);
         Some(fly_towards(input.state, &above, p))
-    }
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-    use crate::homeward::way_home_finishes;
-    use crate::kinematics::UavState;
-    use crate::mission::MissionParams;
-    use crate::scenario::Scenario;
-
-    /// With the early return the driver flies home exactly where the way home delivers the rest
-    /// (and only then, while GUs are unfinished); without a channel to ask, never.
-    #[test]
-    fn the_early_return_flies_home_where_the_way_home_delivers_the_rest() {
-        let world = Scenario::paper().build().expect("world");
-        let p = MissionParams::from_world(&world);
-        let ch = world.a2g_channel();
-        let gus = [Vector3::new(300.0, 300.0, 1.5)];
-        let state = UavState::at_rest(Vector3::new(800.0, 600.0, 200.0));
-        let actions = PolicyActions {
-            early_return_margin_db: Some(3.0),
-            stall_rescue_s: None,
-            ..PolicyActions::default()
-        };
-        let home = fly_towards(&state, &p.start_enu_m, &p);
-        let raw = [0.3, 0.5, 0.0, 0.2];
-        let mut seen = [false; 2];
-        for missing in [1e5, 1e7, 1e8, 1e9, 1e10] {
-            let delivered = [p.payload_bits - missing];
-            let input = |way_home| PlannerInput {
-                obs: &[],
-                state: &state,
-                t_s: 10.0,
-                gus_enu_m: &gus,
-                delivered_bits: &delivered,
-                params: &p,
-                commanded_vel_enu_mps: None,
-                visit_rank: &[],
-                way_home,
-            };
-            let finishes = way_home_finishes(&p, &state, &gus, &delivered, &ch, 3.0, 25.0);
-            seen[usize::from(finishes)] = true;
-            let mut driver = PolicyDriver::new(actions);
-            let a = driver.act(&raw, &input(Some((&ch, 25.0))));
-            assert_eq!(a == home, finishes, "missing {missing} bits");
-            let mut driver = PolicyDriver::new(actions);
-            assert_ne!(
-                driver.act(&raw, &input(None)),
-                home,
-                "no channel: the policy flies"
-            );
-            let mut off = PolicyDriver::new(PolicyActions {
-                early_return_margin_db: None,
-                ..actions
-            });
-            assert_ne!(
-                off.act(&raw, &input(Some((&ch, 25.0)))),
-                home,
-                "off: the policy flies"
-            );
-        }
-        assert_eq!(seen, [true, true], "both answers occur");
     }
 }

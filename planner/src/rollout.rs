@@ -5,7 +5,8 @@ use serde::Serialize;
 
 use crate::channel::ChannelModel;
 use crate::env::{EnvError, MissionEnv};
-use crate::mission::Planner;
+use crate::manoeuvre::fly_towards;
+use crate::mission::{ACTION_DIM, Planner, PlannerInput};
 use crate::scenario::World;
 use crate::trajectory::{Trajectory, TrajectoryPoint};
 
@@ -36,6 +37,18 @@ pub fn dry_run(
     run_mission(&mut env, planner)
 }
 
+/// The action flown for `planner` at `input`: the return leg ([`fly_towards`] the start) where
+/// a fixed rule flies it ([`Planner::returns_home`], a learned policy's automatic or early
+/// return), else the planner's own. The onboard controller makes the same choice with its own
+/// braked return phase.
+pub fn planned_action(planner: &mut dyn Planner, input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
+    if planner.returns_home(input) {
+        fly_towards(input.state, &input.params.start_enu_m, input.params)
+    } else {
+        planner.act(input)
+    }
+}
+
 /// Runs `planner` through `env` from its current state until the episode ends, with the
 /// target rule the planner asks for, if it asks ([`Planner::target_rule`]).
 pub fn run_mission<C: ChannelModel>(
@@ -63,7 +76,7 @@ pub fn run_mission<C: ChannelModel>(
     };
     while !env.is_done() {
         env.observe(&mut obs);
-        let action = planner.act(&env.planner_input(&obs));
+        let action = planned_action(planner, &env.planner_input(&obs));
         let tr = env.step(&action)?;
         let s = env.state();
         log.trajectory.points.push(TrajectoryPoint {
@@ -88,8 +101,11 @@ mod tests {
     use super::*;
     use crate::channel::A2gChannel;
     use crate::env::EnvConfig;
-    use crate::manoeuvre::fly_towards;
-    use crate::mission::{ACTION_DIM, PlannerInput};
+    use crate::homeward::way_home_finishes;
+    use crate::kinematics::UavState;
+    use crate::mission::MissionParams;
+    use crate::policy_actions::PolicyActions;
+    use crate::policy_driver::PolicyDriver;
     use crate::scenario::Scenario;
     use nalgebra::Vector3;
 
@@ -142,5 +158,80 @@ mod tests {
             prev = v;
         }
         assert_eq!(log.delivered_bits.len(), log.trajectory.points.len());
+    }
+
+    /// A learned policy as the evaluation runs it: a fixed raw action through its driver.
+    struct Fixed(PolicyDriver, [f64; ACTION_DIM]);
+    impl Planner for Fixed {
+        fn name(&self) -> &str {
+            "fixed"
+        }
+        fn act(&mut self, i: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
+            self.0.act(&self.1, i)
+        }
+        fn returns_home(&self, i: &PlannerInput<'_>) -> bool {
+            self.0.actions().returns_home(i)
+        }
+    }
+
+    /// With the early return the runner flies home exactly where the way home delivers the
+    /// rest (and only then, while GUs are unfinished); without a channel to ask, never; the
+    /// driver itself never does.
+    #[test]
+    fn the_early_return_flies_home_where_the_way_home_delivers_the_rest() {
+        let world = Scenario::paper().build().expect("world");
+        let p = MissionParams::from_world(&world);
+        let ch = world.a2g_channel();
+        let gus = [Vector3::new(300.0, 300.0, 1.5)];
+        let state = UavState::at_rest(Vector3::new(800.0, 600.0, 200.0));
+        let actions = PolicyActions {
+            early_return_margin_db: Some(3.0),
+            stall_rescue_s: None,
+            ..PolicyActions::default()
+        };
+        let home = fly_towards(&state, &p.start_enu_m, &p);
+        let raw = [0.3, 0.5, 0.0, 0.2];
+        let mut seen = [false; 2];
+        for missing in [1e5, 1e7, 1e8, 1e9, 1e10] {
+            let delivered = [p.payload_bits - missing];
+            let input = |way_home| PlannerInput {
+                obs: &[],
+                state: &state,
+                t_s: 10.0,
+                gus_enu_m: &gus,
+                delivered_bits: &delivered,
+                params: &p,
+                commanded_vel_enu_mps: None,
+                visit_rank: &[],
+                way_home,
+            };
+            let finishes = way_home_finishes(&p, &state, &gus, &delivered, &ch, 3.0, 25.0);
+            seen[usize::from(finishes)] = true;
+            let mut policy = Fixed(PolicyDriver::new(actions), raw);
+            let a = planned_action(&mut policy, &input(Some((&ch, 25.0))));
+            assert_eq!(a == home, finishes, "missing {missing} bits");
+            assert_ne!(
+                policy.act(&input(Some((&ch, 25.0)))),
+                home,
+                "the driver flies the policy"
+            );
+            let mut policy = Fixed(PolicyDriver::new(actions), raw);
+            assert_ne!(
+                planned_action(&mut policy, &input(None)),
+                home,
+                "no channel: the policy flies"
+            );
+            let off = PolicyActions {
+                early_return_margin_db: None,
+                ..actions
+            };
+            let mut policy = Fixed(PolicyDriver::new(off), raw);
+            assert_ne!(
+                planned_action(&mut policy, &input(Some((&ch, 25.0)))),
+                home,
+                "off: the policy flies"
+            );
+        }
+        assert_eq!(seen, [true, true], "both answers occur");
     }
 }
