@@ -3,7 +3,9 @@
 //!
 //! - Control step: what the planner task does each step — the CKM for every GU in one batched
 //!   tract call, the observation, the planner, the DCM velocity and the supervisor — timed over
-//!   views taken from a flown trajectory of the scenario.
+//!   views and deliveries taken from a flown trajectory of the scenario, one mission per pass
+//!   (so the last GUs, where a learned policy's early return rehearses the way home, and the
+//!   return leg are timed in their share).
 //! - Stream jitter: a real-time flight of the simulated PX4 (which streams from the start) over
 //!   UDP loopback; the intervals between setpoints as the simulator received them, against the
 //!   nominal period.
@@ -20,7 +22,7 @@ use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::rollout::run_mission;
 use planner::scenario::World;
 
-use crate::controller::{MissionController, VehicleView};
+use crate::controller::{DeliveryReport, MissionController, VehicleView};
 use crate::flavour::Flavour;
 use crate::fly::FlyConfig;
 use crate::link::LinkError;
@@ -91,25 +93,51 @@ pub fn control_step(
     if views.is_empty() {
         return Err(BenchError::NoSteps);
     }
-    let planner = choice.build(world, planning.as_ref())?;
-    let planner_name = planner.name().to_owned();
+    // What the radio reported at each view: the flight's deliveries of the step that ended
+    // there, so the mission progresses as flown (to its last GUs, where a learned policy's
+    // early return rehearses the way home, and to the return leg).
+    let reports: Vec<DeliveryReport> = log
+        .delivered_bits
+        .iter()
+        .zip(&log.associated)
+        .enumerate()
+        .map(|(k, (now, associated))| DeliveryReport {
+            delivered_bits: match k.checked_sub(1).map(|j| &log.delivered_bits[j]) {
+                Some(before) => now.iter().zip(before).map(|(n, b)| n - b).collect(),
+                None => now.clone(),
+            },
+            associated: associated.clone(),
+        })
+        .collect();
     // The flight's supervisor, except that bad outputs never abort the timing run.
     let mut sup = Supervisor::new(SupervisorConfig {
         max_bad_outputs: u32::MAX,
         ..FlyConfig::default().supervisor(&params, &world.scenario.env)
     });
-    let mut ctl = MissionController::new(
-        planner,
-        planning.clone(),
-        params.clone(),
-        world.scenario.env,
-        world.gus_enu_m.clone(),
-    )
-    .with_keep_out(keep_out_of(sup.config()));
+    // One mission per pass over the views, each with a new planner and controller (built
+    // outside the timing), so every phase is timed in its share of a mission: the serving
+    // steps and the early return's rehearsals of the way home, not only the return leg that a
+    // finished mission would repeat.
+    let mission = |sup: &Supervisor| -> Result<MissionController, BenchError> {
+        Ok(MissionController::new(
+            choice.build(world, planning.as_ref())?,
+            planning.clone(),
+            params.clone(),
+            world.scenario.env,
+            world.gus_enu_m.clone(),
+        )
+        .with_keep_out(keep_out_of(sup.config())))
+    };
+    let mut ctl = mission(&sup)?;
+    let planner_name = ctl.planner_name().to_owned();
     let mut loss = vec![0.0; world.gus_enu_m.len()];
     let (mut step_us, mut channel_us) = (vec![], vec![]);
     for k in 0..steps + 20 {
+        if k > 0 && k % views.len() == 0 {
+            ctl = mission(&sup)?;
+        }
         let v = views[k % views.len()];
+        ctl.record_delivery(&reports[k % views.len()]);
         let t = Instant::now();
         let out = ctl.step(&v);
         std::hint::black_box(sup.check(

@@ -245,6 +245,14 @@ impl PolicyCard {
                 msg: format!("{m}, expected a finite margin ≥ 0 dB"),
             });
         }
+        if self.actions.early_return_margin_db.is_some() && !self.actions.auto_return {
+            return Err(PolicyCardError::Field {
+                field: "actions.early_return_margin_db",
+                msg: "set while actions.auto_return is false: the early return hands the \
+                      mission to the fixed return leg, which this policy does not have"
+                    .into(),
+            });
+        }
         if let Some(k) = self.actions.fence_keep_out {
             for (field, v) in [
                 ("actions.fence_keep_out.margin_m", k.margin_m),
@@ -391,6 +399,18 @@ mod tests {
         let e = v.validate().expect_err("negative margin").to_string();
         assert!(
             e.contains("early_return_margin_db") && e.contains("-3"),
+            "{e}"
+        );
+        let mut v = c.clone();
+        v.actions.early_return_margin_db = Some(9.0);
+        assert!(v.validate().is_ok());
+        v.actions.auto_return = false;
+        let e = v
+            .validate()
+            .expect_err("margin without auto return")
+            .to_string();
+        assert!(
+            e.contains("early_return_margin_db") && e.contains("auto_return"),
             "{e}"
         );
         let mut v = c.clone();

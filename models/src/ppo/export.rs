@@ -20,6 +20,7 @@ use super::config::PpoConfig;
 use super::net::ActorCritic;
 use super::normalize::{NORM_EPS, RunningMeanStd};
 use crate::onnx::{Dim, GraphBuilder, encode, value_info};
+use tract_onnx::pb;
 
 /// What the card records about a finished run besides the network.
 #[derive(Debug, Clone)]
@@ -132,6 +133,48 @@ pub fn write(
     crate::onnx::write_with_card(dir, stem, &to_onnx(net, card)?, card)
 }
 
+/// `onnx` (an exported policy) with the card in its metadata replaced by `card`, the graph and
+/// its weights untouched: for the rules a fixed rule applies in flight and the network never
+/// sees (the early return, [`planner::policy_actions::PolicyActions::early_return_margin_db`]).
+pub fn with_card(onnx: &[u8], card: &PolicyCard) -> Result<Vec<u8>> {
+    use prost::Message as _;
+    let mut model = pb::ModelProto::decode(onnx).context("decoding the ONNX model")?;
+    let key = planner::model_card::CARD_METADATA_KEY;
+    let entry = model
+        .metadata_props
+        .iter_mut()
+        .find(|e| e.key == key)
+        .with_context(|| {
+            format!("no {key:?} entry in the model's metadata: not a ckmpilot policy")
+        })?;
+    entry.value = serde_json::to_string(card)?;
+    Ok(encode(&model))
+}
+
+/// A copy of the policy `onnx` into `out` (and its card beside it) flown with the early return
+/// at `margin_db` (`None`: off), the network unchanged. The card's held-out evaluation, made
+/// under the old rules, is dropped; its provenance still records how the policy was trained.
+/// Returns the new card.
+pub fn set_early_return(onnx: &Path, margin_db: Option<f64>, out: &Path) -> Result<PolicyCard> {
+    let (_, mut card): (_, PolicyCard) =
+        inference::model_file::read(onnx).with_context(|| format!("reading {}", onnx.display()))?;
+    card.validate()
+        .with_context(|| format!("{}: model card", onnx.display()))?;
+    card.actions.early_return_margin_db = margin_db;
+    card.evaluation = None;
+    card.validate()
+        .with_context(|| format!("{}: the card with the new early return", onnx.display()))?;
+    let bytes = std::fs::read(onnx).with_context(|| format!("reading {}", onnx.display()))?;
+    let stem = out
+        .file_stem()
+        .and_then(|s| s.to_str())
+        .filter(|_| out.extension().is_some_and(|e| e == "onnx"))
+        .with_context(|| format!("{}: expected an output path ending in .onnx", out.display()))?;
+    let dir = out.parent().unwrap_or(Path::new(""));
+    crate::onnx::write_with_card(dir, stem, &with_card(&bytes, &card)?, &card)?;
+    Ok(card)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -237,5 +280,47 @@ mod tests {
         rms.update(&obs);
         let rms = tied_statistics(&rms, &layout);
         export_matches_burn(&louder(net), &rms, &obs, n);
+    }
+
+    /// The early return set after training: the copy computes exactly what the original does,
+    /// its two cards agree and carry the margin, the provenance is kept and the old evaluation
+    /// dropped; a bad margin or output path is refused, naming it.
+    #[test]
+    fn setting_the_early_return_changes_the_card_and_nothing_else() {
+        let shipped = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("..")
+            .join(inference::policy::DEFAULT_POLICY);
+        let dir = tempfile::tempdir().expect("tempdir");
+        let out = dir.path().join("flight.onnx");
+        let card = set_early_return(&shipped, Some(9.0), &out).expect("set");
+        let (_, before): (_, PolicyCard) = inference::model_file::read(&shipped).expect("read");
+        let (_, after): (_, PolicyCard) = inference::model_file::read(&out).expect("read copy");
+        assert_eq!(after, card);
+        assert_eq!(after.actions.early_return_margin_db, Some(9.0));
+        assert_eq!(after.evaluation, None);
+        assert_eq!(after.provenance, before.provenance);
+        let mut same = after.clone();
+        same.actions.early_return_margin_db = before.actions.early_return_margin_db;
+        same.evaluation = before.evaluation.clone();
+        assert_eq!(same, before, "only the margin and the evaluation change");
+        let dim = before.obs_spec.dim();
+        let mut rng = StdRng::seed_from_u64(9);
+        let obs: Vec<f32> = (0..8 * dim).map(|_| rng.random_range(-1.0..2.0)).collect();
+        let run = |path: &Path| {
+            let bytes = std::fs::read(path).expect("bytes");
+            TractRunner::new(&bytes, &[dim], 8)
+                .expect("tract")
+                .run(&[&obs])
+                .expect("run")
+        };
+        assert_eq!(run(&shipped), run(&out));
+        let off = set_early_return(&out, None, &out).expect("off again, in place");
+        assert_eq!(off.actions.early_return_margin_db, None);
+        let e = set_early_return(&shipped, Some(-1.0), &dir.path().join("bad.onnx"))
+            .expect_err("negative");
+        assert!(format!("{e:#}").contains("early_return_margin_db"), "{e:#}");
+        let e = set_early_return(&shipped, Some(9.0), &dir.path().join("flight.json"))
+            .expect_err("not .onnx");
+        assert!(format!("{e:#}").contains("flight.json"), "{e:#}");
     }
 }

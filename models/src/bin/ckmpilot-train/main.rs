@@ -13,6 +13,7 @@
 //! - [`wgan`]: `wgan` (train, export and judge a generator) and `generate` (from its ONNX).
 //! - [`augment_study`]: the `augment-study` subcommand.
 //! - [`bench`]: the `bench` subcommand.
+//! - [`set_early_return`]: `set-early-return`, the early return of an exported policy.
 //! - [`world`]: the scenario every subcommand runs on.
 
 use anyhow::Result;
@@ -27,6 +28,7 @@ mod pretrain;
 mod quality;
 mod reproduce;
 mod rollout;
+mod set_early_return;
 mod train_ckm;
 mod train_policy;
 mod wgan;
@@ -96,6 +98,10 @@ enum Command {
     /// 0 of `train-policy` with the same seed: its layouts, model error and action reading) and
     /// write every step (observation, reward, terminated, truncated) as JSON lines.
     Rollout(rollout::RolloutArgs),
+    /// Copy an exported policy with the early return at another margin (or off): a rule the
+    /// runner applies in flight and the network never sees, so the graph and its weights are
+    /// untouched; the card's held-out evaluation is dropped, its provenance kept.
+    SetEarlyReturn(set_early_return::SetEarlyReturnArgs),
 }
 
 fn main() -> Result<()> {
@@ -116,6 +122,7 @@ fn main() -> Result<()> {
         Command::Reproduce(args) => reproduce::run(args),
         Command::Bench(args) => bench::run(args),
         Command::Rollout(args) => rollout::run(args),
+        Command::SetEarlyReturn(args) => set_early_return::run(args),
         Command::Quality(args) => quality::run(args),
         Command::Wgan(args) => wgan::run(args),
         Command::Generate(args) => wgan::run_generate(args),
