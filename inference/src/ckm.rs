@@ -290,40 +290,42 @@ impl<'a> Uavs<'a> {
     }
 }
 
+/// Gains written into `loss_db` by `gains`, as losses: negated, or on an inference error every
+/// loss NaN (and the error logged), because the planner's trait is infallible and NaN is what
+/// the safety supervisor rejects.
+fn as_loss_db(gains: Result<(), CkmError>, loss_db: &mut [f64]) {
+    match gains {
+        Ok(()) => loss_db.iter_mut().for_each(|l| *l = -*l),
+        Err(e) => {
+            tracing::error!("{e}");
+            loss_db.fill(f64::NAN);
+        }
+    }
+}
+
 impl ChannelModel for CkmModel {
     fn name(&self) -> &str {
         &self.name
     }
 
-    /// On an inference error every loss is NaN (and the error is logged): the planner's trait is
-    /// infallible, and NaN is what the safety supervisor rejects.
+    /// On an inference error every loss is NaN ([`as_loss_db`]).
     fn loss_db_batch(
         &self,
         uav_enu_m: &Vector3<f64>,
         gus_enu_m: &[Vector3<f64>],
         loss_db: &mut [f64],
     ) {
-        match self.gain_db_batch(uav_enu_m, gus_enu_m, loss_db) {
-            Ok(()) => loss_db.iter_mut().for_each(|l| *l = -*l),
-            Err(e) => {
-                tracing::error!("{e}");
-                loss_db.fill(f64::NAN);
-            }
-        }
+        as_loss_db(self.gain_db_batch(uav_enu_m, gus_enu_m, loss_db), loss_db);
     }
+
+    /// On an inference error every loss is NaN ([`as_loss_db`]).
     fn loss_db_links(
         &self,
         uavs_enu_m: &[Vector3<f64>],
         gus_enu_m: &[Vector3<f64>],
         loss_db: &mut [f64],
     ) {
-        match self.gain_db_links(uavs_enu_m, gus_enu_m, loss_db) {
-            Ok(()) => loss_db.iter_mut().for_each(|l| *l = -*l),
-            Err(e) => {
-                tracing::error!("{e}");
-                loss_db.fill(f64::NAN);
-            }
-        }
+        as_loss_db(self.gain_db_links(uavs_enu_m, gus_enu_m, loss_db), loss_db);
     }
 }
 
@@ -333,8 +335,8 @@ mod tests {
     use planner::scenario::Scenario;
 
     /// Links from many UAV positions, batched across positions, give what one call per
-    /// position gives; lengths that do not pair up are refused, and the trait's links are the
-    /// negated gains.
+    /// position gives; lengths that do not pair up are refused (NaN through the trait), and the
+    /// trait's links are the negated gains.
     #[test]
     fn links_from_many_positions_match_one_call_per_position() {
         let world = Scenario::paper().build().expect("paper world");
@@ -373,5 +375,8 @@ mod tests {
             .gain_db_links(&uavs[1..], &ends, &mut linked)
             .expect_err("unpaired");
         assert!(e.to_string().contains("17 UAV positions, 18 GUs"), "{e}");
+        // Through the infallible trait an error is NaN, what the supervisor rejects.
+        ckm.loss_db_links(&uavs[1..], &ends, &mut loss);
+        assert!(loss.iter().all(|l| l.is_nan()));
     }
 }
