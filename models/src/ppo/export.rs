@@ -156,10 +156,12 @@ pub fn with_card(onnx: &[u8], card: &PolicyCard) -> Result<Vec<u8>> {
 /// under the old rules, is dropped; its provenance still records how the policy was trained.
 /// Returns the new card.
 pub fn set_early_return(onnx: &Path, margin_db: Option<f64>, out: &Path) -> Result<PolicyCard> {
+    // The file the loader would read (a relative path may be found elsewhere), for the card and
+    // the bytes alike.
+    let onnx = &inference::model_file::locate(onnx)?;
     let (_, mut card): (_, PolicyCard) =
         inference::model_file::read(onnx).with_context(|| format!("reading {}", onnx.display()))?;
-    card.validate()
-        .with_context(|| format!("{}: model card", onnx.display()))?;
+    // Checked once, after the edit: a card whose only fault is the margin can be mended.
     card.actions.early_return_margin_db = margin_db;
     card.evaluation = None;
     card.validate()
