@@ -21,11 +21,11 @@ use planner::env::EnvConfig;
 use planner::kinematics::{UavState, heading_pitch_of};
 use planner::manoeuvre::{fly_towards, hover};
 use planner::mission::{
-    ACTION_DIM, MissionParams, Planner, PlannerInput, gu_finished, is_home, map_action,
+    ACTION_DIM, MissionParams, Planner, PlannerInput, Visits, gu_finished, is_home, map_action,
 };
 use planner::obs::{ObsInput, ObsSpec, build_observation};
 use planner::policy_actions::{FenceKeepOut, FenceRule, limit_velocity_change};
-use planner::tour::visit_ranks_for;
+use planner::tour::visits_for;
 
 use crate::supervisor::Setpoint;
 
@@ -81,8 +81,8 @@ pub struct MissionController {
     params: MissionParams,
     env: EnvConfig,
     spec: ObsSpec,
-    /// Each GU's visit rank for the planner's target rule, planned at the start.
-    visit_rank: Vec<usize>,
+    /// What the planner's target rule picks the target by, planned at the start.
+    visits: Visits,
     gus: Vec<Vector3<f64>>,
     delivered: Vec<f64>,
     /// Mission time each GU last acknowledged data (the observation's `target_idle`), s.
@@ -123,11 +123,11 @@ impl MissionController {
         gus_enu_m: Vec<Vector3<f64>>,
     ) -> Self {
         let n = gus_enu_m.len();
-        // The observation the planner was trained on: its target rule, and for the tour
-        // target the tour through the GUs planned now (as the environment does at reset).
+        // The observation the planner was trained on: its target rule, and what that rule
+        // picks the target by, planned now (as the environment does at reset).
         let rule = planner.target_rule().unwrap_or_default();
         let spec = ObsSpec::with_target(env.max_gus, rule);
-        let visit_rank = visit_ranks_for(rule, &params, &gus_enu_m);
+        let visits = visits_for(rule, &params, &gus_enu_m);
         MissionController {
             planner,
             channel,
@@ -136,7 +136,7 @@ impl MissionController {
             env,
             obs: vec![0.0; spec.dim()],
             spec,
-            visit_rank,
+            visits,
             gus: gus_enu_m,
             delivered: vec![0.0; n],
             last_progress_s: vec![0.0; n],
@@ -297,7 +297,7 @@ impl MissionController {
             delivered_bits: &self.delivered,
             params: &self.params,
             commanded_vel_enu_mps: self.commanded_vel_enu_mps,
-            visit_rank: &self.visit_rank,
+            visits: &self.visits,
             way_home: Some((self.channel.as_ref(), self.env.return_radius_m)),
         };
         // A learned policy's early return: the way home is predicted to deliver the rest. Asked
@@ -328,7 +328,7 @@ impl MissionController {
                         loss_db: &self.loss_db,
                         associated: &self.associated,
                         last_tx_dbm: self.last_tx_dbm,
-                        visit_rank: &self.visit_rank,
+                        visits: &self.visits,
                     },
                     &mut self.obs,
                 );

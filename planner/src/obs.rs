@@ -8,16 +8,18 @@ use std::f64::consts::FRAC_PI_2;
 
 use crate::a2g::received_power_dbm;
 use crate::kinematics::UavState;
-use crate::mission::{MissionParams, TargetRule, gu_finished, remaining_bits, target_gu};
+use crate::mission::{MissionParams, TargetRule, Visits, gu_finished, remaining_bits, target_gu};
 
 /// The observation version of the layout with the nearest-GU target ([`TargetRule::Nearest`]).
 pub const NEAREST_TARGET_VERSION: u32 = 2;
 /// The same features with the tour target ([`TargetRule::Tour`]).
 pub const TOUR_TARGET_VERSION: u32 = 3;
+/// The same features with the home-last target ([`TargetRule::HomeLast`]).
+pub const HOME_LAST_TARGET_VERSION: u32 = 4;
 /// The newest observation version this build writes. Exported policies bake the layout and the
 /// meaning of its features in, so a change to either needs a new version (and a new arm in
-/// [`ObsSpec::with_target`] and [`ObsSpec::target_rule`]); this build reads versions 2 and 3.
-pub const OBS_SPEC_VERSION: u32 = TOUR_TARGET_VERSION;
+/// [`ObsSpec::with_target`] and [`ObsSpec::target_rule`]); this build reads versions 2 to 4.
+pub const OBS_SPEC_VERSION: u32 = HOME_LAST_TARGET_VERSION;
 
 /// The fixed-size observation layout: UAV features, then `max_gus` blocks of GU features (a
 /// block is all zeros, mask included, for an absent GU).
@@ -59,6 +61,7 @@ impl ObsSpec {
         let version = match rule {
             TargetRule::Nearest => NEAREST_TARGET_VERSION,
             TargetRule::Tour => TOUR_TARGET_VERSION,
+            TargetRule::HomeLast => HOME_LAST_TARGET_VERSION,
         };
         ObsSpec { version, max_gus }
     }
@@ -68,6 +71,7 @@ impl ObsSpec {
         match self.version {
             NEAREST_TARGET_VERSION => Some(TargetRule::Nearest),
             TOUR_TARGET_VERSION => Some(TargetRule::Tour),
+            HOME_LAST_TARGET_VERSION => Some(TargetRule::HomeLast),
             _ => None,
         }
     }
@@ -146,8 +150,8 @@ pub struct ObsInput<'a> {
     pub associated: &'a [bool],
     /// Transmit power of the last step, dBm.
     pub last_tx_dbm: f64,
-    /// Each GU's visit rank for the target rule ([`target_gu`]); empty for the nearest GU.
-    pub visit_rank: &'a [usize],
+    /// What the target rule picks the target by ([`target_gu`]).
+    pub visits: &'a Visits,
 }
 
 /// `(P_r − P_min) / 40 dB`, clamped: how far above (or below) association a link is.
@@ -184,17 +188,11 @@ pub fn build_observation(o: &ObsInput<'_>, out: &mut [f32]) {
     ];
     // The shaping target of the environment ([`target_gu`]), else the start.
     debug_assert!(
-        n == 0 || (o.spec.target_rule() == Some(TargetRule::Tour)) != o.visit_rank.is_empty(),
-        "the visit ranks must follow the observation version's rule"
+        o.spec.target_rule() == Some(o.visits.rule()),
+        "the visits must follow the observation version's rule"
     );
-    let target = target_gu(
-        &q,
-        o.gus_enu_m,
-        o.delivered_bits,
-        p.payload_bits,
-        o.visit_rank,
-    )
-    .map(|(i, _)| i);
+    let target =
+        target_gu(&q, o.gus_enu_m, o.delivered_bits, p.payload_bits, o.visits).map(|(i, _)| i);
     let (cy, sy) = (s.yaw_rad.cos(), s.yaw_rad.sin());
     let body = |d: Vector3<f64>| ((d.x * cy + d.y * sy) / x_m, (-d.x * sy + d.y * cy) / x_m);
     let (start_fwd, start_left) = body(p.start_enu_m - q);
@@ -272,7 +270,7 @@ mod tests {
 
     #[test]
     fn each_version_this_build_reads_names_its_target_rule() {
-        for rule in [TargetRule::Nearest, TargetRule::Tour] {
+        for rule in TargetRule::ALL {
             assert_eq!(ObsSpec::with_target(4, rule).target_rule(), Some(rule));
         }
         assert_eq!(ObsSpec::new(4).target_rule(), Some(TargetRule::Nearest));

@@ -91,7 +91,7 @@ impl StallGuard {
             input.gus_enu_m,
             input.delivered_bits,
             p.payload_bits,
-            input.visit_rank,
+            input.visits,
         );
         let Some((i, _)) = target else {
             self.target = None;

@@ -103,7 +103,7 @@ mod tests {
     use crate::env::EnvConfig;
     use crate::homeward::way_home_finishes;
     use crate::kinematics::UavState;
-    use crate::mission::MissionParams;
+    use crate::mission::{MissionParams, Visits};
     use crate::policy_actions::PolicyActions;
     use crate::policy_driver::PolicyDriver;
     use crate::scenario::Scenario;
@@ -202,7 +202,7 @@ mod tests {
                 delivered_bits: &delivered,
                 params: &p,
                 commanded_vel_enu_mps: None,
-                visit_rank: &[],
+                visits: &Visits::Nearest,
                 way_home,
             };
             let finishes = way_home_finishes(&p, &state, &gus, &delivered, &ch, 3.0, 25.0);

@@ -1,7 +1,7 @@
 //! Service points and the tour through them: the geometry the hover-and-fly planners
 //! ([`crate::planners::heuristic`], [`crate::planners::closed_tour`]) plan with, and the visit
 //! order ([`visit_ranks`], a closed tour through the GUs) a policy trained with the tour target
-//! ([`crate::mission::TargetRule::Tour`]) is told.
+//! ([`TargetRule::Tour`]) is told.
 //!
 //! 1. **Service points** ([`cover`]): candidates on a grid over the flight box (several
 //!    altitudes) plus the point straight above each GU at H_min. A candidate covers a GU when
@@ -17,7 +17,7 @@ use serde::Serialize;
 use crate::a2g::received_power_dbm;
 use crate::channel::ChannelModel;
 use crate::kinematics::min_travel_time_s;
-use crate::mission::MissionParams;
+use crate::mission::{MissionParams, TargetRule, Visits};
 use crate::service::shared_service_time_s;
 
 /// The candidate service points of [`cover`] and when one covers a GU.
@@ -204,22 +204,22 @@ pub fn order_stops(params: &MissionParams, from: &Vector3<f64>, stops: Vec<Stop>
     tour
 }
 
-/// The visit ranks `rule` picks its target by ([`crate::mission::target_gu`]): [`visit_ranks`]
-/// for the tour target, none (every GU equal) for the nearest GU.
-pub fn visit_ranks_for(
-    rule: crate::mission::TargetRule,
-    params: &MissionParams,
-    gus: &[Vector3<f64>],
-) -> Vec<usize> {
+/// What `rule` picks its target by ([`crate::mission::target_gu`]), planned at the mission's
+/// start: [`visit_ranks`] for the tour target, the start for the home-last target, nothing for
+/// the nearest GU.
+pub fn visits_for(rule: TargetRule, params: &MissionParams, gus: &[Vector3<f64>]) -> Visits {
     match rule {
-        crate::mission::TargetRule::Nearest => vec![],
-        crate::mission::TargetRule::Tour => visit_ranks(params, gus),
+        TargetRule::Nearest => Visits::Nearest,
+        TargetRule::Tour => Visits::Ranked(visit_ranks(params, gus)),
+        TargetRule::HomeLast => Visits::HomeLast {
+            home_enu_m: params.start_enu_m,
+        },
     }
 }
 
 /// For every GU, its place in the closed tour through the GUs themselves: a stop straight
 /// above each GU at H_min, ordered by [`order_stops`] from the start back to the start (0 for the
-/// first). The visit order the tour target ([`crate::mission::TargetRule::Tour`]) follows.
+/// first). The visit order the tour target ([`TargetRule::Tour`]) follows.
 ///
 /// Why the GUs and not [`cover`]'s service points: the cover asks the planning channel about
 /// every candidate point (about 2,200 on the paper site), which with a CKM costs ~0.2 s a

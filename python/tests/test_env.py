@@ -24,7 +24,9 @@ def test_gymnasium_env_checker_passes():
     assert obs.shape == (146,) and obs.dtype == np.float32
     assert info["obs_spec_version"] == 2, "the nearest-GU target by default"
     _, info = ckmpilot.MissionEnv(target="tour").reset(seed=3)
-    assert info["obs_spec_version"] == ckmpilot.OBS_SPEC_VERSION == 3
+    assert info["obs_spec_version"] == 3
+    _, info = ckmpilot.MissionEnv(target="home-last").reset(seed=3)
+    assert info["obs_spec_version"] == ckmpilot.OBS_SPEC_VERSION == 4
     assert env.action_space.shape == (4,)
     assert (env.action_space.low == -1).all() and (env.action_space.high == 1).all()
 

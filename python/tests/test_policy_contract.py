@@ -40,7 +40,9 @@ def test_a_python_policy_runs_in_tract_as_in_numpy(tmp_path):
     card = json.loads(card_path.read_text())
     assert card["format"] == "ckmpilot-policy" and card["obs_spec"]["version"] == 2
     tour = ckmpilot.policy_card(target="tour")
-    assert tour["obs_spec"]["version"] == ckmpilot.OBS_SPEC_VERSION == 3
+    assert tour["obs_spec"]["version"] == 3
+    home_last = ckmpilot.policy_card(target="home-last")
+    assert home_last["obs_spec"]["version"] == ckmpilot.OBS_SPEC_VERSION == 4
     with pytest.raises(ValueError, match="target"):
         ckmpilot.policy_card(target="farthest")
     assert card["obs_names"] == list(env.obs_names)

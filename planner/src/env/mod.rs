@@ -37,7 +37,7 @@ use crate::a2g::elevation_deg;
 use crate::channel::ChannelModel;
 use crate::kinematics::{UavState, min_travel_time_s};
 use crate::mission::{
-    ACTION_DIM, MissionParams, PhysicalAction, PlannerInput, TargetRule, all_gus_finished,
+    ACTION_DIM, MissionParams, PhysicalAction, PlannerInput, TargetRule, Visits, all_gus_finished,
     deliver_step, fly_action, gu_finished, is_home, remaining_bits, target_gu,
 };
 use crate::obs::{ObsInput, ObsSpec, build_observation};
@@ -46,7 +46,7 @@ use crate::policy_driver::PolicyDriver;
 use crate::reward::{RewardTerms, RewardWeights, potential, step_reward};
 use crate::seed::splitmix64;
 use crate::shadowing::ShadowingField;
-use crate::tour::visit_ranks_for;
+use crate::tour::visits_for;
 
 /// Environment settings beyond the scenario.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -167,8 +167,8 @@ pub struct MissionEnv<C> {
     /// Set in training: how the policy's actions are read ([`PolicyActions`]), with the
     /// stall guard's state.
     policy_actions: Option<PolicyDriver>,
-    /// Each GU's visit rank under the target rule, planned at reset ([`target_gu`]).
-    visit_rank: Vec<usize>,
+    /// What the target rule picks the target by, planned at reset ([`target_gu`]).
+    visits: Visits,
     gus: Vec<Vector3<f64>>,
     state: UavState,
     t_s: f64,
@@ -201,7 +201,7 @@ impl<C: ChannelModel> MissionEnv<C> {
             delivery_loss_db: vec![],
             policy_actions: None,
             model_error: None,
-            visit_rank: vec![],
+            visits: Visits::Nearest,
             gus: vec![],
             state: UavState::at_rest(start),
             t_s: 0.0,
@@ -231,7 +231,8 @@ impl<C: ChannelModel> MissionEnv<C> {
     }
 
     /// Picks the target (shaping, observation, stall guard) by `rule`; with
-    /// [`TargetRule::Tour`] the tour through the GUs is planned now and at every reset.
+    /// [`TargetRule::Tour`] the tour through the GUs is planned now and at every reset
+    /// ([`visits_for`]).
     pub fn with_target_rule(mut self, rule: TargetRule) -> Self {
         self.set_target_rule(rule);
         self
@@ -248,13 +249,13 @@ impl<C: ChannelModel> MissionEnv<C> {
         self.spec.target_rule().unwrap_or_default()
     }
 
-    /// Each GU's visit rank under the target rule (empty for the nearest GU).
-    pub fn visit_rank(&self) -> &[usize] {
-        &self.visit_rank
+    /// What the target rule picks the target by, planned at the last reset.
+    pub fn visits(&self) -> &Visits {
+        &self.visits
     }
 
     fn plan_visits(&mut self) {
-        self.visit_rank = visit_ranks_for(self.target_rule(), &self.params, &self.gus);
+        self.visits = visits_for(self.target_rule(), &self.params, &self.gus);
     }
 
     /// Lets the planning channel plus `err` decide delivery (training; ignored when a delivery
@@ -325,7 +326,7 @@ impl<C: ChannelModel> MissionEnv<C> {
             delivered_bits: &self.delivered,
             params: &self.params,
             commanded_vel_enu_mps: None,
-            visit_rank: &self.visit_rank,
+            visits: &self.visits,
             way_home: Some((&self.channel, self.cfg.return_radius_m)),
         }
     }
@@ -387,7 +388,7 @@ impl<C: ChannelModel> MissionEnv<C> {
             &self.gus,
             &self.delivered,
             self.params.payload_bits,
-            &self.visit_rank,
+            &self.visits,
         )
     }
 
@@ -548,7 +549,7 @@ impl<C: ChannelModel> MissionEnv<C> {
                 loss_db: &self.loss_db,
                 associated: &self.associated,
                 last_tx_dbm: self.last_tx_dbm,
-                visit_rank: &self.visit_rank,
+                visits: &self.visits,
             },
             out,
         );

@@ -544,10 +544,10 @@ fn the_tour_target_is_planned_at_reset_and_is_what_the_target_features_point_at(
     let params = env.params().clone();
     // A layout on which the tour does not start at the nearest GU (2-opt turned it round).
     let targets = |gus: &[Vector3<f64>]| {
-        let rank = crate::tour::visit_ranks(&params, gus);
+        let rank = Visits::Ranked(crate::tour::visit_ranks(&params, gus));
         let none = vec![0.0; gus.len()];
         let first = target_gu(&q, gus, &none, payload, &rank).map(|t| t.0);
-        let nearest = target_gu(&q, gus, &none, payload, &[]).map(|t| t.0);
+        let nearest = target_gu(&q, gus, &none, payload, &Visits::Nearest).map(|t| t.0);
         (first, nearest)
     };
     let layout = crate::layouts::held_out(&world, 50, 1)
@@ -560,7 +560,7 @@ fn the_tour_target_is_planned_at_reset_and_is_what_the_target_features_point_at(
         .expect("a layout that tells the rules apart");
     env.reset(layout.clone()).expect("reset");
     let rank = crate::tour::visit_ranks(env.params(), &layout);
-    assert_eq!(env.visit_rank(), rank.as_slice());
+    assert_eq!(env.visits(), &Visits::Ranked(rank));
     let first = targets(&layout).0.expect("a target");
     let mut obs = vec![0.0f32; env.spec().dim()];
     env.observe(&mut obs);
@@ -579,11 +579,58 @@ fn the_tour_target_is_planned_at_reset_and_is_what_the_target_features_point_at(
     moved.truncate(5);
     env.reset(moved.clone()).expect("reset");
     let again = crate::tour::visit_ranks(env.params(), &moved);
-    assert_eq!(env.visit_rank(), again.as_slice());
-    // The nearest rule plans nothing.
+    assert_eq!(env.visits(), &Visits::Ranked(again));
+    // The home-last rule keeps the start; the nearest rule plans nothing.
+    env.set_target_rule(TargetRule::HomeLast);
+    let home_enu_m = env.params().start_enu_m;
+    assert_eq!(env.visits(), &Visits::HomeLast { home_enu_m });
+    assert_eq!(env.spec().target_rule(), Some(TargetRule::HomeLast));
     env.set_target_rule(TargetRule::Nearest);
-    assert!(env.visit_rank().is_empty());
+    assert_eq!(env.visits(), &Visits::Nearest);
     assert_eq!(env.spec().target_rule(), Some(TargetRule::Nearest));
+}
+
+#[test]
+fn the_home_last_target_is_what_the_target_features_point_at_and_the_shaping_leads_to() {
+    let world = Scenario::paper().build().expect("world");
+    let mut env = MissionEnv::new(&world, world.truth.clone(), EnvConfig::default())
+        .expect("env")
+        .with_target_rule(TargetRule::HomeLast);
+    let home = env.params().start_enu_m;
+    // The UAV 250 m east of the start; GU 0 nearest it on the way home (west), GU 1 a little
+    // farther east, GU 2 farther east still.
+    let uav = home + Vector3::new(250.0, 0.0, 0.0);
+    let ground = |x: f64, y: f64| Vector3::new(uav.x + x, uav.y + y, 0.0);
+    let gus = vec![ground(-30.0, 0.0), ground(45.0, 0.0), ground(150.0, 25.0)];
+    env.reset(gus.clone()).expect("reset");
+    env.state = UavState::at_rest(uav);
+    let q = env.state.pos_enu_m;
+    let payload = env.params().payload_bits;
+    let mut obs = vec![0.0f32; env.spec().dim()];
+    let x_m = env.params().side_m();
+    for delivered in [[0.0, 0.0, 0.0], [0.0, 0.0, payload]] {
+        env.delivered = delivered.to_vec();
+        let nearest = target_gu(&q, &gus, &delivered, payload, &Visits::Nearest).expect("one");
+        let (i, d) = env.target().expect("a target");
+        assert_eq!(nearest.0, 0);
+        assert_ne!(
+            i, 0,
+            "the GU on the way home is left for last ({delivered:?})"
+        );
+        assert_eq!(
+            Some((i, d)),
+            target_gu(&q, &gus, &delivered, payload, env.visits())
+        );
+        env.observe(&mut obs);
+        // At rest heading east: target_fwd, target_left are the GU's (dx, dy) / X.
+        let dq = gus[i] - q;
+        assert!(
+            (f64::from(obs[10]) - dq.x / x_m).abs() < 1e-6
+                && (f64::from(obs[11]) - dq.y / x_m).abs() < 1e-6,
+            "{:?} against {dq:?}",
+            &obs[10..12]
+        );
+    }
 }
 
 #[test]

@@ -2,7 +2,8 @@
 
 ``MissionEnv`` is the Rust trainer's environment (``ckmpilot-train train-policy``): the same
 observation (``planner::obs``, its version in ``info["obs_spec_version"]``: 2 with the default
-nearest-GU target, 3 = ``ckmpilot.OBS_SPEC_VERSION`` with ``target="tour"``), the same action reading (4 numbers in [-1, 1]: speed, heading change,
+nearest-GU target, 3 with ``target="tour"``, 4 = ``ckmpilot.OBS_SPEC_VERSION`` with
+``target="home-last"``), the same action reading (4 numbers in [-1, 1]: speed, heading change,
 pitch, transmit power; see docs/policy-contract.md), the same reward, termination (every payload
 delivered; the way home is charged its shortest time, as the onboard controller flies it) and
 truncation (T_max), the same model error on the planning channel. Seeded ``seed``, its episodes
@@ -98,9 +99,11 @@ class MissionEnv(gymnasium.Env):
             otherwise).
         gus: (min, max) GUs per random layout (default: the scenario's count).
         target: what the observation's target features describe (and the shaping leads to):
-            "nearest" (the nearest unfinished GU, observation version 2) or "tour" (the first
-            unfinished GU of the closed tour through the GUs planned at each reset, version 3),
-            as ``ckmpilot-train train-policy --target``.
+            "nearest" (the nearest unfinished GU, observation version 2), "tour" (the first
+            unfinished GU of the closed tour through the GUs planned at each reset, version 3)
+            or "home-last" (the nearest, and with at most 3 GUs unfinished the first of the
+            shortest path through them back to the start, version 4), as
+            ``ckmpilot-train train-policy --target``.
         render_mode: None or "rgb_array" (the top view).
     """
 

@@ -30,7 +30,7 @@ pub struct RolloutArgs {
     /// channel, 3 dB with a CKM, 6 dB with the A2G model).
     #[arg(long)]
     model_error_db: Option<f64>,
-    /// The target rule (train-policy's --target): nearest or tour.
+    /// The target rule (train-policy's --target): nearest, tour or home-last.
     #[arg(long, default_value = "nearest")]
     target: TargetRule,
     /// JSON file: a list of actions, each 4 numbers in [-1, 1] (speed, heading, pitch,

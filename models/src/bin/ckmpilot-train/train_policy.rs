@@ -106,10 +106,11 @@ struct PpoArgs {
     #[arg(long)]
     model_error_db: Option<f64>,
     /// The target the shaping leads to, the observation's target features describe and the
-    /// stall guard watches: `nearest` (the nearest unfinished GU) or `tour` (the first
+    /// stall guard watches: `nearest` (the nearest unfinished GU), `tour` (the first
     /// unfinished GU of the closed tour through the GUs from the start, nearest neighbour and
-    /// 2-opt, planned at each episode's start). Recorded in the policy's observation version
-    /// (2 or 3); onboard the same rule is applied.
+    /// 2-opt, planned at each episode's start) or `home-last` (the nearest, and with at most 3
+    /// GUs unfinished the first of the shortest path through them back to the start). Recorded
+    /// in the policy's observation version (2, 3 or 4); onboard the same rule is applied.
     #[arg(long, default_value = "nearest")]
     target: TargetRule,
     /// Stall guard, s: after this long slower than V_max/5 without data to the target GU, fly

@@ -7,8 +7,9 @@
 //!   the payload), with [`remaining_bits`] and [`all_gus_finished`];
 //! - "back at the start": [`is_home`] (within the return radius);
 //! - "the mission is complete": [`mission_complete`] (every GU finished and back at the start);
-//! - "the target": [`target_gu`], under one of two [`TargetRule`]s (the nearest unfinished GU,
-//!   or the first unfinished one in the planned tour).
+//! - "the target": [`target_gu`], under one of three [`TargetRule`]s (the nearest unfinished GU,
+//!   the first unfinished one in the planned tour, or the nearest with the last few taken
+//!   towards home).
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -103,13 +104,20 @@ pub enum TargetRule {
     /// The unfinished GU that comes first in the closed tour through the GUs planned at the
     /// mission's start ([`crate::tour::visit_ranks`]): an order that ends near home.
     Tour,
+    /// The nearest unfinished GU while more than [`HOME_LAST_GUS`] are unfinished; then the
+    /// first GU of the shortest path from the UAV through the unfinished ones to the start
+    /// ([`home_last_first`]): greedy until the end, where the last GUs are taken towards home.
+    HomeLast,
 }
 
 impl TargetRule {
+    pub const ALL: [TargetRule; 3] = [TargetRule::Nearest, TargetRule::Tour, TargetRule::HomeLast];
+
     pub fn name(self) -> &'static str {
         match self {
             TargetRule::Nearest => "nearest",
             TargetRule::Tour => "tour",
+            TargetRule::HomeLast => "home-last",
         }
     }
 }
@@ -117,38 +125,127 @@ impl TargetRule {
 impl std::str::FromStr for TargetRule {
     type Err = String;
     fn from_str(s: &str) -> Result<Self, String> {
-        match s {
-            "nearest" => Ok(TargetRule::Nearest),
-            "tour" => Ok(TargetRule::Tour),
-            _ => Err(format!("{s:?} is not a target rule: use nearest or tour")),
+        TargetRule::ALL
+            .into_iter()
+            .find(|r| r.name() == s)
+            .ok_or_else(|| format!("{s:?} is not a target rule: use nearest, tour or home-last"))
+    }
+}
+
+/// What one mission's [`TargetRule`] needs to pick the target, planned at the mission's start
+/// ([`crate::tour::visits_for`]).
+#[derive(Debug, Clone, Default, PartialEq)]
+pub enum Visits {
+    /// [`TargetRule::Nearest`].
+    #[default]
+    Nearest,
+    /// [`TargetRule::Tour`]: each GU's visit rank (lowest first).
+    Ranked(Vec<usize>),
+    /// [`TargetRule::HomeLast`]: the start the last GUs are ordered towards.
+    HomeLast { home_enu_m: Vector3<f64> },
+}
+
+impl Visits {
+    /// The rule these visits follow.
+    pub fn rule(&self) -> TargetRule {
+        match self {
+            Visits::Nearest => TargetRule::Nearest,
+            Visits::Ranked(_) => TargetRule::Tour,
+            Visits::HomeLast { .. } => TargetRule::HomeLast,
         }
     }
 }
 
-/// The target: among the unfinished GUs ([`gu_finished`] false), the one with the lowest
-/// `visit_rank` and, among equals, the one horizontally nearest `pos_enu_m` (the first of
-/// equals), with that distance in metres. An empty `visit_rank` ranks every GU equal: the
-/// nearest unfinished GU ([`TargetRule::Nearest`]). The one definition of "the target" that the
-/// shaping, the observation's target features and the stall guard must agree on.
+/// The home-last target ([`TargetRule::HomeLast`]) orders the unfinished GUs towards home once
+/// at most this many are left (every order is tried: 3! = 6 paths).
+pub const HOME_LAST_GUS: usize = 3;
+
+/// The target: among the unfinished GUs ([`gu_finished`] false), the one `visits` picks, with
+/// its horizontal distance from `pos_enu_m` in metres. [`Visits::Nearest`]: the horizontally
+/// nearest (the first of equals). [`Visits::Ranked`]: the lowest rank, the nearest among equals.
+/// [`Visits::HomeLast`]: the nearest, or with at most [`HOME_LAST_GUS`] unfinished the first of
+/// [`home_last_first`]. The one definition of "the target" that the shaping, the observation's
+/// target features and the stall guard must agree on.
 pub fn target_gu(
     pos_enu_m: &Vector3<f64>,
     gus_enu_m: &[Vector3<f64>],
     delivered_bits: &[f64],
     payload_bits: f64,
-    visit_rank: &[usize],
+    visits: &Visits,
 ) -> Option<(usize, f64)> {
-    debug_assert!(visit_rank.is_empty() || visit_rank.len() == gus_enu_m.len());
-    gus_enu_m
-        .iter()
-        .zip(delivered_bits)
-        .enumerate()
-        .filter(|(_, (_, d))| !gu_finished(**d, payload_bits))
-        .map(|(i, (g, _))| {
-            let rank = visit_rank.get(i).copied().unwrap_or(0);
-            (i, rank, (g - pos_enu_m).xy().norm())
-        })
+    let unfinished = || {
+        (0..gus_enu_m.len().min(delivered_bits.len()))
+            .filter(|&i| !gu_finished(delivered_bits[i], payload_bits))
+    };
+    let dist = |i: usize| (gus_enu_m[i] - pos_enu_m).xy().norm();
+    if let Visits::HomeLast { home_enu_m } = visits {
+        let mut last = [0; HOME_LAST_GUS];
+        let mut n = 0;
+        for i in unfinished() {
+            if n == HOME_LAST_GUS {
+                n += 1;
+                break;
+            }
+            last[n] = i;
+            n += 1;
+        }
+        if (2..=HOME_LAST_GUS).contains(&n) {
+            let i = last[home_last_first(pos_enu_m, gus_enu_m, &last[..n], home_enu_m)];
+            return Some((i, dist(i)));
+        }
+    }
+    let rank = |i: usize| match visits {
+        Visits::Ranked(rank) => {
+            debug_assert_eq!(rank.len(), gus_enu_m.len());
+            rank.get(i).copied().unwrap_or(0)
+        }
+        _ => 0,
+    };
+    unfinished()
+        .map(|i| (i, rank(i), dist(i)))
         .min_by(|a, b| a.1.cmp(&b.1).then(a.2.total_cmp(&b.2)))
         .map(|(i, _, d)| (i, d))
+}
+
+/// The place in `gus` (indices into `gus_enu_m`, at most [`HOME_LAST_GUS`]) of the first GU of
+/// the shortest horizontal path from `pos_enu_m` through all of them to `home_enu_m` (every
+/// order tried; the first of equally short paths).
+pub fn home_last_first(
+    pos_enu_m: &Vector3<f64>,
+    gus_enu_m: &[Vector3<f64>],
+    gus: &[usize],
+    home_enu_m: &Vector3<f64>,
+) -> usize {
+    debug_assert!(gus.len() <= HOME_LAST_GUS);
+    let d = |a: &Vector3<f64>, b: &Vector3<f64>| (a - b).xy().norm();
+    // The shortest path from `at` through the GUs not in `used` (a bit mask over `gus`) home.
+    fn rest(
+        at: &Vector3<f64>,
+        used: u32,
+        gus: &[usize],
+        gus_enu_m: &[Vector3<f64>],
+        home: &Vector3<f64>,
+    ) -> f64 {
+        let d = |a: &Vector3<f64>, b: &Vector3<f64>| (a - b).xy().norm();
+        (0..gus.len())
+            .filter(|k| used & (1 << k) == 0)
+            .map(|k| {
+                let g = &gus_enu_m[gus[k]];
+                d(at, g) + rest(g, used | (1 << k), gus, gus_enu_m, home)
+            })
+            .min_by(f64::total_cmp)
+            .unwrap_or_else(|| d(at, home))
+    }
+    (0..gus.len())
+        .map(|k| {
+            let g = &gus_enu_m[gus[k]];
+            (
+                k,
+                d(pos_enu_m, g) + rest(g, 1 << k, gus, gus_enu_m, home_enu_m),
+            )
+        })
+        .min_by(|a, b| a.1.total_cmp(&b.1))
+        .map_or(0, |(k, _)| k)
 }
 
 /// An action in physical units.
@@ -270,8 +367,8 @@ pub struct PlannerInput<'a> {
     /// supervisor limits this step's change from, ENU m/s. `None` where the state's velocity is
     /// that velocity (the environment flies each command exactly).
     pub commanded_vel_enu_mps: Option<Vector3<f64>>,
-    /// Each GU's visit rank for the target rule ([`target_gu`]); empty for the nearest GU.
-    pub visit_rank: &'a [usize],
+    /// What the target rule picks the target by ([`target_gu`]).
+    pub visits: &'a Visits,
     /// The planning channel and the return radius, m, for rules that rehearse the way home
     /// ([`crate::homeward::way_home_finishes`]); `None` where there is no channel to ask.
     pub way_home: Option<(&'a dyn ChannelModel, f64)>,
@@ -287,7 +384,7 @@ impl std::fmt::Debug for PlannerInput<'_> {
             .field("delivered_bits", &self.delivered_bits)
             .field("params", self.params)
             .field("commanded_vel_enu_mps", &self.commanded_vel_enu_mps)
-            .field("visit_rank", &self.visit_rank)
+            .field("visits", self.visits)
             .field(
                 "way_home",
                 &self.way_home.map(|(c, r)| (c.name().to_owned(), r)),
@@ -334,86 +431,4 @@ pub trait Planner: Send {
 }
 
 #[cfg(test)]
-mod tests {
-    use super::*;
-    use proptest::prelude::*;
-
-    #[test]
-    fn a_gu_is_finished_within_the_payload_tolerance_and_not_before() {
-        let p = 40e6;
-        assert!(gu_finished(p, p) && gu_finished(p + 1.0, p));
-        // A rounding remainder of the last delivery counts as finished ...
-        assert!(gu_finished(p - 1e-8, p) && gu_finished(p - PAYLOAD_TOLERANCE_BITS, p));
-        assert_eq!(remaining_bits(p - 1e-8, p), 0.0);
-        // ... a bit more is still missing.
-        assert!(!gu_finished(p - 1e-5, p) && !gu_finished(p - 1.0, p));
-        assert_eq!(remaining_bits(p - 1.0, p), 1.0);
-        assert!(!gu_finished(f64::NAN, p));
-        assert!(all_gus_finished(&[p, p - 1e-9], p) && !all_gus_finished(&[p, 0.0], p));
-    }
-
-    #[test]
-    fn home_is_within_the_return_radius_inclusive_and_complete_needs_both() {
-        let start = Vector3::new(0.0, 0.0, 250.0);
-        assert!(is_home(&Vector3::new(25.0, 0.0, 250.0), &start, 25.0));
-        assert!(!is_home(&Vector3::new(25.0, 0.1, 250.0), &start, 25.0));
-        let p = 1e6;
-        let home = Vector3::new(3.0, 4.0, 250.0);
-        let away = Vector3::new(300.0, 4.0, 250.0);
-        assert!(mission_complete(&[p, p], p, &home, &start, 25.0));
-        assert!(!mission_complete(&[p, p], p, &away, &start, 25.0));
-        assert!(!mission_complete(&[p, 0.5 * p], p, &home, &start, 25.0));
-    }
-
-    #[test]
-    fn the_target_is_the_nearest_unfinished_gu_horizontally() {
-        let gus = [
-            Vector3::new(10.0, 0.0, 0.0),
-            Vector3::new(20.0, 0.0, 0.0),
-            Vector3::new(0.0, 30.0, 0.0),
-        ];
-        let q = Vector3::new(0.0, 0.0, 500.0);
-        let p = 1e6;
-        assert_eq!(target_gu(&q, &gus, &[0.0; 3], p, &[]), Some((0, 10.0)));
-        assert_eq!(target_gu(&q, &gus, &[p, 0.0, 0.0], p, &[]), Some((1, 20.0)));
-        assert_eq!(target_gu(&q, &gus, &[p; 3], p, &[]), None);
-    }
-
-    #[test]
-    fn the_tour_target_follows_the_visit_rank_then_the_distance() {
-        let gus = [
-            Vector3::new(10.0, 0.0, 0.0),
-            Vector3::new(20.0, 0.0, 0.0),
-            Vector3::new(0.0, 30.0, 0.0),
-            Vector3::new(0.0, 25.0, 0.0),
-        ];
-        let q = Vector3::new(0.0, 0.0, 500.0);
-        let p = 1e6;
-        let rank = [1, 1, 0, 0];
-        assert_eq!(target_gu(&q, &gus, &[0.0; 4], p, &rank), Some((3, 25.0)));
-        assert_eq!(
-            target_gu(&q, &gus, &[0.0, 0.0, 0.0, p], p, &rank),
-            Some((2, 30.0))
-        );
-        assert_eq!(
-            target_gu(&q, &gus, &[0.0, 0.0, p, p], p, &rank),
-            Some((0, 10.0))
-        );
-        assert_eq!(target_gu(&q, &gus, &[p; 4], p, &rank), None);
-    }
-
-    proptest! {
-        #[test]
-        fn the_inverse_action_maps_back_to_the_same_physical_command(
-            speed in 0.0..50.0f64, heading in -3.0..3.0f64, pitch in -1.5..1.5f64,
-            a3 in -1.0..1.0f64,
-        ) {
-            let a = action_from_physical(speed, heading, pitch, a3, 50.0);
-            let m = map_action(&a, 50.0, 30.0, 30.0);
-            prop_assert!((m.speed_mps - speed).abs() < 1e-9);
-            prop_assert!((m.heading_rad - heading).abs() < 1e-12);
-            prop_assert!((m.pitch_rad - pitch).abs() < 1e-12);
-            prop_assert!((m.tx_power_dbm - (30.0 - (1.0 - a3) / 2.0 * 30.0)).abs() < 1e-12);
-        }
-    }
-}
+mod tests;
