@@ -217,35 +217,38 @@ pub fn home_last_first(
     home_enu_m: &Vector3<f64>,
 ) -> usize {
     debug_assert!(gus.len() <= HOME_LAST_GUS);
-    let d = |a: &Vector3<f64>, b: &Vector3<f64>| (a - b).xy().norm();
-    // The shortest path from `at` through the GUs not in `used` (a bit mask over `gus`) home.
-    fn rest(
-        at: &Vector3<f64>,
-        used: u32,
-        gus: &[usize],
-        gus_enu_m: &[Vector3<f64>],
-        home: &Vector3<f64>,
-    ) -> f64 {
-        let d = |a: &Vector3<f64>, b: &Vector3<f64>| (a - b).xy().norm();
-        (0..gus.len())
-            .filter(|k| used & (1 << k) == 0)
-            .map(|k| {
-                let g = &gus_enu_m[gus[k]];
-                d(at, g) + rest(g, used | (1 << k), gus, gus_enu_m, home)
-            })
-            .min_by(f64::total_cmp)
-            .unwrap_or_else(|| d(at, home))
-    }
     (0..gus.len())
         .map(|k| {
             let g = &gus_enu_m[gus[k]];
-            (
-                k,
-                d(pos_enu_m, g) + rest(g, 1 << k, gus, gus_enu_m, home_enu_m),
-            )
+            let via_k =
+                horizontal_m(pos_enu_m, g) + shortest_rest_m(g, 1 << k, gus, gus_enu_m, home_enu_m);
+            (k, via_k)
         })
         .min_by(|a, b| a.1.total_cmp(&b.1))
         .map_or(0, |(k, _)| k)
+}
+
+fn horizontal_m(a: &Vector3<f64>, b: &Vector3<f64>) -> f64 {
+    (a - b).xy().norm()
+}
+
+/// The shortest horizontal path from `at` through the GUs of `gus` not in `used` (a bit mask
+/// over `gus`) to `home_enu_m`, m ([`home_last_first`]).
+fn shortest_rest_m(
+    at: &Vector3<f64>,
+    used: u32,
+    gus: &[usize],
+    gus_enu_m: &[Vector3<f64>],
+    home_enu_m: &Vector3<f64>,
+) -> f64 {
+    (0..gus.len())
+        .filter(|k| used & (1 << k) == 0)
+        .map(|k| {
+            let g = &gus_enu_m[gus[k]];
+            horizontal_m(at, g) + shortest_rest_m(g, used | (1 << k), gus, gus_enu_m, home_enu_m)
+        })
+        .min_by(f64::total_cmp)
+        .unwrap_or_else(|| horizontal_m(at, home_enu_m))
 }
 
 /// An action in physical units.
