@@ -14,6 +14,7 @@ use planner::export::summary::{PlanSummary, Scored, score_plan};
 use planner::export::{ExportError, csv, geo, waypoints};
 use planner::geodesy::LocalFrame;
 use planner::kinematics::heading_pitch_of;
+use planner::layouts::HeldOutLayout;
 use planner::mission::{Planner, gu_finished};
 use planner::rollout::MissionLog;
 use planner::scenario::World;
@@ -85,6 +86,11 @@ pub enum PlanError {
     Export(#[from] ExportError),
     #[error(transparent)]
     Plot(#[from] PlotError),
+    #[error(
+        "held-out layout {0}: no such layout on this site (an index from 0 to {max}, and the site must have room for the GUs)",
+        max = planner::layouts::MAX_HELD_OUT_LAYOUTS - 1
+    )]
+    NoLayout(HeldOutLayout),
 }
 
 /// Everything a plan produced.
@@ -171,14 +177,24 @@ pub fn flight_log(world: &World, report: &FlightReport, delivery_channel: &str) 
     log
 }
 
+/// `world` with its GUs replaced by the held-out evaluation layout `layout` (the GUs
+/// `ckmpilot-train eval-policy --seed SEED` flies as its row `INDEX`); the scenario itself is
+/// kept, and the summary names the layout ([`run`]).
+pub fn world_on_held_out(mut world: World, layout: HeldOutLayout) -> Result<World, PlanError> {
+    world.gus_enu_m = layout.gus(&world).ok_or(PlanError::NoLayout(layout))?;
+    Ok(world)
+}
+
 /// The picture of a flight (`plan`'s mission.svg style) as SVG text.
 pub fn flight_svg(world: &World, report: &FlightReport) -> Result<String, PlotError> {
     crate::plot::mission_svg(world, &flight_log(world, report, &report.radio))
 }
 
-/// Runs the planner on the world, scores it and writes the outputs into `out`.
+/// Runs the planner on the world, scores it and writes the outputs into `out`. `layout`: the
+/// held-out layout `world`'s GUs were replaced with ([`world_on_held_out`]), for the summary.
 pub fn run(
     world: &World,
+    layout: Option<HeldOutLayout>,
     choice: &PlannerChoice,
     planning: Arc<dyn ChannelModel>,
     firmware: Flavour,
@@ -203,7 +219,7 @@ pub fn run(
     let Scored {
         evaluation,
         lower_bound,
-        summary,
+        mut summary,
     } = score_plan(
         world,
         planning.name(),
@@ -212,6 +228,7 @@ pub fn run(
         planner_report,
     );
 
+    summary.layout = layout;
     std::fs::create_dir_all(out).map_err(|source| PlanError::CreateDir {
         path: out.to_path_buf(),
         source,
@@ -298,6 +315,13 @@ pub fn render(world: &World, o: &PlanOutcome) -> String {
         s.scenario,
         &s.scenario_hash[..12]
     );
+    if let Some(l) = s.layout {
+        let _ = writeln!(
+            t,
+            "GU layout          held-out layout {} of seed {} (not the scenario's GUs)",
+            l.index, l.seed
+        );
+    }
     let _ = writeln!(t, "success            {}", s.success);
     let _ = writeln!(t, "mission time       {}", fmt_opt(s.mission_time_s));
     let _ = writeln!(t, "payload complete   {}", fmt_opt(s.payload_complete_s));

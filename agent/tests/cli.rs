@@ -162,6 +162,53 @@ fn plan_with_the_bcd_baselines_flies_scores_and_reports_the_optimiser() -> Resul
 }
 
 #[test]
+fn plan_flies_a_held_out_layout_and_names_it_in_the_summary() -> Result<()> {
+    let dir = tempfile::tempdir()?;
+    let out = dir.path().join("held-out");
+    let out_s = out.to_str().context("utf-8 path")?;
+    let args = [
+        "plan",
+        "--engine",
+        "mdp",
+        "--held-out",
+        "2026:3",
+        "--out",
+        out_s,
+    ];
+    let (ok, stdout, stderr) = ckmpilot(&args)?;
+    ensure!(ok, "plan failed: {stderr}");
+    ensure!(
+        stdout.contains("held-out layout 3 of seed 2026"),
+        "{stdout}"
+    );
+    // The GUs flown are row 3 of the held-out layouts eval-policy --seed 2026 scores.
+    let world = planner::scenario::Scenario::paper().build()?;
+    let gus = &planner::layouts::held_out(&world, 4, 2026).context("layouts")?[3];
+    ensure!(
+        gus != &world.gus_enu_m,
+        "the layout differs from the scenario's GUs"
+    );
+    for (i, g) in gus.iter().enumerate() {
+        let row = format!("{:>3} {:>9.1} {:>8.1}", i, g.x, g.y);
+        ensure!(stdout.contains(&row), "{row:?} missing from {stdout}");
+    }
+    let summary: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(out.join("summary.json"))?)?;
+    ensure!(
+        summary["layout"] == serde_json::json!({ "index": 3, "seed": 2026 }),
+        "{summary}"
+    );
+    for bad in ["2026", "2026:x", "2026:100000"] {
+        let (ok, _, stderr) = ckmpilot(&["plan", "--held-out", bad, "--out", out_s])?;
+        ensure!(
+            !ok && stderr.contains(bad) && stderr.contains("SEED:INDEX"),
+            "{bad}: {stderr}"
+        );
+    }
+    Ok(())
+}
+
+#[test]
 fn plan_into_an_unwritable_folder_names_it() -> Result<()> {
     let dir = tempfile::tempdir()?;
     let file = dir.path().join("not-a-folder");

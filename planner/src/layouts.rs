@@ -65,6 +65,57 @@ pub fn held_out(world: &World, n: usize, seed: u64) -> Option<Vec<Vec<Vector3<f6
         .collect()
 }
 
+/// The most held-out layouts one call draws (each a few hundred street samples): layout indices
+/// run from 0 to this − 1.
+pub const MAX_HELD_OUT_LAYOUTS: usize = 100_000;
+
+/// Held-out evaluation layout `index` (from 0) of those seeded `seed` ([`held_out`]): the
+/// layouts `ckmpilot-train eval-policy --seed SEED` scores, in its rows' order. Written
+/// `SEED:INDEX` on command lines.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct HeldOutLayout {
+    pub index: usize,
+    pub seed: u64,
+}
+
+impl HeldOutLayout {
+    /// This layout's GUs on `world`'s site (the same as row `index` of [`held_out`] for any
+    /// count above `index`: the layouts are drawn one after another from one stream); `None`
+    /// for an index from [`MAX_HELD_OUT_LAYOUTS`] on, or a site without room.
+    pub fn gus(&self, world: &World) -> Option<Vec<Vector3<f64>>> {
+        if self.index >= MAX_HELD_OUT_LAYOUTS {
+            return None;
+        }
+        held_out(world, self.index + 1, self.seed)?.pop()
+    }
+}
+
+impl std::fmt::Display for HeldOutLayout {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{}:{}", self.seed, self.index)
+    }
+}
+
+impl std::str::FromStr for HeldOutLayout {
+    type Err = String;
+    fn from_str(s: &str) -> Result<Self, String> {
+        let bad = || {
+            format!(
+                "{s:?} is not a held-out layout: write SEED:INDEX (e.g. {EVAL_LAYOUT_SEED}:7), \
+                 INDEX from 0 to {}",
+                MAX_HELD_OUT_LAYOUTS - 1
+            )
+        };
+        let (seed, index) = s.split_once(':').ok_or_else(bad)?;
+        let seed = seed.trim().parse().map_err(|_| bad())?;
+        let index = index.trim().parse().map_err(|_| bad())?;
+        if index >= MAX_HELD_OUT_LAYOUTS {
+            return Err(bad());
+        }
+        Ok(HeldOutLayout { index, seed })
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -85,6 +136,27 @@ mod tests {
                 assert_eq!(g.z, world.scenario.gus.height_m);
             }
         }
+    }
+
+    #[test]
+    fn a_held_out_layout_is_its_row_of_the_held_out_set_and_reads_back() {
+        let world = Scenario::paper().build().expect("world");
+        let all = held_out(&world, 6, 2026).expect("layouts");
+        for index in [0, 5] {
+            let l = HeldOutLayout { index, seed: 2026 };
+            assert_eq!(l.gus(&world).as_ref(), Some(&all[index]));
+            assert_eq!(l.to_string().parse::<HeldOutLayout>(), Ok(l));
+        }
+        assert_eq!("7:3".parse(), Ok(HeldOutLayout { index: 3, seed: 7 }));
+        for bad in ["7", "x:1", "7:-1", "7:1.5", "7:100000"] {
+            let err = bad.parse::<HeldOutLayout>().expect_err(bad);
+            assert!(err.contains(bad) && err.contains("SEED:INDEX"), "{err}");
+        }
+        let far = HeldOutLayout {
+            index: MAX_HELD_OUT_LAYOUTS,
+            seed: 1,
+        };
+        assert_eq!(far.gus(&world), None);
     }
 
     #[test]

@@ -21,7 +21,7 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(api::policy_action, m)?)?;
     m.add_function(wrap_pyfunction!(api::held_out_layouts, m)?)?;
     m.add_function(wrap_pyfunction!(api::card_path, m)?)?;
-    m.add("MAX_LAYOUTS", settings::MAX_LAYOUTS)?;
+    m.add("MAX_LAYOUTS", planner::layouts::MAX_HELD_OUT_LAYOUTS)?;
     m.add("ACTION_DIM", planner::mission::ACTION_DIM)?;
     m.add(
         "TRAINING_SIGMA_DB",

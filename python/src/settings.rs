@@ -22,7 +22,7 @@ use planner::policy_actions::PolicyActions;
 use planner::scenario::{Scenario, World};
 use planner::vec_env::{LayoutSampler, random_layouts, training_layout_rng};
 
-use planner::export::summary::HeldOutLayout;
+use planner::layouts::{HeldOutLayout, MAX_HELD_OUT_LAYOUTS};
 
 use crate::errors::value;
 
@@ -44,22 +44,30 @@ pub fn world(scenario: Option<&str>) -> PyResult<World> {
 pub fn world_on_layout(scenario: Option<&str>, layout: Option<HeldOutLayout>) -> PyResult<World> {
     let mut w = world(scenario)?;
     if let Some(l) = layout {
-        let index = l.index;
-        let n = index.saturating_add(1);
-        w.gus_enu_m = held_out(&w, n, l.seed)?.swap_remove(index);
+        if l.index >= MAX_HELD_OUT_LAYOUTS {
+            return Err(PyValueError::new_err(format!(
+                "layout {}: at most {} (layout indices 0 to {})",
+                l.index,
+                MAX_HELD_OUT_LAYOUTS - 1,
+                MAX_HELD_OUT_LAYOUTS - 1
+            )));
+        }
+        w.gus_enu_m = l.gus(&w).ok_or_else(|| {
+            PyValueError::new_err(format!(
+                "the site has no room for held-out layout {} (seed {}): too few street points",
+                l.index, l.seed
+            ))
+        })?;
     }
     Ok(w)
 }
 
-/// The most held-out layouts one call draws (each a few hundred street samples).
-pub const MAX_LAYOUTS: usize = 100_000;
-
-/// Held-out layouts `0..n` of `world` seeded `seed`, at most [`MAX_LAYOUTS`].
+/// Held-out layouts `0..n` of `world` seeded `seed`, at most [`MAX_HELD_OUT_LAYOUTS`].
 pub fn held_out(world: &World, n: usize, seed: u64) -> PyResult<Vec<Vec<nalgebra::Vector3<f64>>>> {
-    if n > MAX_LAYOUTS {
+    if n > MAX_HELD_OUT_LAYOUTS {
         return Err(PyValueError::new_err(format!(
-            "{n} held-out layouts: at most {MAX_LAYOUTS} (layout indices 0 to {})",
-            MAX_LAYOUTS - 1
+            "{n} held-out layouts: at most {MAX_HELD_OUT_LAYOUTS} (layout indices 0 to {})",
+            MAX_HELD_OUT_LAYOUTS - 1
         )));
     }
     planner::layouts::held_out(world, n, seed).ok_or_else(|| {

@@ -5,6 +5,7 @@ use sha2::{Digest, Sha256};
 
 use crate::bounds::{BoundConfig, LowerBound, mission_lower_bound};
 use crate::evaluate::{Evaluation, evaluate};
+use crate::layouts::HeldOutLayout;
 use crate::mission::MissionParams;
 use crate::scenario::{Scenario, World};
 use crate::trajectory::Trajectory;
@@ -49,13 +50,6 @@ pub struct PlanSummary {
     /// the scenario, not the layout).
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub layout: Option<HeldOutLayout>,
-}
-
-/// Held-out evaluation layout `index` of those seeded `seed` ([`crate::layouts::held_out`]).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-pub struct HeldOutLayout {
-    pub index: usize,
-    pub seed: u64,
 }
 
 impl PlanSummary {

@@ -9,6 +9,7 @@ use clap::Args;
 use agent::flavour::Flavour;
 use agent::plan::Engine;
 use agent::setup::{DEFAULT_CKM, PlannerKind, PlanningChannel};
+use planner::layouts::HeldOutLayout;
 
 use crate::args::{PlannerArgs, ScenarioArg, named, named_plain};
 
@@ -32,6 +33,11 @@ pub struct PlanCmd {
     /// clock); mdp: the ideal training environment.
     #[arg(long, value_parser = named::<Engine>(), default_value = "loop")]
     engine: Engine,
+    /// Fly held-out evaluation layout INDEX (from 0) of those seeded SEED instead of the
+    /// scenario's GUs: the GUs `ckmpilot-train eval-policy --seed SEED` scores in its row
+    /// INDEX (eval.json `rows[].layout`). Written SEED:INDEX, e.g. 2026:7.
+    #[arg(long, value_name = "SEED:INDEX")]
+    held_out: Option<HeldOutLayout>,
     /// Output folder (created if missing).
     #[arg(long, default_value = "out/plan")]
     out: PathBuf,
@@ -41,11 +47,15 @@ pub struct PlanCmd {
 }
 
 pub fn run(c: PlanCmd) -> Result<std::process::ExitCode> {
-    let world = c.scenario.world()?;
+    let mut world = c.scenario.world()?;
+    if let Some(layout) = c.held_out {
+        world = agent::plan::world_on_held_out(world, layout)?;
+    }
     let planning = agent::setup::planning_channel(&world, c.channel, &c.ckm)?;
     let out = &c.out;
     let outcome = agent::plan::run(
         &world,
+        c.held_out,
         &c.planner.choice(PlannerKind::Heuristic)?,
         planning,
         c.firmware,
