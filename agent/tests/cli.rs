@@ -201,7 +201,7 @@ fn plan_flies_a_held_out_layout_and_names_it_in_the_summary() -> Result<()> {
     for bad in ["2026", "2026:x", "2026:100000"] {
         let (ok, _, stderr) = ckmpilot(&["plan", "--held-out", bad, "--out", out_s])?;
         ensure!(
-            !ok && stderr.contains(bad) && stderr.contains("SEED:INDEX"),
+            !ok && stderr.contains(&format!("{bad:?} is not a held-out layout")),
             "{bad}: {stderr}"
         );
     }

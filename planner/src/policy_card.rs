@@ -361,13 +361,15 @@ mod tests {
     }
 
     #[test]
-    fn cards_of_either_target_rule_validate_and_name_it() {
+    fn cards_of_every_target_rule_validate_and_name_it() {
         let (c, _) = card();
         assert_eq!(c.obs_spec.target_rule(), Some(TargetRule::Nearest));
-        let mut t = c.clone();
-        t.obs_spec = ObsSpec::with_target(16, TargetRule::Tour);
-        t.validate().expect("a tour-target card");
-        assert_eq!(t.obs_spec.target_rule(), Some(TargetRule::Tour));
+        for rule in TargetRule::ALL {
+            let mut t = c.clone();
+            t.obs_spec = ObsSpec::with_target(16, rule);
+            t.validate().expect("a card of this target rule");
+            assert_eq!(t.obs_spec.target_rule(), Some(rule));
+        }
     }
 
     #[test]

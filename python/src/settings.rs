@@ -46,9 +46,8 @@ pub fn world_on_layout(scenario: Option<&str>, layout: Option<HeldOutLayout>) ->
     if let Some(l) = layout {
         if l.index >= MAX_HELD_OUT_LAYOUTS {
             return Err(PyValueError::new_err(format!(
-                "layout {}: at most {} (layout indices 0 to {})",
+                "layout {}: layout indices run from 0 to {}",
                 l.index,
-                MAX_HELD_OUT_LAYOUTS - 1,
                 MAX_HELD_OUT_LAYOUTS - 1
             )));
         }

@@ -591,7 +591,7 @@ fn the_tour_target_is_planned_at_reset_and_is_what_the_target_features_point_at(
 }
 
 #[test]
-fn the_home_last_target_is_what_the_target_features_point_at_and_the_shaping_leads_to() {
+fn the_home_last_target_leaves_the_gu_on_the_way_home_for_last_and_the_features_point_at_it() {
     let world = Scenario::paper().build().expect("world");
     let mut env = MissionEnv::new(&world, world.truth.clone(), EnvConfig::default())
         .expect("env")
@@ -611,15 +611,13 @@ fn the_home_last_target_is_what_the_target_features_point_at_and_the_shaping_lea
     for delivered in [[0.0, 0.0, 0.0], [0.0, 0.0, payload]] {
         env.delivered = delivered.to_vec();
         let nearest = target_gu(&q, &gus, &delivered, payload, &Visits::Nearest).expect("one");
-        let (i, d) = env.target().expect("a target");
+        // The environment's target (the shaping's and the stall guard's): east first, GU 1
+        // (with three left, the path from GU 2 is 0.3 m longer), not GU 0 on the way home.
+        let (i, _) = env.target().expect("a target");
         assert_eq!(nearest.0, 0);
-        assert_ne!(
-            i, 0,
-            "the GU on the way home is left for last ({delivered:?})"
-        );
         assert_eq!(
-            Some((i, d)),
-            target_gu(&q, &gus, &delivered, payload, env.visits())
+            i, 1,
+            "the GU on the way home is left for last ({delivered:?})"
         );
         env.observe(&mut obs);
         // At rest heading east: target_fwd, target_left are the GU's (dx, dy) / X.
