@@ -14,7 +14,7 @@ use planner::export::summary::{PlanSummary, Scored, score_plan};
 use planner::export::{ExportError, csv, geo, waypoints};
 use planner::geodesy::LocalFrame;
 use planner::kinematics::heading_pitch_of;
-use planner::layouts::HeldOutLayout;
+use planner::layouts::{HeldOutError, HeldOutLayout};
 use planner::mission::{Planner, gu_finished};
 use planner::rollout::MissionLog;
 use planner::scenario::World;
@@ -86,11 +86,8 @@ pub enum PlanError {
     Export(#[from] ExportError),
     #[error(transparent)]
     Plot(#[from] PlotError),
-    #[error(
-        "held-out layout {0}: no such layout on this site (an index from 0 to {max}, and the site must have room for the GUs)",
-        max = planner::layouts::MAX_HELD_OUT_LAYOUTS - 1
-    )]
-    NoLayout(HeldOutLayout),
+    #[error(transparent)]
+    NoLayout(#[from] HeldOutError),
 }
 
 /// Everything a plan produced.
@@ -181,7 +178,7 @@ pub fn flight_log(world: &World, report: &FlightReport, delivery_channel: &str) 
 /// `ckmpilot-train eval-policy --seed SEED` flies as its row `INDEX`); the scenario itself is
 /// kept, and the summary names the layout ([`run`]).
 pub fn world_on_held_out(mut world: World, layout: HeldOutLayout) -> Result<World, PlanError> {
-    world.gus_enu_m = layout.gus(&world).ok_or(PlanError::NoLayout(layout))?;
+    world.gus_enu_m = layout.gus(&world)?;
     Ok(world)
 }
 

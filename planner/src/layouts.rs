@@ -78,15 +78,25 @@ pub struct HeldOutLayout {
     pub seed: u64,
 }
 
+/// Why a [`HeldOutLayout`] cannot be drawn.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum HeldOutError {
+    #[error("held-out layout {0}: layout indices run from 0 to {max}", max = MAX_HELD_OUT_LAYOUTS - 1)]
+    Index(HeldOutLayout),
+    #[error("held-out layout {0}: the site has no room for its GUs (too few street points)")]
+    NoRoom(HeldOutLayout),
+}
+
 impl HeldOutLayout {
     /// This layout's GUs on `world`'s site (the same as row `index` of [`held_out`] for any
-    /// count above `index`: the layouts are drawn one after another from one stream); `None`
-    /// for an index from [`MAX_HELD_OUT_LAYOUTS`] on, or a site without room.
-    pub fn gus(&self, world: &World) -> Option<Vec<Vector3<f64>>> {
+    /// count above `index`: the layouts are drawn one after another from one stream).
+    pub fn gus(&self, world: &World) -> Result<Vec<Vector3<f64>>, HeldOutError> {
         if self.index >= MAX_HELD_OUT_LAYOUTS {
-            return None;
+            return Err(HeldOutError::Index(*self));
         }
-        held_out(world, self.index + 1, self.seed)?.pop()
+        held_out(world, self.index + 1, self.seed)
+            .and_then(|mut layouts| layouts.pop())
+            .ok_or(HeldOutError::NoRoom(*self))
     }
 }
 
@@ -144,7 +154,7 @@ mod tests {
         let all = held_out(&world, 6, 2026).expect("layouts");
         for index in [0, 5] {
             let l = HeldOutLayout { index, seed: 2026 };
-            assert_eq!(l.gus(&world).as_ref(), Some(&all[index]));
+            assert_eq!(l.gus(&world).as_ref(), Ok(&all[index]));
             assert_eq!(l.to_string().parse::<HeldOutLayout>(), Ok(l));
         }
         assert_eq!("7:3".parse(), Ok(HeldOutLayout { index: 3, seed: 7 }));
@@ -156,7 +166,13 @@ mod tests {
             index: MAX_HELD_OUT_LAYOUTS,
             seed: 1,
         };
-        assert_eq!(far.gus(&world), None);
+        assert_eq!(far.gus(&world), Err(HeldOutError::Index(far)));
+        assert!(
+            far.gus(&world)
+                .expect_err("too far")
+                .to_string()
+                .contains("1:100000")
+        );
     }
 
     #[test]

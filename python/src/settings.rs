@@ -44,19 +44,9 @@ pub fn world(scenario: Option<&str>) -> PyResult<World> {
 pub fn world_on_layout(scenario: Option<&str>, layout: Option<HeldOutLayout>) -> PyResult<World> {
     let mut w = world(scenario)?;
     if let Some(l) = layout {
-        if l.index >= MAX_HELD_OUT_LAYOUTS {
-            return Err(PyValueError::new_err(format!(
-                "layout {}: layout indices run from 0 to {}",
-                l.index,
-                MAX_HELD_OUT_LAYOUTS - 1
-            )));
-        }
-        w.gus_enu_m = l.gus(&w).ok_or_else(|| {
-            PyValueError::new_err(format!(
-                "the site has no room for held-out layout {} (seed {}): too few street points",
-                l.index, l.seed
-            ))
-        })?;
+        w.gus_enu_m = l
+            .gus(&w)
+            .map_err(|e| PyValueError::new_err(e.to_string()))?;
     }
     Ok(w)
 }

@@ -177,7 +177,7 @@ pub fn target_gu(
         (0..gus_enu_m.len().min(delivered_bits.len()))
             .filter(|&i| !gu_finished(delivered_bits[i], payload_bits))
     };
-    let dist = |i: usize| (gus_enu_m[i] - pos_enu_m).xy().norm();
+    let dist = |i: usize| horizontal_m(&gus_enu_m[i], pos_enu_m);
     if let Visits::HomeLast { home_enu_m } = visits {
         let mut last = [0; HOME_LAST_GUS];
         let mut n = 0;
