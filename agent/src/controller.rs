@@ -24,8 +24,8 @@ use planner::mission::{
     ACTION_DIM, MissionParams, Planner, PlannerInput, Visits, gu_finished, is_home, map_action,
 };
 use planner::obs::{ObsInput, ObsSpec, build_observation};
+use planner::planners::closed_tour::visits_for;
 use planner::policy_actions::{FenceKeepOut, FenceRule, limit_velocity_change};
-use planner::tour::visits_for;
 
 use crate::supervisor::Setpoint;
 
@@ -125,9 +125,15 @@ impl MissionController {
         let n = gus_enu_m.len();
         // The observation the planner was trained on: its target rule, and what that rule
         // picks the target by, planned now (as the environment does at reset).
-        let rule = planner.target_rule().unwrap_or_default();
-        let spec = ObsSpec::with_target(env.max_gus, rule);
-        let visits = visits_for(rule, &params, &gus_enu_m);
+        // The stops target's plan asks the planning channel about every candidate stop.
+        let visits = match planner.planned_visits() {
+            Some(v) => v.clone(),
+            None => {
+                let rule = planner.target_rule().unwrap_or_default();
+                visits_for(rule, &params, &gus_enu_m, channel.as_ref())
+            }
+        };
+        let spec = ObsSpec::with_target(env.max_gus, visits.rule());
         MissionController {
             planner,
             channel,
@@ -281,6 +287,9 @@ impl MissionController {
         }
         self.channel
             .loss_db_batch(&view.pos_enu_m, &self.gus, &mut self.loss_db);
+        // The stops target passes the stops it is done with, as the environment does.
+        self.visits
+            .advance(&view.pos_enu_m, &self.delivered, self.params.payload_bits);
         let all_done = self.gus_done() == self.gus.len();
         let home = is_home(
             &view.pos_enu_m,
@@ -427,8 +436,71 @@ mod tests {
         }
     }
 
-    /// A planner trained with the tour target that keeps the observation it is given.
+    /// Planners trained with the tour target and with the stops target that keep the
+    /// observation they are given.
     struct TourRecorder(Arc<std::sync::Mutex<Vec<f32>>>);
+    struct StopsRecorder(Arc<std::sync::Mutex<Vec<f32>>>);
+
+    impl Planner for StopsRecorder {
+        fn name(&self) -> &str {
+            "stops-recorder"
+        }
+        fn target_rule(&self) -> Option<TargetRule> {
+            Some(TargetRule::Stops)
+        }
+        fn act(&mut self, i: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
+            if let Ok(mut seen) = self.0.lock() {
+                *seen = i.obs.to_vec();
+            }
+            [-1.0, 0.0, 0.0, 1.0]
+        }
+    }
+
+    #[test]
+    fn a_stops_target_planner_is_given_the_closed_tours_stops_as_the_environment_plans_them() {
+        use planner::env::{MissionEnv, PlannedLayout};
+        let world = Scenario::paper().build().expect("world");
+        let a2g: Arc<dyn ChannelModel> = Arc::new(world.a2g_channel());
+        let params = MissionParams::from_world(&world);
+        let gus = world.gus_enu_m.clone();
+        let visits = planner::planners::closed_tour::visits_for(
+            TargetRule::Stops,
+            &params,
+            &gus,
+            a2g.as_ref(),
+        );
+        let observe = |visits: Option<planner::mission::Visits>| {
+            let mut env = MissionEnv::new(&world, a2g.clone(), world.scenario.env).expect("env");
+            env.reset_planned(PlannedLayout {
+                gus_enu_m: gus.clone(),
+                visits,
+            })
+            .expect("reset");
+            let mut obs = vec![0.0; env.spec().dim()];
+            env.observe(&mut obs);
+            obs
+        };
+        let seen = Arc::new(std::sync::Mutex::new(vec![]));
+        let mut c = MissionController::new(
+            Box::new(StopsRecorder(seen.clone())),
+            a2g.clone(),
+            params.clone(),
+            world.scenario.env,
+            gus.clone(),
+        );
+        assert_eq!(
+            c.visits, visits,
+            "planned at the start with the planning channel"
+        );
+        c.step(&VehicleView {
+            t_s: 0.0,
+            pos_enu_m: params.start_enu_m,
+            vel_enu_mps: Vector3::zeros(),
+        });
+        let got = seen.lock().expect("lock").clone();
+        assert_eq!(got, observe(Some(visits)));
+        assert_ne!(got, observe(None), "the stop is not the nearest GU");
+    }
 
     impl Planner for TourRecorder {
         fn name(&self) -> &str {

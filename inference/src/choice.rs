@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
 use planner::channel::ChannelModel;
-use planner::mission::{MissionParams, Planner};
+use planner::mission::{MissionParams, Planner, TargetRule};
 use planner::named::Named;
 use planner::planners::bcd::{BcdConfig, BcdVariant};
 use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
@@ -195,14 +195,26 @@ impl PlannerChoice {
                 let env = world.scenario.env;
                 let spec = planner::obs::ObsSpec::new(env.max_gus);
                 let mission = planner::policy_card::TrainedFor::of(&params, env.power_range_db);
-                Box::new(
+                let model =
                     crate::policy::PolicyModel::load(path, spec, &mission).map_err(|source| {
                         ChoiceError::Policy {
                             path: path.clone(),
                             source: Box::new(source),
                         }
-                    })?,
-                )
+                    })?;
+                // The stops target's plan: the closed tour's stops, planned with `planning`.
+                match model.target_rule() {
+                    Some(rule @ TargetRule::Stops) => {
+                        let visits = planner::planners::closed_tour::visits_for(
+                            rule,
+                            &params,
+                            &world.gus_enu_m,
+                            planning,
+                        );
+                        Box::new(model.with_visits(visits))
+                    }
+                    _ => Box::new(model),
+                }
             }
         })
     }

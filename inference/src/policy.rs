@@ -10,7 +10,7 @@ use std::path::{Path, PathBuf};
 use tract_onnx::prelude::*;
 
 use planner::mission::ACTION_DIM;
-use planner::mission::{Planner, PlannerInput};
+use planner::mission::{Planner, PlannerInput, Visits};
 use planner::obs::ObsSpec;
 use planner::policy_card::{INPUT_OBS, OUTPUT_ACTION, PolicyCard, PolicyCardError, TrainedFor};
 use planner::policy_driver::PolicyDriver;
@@ -45,6 +45,8 @@ pub struct PolicyModel {
     state: TypedSimpleState,
     dim: usize,
     driver: PolicyDriver,
+    /// The stops target's plan for the mission this model will fly ([`Self::with_visits`]).
+    visits: Option<Visits>,
 }
 
 impl PolicyModel {
@@ -72,7 +74,15 @@ impl PolicyModel {
             card,
             state,
             dim,
+            visits: None,
         })
+    }
+
+    /// The model for one mission, with what its target rule picks the target by planned for
+    /// that mission's GUs (the stops target needs it: [`planner::planners::closed_tour::visits_for`]).
+    pub fn with_visits(mut self, visits: Visits) -> Self {
+        self.visits = Some(visits);
+        self
     }
 
     pub fn card(&self) -> &PolicyCard {
@@ -133,6 +143,10 @@ impl Planner for PolicyModel {
     /// The card's (a validated card's observation version names one).
     fn target_rule(&self) -> Option<planner::mission::TargetRule> {
         self.card.obs_spec.target_rule()
+    }
+
+    fn planned_visits(&self) -> Option<&Visits> {
+        self.visits.as_ref()
     }
 
     fn act(&mut self, input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {

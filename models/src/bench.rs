@@ -103,7 +103,7 @@ pub fn environment(world: &World, n_envs: usize, steps: usize, seed: u64) -> any
     let single = (actions.len() / ACTION_DIM) as f64 / t0.elapsed().as_secs_f64();
 
     let gus = world.gus_enu_m.clone();
-    let sampler: Box<LayoutSampler> = Box::new(move |_r: &mut StdRng| gus.clone());
+    let sampler: Box<LayoutSampler> = Box::new(move |_r: &mut StdRng| gus.clone().into());
     let envs = (0..n_envs.max(1))
         .map(|_| MissionEnv::new(world, ch, EnvConfig::default()))
         .collect::<Result<Vec<_>, _>>()?;

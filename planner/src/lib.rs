@@ -51,6 +51,8 @@
 //!   the environment of a world).
 //! - [`rollout`]: running a planner through the environment ([`rollout::run_mission`]).
 //! - [`planners`]: the non-learned planners ([`planners::heuristic`]).
+//! - [`stop_pool`]: training layouts planned ahead with the closed tour's stops (the stops
+//!   target's training layouts).
 //! - [`evaluate`]: replaying any trajectory under the ground truth, with constraint margins.
 //! - [`bounds`]: a lower bound on mission time, for each plan's ratio to it.
 //! - [`model_card`], [`policy_card`]: the contracts between the exporters and the loaders of the
@@ -88,6 +90,7 @@ pub mod seed;
 pub mod service;
 pub mod shadowing;
 pub mod site;
+pub mod stop_pool;
 pub mod tour;
 pub mod trajectory;
 pub mod truth;

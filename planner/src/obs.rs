@@ -16,10 +16,13 @@ pub const NEAREST_TARGET_VERSION: u32 = 2;
 pub const TOUR_TARGET_VERSION: u32 = 3;
 /// The same features with the home-last target ([`TargetRule::HomeLast`]).
 pub const HOME_LAST_TARGET_VERSION: u32 = 4;
+/// The same features with the stops target ([`TargetRule::Stops`]): `target_fwd`, `target_left`
+/// and `target_dz` describe the closed tour's next stop instead of the target GU.
+pub const STOPS_TARGET_VERSION: u32 = 5;
 /// The newest observation version this build writes. Exported policies bake the layout and the
 /// meaning of its features in, so a change to either needs a new version (and a new arm in
-/// [`ObsSpec::with_target`] and [`ObsSpec::target_rule`]); this build reads versions 2 to 4.
-pub const OBS_SPEC_VERSION: u32 = HOME_LAST_TARGET_VERSION;
+/// [`ObsSpec::with_target`] and [`ObsSpec::target_rule`]); this build reads versions 2 to 5.
+pub const OBS_SPEC_VERSION: u32 = STOPS_TARGET_VERSION;
 
 /// The fixed-size observation layout: UAV features, then `max_gus` blocks of GU features (a
 /// block is all zeros, mask included, for an absent GU).
@@ -62,6 +65,7 @@ impl ObsSpec {
             TargetRule::Nearest => NEAREST_TARGET_VERSION,
             TargetRule::Tour => TOUR_TARGET_VERSION,
             TargetRule::HomeLast => HOME_LAST_TARGET_VERSION,
+            TargetRule::Stops => STOPS_TARGET_VERSION,
         };
         ObsSpec { version, max_gus }
     }
@@ -72,6 +76,7 @@ impl ObsSpec {
             NEAREST_TARGET_VERSION => Some(TargetRule::Nearest),
             TOUR_TARGET_VERSION => Some(TargetRule::Tour),
             HOME_LAST_TARGET_VERSION => Some(TargetRule::HomeLast),
+            STOPS_TARGET_VERSION => Some(TargetRule::Stops),
             _ => None,
         }
     }
@@ -99,6 +104,7 @@ impl ObsSpec {
             f("fraction_done", "GUs complete / GUs present"),
             // The shaping target (by the version's rule, else the start) in the heading frame:
             // what a relative-heading policy steers by, without learning atan2 and its ±π seam.
+            // Its point is the target GU, or from version 5 the closed tour's stop for it.
             f("target_fwd", "along the heading / X"),
             f("target_left", "left of the heading / X"),
             f("target_dz", "(z_target − z) / H_max"),
@@ -126,6 +132,60 @@ impl ObsSpec {
                 f(&format!("gu{i}_remaining"), "remaining / payload"),
                 f(&format!("gu{i}_associated"), "α_i ∈ {0, 1}"),
                 f(&format!("gu{i}_mask"), "1 if the GU exists"),
+            ]);
+        }
+        v
+    }
+}
+
+impl ObsSpec {
+    /// The range of every feature in order ([`Self::layout`]), for a mission `p` whose GUs lie
+    /// inside the fence's horizontal square at heights from 0 to H_min: each feature's scaling
+    /// applied to the extremes of what it scales (a position inside the fence, a speed up to
+    /// V_max, a clamped dB feature, a share). What a gymnasium `Box` declares.
+    pub fn bounds(&self, p: &MissionParams) -> Vec<(f64, f64)> {
+        let x_m = p.side_m();
+        let (lo, hi) = (p.fence.min_enu_m, p.fence.max_enu_m);
+        let h_m = hi[2] - lo[2];
+        // A horizontal offset inside the square, in either body axis, and a 3-D distance.
+        let across = std::f64::consts::SQRT_2;
+        let diagonal = (2.0 * x_m * x_m + hi[2] * hi[2]).sqrt() / x_m;
+        let db = ObsSpec::DB_FEATURE_CLAMP;
+        let unit = (0.0, 1.0);
+        let sym = |b: f64| (-b, b);
+        let mut v = vec![
+            (lo[0] / x_m, hi[0] / x_m),
+            (lo[1] / x_m, hi[1] / x_m),
+            unit,
+            unit,
+            sym(1.0),
+            sym(1.0),
+            sym(1.0),
+            // The last step may pass T_max by up to one step.
+            (0.0, 1.0 + p.dt_s / p.t_max_s),
+            (0.0, diagonal),
+            unit,
+            sym(across),
+            sym(across),
+            sym(1.0),
+            sym(db),
+            unit,
+            unit,
+            sym(across),
+            sym(across),
+        ];
+        debug_assert_eq!(v.len(), Self::UAV_FEATURES);
+        debug_assert!(h_m > 0.0);
+        for _ in 0..self.max_gus {
+            v.extend([
+                sym(1.0),
+                sym(1.0),
+                sym(1.0),
+                sym(db),
+                sym(db),
+                unit,
+                unit,
+                unit,
             ]);
         }
         v
@@ -191,19 +251,19 @@ pub fn build_observation(o: &ObsInput<'_>, out: &mut [f32]) {
         o.spec.target_rule() == Some(o.visits.rule()),
         "the visits must follow the observation version's rule"
     );
-    let target =
-        target_gu(&q, o.gus_enu_m, o.delivered_bits, p.payload_bits, o.visits).map(|(i, _)| i);
+    let target = target_gu(&q, o.gus_enu_m, o.delivered_bits, p.payload_bits, o.visits);
     let (cy, sy) = (s.yaw_rad.cos(), s.yaw_rad.sin());
     let body = |d: Vector3<f64>| ((d.x * cy + d.y * sy) / x_m, (-d.x * sy + d.y * cy) / x_m);
     let (start_fwd, start_left) = body(p.start_enu_m - q);
     let (tgt_fwd, tgt_left, tgt_dz, tgt_margin, tgt_remaining, tgt_idle) = match target {
-        Some(i) => {
-            let (f, l) = body(o.gus_enu_m[i] - q);
+        Some(t) => {
+            let i = t.gu;
+            let (f, l) = body(t.point_enu_m - q);
             let rx = received_power_dbm(o.last_tx_dbm, o.loss_db[i]);
             (
                 f,
                 l,
-                (o.gus_enu_m[i].z - q.z) / p.fence.max_enu_m[2],
+                (t.point_enu_m.z - q.z) / p.fence.max_enu_m[2],
                 rx_margin_feature(rx, p.p_min_dbm),
                 remaining(i) / p.payload_bits,
                 ((o.t_s - o.last_progress_s[i]) / ObsSpec::IDLE_SCALE_S).clamp(0.0, 1.0),
@@ -265,6 +325,80 @@ mod tests {
         for i in 0..3 {
             let k = ObsSpec::UAV_FEATURES + i * ObsSpec::GU_FEATURES + ObsSpec::GU_MASK_FEATURE;
             assert_eq!(names[k].name, format!("gu{i}_mask"));
+        }
+    }
+
+    proptest::proptest! {
+        #[test]
+        fn every_feature_stays_within_its_bounds(
+            uav in (0.0..1.0f64, 0.0..1.0f64, 0.0..1.0f64),
+            speed in 0.0..1.0f64,
+            yaw in -7.0..7.0f64,
+            pitch in -1.5..1.5f64,
+            t in 0.0..1.0f64,
+            gus in proptest::collection::vec((0.0..1.0f64, 0.0..1.0f64, 0.0..1.0f64, -60.0..260.0f64), 1..=4),
+            delivered in proptest::collection::vec(0.0..1.2f64, 4),
+            tx in 0.0..1.0f64,
+            rule in 0..4usize,
+            stop in (0.0..1.0f64, 0.0..1.0f64, 0.0..1.0f64),
+        ) {
+            use crate::mission::{PlannedStop, StopPlan};
+            let world = crate::scenario::Scenario::paper().build().expect("world");
+            let p = MissionParams::from_world(&world);
+            let (lo, hi) = (p.fence.min_enu_m, p.fence.max_enu_m);
+            let at = |f: f64, k: usize| lo[k] + f * (hi[k] - lo[k]);
+            let state = UavState {
+                pos_enu_m: Vector3::new(at(uav.0, 0), at(uav.1, 1), at(uav.2, 2)),
+                speed_mps: speed * p.limits.v_max_mps,
+                yaw_rad: yaw,
+                pitch_rad: pitch,
+                ..UavState::at_rest(p.start_enu_m)
+            };
+            let g: Vec<Vector3<f64>> = gus
+                .iter()
+                .map(|&(x, y, z, _)| Vector3::new(at(x, 0), at(y, 1), z * lo[2]))
+                .collect();
+            let n = g.len();
+            let loss: Vec<f64> = gus.iter().map(|q| q.3).collect();
+            let d: Vec<f64> = delivered[..n].iter().map(|f| f * p.payload_bits).collect();
+            let rule = TargetRule::ALL[rule];
+            let visits = match rule {
+                TargetRule::Stops => Visits::Stops(StopPlan::new(
+                    vec![PlannedStop {
+                        pos_enu_m: Vector3::new(at(stop.0, 0), at(stop.1, 1), at(stop.2, 2)),
+                        gus: (0..n).collect(),
+                        credit_bits: vec![0.0; n],
+                    }],
+                    &p,
+                )),
+                r => crate::tour::visits_for(r, &p, &g).expect("planned without a channel"),
+            };
+            let spec = ObsSpec::with_target(4, rule);
+            let mut out = vec![0.0f32; spec.dim()];
+            build_observation(
+                &ObsInput {
+                    spec,
+                    params: &p,
+                    state: &state,
+                    t_s: t * (p.t_max_s + p.dt_s),
+                    gus_enu_m: &g,
+                    delivered_bits: &d,
+                    last_progress_s: &vec![0.0; n],
+                    loss_db: &loss,
+                    associated: &vec![true; n],
+                    last_tx_dbm: p.p_min_dbm + tx * (p.p_max_dbm - p.p_min_dbm),
+                    visits: &visits,
+                },
+                &mut out,
+            );
+            let names = spec.layout();
+            for (k, ((v, (a, b)), f)) in out.iter().zip(spec.bounds(&p)).zip(&names).enumerate() {
+                let v = f64::from(*v);
+                proptest::prop_assert!(
+                    a - 1e-6 <= v && v <= b + 1e-6,
+                    "{k} {}: {v} outside [{a}, {b}]", f.name
+                );
+            }
         }
     }
 

@@ -93,7 +93,7 @@ impl StallGuard {
             p.payload_bits,
             input.visits,
         );
-        let Some((i, _)) = target else {
+        let Some(i) = target.map(|t| t.gu) else {
             self.target = None;
             return None;
         };

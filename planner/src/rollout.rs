@@ -50,12 +50,15 @@ pub fn planned_action(planner: &mut dyn Planner, input: &PlannerInput<'_>) -> [f
 }
 
 /// Runs `planner` through `env` from its current state until the episode ends, with the
-/// target rule the planner asks for, if it asks ([`Planner::target_rule`]).
+/// target rule the planner asks for, if it asks ([`Planner::target_rule`]), and the visits it
+/// planned for it, if it did ([`Planner::planned_visits`]; the stops target needs them).
 pub fn run_mission<C: ChannelModel>(
     env: &mut MissionEnv<C>,
     planner: &mut dyn Planner,
 ) -> Result<MissionLog, EnvError> {
-    if let Some(rule) = planner.target_rule()
+    if let Some(visits) = planner.planned_visits() {
+        env.set_visits(visits.clone())?;
+    } else if let Some(rule) = planner.target_rule()
         && rule != env.target_rule()
     {
         env.set_target_rule(rule);

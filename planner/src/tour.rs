@@ -206,14 +206,20 @@ pub fn order_stops(params: &MissionParams, from: &Vector3<f64>, stops: Vec<Stop>
 
 /// What `rule` picks its target by ([`crate::mission::target_gu`]), planned at the mission's
 /// start: [`visit_ranks`] for the tour target, the start for the home-last target, nothing for
-/// the nearest GU.
-pub fn visits_for(rule: TargetRule, params: &MissionParams, gus: &[Vector3<f64>]) -> Visits {
+/// the nearest GU. `None` for the stops target, whose plan needs the planning channel and the
+/// closed tour ([`crate::planners::closed_tour::visits_for`] plans every rule).
+pub fn visits_for(
+    rule: TargetRule,
+    params: &MissionParams,
+    gus: &[Vector3<f64>],
+) -> Option<Visits> {
     match rule {
-        TargetRule::Nearest => Visits::Nearest,
-        TargetRule::Tour => Visits::Ranked(visit_ranks(params, gus)),
-        TargetRule::HomeLast => Visits::HomeLast {
+        TargetRule::Nearest => Some(Visits::Nearest),
+        TargetRule::Tour => Some(Visits::Ranked(visit_ranks(params, gus))),
+        TargetRule::HomeLast => Some(Visits::HomeLast {
             home_enu_m: params.start_enu_m,
-        },
+        }),
+        TargetRule::Stops => None,
     }
 }
 

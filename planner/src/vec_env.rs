@@ -1,18 +1,18 @@
 //! Many [`MissionEnv`]s stepped together (rayon), with automatic reset, for training throughput.
 
-use nalgebra::Vector3;
 use rand::{SeedableRng, rngs::StdRng};
 use rayon::prelude::*;
 
 use crate::channel::ChannelModel;
-use crate::env::{EnvError, MissionEnv};
+use crate::env::{EnvError, MissionEnv, PlannedLayout};
 use crate::layouts::{LayoutConfig, random_layout};
 use crate::mission::ACTION_DIM;
 use crate::scenario::World;
 use crate::seed::splitmix64;
 
-/// Draws the GU layout of a new episode.
-pub type LayoutSampler = dyn Fn(&mut StdRng) -> Vec<Vector3<f64>> + Send + Sync;
+/// Draws the GU layout of a new episode (with its plan, where the target rule needs one the
+/// environment cannot make: [`crate::env::PlannedLayout`]).
+pub type LayoutSampler = dyn Fn(&mut StdRng) -> PlannedLayout + Send + Sync;
 
 /// The layout stream of an environment seeded `seed` (a single environment's, or one of a
 /// [`VecEnv`]'s).
@@ -36,7 +36,9 @@ pub fn training_layout_rng(run_seed: u64, k: usize) -> StdRng {
 pub fn random_layouts(world: &World, cfg: LayoutConfig) -> Box<LayoutSampler> {
     let w = world.clone();
     Box::new(move |rng: &mut StdRng| {
-        random_layout(&w, &cfg, rng).unwrap_or_else(|| w.gus_enu_m.clone())
+        random_layout(&w, &cfg, rng)
+            .unwrap_or_else(|| w.gus_enu_m.clone())
+            .into()
     })
 }
 
@@ -95,7 +97,7 @@ impl<C: ChannelModel> VecEnv<C> {
     ) -> Result<Self, EnvError> {
         let (mut envs, mut rngs): (Vec<_>, Vec<_>) = pairs.into_iter().unzip();
         for (e, r) in envs.iter_mut().zip(rngs.iter_mut()) {
-            e.reset(sampler(r))?;
+            e.reset_planned(sampler(r))?;
         }
         Ok(VecEnv {
             envs,
@@ -110,7 +112,7 @@ impl<C: ChannelModel> VecEnv<C> {
         self.envs
             .iter_mut()
             .zip(self.rngs.iter_mut())
-            .try_for_each(|(e, r)| e.reset(sampler(r)))
+            .try_for_each(|(e, r)| e.reset_planned(sampler(r)))
     }
 
     pub fn len(&self) -> usize {
@@ -180,7 +182,7 @@ impl<C: ChannelModel> VecEnv<C> {
                     if tr.terminated || tr.truncated {
                         env.observe(fin);
                         (*t, *g) = (env.time_s(), env.gus_finished());
-                        env.reset(sampler(rng))?;
+                        env.reset_planned(sampler(rng))?;
                     } else {
                         fin.fill(0.0);
                         (*t, *g) = (0.0, 0);
@@ -211,7 +213,7 @@ mod tests {
         };
         let fixed = world.gus_enu_m.clone();
         let make = || MissionEnv::new(&world, ch, EnvConfig::default()).expect("env");
-        let sampler: Box<LayoutSampler> = Box::new(move |_rng: &mut StdRng| fixed.clone());
+        let sampler: Box<LayoutSampler> = Box::new(move |_rng: &mut StdRng| fixed.clone().into());
         let mut v = VecEnv::new(vec![make(), make(), make()], sampler, 1).expect("vec env");
         let mut single = make();
         let dim = v.obs_dim();

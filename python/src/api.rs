@@ -152,7 +152,7 @@ pub fn evaluate(
 /// The policy card for a policy trained on `scenario`'s mission (the paper's if None) with the
 /// project's observation and action reading, as JSON. `obs_mean`/`obs_var`/`obs_clip`: the
 /// normalisation the graph holds, for the record (identity and no clipping if None). `target`:
-/// the target rule the policy was trained with, "nearest", "tour" or "home-last" (its
+/// the target rule the policy was trained with, "nearest", "tour", "home-last" or "stops" (its
 /// observation version).
 #[pyfunction]
 #[pyo3(signature = (scenario=None, channel="a2g", producer="python", seed=0, hidden=vec![], params=0, global_steps=0, updates=0, train_time_s=0.0, config="{}", obs_mean=None, obs_var=None, obs_eps=0.0, obs_clip=None, target="nearest"))]

@@ -136,8 +136,8 @@ impl Env {
         if let Some(s) = seed {
             (self.env, self.rng) = self.settings.env(s, self.settings.channel.clone())?;
         }
-        let gus = (self.sampler)(&mut self.rng);
-        self.env.reset(gus).map_err(value)?;
+        let layout = (self.sampler)(&mut self.rng);
+        self.env.reset_planned(layout).map_err(value)?;
         self.started = true;
         self.track = vec![self.env.state().pos_enu_m];
         self.env.observe(&mut self.obs);
@@ -209,6 +209,12 @@ impl Env {
     #[getter]
     fn obs_dim(&self) -> usize {
         self.env.spec().dim()
+    }
+
+    /// Each observation feature's (low, high), as the space declares them.
+    #[getter]
+    fn obs_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        self.settings.obs_bounds()
     }
 
     /// The observation's column names, in order.
@@ -428,14 +434,16 @@ impl VecEnv {
         Ok(d)
     }
 
-    /// The observation's version (2: nearest-GU target, 3: tour target).
+    /// The observation's version (2: nearest-GU target, 3: tour, 4: home-last, 5: stops).
     #[getter]
     fn obs_spec_version(&self) -> u32 {
-        planner::obs::ObsSpec::with_target(
-            self.settings.world.scenario.env.max_gus,
-            self.settings.target,
-        )
-        .version
+        self.settings.spec().version
+    }
+
+    /// Each observation feature's (low, high), as the space declares them.
+    #[getter]
+    fn obs_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        self.settings.obs_bounds()
     }
 
     #[getter]

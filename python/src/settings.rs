@@ -16,8 +16,9 @@ use inference::ckm::DEFAULT_CKM;
 use planner::channel::ChannelModel;
 use planner::env::{MissionEnv, ModelError};
 use planner::layouts::LayoutConfig;
-use planner::mission::TargetRule;
+use planner::mission::{MissionParams, TargetRule};
 use planner::named::Named;
+use planner::planners::closed_tour;
 use planner::policy_actions::PolicyActions;
 use planner::scenario::{Scenario, World};
 use planner::vec_env::{LayoutSampler, random_layouts, training_layout_rng};
@@ -186,15 +187,44 @@ impl Settings {
         })
     }
 
-    /// The sampler of new episodes' GUs.
+    /// The sampler of new episodes' GUs; under the stops target each layout comes with the
+    /// closed tour's stops, planned at the reset with the planning channel (~0.5 s with a CKM).
     pub fn sampler(&self) -> Box<LayoutSampler> {
-        match self.layouts {
+        let gus_of: Box<LayoutSampler> = match self.layouts {
             Layouts::Random(cfg) => random_layouts(&self.world, cfg),
             Layouts::Fixed => {
                 let gus = self.world.gus_enu_m.clone();
-                Box::new(move |_: &mut StdRng| gus.clone())
+                Box::new(move |_: &mut StdRng| gus.clone().into())
             }
+        };
+        if self.target != TargetRule::Stops {
+            return gus_of;
         }
+        let params = MissionParams::from_world(&self.world);
+        let channel = self.channel.clone();
+        Box::new(move |rng: &mut StdRng| {
+            let mut layout = gus_of(rng);
+            layout.visits = Some(closed_tour::visits_for(
+                TargetRule::Stops,
+                &params,
+                &layout.gus_enu_m,
+                channel.as_ref(),
+            ));
+            layout
+        })
+    }
+
+    /// The observation layout of this target rule.
+    pub fn spec(&self) -> planner::obs::ObsSpec {
+        planner::obs::ObsSpec::with_target(self.world.scenario.env.max_gus, self.target)
+    }
+
+    /// Each observation feature's (low, high) ([`planner::obs::ObsSpec::bounds`]).
+    pub fn obs_bounds(&self) -> (Vec<f64>, Vec<f64>) {
+        self.spec()
+            .bounds(&MissionParams::from_world(&self.world))
+            .into_iter()
+            .unzip()
     }
 
     /// Another instance of the planning channel (a vector's environments each have their own,

@@ -26,7 +26,12 @@ def test_gymnasium_env_checker_passes():
     _, info = ckmpilot.MissionEnv(target="tour").reset(seed=3)
     assert info["obs_spec_version"] == 3
     _, info = ckmpilot.MissionEnv(target="home-last").reset(seed=3)
-    assert info["obs_spec_version"] == ckmpilot.OBS_SPEC_VERSION == 4
+    assert info["obs_spec_version"] == 4
+    # The stops target plans the closed tour's stops at each reset, so a step can follow them.
+    stops = ckmpilot.MissionEnv(target="stops")
+    _, info = stops.reset(seed=3)
+    assert info["obs_spec_version"] == ckmpilot.OBS_SPEC_VERSION == 5
+    stops.step(np.zeros(4, dtype=np.float32))
     assert env.action_space.shape == (4,)
     assert (env.action_space.low == -1).all() and (env.action_space.high == 1).all()
 
@@ -199,3 +204,19 @@ def test_stepping_a_finished_episode_is_refused():
         done = term or trunc
     with pytest.raises(RuntimeError, match="episode is over"):
         env.step(np.zeros(4))
+
+
+def test_every_observation_lies_in_the_declared_finite_box():
+    env = ckmpilot.MissionEnv(seed=5)
+    space = env.observation_space
+    assert np.isfinite(space.low).all() and np.isfinite(space.high).all()
+    assert (space.low < space.high).all()
+    rng = np.random.default_rng(5)
+    obs, _ = env.reset(seed=5)
+    for _ in range(300):
+        assert space.contains(obs), np.flatnonzero((obs < space.low) | (obs > space.high))
+        obs, _, terminated, truncated, _ = env.step(rng.uniform(-1, 1, 4).astype(np.float32))
+        if terminated or truncated:
+            obs, _ = env.reset()
+    venv = ckmpilot.MissionVectorEnv(num_envs=2, seed=5)
+    assert venv.single_observation_space == space

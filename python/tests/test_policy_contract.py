@@ -42,7 +42,9 @@ def test_a_python_policy_runs_in_tract_as_in_numpy(tmp_path):
     tour = ckmpilot.policy_card(target="tour")
     assert tour["obs_spec"]["version"] == 3
     home_last = ckmpilot.policy_card(target="home-last")
-    assert home_last["obs_spec"]["version"] == ckmpilot.OBS_SPEC_VERSION == 4
+    assert home_last["obs_spec"]["version"] == 4
+    stops = ckmpilot.policy_card(target="stops")
+    assert stops["obs_spec"]["version"] == ckmpilot.OBS_SPEC_VERSION == 5
     with pytest.raises(ValueError, match="target"):
         ckmpilot.policy_card(target="farthest")
     assert card["obs_names"] == list(env.obs_names)

@@ -22,7 +22,7 @@ use planner::channel::ChannelModel;
 use planner::env::MissionEnv;
 use planner::evaluate::evaluate;
 use planner::mission::MissionParams;
-use planner::mission::Planner;
+use planner::mission::{Planner, TargetRule};
 use planner::planners::closed_tour::{self, ClosedTourConfig};
 use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::rollout::run_mission;
@@ -58,17 +58,32 @@ pub fn closed_tour_maker(world: &World, channel: Arc<dyn ChannelModel>) -> Box<M
 }
 
 /// A method's planner: the exported policy in `path`, loaded once up front (so a bad file fails
-/// before any flying) and afresh for every layout.
-pub fn policy_maker(world: &World, path: &Path) -> Result<Box<MakePlanner>> {
+/// before any flying) and afresh for every layout; a policy with the stops target gets the
+/// closed tour's stops planned with `channel` for each layout (in its planning time).
+pub fn policy_maker(
+    world: &World,
+    path: &Path,
+    channel: Arc<dyn ChannelModel>,
+) -> Result<Box<MakePlanner>> {
     let params = MissionParams::from_world(world);
     let env = world.scenario.env;
     let spec = planner::obs::ObsSpec::new(env.max_gus);
     let mission = planner::policy_card::TrainedFor::of(&params, env.power_range_db);
-    PolicyModel::load(path, spec, &mission)
-        .with_context(|| format!("loading the policy {}", path.display()))?;
+    let rule = PolicyModel::load(path, spec, &mission)
+        .with_context(|| format!("loading the policy {}", path.display()))?
+        .target_rule();
     let path = path.to_path_buf();
-    Ok(Box::new(move |_gus: &[Vector3<f64>]| {
-        Ok(Box::new(PolicyModel::load(&path, spec, &mission)?) as Box<dyn Planner>)
+    Ok(Box::new(move |gus: &[Vector3<f64>]| {
+        let model = PolicyModel::load(&path, spec, &mission)?;
+        Ok(Box::new(match rule {
+            Some(TargetRule::Stops) => model.with_visits(closed_tour::visits_for(
+                TargetRule::Stops,
+                &params,
+                gus,
+                channel.as_ref(),
+            )),
+            _ => model,
+        }) as Box<dyn Planner>)
     }))
 }
 

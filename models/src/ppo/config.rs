@@ -1,5 +1,9 @@
 //! PPO's settings, with CleanRL's continuous-action defaults where they exist.
 
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+use anyhow::Context;
 use serde::{Deserialize, Serialize};
 
 use planner::channel::ChannelModel;
@@ -8,6 +12,7 @@ use planner::layouts::LayoutConfig;
 use planner::mission::TargetRule;
 use planner::policy_actions::PolicyActions;
 use planner::scenario::World;
+use planner::stop_pool::StopPool;
 use planner::vec_env::{VecEnv, random_layouts, training_layout_rng};
 
 use super::set_encoder::Encoder;
@@ -89,6 +94,10 @@ pub struct PpoConfig {
     /// GU: what every run before the tour target was.
     #[serde(default)]
     pub target: TargetRule,
+    /// The stops target's training layouts, planned ahead ([`planner::stop_pool`], written by
+    /// `ckmpilot-train plan-stops`): a JSON file; needed by the stops target and only by it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stop_pool: Option<PathBuf>,
 }
 
 /// The planner demonstrations come from ([`super::demos`]).
@@ -185,6 +194,7 @@ impl Default for PpoConfig {
             model_error_decorrelation_m: ModelError::TRAINING_DECORRELATION_M,
             bc: BcConfig::default(),
             target: TargetRule::Nearest,
+            stop_pool: None,
         }
     }
 }
@@ -207,7 +217,25 @@ impl PpoConfig {
         world: &World,
         env_cfg: EnvConfig,
         channel: impl Fn(usize) -> C,
-    ) -> Result<VecEnv<C>, EnvError> {
+    ) -> anyhow::Result<VecEnv<C>> {
+        let sampler = match (&self.stop_pool, self.target) {
+            (None, TargetRule::Stops) => anyhow::bail!(
+                "the stops target trains on a pool of planned layouts: plan one with \
+                 `ckmpilot-train plan-stops` and give it as the stop pool (--stop-pool)"
+            ),
+            (Some(path), TargetRule::Stops) => {
+                let pool = read_stop_pool(path)?;
+                pool.check(world, channel(0).name(), env_cfg.max_gus)
+                    .with_context(|| format!("the stop pool {}", path.display()))?;
+                Arc::new(pool).sampler()
+            }
+            (Some(path), rule) => anyhow::bail!(
+                "the stop pool {} is for the stops target, not the {} target",
+                path.display(),
+                rule.name()
+            ),
+            (None, _) => random_layouts(world, self.layouts),
+        };
         let pairs = (0..self.n_envs)
             .map(|k| {
                 let e =
@@ -215,7 +243,7 @@ impl PpoConfig {
                 e.map(|e| (e, training_layout_rng(self.seed, k)))
             })
             .collect::<Result<Vec<_>, _>>()?;
-        VecEnv::with_rngs(pairs, random_layouts(world, self.layouts))
+        Ok(VecEnv::with_rngs(pairs, sampler)?)
     }
 
     /// Environment `k` as these settings train in it: the policy's action reading and, when
@@ -241,6 +269,18 @@ impl PpoConfig {
                 .with_target_rule(self.target),
         )
     }
+}
+
+/// The stop pool in `path` ([`StopPool`], JSON).
+pub fn read_stop_pool(path: &Path) -> anyhow::Result<StopPool> {
+    let text =
+        std::fs::read_to_string(path).with_context(|| format!("reading {}", path.display()))?;
+    serde_json::from_str(&text).with_context(|| {
+        format!(
+            "{}: not a stop pool (ckmpilot-train plan-stops)",
+            path.display()
+        )
+    })
 }
 
 #[cfg(test)]

@@ -15,10 +15,13 @@ use rand::rngs::StdRng;
 use rayon::prelude::*;
 use serde::Serialize;
 
+use nalgebra::Vector3;
 use planner::channel::ChannelModel;
-use planner::env::{EnvConfig, MissionEnv};
+use planner::env::{EnvConfig, MissionEnv, PlannedLayout};
 use planner::layouts::random_layout;
-use planner::mission::{ACTION_DIM, Planner, map_action};
+use planner::mission::{
+    ACTION_DIM, MissionParams, Planner, StopPlan, TargetRule, Visits, map_action,
+};
 use planner::planners::closed_tour::{self, ClosedTourConfig};
 use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::scenario::World;
@@ -29,10 +32,10 @@ use super::config::{Expert, PpoConfig};
 impl Expert {
     fn plan(
         self,
-        env: &MissionEnv<Arc<dyn ChannelModel>>,
+        p: &MissionParams,
+        gus: &[Vector3<f64>],
         channel: &dyn ChannelModel,
     ) -> HeuristicPlanner {
-        let (p, gus) = (env.params(), env.gus());
         match self {
             Expert::ClosedTour => closed_tour::plan(p, gus, channel, ClosedTourConfig::default()),
             Expert::Heuristic => {
@@ -180,8 +183,15 @@ pub fn collect(
                 .unwrap_or_else(|| world.gus_enu_m.clone());
             let ch = channel()?;
             let mut env = cfg.training_env(world, env_cfg, ch.clone(), DEMO_ERROR_LABEL, k)?;
-            env.reset(gus).context("a demonstration layout")?;
-            let mut planner = expert.plan(&env, ch.as_ref());
+            let mut planner = expert.plan(env.params(), &gus, ch.as_ref());
+            // The stops target follows the expert's own stops (with its credit).
+            let visits = (cfg.target == TargetRule::Stops)
+                .then(|| Visits::Stops(StopPlan::new(planner.planned_stops(), env.params())));
+            env.reset_planned(PlannedLayout {
+                gus_enu_m: gus,
+                visits,
+            })
+            .context("a demonstration layout")?;
             fly(&mut env, &mut planner, cfg, learner)
         })
         .collect::<Result<Vec<_>>>()?;
@@ -235,7 +245,7 @@ mod tests {
         let ch: Arc<dyn ChannelModel> = Arc::new(world.a2g_channel());
         let mut env = cfg.training_env(&world, env_cfg, ch.clone(), DEMO_ERROR_LABEL, 0)?;
         env.reset(world.gus_enu_m.clone())?;
-        let mut expert = Expert::ClosedTour.plan(&env, ch.as_ref());
+        let mut expert = Expert::ClosedTour.plan(env.params(), env.gus(), ch.as_ref());
         let demo = fly(&mut env, &mut expert, &cfg, None)?;
         // Replaying the recorded raw actions in a fresh environment flies the same track.
         let mut again = cfg.training_env(&world, env_cfg, ch.clone(), DEMO_ERROR_LABEL, 0)?;
@@ -247,7 +257,7 @@ mod tests {
         // The expert alone, reading its own actions (no policy actions).
         let mut direct = MissionEnv::new(&world, ch.clone(), env_cfg)?;
         direct.reset(world.gus_enu_m.clone())?;
-        let mut expert2 = Expert::ClosedTour.plan(&direct, ch.as_ref());
+        let mut expert2 = Expert::ClosedTour.plan(direct.params(), direct.gus(), ch.as_ref());
         let log = run_mission(&mut direct, &mut expert2)?;
         let direct_ok = log.terminated && !log.truncated;
         assert!(demo.success && direct_ok, "{} {direct_ok}", demo.success);
@@ -286,7 +296,7 @@ mod tests {
         let mut env =
             cfg.training_env(&world, world.scenario.env, ch.clone(), DEMO_ERROR_LABEL, 0)?;
         env.reset(world.gus_enu_m.clone())?;
-        let mut expert = Expert::ClosedTour.plan(&env, ch.as_ref());
+        let mut expert = Expert::ClosedTour.plan(env.params(), env.gus(), ch.as_ref());
         // A learner that only climbs straight up, slowly.
         let climb = |_: &[f32]| [-0.8, 0.0, -1.0, 1.0];
         let start = env.state().pos_enu_m;

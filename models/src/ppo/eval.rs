@@ -4,7 +4,7 @@
 use burn::prelude::*;
 
 use planner::channel::ChannelModel;
-use planner::env::{EnvError, MissionEnv};
+use planner::env::{EnvError, MissionEnv, PlannedLayout};
 use planner::mission::ACTION_DIM;
 use planner::mission::{Planner, PlannerInput, TargetRule};
 use planner::policy_driver::PolicyDriver;
@@ -81,13 +81,13 @@ pub struct Episode {
     pub delivered_fraction: f64,
 }
 
-/// Resets `env` to `gus` and flies one mission with `planner`.
+/// Resets `env` to `layout` and flies one mission with `planner`.
 pub fn run_episode<C: ChannelModel>(
     env: &mut MissionEnv<C>,
-    gus: Vec<nalgebra::Vector3<f64>>,
+    layout: impl Into<PlannedLayout>,
     planner: &mut dyn Planner,
 ) -> Result<Episode, EnvError> {
-    env.reset(gus)?;
+    env.reset_planned(layout.into())?;
     let log = run_mission(env, planner)?;
     let p = env.params().payload_bits;
     let n = env.gus().len().max(1) as f64;

@@ -11,7 +11,9 @@ use serde::Serialize;
 
 use inference::channel::{ChannelChoice, planning_channel};
 use planner::channel::ChannelModel;
-use planner::env::{EnvConfig, MissionEnv};
+use planner::env::{EnvConfig, MissionEnv, PlannedLayout};
+use planner::mission::TargetRule;
+use planner::planners::closed_tour;
 use planner::scenario::World;
 use planner::seed::derive_seed;
 
@@ -127,13 +129,32 @@ pub struct Validation {
     pub mean_delivered_fraction: f64,
 }
 
+/// `layouts` with what `rule` needs planned for them that an environment cannot plan itself
+/// (the stops target's stops, planned with `planning`: [`closed_tour::visits_for`]).
+pub fn planned_layouts(
+    world: &World,
+    rule: TargetRule,
+    layouts: Vec<Vec<nalgebra::Vector3<f64>>>,
+    planning: &dyn ChannelModel,
+) -> Vec<PlannedLayout> {
+    let params = planner::mission::MissionParams::from_world(world);
+    layouts
+        .into_iter()
+        .map(|gus_enu_m| PlannedLayout {
+            visits: (rule == TargetRule::Stops)
+                .then(|| closed_tour::visits_for(rule, &params, &gus_enu_m, planning)),
+            gus_enu_m,
+        })
+        .collect()
+}
+
 /// Validates `t`'s policy on `layouts` with `planning` as the observation channel.
 pub fn validate<C: ChannelModel>(
     world: &World,
     env_cfg: EnvConfig,
     t: &Trainer<C>,
     planning: Arc<dyn ChannelModel>,
-    layouts: &[Vec<nalgebra::Vector3<f64>>],
+    layouts: &[PlannedLayout],
 ) -> Result<Validation> {
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
     let mut env = MissionEnv::new(world, planning, env_cfg)?.with_delivery_channel(truth);
@@ -195,7 +216,7 @@ fn clone_expert<C: ChannelModel>(
     channel: &TrainChannel,
     t: &mut Trainer<C>,
     val_channel: Arc<dyn ChannelModel>,
-    val_layouts: &[Vec<nalgebra::Vector3<f64>>],
+    val_layouts: &[PlannedLayout],
     out: &Path,
 ) -> Result<BcOutcome> {
     let t0 = Instant::now();
@@ -290,13 +311,18 @@ pub fn train_policy(
     std::fs::write(out.join("scenario.toml"), world.scenario.to_toml())
         .with_context(|| format!("writing {}", out.join("scenario.toml").display()))?;
 
-    let val_layouts = planner::layouts::held_out(
-        world,
-        session.eval_layouts.max(1),
-        derive_seed(ppo.seed, "validation"),
-    )
-    .context("drawing validation layouts")?;
     let val_channel = channel.build(world, batch)?;
+    let val_layouts = planned_layouts(
+        world,
+        ppo.target,
+        planner::layouts::held_out(
+            world,
+            session.eval_layouts.max(1),
+            derive_seed(ppo.seed, "validation"),
+        )
+        .context("drawing validation layouts")?,
+        val_channel.as_ref(),
+    );
     let bc = if ppo.bc.demo_layouts > 0 && resume.is_none() {
         Some(clone_expert(
             world,

@@ -68,8 +68,16 @@ pub fn methods(world: &World, models: &ModelFiles) -> Result<Vec<Method>> {
     Ok(vec![
         m(LOS_BCD, &a2g, bcd(BcdVariant::Fixed)),
         m(LOS_BCD_LOOSE, &a2g, bcd(BcdVariant::Loose)),
-        m(LOS_PPO, &a2g, policy_maker(world, &models.a2g_policy)?),
-        m(KDCKM_PPO, &ckm, policy_maker(world, &models.ckm_policy)?),
+        m(
+            LOS_PPO,
+            &a2g,
+            policy_maker(world, &models.a2g_policy, a2g.clone())?,
+        ),
+        m(
+            KDCKM_PPO,
+            &ckm,
+            policy_maker(world, &models.ckm_policy, ckm.clone())?,
+        ),
         m("heuristic (A2G)", &a2g, heuristic(a2g.clone())),
         m("heuristic (CKM)", &ckm, heuristic(ckm.clone())),
         m("closed-tour (A2G)", &a2g, closed(a2g.clone())),

@@ -31,103 +31,24 @@
 //! flight).
 
 use nalgebra::Vector3;
-use serde::{Deserialize, Serialize};
 
 use crate::a2g::elevation_deg;
 use crate::channel::ChannelModel;
 use crate::kinematics::{UavState, min_travel_time_s};
 use crate::mission::{
-    ACTION_DIM, MissionParams, PhysicalAction, PlannerInput, TargetRule, Visits, all_gus_finished,
-    deliver_step, fly_action, gu_finished, is_home, remaining_bits, target_gu,
+    ACTION_DIM, MissionParams, PhysicalAction, PlannerInput, StopPlan, Target, TargetRule, Visits,
+    all_gus_finished, deliver_step, fly_action, gu_finished, is_home, remaining_bits, target_gu,
 };
 use crate::obs::{ObsInput, ObsSpec, build_observation};
 use crate::policy_actions::PolicyActions;
 use crate::policy_driver::PolicyDriver;
-use crate::reward::{RewardTerms, RewardWeights, potential, step_reward};
+use crate::reward::{RewardTerms, potential, step_reward};
 use crate::seed::splitmix64;
 use crate::shadowing::ShadowingField;
 use crate::tour::visits_for;
 
-/// Environment settings beyond the scenario.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct EnvConfig {
-    /// GU slots in the observation.
-    pub max_gus: usize,
-    /// Distance from the start that counts as back, m.
-    pub return_radius_m: f64,
-    /// Lowest transmit power an action can ask for, dB below P_max.
-    pub power_range_db: f64,
-    pub reward: RewardWeights,
-}
-
-impl Default for EnvConfig {
-    fn default() -> Self {
-        EnvConfig {
-            max_gus: 16,
-            return_radius_m: 25.0,
-            power_range_db: 30.0,
-            reward: RewardWeights::default(),
-        }
-    }
-}
-
-/// The planning channel's own error, as training sees it: delivery is decided by the planning
-/// loss plus `sigma_db` times a spatially correlated unit field ([`ShadowingField`]) drawn anew
-/// each episode. A policy trained where the channel it believes is exactly the one that delivers
-/// learns to hover where the model promises a link; under the ground truth it then waits forever
-/// where the model is wrong. With the error it learns to act on the association it observes.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct ModelError {
-    /// Standard deviation of the error, dB (by default [`Self::TRAINING_SIGMA_DB`] or, with a
-    /// CKM, [`Self::TRAINING_SIGMA_CKM_DB`]).
-    pub sigma_db: f64,
-    /// Decorrelation distances of the field over the GU and the UAV position, m.
-    pub decorrelation_gu_m: f64,
-    pub decorrelation_uav_m: f64,
-    pub seed: u64,
-}
-
-impl ModelError {
-    /// Random Fourier features per field.
-    const FEATURES: usize = 32;
-    /// The trainer's default error with the A2G model (and the truth), dB.
-    pub const TRAINING_SIGMA_DB: f64 = 6.0;
-    /// The trainer's default error with a CKM, dB. Less than the shipped CKM's RMSE against
-    /// measurements (6.4 dB), chosen by measurement: on the 20 held-out layouts under the truth,
-    /// ckm-PPO took 62.8 ± 0.7 s trained with 3 dB against 64.5 ± 0.5 s with 6 dB (seeds 1–3,
-    /// `models/pretrained/model_error_experiment.md`). The bigger error makes the policy wait
-    /// for links the model promises more than the truth then costs.
-    pub const TRAINING_SIGMA_CKM_DB: f64 = 3.0;
-    /// The label of the training environments' error seed ([`ModelError::training`]).
-    pub const TRAINING_LABEL: &'static str = "model-error";
-    /// The trainer's default decorrelation distances over the GU and the UAV position, m.
-    pub const TRAINING_DECORRELATION_M: [f64; 2] = [40.0, 120.0];
-
-    /// Whether `sigma_db` is a usable error σ: finite and ≥ 0 (0: no error). Every setting of
-    /// it (the CLIs, the Python environments) is checked by this.
-    pub fn is_valid_sigma_db(sigma_db: f64) -> bool {
-        sigma_db.is_finite() && sigma_db >= 0.0
-    }
-
-    /// The error of training environment `k` of a run seeded `seed`: its field seed drawn from
-    /// the seed labelled `label` and `k`; `None` when `sigma_db` ≤ 0 (no error).
-    pub fn training(
-        sigma_db: f64,
-        decorrelation_m: [f64; 2],
-        seed: u64,
-        label: &str,
-        k: usize,
-    ) -> Option<ModelError> {
-        (sigma_db > 0.0).then(|| ModelError {
-            sigma_db,
-            decorrelation_gu_m: decorrelation_m[0],
-            decorrelation_uav_m: decorrelation_m[1],
-            seed: crate::seed::derive_seed(seed, label) ^ k as u64,
-        })
-    }
-}
+mod config;
+pub use config::{EnvConfig, ModelError};
 
 /// What one step did, beyond the observation.
 #[derive(Debug, Clone, PartialEq)]
@@ -169,6 +90,9 @@ pub struct MissionEnv<C> {
     policy_actions: Option<PolicyDriver>,
     /// What the target rule picks the target by, planned at reset ([`target_gu`]).
     visits: Visits,
+    /// The stops target's plan is missing: it comes with the layout ([`Self::reset_planned`]),
+    /// and stepping without it is an error.
+    unplanned: bool,
     gus: Vec<Vector3<f64>>,
     state: UavState,
     t_s: f64,
@@ -202,6 +126,7 @@ impl<C: ChannelModel> MissionEnv<C> {
             policy_actions: None,
             model_error: None,
             visits: Visits::Nearest,
+            unplanned: false,
             gus: vec![],
             state: UavState::at_rest(start),
             t_s: 0.0,
@@ -232,7 +157,9 @@ impl<C: ChannelModel> MissionEnv<C> {
 
     /// Picks the target (shaping, observation, stall guard) by `rule`; with
     /// [`TargetRule::Tour`] the tour through the GUs is planned now and at every reset
-    /// ([`visits_for`]).
+    /// ([`visits_for`]). [`TargetRule::Stops`] needs the closed tour's stop plan, which this
+    /// module cannot make: it comes with each layout ([`Self::reset_planned`], or
+    /// [`Self::set_visits`]) and until then stepping is an error.
     pub fn with_target_rule(mut self, rule: TargetRule) -> Self {
         self.set_target_rule(rule);
         self
@@ -255,7 +182,43 @@ impl<C: ChannelModel> MissionEnv<C> {
     }
 
     fn plan_visits(&mut self) {
-        self.visits = visits_for(self.target_rule(), &self.params, &self.gus);
+        match visits_for(self.target_rule(), &self.params, &self.gus) {
+            Some(v) => {
+                self.visits = v;
+                self.unplanned = false;
+            }
+            None => {
+                self.visits = Visits::Stops(StopPlan::default());
+                self.unplanned = true;
+            }
+        }
+    }
+
+    /// Makes `visits` (planned for the current GUs) what the target is picked by, and the
+    /// observation's version that of their rule.
+    pub fn set_visits(&mut self, visits: Visits) -> Result<(), EnvError> {
+        if !visits.fits(self.gus.len()) {
+            return Err(EnvError::Visits {
+                rule: visits.rule().name(),
+                gus: self.gus.len(),
+            });
+        }
+        self.spec = ObsSpec::with_target(self.cfg.max_gus, visits.rule());
+        self.visits = visits;
+        self.unplanned = false;
+        Ok(())
+    }
+
+    /// [`Self::reset`] to the layout's GUs; when its plan comes with it (a pool of pre-planned
+    /// layouts, [`PlannedLayout`]), the target follows that plan and its rule ([`Self::set_visits`]).
+    pub fn reset_planned(&mut self, layout: PlannedLayout) -> Result<(), EnvError> {
+        let PlannedLayout { gus_enu_m, visits } = layout;
+        let Some(visits) = visits else {
+            return self.reset(gus_enu_m);
+        };
+        self.reset_gus(gus_enu_m)?;
+        self.unplanned = true;
+        self.set_visits(visits)
     }
 
     /// Lets the planning channel plus `err` decide delivery (training; ignored when a delivery
@@ -344,8 +307,19 @@ impl<C: ChannelModel> MissionEnv<C> {
             .count()
     }
 
-    /// Starts a new episode at the start point, at rest, with these GUs.
+    /// Starts a new episode at the start point, at rest, with these GUs. Under the stops target
+    /// ([`TargetRule::Stops`]) the layout must come with its plan ([`Self::reset_planned`]).
     pub fn reset(&mut self, gus: Vec<Vector3<f64>>) -> Result<(), EnvError> {
+        self.reset_gus(gus)?;
+        self.plan_visits();
+        if self.unplanned {
+            return Err(EnvError::Unplanned);
+        }
+        Ok(())
+    }
+
+    /// [`Self::reset`] without planning the visits.
+    fn reset_gus(&mut self, gus: Vec<Vector3<f64>>) -> Result<(), EnvError> {
         if gus.is_empty() || gus.len() > self.cfg.max_gus {
             return Err(EnvError::GuCount {
                 got: gus.len(),
@@ -373,7 +347,6 @@ impl<C: ChannelModel> MissionEnv<C> {
         }
         self.channel
             .loss_db_batch(&self.state.pos_enu_m, &self.gus, &mut self.loss_db);
-        self.plan_visits();
         Ok(())
     }
 
@@ -381,8 +354,8 @@ impl<C: ChannelModel> MissionEnv<C> {
         remaining_bits(self.delivered[i], self.params.payload_bits)
     }
 
-    /// The target ([`target_gu`]), with its horizontal distance in metres.
-    fn target(&self) -> Option<(usize, f64)> {
+    /// The target ([`target_gu`]).
+    fn target(&self) -> Option<Target> {
         target_gu(
             &self.state.pos_enu_m,
             &self.gus,
@@ -394,9 +367,9 @@ impl<C: ChannelModel> MissionEnv<C> {
 
     /// Φ(s) ([`potential`]) to the shaping target ([`Self::target`]), or the start once every
     /// GU is finished.
-    fn potential(&self, target: Option<(usize, f64)>) -> f64 {
+    fn potential(&self, target: Option<Target>) -> f64 {
         let d = match target {
-            Some((_, d)) => d,
+            Some(t) => t.horizontal_m,
             None => (self.state.pos_enu_m - self.params.start_enu_m).norm(),
         };
         let unfinished = self.gus.len() - self.gus_finished();
@@ -407,6 +380,9 @@ impl<C: ChannelModel> MissionEnv<C> {
     pub fn step(&mut self, action: &[f64]) -> Result<Transition, EnvError> {
         if self.done {
             return Err(EnvError::Finished);
+        }
+        if self.unplanned {
+            return Err(EnvError::Unplanned);
         }
         let p = &self.params;
         let w = self.cfg.reward;
@@ -466,9 +442,10 @@ impl<C: ChannelModel> MissionEnv<C> {
         self.associated = associated.clone();
 
         let pos = self.state.pos_enu_m;
+        self.visits.advance(&pos, &self.delivered, p.payload_bits);
         let target = self.target();
         let low_elevation = target
-            .is_some_and(|(i, _)| elevation_deg(&pos, &self.gus[i]) < w.elevation_threshold_deg);
+            .is_some_and(|t| elevation_deg(&pos, &self.gus[t.gu]) < w.elevation_threshold_deg);
         let all = all_gus_finished(&self.delivered, p.payload_bits);
         let home = is_home(&pos, &p.start_enu_m, self.cfg.return_radius_m);
         // With the return left to a fixed rule, the episode ends where that rule takes over.
@@ -574,6 +551,30 @@ pub enum EnvError {
     GuCount { got: usize, max: usize },
     #[error("the episode is over: reset the environment before stepping it again")]
     Finished,
+    #[error(
+        "the stops target needs the closed tour's stop plan for each layout: reset with a \
+         planned layout (a stop pool, `ckmpilot-train plan-stops`)"
+    )]
+    Unplanned,
+    #[error("a {rule} target plan that does not fit this layout's {gus} GUs")]
+    Visits { rule: &'static str, gus: usize },
+}
+
+/// A layout with, when its target rule needs a plan the environment cannot make itself (the
+/// stops target), that plan.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PlannedLayout {
+    pub gus_enu_m: Vec<Vector3<f64>>,
+    pub visits: Option<Visits>,
+}
+
+impl From<Vec<Vector3<f64>>> for PlannedLayout {
+    fn from(gus_enu_m: Vec<Vector3<f64>>) -> Self {
+        PlannedLayout {
+            gus_enu_m,
+            visits: None,
+        }
+    }
 }
 
 #[cfg(test)]

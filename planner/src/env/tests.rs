@@ -3,6 +3,7 @@ use super::*;
 use crate::a2g::{A2gParams, fspl_db};
 use crate::channel::A2gChannel;
 use crate::mission::map_action;
+use crate::reward::RewardWeights;
 use crate::scenario::Scenario;
 use proptest::prelude::*;
 use std::f64::consts::{FRAC_PI_2, PI};
@@ -546,8 +547,8 @@ fn the_tour_target_is_planned_at_reset_and_is_what_the_target_features_point_at(
     let targets = |gus: &[Vector3<f64>]| {
         let rank = Visits::Ranked(crate::tour::visit_ranks(&params, gus));
         let none = vec![0.0; gus.len()];
-        let first = target_gu(&q, gus, &none, payload, &rank).map(|t| t.0);
-        let nearest = target_gu(&q, gus, &none, payload, &Visits::Nearest).map(|t| t.0);
+        let first = target_gu(&q, gus, &none, payload, &rank).map(|t| t.gu);
+        let nearest = target_gu(&q, gus, &none, payload, &Visits::Nearest).map(|t| t.gu);
         (first, nearest)
     };
     let layout = crate::layouts::held_out(&world, 50, 1)
@@ -613,8 +614,8 @@ fn the_home_last_target_leaves_the_gu_on_the_way_home_for_last_and_the_features_
         let nearest = target_gu(&q, &gus, &delivered, payload, &Visits::Nearest).expect("one");
         // The environment's target (the shaping's and the stall guard's): east first, GU 1
         // (with three left, the path from GU 2 is 0.3 m longer), not GU 0 on the way home.
-        let (i, _) = env.target().expect("a target");
-        assert_eq!(nearest.0, 0);
+        let i = env.target().expect("a target").gu;
+        assert_eq!(nearest.gu, 0);
         assert_eq!(
             i, 1,
             "the GU on the way home is left for last ({delivered:?})"
@@ -686,4 +687,69 @@ fn the_early_return_ends_the_episode_where_the_way_home_delivers_the_rest_and_cr
         }
     }
     assert!(ended, "the way home never sufficed");
+}
+
+#[test]
+fn the_stops_target_needs_its_plan_and_then_observes_the_stop_not_the_gu() {
+    use crate::mission::{PlannedStop, StopPlan};
+    let world = Scenario::paper().build().expect("world");
+    let a2g = world.a2g_channel();
+    let mut env = MissionEnv::new(&world, a2g, EnvConfig::default())
+        .expect("env")
+        .with_target_rule(TargetRule::Stops);
+    assert_eq!(env.spec().version, crate::obs::STOPS_TARGET_VERSION);
+    // Without a plan: no reset, no step.
+    let gus = vec![Vector3::new(600.0, 0.0, 1.5), Vector3::new(0.0, 700.0, 1.5)];
+    assert!(matches!(env.reset(gus.clone()), Err(EnvError::Unplanned)));
+    assert!(matches!(env.step(&[0.0; 4]), Err(EnvError::Unplanned)));
+    // A plan that names a GU the layout does not have is refused.
+    let stop = |pos: Vector3<f64>, g: usize| PlannedStop {
+        pos_enu_m: pos,
+        gus: vec![g],
+        credit_bits: vec![0.0],
+    };
+    let bad = PlannedLayout {
+        gus_enu_m: gus.clone(),
+        visits: Some(Visits::Stops(StopPlan::new(
+            vec![stop(Vector3::new(0.0, 0.0, 250.0), 2)],
+            env.params(),
+        ))),
+    };
+    assert!(matches!(
+        env.reset_planned(bad),
+        Err(EnvError::Visits { .. })
+    ));
+    // With the plan: the target features point at the stop (a stop 300 m short of GU 0).
+    let a = Vector3::new(300.0, 0.0, 400.0);
+    let plan = Visits::Stops(StopPlan::new(
+        vec![stop(a, 0), stop(Vector3::new(0.0, 500.0, 250.0), 1)],
+        env.params(),
+    ));
+    env.reset_planned(PlannedLayout {
+        gus_enu_m: gus.clone(),
+        visits: Some(plan.clone()),
+    })
+    .expect("planned reset");
+    assert_eq!(env.visits(), &plan);
+    let mut obs = vec![0.0f32; env.spec().dim()];
+    env.observe(&mut obs);
+    let q = env.state().pos_enu_m;
+    let p = env.params().clone();
+    let x_m = p.side_m();
+    // At rest heading east: target_fwd, target_left, target_dz are the stop's.
+    let want = [
+        (a.x - q.x) / x_m,
+        (a.y - q.y) / x_m,
+        (a.z - q.z) / p.fence.max_enu_m[2],
+    ];
+    for (k, w) in want.into_iter().enumerate() {
+        assert!(
+            (f64::from(obs[10 + k]) - w).abs() < 1e-6,
+            "{k}: {:?}",
+            &obs[10..13]
+        );
+    }
+    env.step(&[0.0; 4]).expect("a planned env steps");
+    // A plain reset of a nearest-GU layout afterwards is refused as before: the rule stays.
+    assert!(matches!(env.reset(gus), Err(EnvError::Unplanned)));
 }

@@ -7,9 +7,9 @@
 //!   the payload), with [`remaining_bits`] and [`all_gus_finished`];
 //! - "back at the start": [`is_home`] (within the return radius);
 //! - "the mission is complete": [`mission_complete`] (every GU finished and back at the start);
-//! - "the target": [`target_gu`], under one of three [`TargetRule`]s (the nearest unfinished GU,
-//!   the first unfinished one in the planned tour, or the nearest with the last few taken
-//!   towards home).
+//! - "the target": [`target_gu`], under one of four [`TargetRule`]s (the nearest unfinished GU,
+//!   the first unfinished one in the planned tour, the nearest with the last few taken towards
+//!   home, or the closed tour's next planned stop).
 
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
@@ -108,16 +108,27 @@ pub enum TargetRule {
     /// first GU of the shortest path from the UAV through the unfinished ones to the start
     /// ([`home_last_first`]): greedy until the end, where the last GUs are taken towards home.
     HomeLast,
+    /// The next stop of the closed tour planned with the planning channel at the mission's
+    /// start ([`crate::planners::closed_tour::stop_visits`]): the first stop with a GU the
+    /// tour would still hover for ([`Visits::Stops`]); the target's point is the stop, not the
+    /// GU. With every stop passed, the nearest unfinished GU.
+    Stops,
 }
 
 impl TargetRule {
-    pub const ALL: [TargetRule; 3] = [TargetRule::Nearest, TargetRule::Tour, TargetRule::HomeLast];
+    pub const ALL: [TargetRule; 4] = [
+        TargetRule::Nearest,
+        TargetRule::Tour,
+        TargetRule::HomeLast,
+        TargetRule::Stops,
+    ];
 
     pub fn name(self) -> &'static str {
         match self {
             TargetRule::Nearest => "nearest",
             TargetRule::Tour => "tour",
             TargetRule::HomeLast => "home-last",
+            TargetRule::Stops => "stops",
         }
     }
 }
@@ -128,7 +139,9 @@ impl std::str::FromStr for TargetRule {
         TargetRule::ALL
             .into_iter()
             .find(|r| r.name() == s)
-            .ok_or_else(|| format!("{s:?} is not a target rule: use nearest, tour or home-last"))
+            .ok_or_else(|| {
+                format!("{s:?} is not a target rule: use nearest, tour, home-last or stops")
+            })
     }
 }
 
@@ -143,6 +156,80 @@ pub enum Visits {
     Ranked(Vec<usize>),
     /// [`TargetRule::HomeLast`]: the start the last GUs are ordered towards.
     HomeLast { home_enu_m: Vector3<f64> },
+    /// [`TargetRule::Stops`]: the closed tour's stops and how far along them the UAV is.
+    Stops(StopPlan),
+}
+
+/// The closed tour's stops in flight order, as the stops target follows them
+/// ([`TargetRule::Stops`]), and the next one. The closed tour flies to each stop in turn, skips
+/// one whose GUs are all finished, and at a stop hovers while some GU of it is pending
+/// ([`stop_pending`]); so the target's next stop is passed once all its GUs are finished, or
+/// once the UAV is within `pass_radius_m` of it with none pending ([`StopPlan::advance`]). The
+/// radius is wider than the tour's own 1 m arrival, because a policy flies through a stop rather
+/// than braking onto it: half a step's flight at V_max.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct StopPlan {
+    pub stops: Vec<PlannedStop>,
+    pub pass_radius_m: f64,
+    /// The next stop (`stops.len()` once every stop is passed).
+    #[serde(default)]
+    pub next: usize,
+}
+
+impl StopPlan {
+    /// `stops` from the first, passed within half a step's flight at V_max.
+    pub fn new(stops: Vec<PlannedStop>, params: &MissionParams) -> Self {
+        StopPlan {
+            stops,
+            pass_radius_m: 0.5 * params.limits.v_max_mps * params.dt_s,
+            next: 0,
+        }
+    }
+
+    /// Passes the stops the UAV at `pos_enu_m` is done with, given each GU's acknowledged bits.
+    pub fn advance(&mut self, pos_enu_m: &Vector3<f64>, delivered_bits: &[f64], payload_bits: f64) {
+        while let Some(stop) = self.stops.get(self.next) {
+            let known = |g: &usize| *g < delivered_bits.len();
+            let finished = stop
+                .gus
+                .iter()
+                .filter(|g| known(g))
+                .all(|&g| gu_finished(delivered_bits[g], payload_bits));
+            let pending = stop
+                .gus
+                .iter()
+                .zip(&stop.credit_bits)
+                .any(|(g, &c)| known(g) && stop_pending(delivered_bits[*g], payload_bits, c));
+            let near = (pos_enu_m - stop.pos_enu_m).norm() <= self.pass_radius_m;
+            if finished || (near && !pending) {
+                self.next += 1;
+            } else {
+                break;
+            }
+        }
+    }
+}
+
+/// One stop of a closed tour as the stops target reads it ([`TargetRule::Stops`]).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PlannedStop {
+    pub pos_enu_m: Vector3<f64>,
+    /// The GUs the stop serves.
+    pub gus: Vec<usize>,
+    /// For each of `gus`, the bits the tour counts on delivering to it after the stop (on the
+    /// rest of the tour and the way home): the tour hovers at the stop only while some GU of it
+    /// needs more than that ([`stop_pending`]).
+    pub credit_bits: Vec<f64>,
+}
+
+/// Whether a GU of `stop` that has acknowledged `delivered_bits` still needs the stop: it is
+/// unfinished and needs more than the tour's credit for it. The closed tour's rule for leaving
+/// a stop ([`crate::planners::heuristic::HeuristicPlanner::with_tour`]) and the stops target's
+/// rule for passing one.
+pub fn stop_pending(delivered_bits: f64, payload_bits: f64, credit_bits: f64) -> bool {
+    let remaining = remaining_bits(delivered_bits, payload_bits);
+    remaining > 0.0 && remaining > credit_bits
 }
 
 impl Visits {
@@ -152,8 +239,41 @@ impl Visits {
             Visits::Nearest => TargetRule::Nearest,
             Visits::Ranked(_) => TargetRule::Tour,
             Visits::HomeLast { .. } => TargetRule::HomeLast,
+            Visits::Stops(_) => TargetRule::Stops,
         }
     }
+
+    /// Whether these visits refer only to GUs below `n_gus` (a stop plan is made for one layout).
+    pub fn fits(&self, n_gus: usize) -> bool {
+        match self {
+            Visits::Ranked(rank) => rank.len() == n_gus,
+            Visits::Stops(plan) => plan
+                .stops
+                .iter()
+                .all(|s| s.gus.len() == s.credit_bits.len() && s.gus.iter().all(|&g| g < n_gus)),
+            Visits::Nearest | Visits::HomeLast { .. } => true,
+        }
+    }
+
+    /// Moves the stops target past the stops the UAV is done with ([`StopPlan::advance`]); the
+    /// other rules keep no progress. Called after each step's delivery, by the environment and
+    /// the onboard controller alike.
+    pub fn advance(&mut self, pos_enu_m: &Vector3<f64>, delivered_bits: &[f64], payload_bits: f64) {
+        if let Visits::Stops(plan) = self {
+            plan.advance(pos_enu_m, delivered_bits, payload_bits);
+        }
+    }
+}
+
+/// The target of [`target_gu`].
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Target {
+    /// The GU the target serves.
+    pub gu: usize,
+    /// Where the target is: the GU, or under [`TargetRule::Stops`] its planned stop.
+    pub point_enu_m: Vector3<f64>,
+    /// Horizontal distance from the UAV to `point_enu_m`, m.
+    pub horizontal_m: f64,
 }
 
 /// The home-last target ([`TargetRule::HomeLast`]) orders the unfinished GUs towards home once
@@ -161,38 +281,67 @@ impl Visits {
 pub const HOME_LAST_GUS: usize = 3;
 
 /// The target: among the unfinished GUs ([`gu_finished`] false), the one `visits` picks, with
-/// its horizontal distance from `pos_enu_m` in metres. [`Visits::Nearest`]: the horizontally
-/// nearest (the first of equals). [`Visits::Ranked`]: the lowest rank, the nearest among equals.
-/// [`Visits::HomeLast`]: the nearest, or with at most [`HOME_LAST_GUS`] unfinished the first of
-/// [`home_last_first`]. The one definition of "the target" that the shaping, the observation's
-/// target features and the stall guard must agree on.
+/// its point and the point's horizontal distance from `pos_enu_m`. [`Visits::Nearest`]: the
+/// horizontally nearest (the first of equals). [`Visits::Ranked`]: the lowest rank, the nearest
+/// among equals. [`Visits::HomeLast`]: the nearest, or with at most [`HOME_LAST_GUS`] unfinished
+/// the first of [`home_last_first`]. [`Visits::Stops`]: at the plan's next stop, its first GU
+/// still pending ([`stop_pending`]) or else its first unfinished one, at the stop's point; the
+/// nearest once every stop is passed. The one definition of "the target" that the shaping, the observation's target
+/// features and the stall guard must agree on.
 pub fn target_gu(
     pos_enu_m: &Vector3<f64>,
     gus_enu_m: &[Vector3<f64>],
     delivered_bits: &[f64],
     payload_bits: f64,
     visits: &Visits,
-) -> Option<(usize, f64)> {
-    let unfinished = || {
-        (0..gus_enu_m.len().min(delivered_bits.len()))
-            .filter(|&i| !gu_finished(delivered_bits[i], payload_bits))
+) -> Option<Target> {
+    let n_gus = gus_enu_m.len().min(delivered_bits.len());
+    let unfinished = || (0..n_gus).filter(|&i| !gu_finished(delivered_bits[i], payload_bits));
+    let at_gu = |i: usize| Target {
+        gu: i,
+        point_enu_m: gus_enu_m[i],
+        horizontal_m: horizontal_m(&gus_enu_m[i], pos_enu_m),
     };
-    let dist = |i: usize| horizontal_m(&gus_enu_m[i], pos_enu_m);
-    if let Visits::HomeLast { home_enu_m } = visits {
-        let mut last = [0; HOME_LAST_GUS];
-        let mut n = 0;
-        for i in unfinished() {
-            if n == HOME_LAST_GUS {
+    match visits {
+        Visits::HomeLast { home_enu_m } => {
+            let mut last = [0; HOME_LAST_GUS];
+            let mut n = 0;
+            for i in unfinished() {
+                if n == HOME_LAST_GUS {
+                    n += 1;
+                    break;
+                }
+                last[n] = i;
                 n += 1;
-                break;
             }
-            last[n] = i;
-            n += 1;
+            if (2..=HOME_LAST_GUS).contains(&n) {
+                let i = last[home_last_first(pos_enu_m, gus_enu_m, &last[..n], home_enu_m)];
+                return Some(at_gu(i));
+            }
         }
-        if (2..=HOME_LAST_GUS).contains(&n) {
-            let i = last[home_last_first(pos_enu_m, gus_enu_m, &last[..n], home_enu_m)];
-            return Some((i, dist(i)));
+        Visits::Stops(plan) => {
+            let at_stop = plan.stops.get(plan.next).and_then(|s| {
+                let mut gus = s
+                    .gus
+                    .iter()
+                    .zip(&s.credit_bits)
+                    .filter(|(g, _)| **g < n_gus);
+                let pending = gus
+                    .clone()
+                    .find(|&(&g, &c)| stop_pending(delivered_bits[g], payload_bits, c));
+                pending
+                    .or_else(|| gus.find(|&(&g, _)| !gu_finished(delivered_bits[g], payload_bits)))
+                    .map(|(&g, _)| (g, s.pos_enu_m))
+            });
+            if let Some((gu, point_enu_m)) = at_stop {
+                return Some(Target {
+                    gu,
+                    point_enu_m,
+                    horizontal_m: horizontal_m(&point_enu_m, pos_enu_m),
+                });
+            }
         }
+        Visits::Nearest | Visits::Ranked(_) => {}
     }
     let rank = |i: usize| match visits {
         Visits::Ranked(rank) => {
@@ -202,9 +351,9 @@ pub fn target_gu(
         _ => 0,
     };
     unfinished()
-        .map(|i| (i, rank(i), dist(i)))
+        .map(|i| (i, rank(i), horizontal_m(&gus_enu_m[i], pos_enu_m)))
         .min_by(|a, b| a.1.cmp(&b.1).then(a.2.total_cmp(&b.2)))
-        .map(|(i, _, d)| (i, d))
+        .map(|(i, _, _)| at_gu(i))
 }
 
 /// The place in `gus` (indices into `gus_enu_m`, at most [`HOME_LAST_GUS`]) of the first GU of
@@ -405,6 +554,13 @@ pub trait Planner: Send {
     /// its card); `None` for planners that do not read the observation (the environment keeps
     /// its own).
     fn target_rule(&self) -> Option<TargetRule> {
+        None
+    }
+
+    /// What this planner's target rule picks the target by for the mission it was made for,
+    /// when the planner planned it itself (a learned policy with the stops target carries its
+    /// stop plan); `None` lets the environment plan them ([`crate::tour::visits_for`]).
+    fn planned_visits(&self) -> Option<&Visits> {
         None
     }
 

@@ -20,7 +20,7 @@ use serde::{Deserialize, Serialize};
 use crate::channel::ChannelModel;
 use crate::env::{EnvConfig, MissionEnv};
 use crate::manoeuvre::fly_towards;
-use crate::mission::MissionParams;
+use crate::mission::{MissionParams, StopPlan, TargetRule, Visits};
 use crate::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use crate::rollout::run_mission;
 use crate::tour::{Stop, cover, order_stops};
@@ -146,6 +146,21 @@ pub fn plan(
     let best = usize::from(times[1] < times[0]);
     let [a, b] = candidates;
     if best == 0 { a } else { b }
+}
+
+/// What `rule` picks its target by for `gus` ([`crate::mission::target_gu`]): for the stops
+/// target, the stops of the closed tour [`plan`]ned with `channel` (the default settings, as
+/// the expert of the demonstrations flies it); else [`crate::tour::visits_for`].
+pub fn visits_for(
+    rule: TargetRule,
+    params: &MissionParams,
+    gus: &[Vector3<f64>],
+    channel: &dyn ChannelModel,
+) -> Visits {
+    crate::tour::visits_for(rule, params, gus).unwrap_or_else(|| {
+        let stops = plan(params, gus, channel, ClosedTourConfig::default()).planned_stops();
+        Visits::Stops(StopPlan::new(stops, params))
+    })
 }
 
 #[cfg(test)]

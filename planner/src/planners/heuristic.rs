@@ -17,7 +17,7 @@ use serde::{Deserialize, Serialize};
 use crate::channel::ChannelModel;
 use crate::manoeuvre::{fly_towards, hover};
 use crate::mission::{
-    ACTION_DIM, MissionParams, Planner, PlannerInput, gu_finished, remaining_bits,
+    ACTION_DIM, MissionParams, PlannedStop, Planner, PlannerInput, gu_finished, stop_pending,
 };
 use crate::tour::{CoverGrid, Stop, cover, order_stops, overhead};
 
@@ -159,6 +159,29 @@ impl HeuristicPlanner {
         &self.stops
     }
 
+    /// The closed tour's stops with the credit it leaves each by ([`stop_pending`]): what the
+    /// stops target follows ([`crate::mission::TargetRule::Stops`]). Without a way-home credit
+    /// (the original heuristic) every credit is 0: the tour hovers until each GU is finished.
+    pub fn planned_stops(&self) -> Vec<PlannedStop> {
+        self.stops
+            .iter()
+            .enumerate()
+            .map(|(s, stop)| PlannedStop {
+                pos_enu_m: stop.pos_enu_m,
+                gus: stop.gus.clone(),
+                credit_bits: stop
+                    .gus
+                    .iter()
+                    .map(|&g| {
+                        let w = self.way_home_bits.as_ref().and_then(|w| w.get(s));
+                        w.and_then(|w| w.get(g))
+                            .map_or(0.0, |b| self.credit_share * b)
+                    })
+                    .collect(),
+            })
+            .collect()
+    }
+
     fn unfinished(&self, i: &PlannerInput<'_>, gu: usize) -> bool {
         !gu_finished(i.delivered_bits[gu], i.params.payload_bits)
     }
@@ -223,9 +246,12 @@ impl Planner for HeuristicPlanner {
                     // Closed tour, at the stop: hover only for GUs the way home will not finish.
                     if let (Some(w), Phase::Tour) = (&self.way_home_bits, self.phase)
                         && let Some(credit) = w.get(self.next)
-                        && waiting.iter().all(|&g| {
-                            remaining_bits(i.delivered_bits[g], i.params.payload_bits)
-                                <= self.credit_share * credit[g]
+                        && !waiting.iter().any(|&g| {
+                            stop_pending(
+                                i.delivered_bits[g],
+                                i.params.payload_bits,
+                                self.credit_share * credit[g],
+                            )
                         })
                     {
                         self.next += 1;

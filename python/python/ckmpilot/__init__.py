@@ -79,7 +79,7 @@ def policy_card(scenario=None, channel="a2g", producer="python", seed=0, hidden=
     package's environment: observation layout, action reading and mission constants from the
     Rust core; the rest (producer, seed, sizes, the training config, the normalisation the graph
     holds) is your record. ``target``: the environment's target rule the policy was trained
-    with ("nearest", "tour" or "home-last"), which fixes the observation version the card records."""
+    with ("nearest", "tour", "home-last" or "stops"), which fixes the observation version the card records."""
     return json.loads(_native.policy_card(
         _path(scenario), channel, producer, _int(seed, "seed"),
         [_int(h, "hidden[]", lo=1, hi=2**32) for h in hidden], _int(params, "params"),

@@ -32,7 +32,7 @@ def main(argv=None):
     p.add_argument("--updates", type=int, default=0)
     p.add_argument("--train-time-s", type=float, default=0.0)
     p.add_argument("--config", help="JSON file with the training settings, kept in the card")
-    p.add_argument("--target", default="nearest", choices=["nearest", "tour", "home-last"],
+    p.add_argument("--target", default="nearest", choices=["nearest", "tour", "home-last", "stops"],
                    help="the environment's target rule it was trained with (MissionEnv(target=...))")
     a = p.parse_args(argv)
     config = json.load(open(a.config)) if a.config else {}

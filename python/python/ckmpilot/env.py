@@ -2,8 +2,8 @@
 
 ``MissionEnv`` is the Rust trainer's environment (``ckmpilot-train train-policy``): the same
 observation (``planner::obs``, its version in ``info["obs_spec_version"]``: 2 with the default
-nearest-GU target, 3 with ``target="tour"``, 4 = ``ckmpilot.OBS_SPEC_VERSION`` with
-``target="home-last"``), the same action reading (4 numbers in [-1, 1]: speed, heading change,
+nearest-GU target, 3 with ``target="tour"``, 4 with ``target="home-last"``, 5 =
+``ckmpilot.OBS_SPEC_VERSION`` with ``target="stops"``), the same action reading (4 numbers in [-1, 1]: speed, heading change,
 pitch, transmit power; see docs/policy-contract.md), the same reward, termination (every payload
 delivered; the way home is charged its shortest time, as the onboard controller flies it) and
 truncation (T_max), the same model error on the planning channel. Seeded ``seed``, its episodes
@@ -34,8 +34,10 @@ TRAINING_SIGMA_DB = _native.TRAINING_SIGMA_DB
 TRAINING_SIGMA_CKM_DB = _native.TRAINING_SIGMA_CKM_DB
 
 
-def _spaces(dim):
-    obs = spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float32)
+def _spaces(bounds):
+    """The observation space from the core's per-feature (low, high) lists, and the action space."""
+    low, high = (np.asarray(b, dtype=np.float32) for b in bounds)
+    obs = spaces.Box(low, high, dtype=np.float32)
     act = spaces.Box(-1.0, 1.0, shape=(ACTION_DIM,), dtype=np.float32)
     return obs, act
 
@@ -100,10 +102,11 @@ class MissionEnv(gymnasium.Env):
         gus: (min, max) GUs per random layout (default: the scenario's count).
         target: what the observation's target features describe (and the shaping leads to):
             "nearest" (the nearest unfinished GU, observation version 2), "tour" (the first
-            unfinished GU of the closed tour through the GUs planned at each reset, version 3)
-            or "home-last" (the nearest, and with at most 3 GUs unfinished the first of the
-            shortest path through them back to the start, version 4), as
-            ``ckmpilot-train train-policy --target``.
+            unfinished GU of the closed tour through the GUs planned at each reset, version 3),
+            "home-last" (the nearest, and with at most 3 GUs unfinished the first of the
+            shortest path through them back to the start, version 4) or "stops" (the closed
+            tour's next stop, planned at each reset with the planning channel, version 5; about
+            0.1 s a reset with a CKM), as ``ckmpilot-train train-policy --target``.
         render_mode: None or "rgb_array" (the top view).
     """
 
@@ -116,7 +119,7 @@ class MissionEnv(gymnasium.Env):
             raise ValueError(f"render_mode {render_mode!r}: expected None or 'rgb_array'")
         self._core = _native.Env(*_core_args(scenario, channel, ckm, layouts, seed,
                                              model_error_db, gus, target))
-        self.observation_space, self.action_space = _spaces(self._core.obs_dim)
+        self.observation_space, self.action_space = _spaces(self._core.obs_bounds)
         self.render_mode = render_mode
         self.obs_names = tuple(self._core.obs_names)
 
@@ -169,7 +172,7 @@ class MissionVectorEnv(VectorEnv):
         self._core = _native.VecEnv(n, *_core_args(scenario, channel, ckm, layouts, seed,
                                                    model_error_db, gus, target))
         self.num_envs = n
-        self.single_observation_space, self.single_action_space = _spaces(self._core.obs_dim)
+        self.single_observation_space, self.single_action_space = _spaces(self._core.obs_bounds)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.render_mode = None

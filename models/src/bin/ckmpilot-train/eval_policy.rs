@@ -99,7 +99,7 @@ fn eval_policies(
                     name.into()
                 },
                 planning: ch.clone(),
-                make: models::ppo::compare::policy_maker(world, path)?,
+                make: models::ppo::compare::policy_maker(world, path, ch.clone())?,
             });
         }
     }

@@ -14,6 +14,7 @@
 //! - [`augment_study`]: the `augment-study` subcommand.
 //! - [`bench`]: the `bench` subcommand.
 //! - [`set_early_return`]: `set-early-return`, the early return of an exported policy.
+//! - [`plan_stops`]: `plan-stops`, the stops target's pool of planned training layouts.
 //! - [`world`]: the scenario every subcommand runs on.
 
 use anyhow::Result;
@@ -24,6 +25,7 @@ mod baselines;
 mod bench;
 mod dataset;
 mod eval_policy;
+mod plan_stops;
 mod pretrain;
 mod quality;
 mod reproduce;
@@ -102,6 +104,10 @@ enum Command {
     /// runner applies in flight and the network never sees, so the graph and its weights are
     /// untouched; the card's held-out evaluation is dropped, its provenance kept.
     SetEarlyReturn(set_early_return::SetEarlyReturnArgs),
+    /// Plan the stops target's training layouts ahead: random layouts of the scenario, each
+    /// with the closed tour's stops planned with the channel, written as one JSON pool for
+    /// `train-policy --target stops --stop-pool`.
+    PlanStops(plan_stops::PlanStopsArgs),
 }
 
 fn main() -> Result<()> {
@@ -123,6 +129,7 @@ fn main() -> Result<()> {
         Command::Bench(args) => bench::run(args),
         Command::Rollout(args) => rollout::run(args),
         Command::SetEarlyReturn(args) => set_early_return::run(args),
+        Command::PlanStops(args) => plan_stops::run(args),
         Command::Quality(args) => quality::run(args),
         Command::Wgan(args) => wgan::run(args),
         Command::Generate(args) => wgan::run_generate(args),

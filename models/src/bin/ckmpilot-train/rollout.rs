@@ -30,9 +30,12 @@ pub struct RolloutArgs {
     /// channel, 3 dB with a CKM, 6 dB with the A2G model).
     #[arg(long)]
     model_error_db: Option<f64>,
-    /// The target rule (train-policy's --target): nearest, tour or home-last.
+    /// The target rule (train-policy's --target): nearest, tour, home-last or stops.
     #[arg(long, default_value = "nearest")]
     target: TargetRule,
+    /// The stops target's pool of planned layouts (train-policy's --stop-pool).
+    #[arg(long)]
+    stop_pool: Option<PathBuf>,
     /// JSON file: a list of actions, each 4 numbers in [-1, 1] (speed, heading, pitch,
     /// tx_power).
     #[arg(long)]
@@ -75,6 +78,7 @@ pub fn run(a: RolloutArgs) -> Result<()> {
             .model_error_db
             .unwrap_or_else(|| a.channel.choice().training_model_error_db()),
         target: a.target,
+        stop_pool: a.stop_pool.clone(),
         n_envs: 1,
         layouts: LayoutConfig::like(&world),
         ..PpoConfig::default()

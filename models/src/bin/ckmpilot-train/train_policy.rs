@@ -108,11 +108,17 @@ struct PpoArgs {
     /// The target the shaping leads to, the observation's target features describe and the
     /// stall guard watches: `nearest` (the nearest unfinished GU), `tour` (the first
     /// unfinished GU of the closed tour through the GUs from the start, nearest neighbour and
-    /// 2-opt, planned at each episode's start) or `home-last` (the nearest, and with at most 3
-    /// GUs unfinished the first of the shortest path through them back to the start). Recorded
-    /// in the policy's observation version (2, 3 or 4); onboard the same rule is applied.
+    /// 2-opt, planned at each episode's start), `home-last` (the nearest, and with at most 3
+    /// GUs unfinished the first of the shortest path through them back to the start) or `stops`
+    /// (the closed tour's next stop that a GU still needs, planned with the planning channel;
+    /// trains on --stop-pool). Recorded in the policy's observation version (2, 3, 4 or 5);
+    /// onboard the same rule is applied.
     #[arg(long, default_value = "nearest")]
     target: TargetRule,
+    /// The stops target's training layouts with their planned stops (`ckmpilot-train
+    /// plan-stops`, planned with this run's channel); needed by `--target stops` only.
+    #[arg(long)]
+    stop_pool: Option<PathBuf>,
     /// Stall guard, s: after this long slower than V_max/5 without data to the target GU, fly
     /// over it at H_min until it receives data, in training as in flight (0: off).
     #[arg(long, default_value_t = PolicyActions::default().stall_rescue_s.unwrap_or(0.0))]
@@ -236,6 +242,7 @@ impl PpoArgs {
                 .model_error_db
                 .unwrap_or_else(|| channel.choice().training_model_error_db()),
             target: self.target,
+            stop_pool: self.stop_pool.clone(),
             bc: BcConfig {
                 demo_layouts: self.demos,
                 expert: self.expert,
