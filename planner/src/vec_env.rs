@@ -64,6 +64,9 @@ pub struct VecEnv<C> {
     envs: Vec<MissionEnv<C>>,
     rngs: Vec<StdRng>,
     sampler: Box<LayoutSampler>,
+    /// A step or reset failed part-way (some environments moved on, others not): refuse to step
+    /// until every environment is reset.
+    broken: bool,
 }
 
 impl<C> std::fmt::Debug for VecEnv<C> {
@@ -103,16 +106,20 @@ impl<C: ChannelModel> VecEnv<C> {
             envs,
             rngs,
             sampler,
+            broken: false,
         })
     }
 
     /// Starts a new episode in every environment with the next layout of its stream.
     pub fn reset_all(&mut self) -> Result<(), EnvError> {
         let sampler = &self.sampler;
-        self.envs
+        let r = self
+            .envs
             .iter_mut()
             .zip(self.rngs.iter_mut())
-            .try_for_each(|(e, r)| e.reset_planned(sampler(r)))
+            .try_for_each(|(e, r)| e.reset_planned(sampler(r)));
+        self.broken = r.is_err();
+        r
     }
 
     pub fn len(&self) -> usize {
@@ -147,6 +154,9 @@ impl<C: ChannelModel> VecEnv<C> {
         obs: &mut [f32],
         out: &mut VecStep,
     ) -> Result<(), EnvError> {
+        if self.broken {
+            return Err(EnvError::Broken);
+        }
         let n = self.envs.len();
         out.rewards.resize(n, 0.0);
         out.terminated.resize(n, false);
@@ -156,7 +166,8 @@ impl<C: ChannelModel> VecEnv<C> {
         out.final_obs.resize(n * dim, 0.0);
         out.final_time_s.resize(n, 0.0);
         out.final_gus_finished.resize(n, 0);
-        self.envs
+        let r = self
+            .envs
             .par_iter_mut()
             .zip(self.rngs.par_iter_mut())
             .zip(actions.par_chunks(ACTION_DIM))
@@ -190,7 +201,9 @@ impl<C: ChannelModel> VecEnv<C> {
                     env.observe(o);
                     Ok(())
                 },
-            )
+            );
+        self.broken = r.is_err();
+        r
     }
 }
 
@@ -201,6 +214,46 @@ mod tests {
     use crate::env::EnvConfig;
     use crate::scenario::Scenario;
     use rand::Rng;
+
+    #[test]
+    fn a_step_that_fails_part_way_leaves_the_vector_refusing_to_step_until_reset() {
+        use std::sync::Arc;
+        use std::sync::atomic::{AtomicBool, Ordering};
+        let mut s = Scenario::paper();
+        s.mission.t_max_s = 2.0;
+        let world = s.build().expect("world");
+        let ch = world.a2g_channel();
+        let (good, bad) = (world.gus_enu_m.clone(), vec![world.gus_enu_m[0]; 99]);
+        let fail = Arc::new(AtomicBool::new(false));
+        let f = fail.clone();
+        let sampler: Box<LayoutSampler> = Box::new(move |_: &mut StdRng| {
+            if f.load(Ordering::SeqCst) {
+                bad.clone()
+            } else {
+                good.clone()
+            }
+            .into()
+        });
+        let make = || MissionEnv::new(&world, ch, EnvConfig::default()).expect("env");
+        let mut v = VecEnv::new(vec![make(), make()], sampler, 1).expect("vec env");
+        let mut obs = vec![0.0f32; 2 * v.obs_dim()];
+        let mut out = VecStep::default();
+        let a = vec![0.0; 2 * ACTION_DIM];
+        v.step(&a, &mut obs, &mut out).expect("first step");
+        // The episodes end at T_max = 2 s and the new layouts do not fit: the step fails ...
+        fail.store(true, Ordering::SeqCst);
+        let e = v
+            .step(&a, &mut obs, &mut out)
+            .expect_err("a reset that cannot be done");
+        assert!(matches!(e, EnvError::GuCount { got: 99, .. }), "{e}");
+        // ... and the vector refuses the next, whichever environments had moved on.
+        assert_eq!(v.step(&a, &mut obs, &mut out), Err(EnvError::Broken));
+        assert!(v.reset_all().is_err());
+        assert_eq!(v.step(&a, &mut obs, &mut out), Err(EnvError::Broken));
+        fail.store(false, Ordering::SeqCst);
+        v.reset_all().expect("reset");
+        v.step(&a, &mut obs, &mut out).expect("steps again");
+    }
 
     #[test]
     fn vectorised_steps_match_single_steps_and_reset_on_done() {

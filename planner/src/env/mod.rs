@@ -558,6 +558,11 @@ pub enum EnvError {
     Unplanned,
     #[error("a {rule} target plan that does not fit this layout's {gus} GUs")]
     Visits { rule: &'static str, gus: usize },
+    #[error(
+        "an earlier step or reset of the vector environment failed part-way: reset every \
+         environment before stepping again"
+    )]
+    Broken,
 }
 
 /// A layout with, when its target rule needs a plan the environment cannot make itself (the
