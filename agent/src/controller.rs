@@ -204,6 +204,9 @@ impl MissionController {
             }
         }
         self.last_progress_s.fill(t_s.max(0.0));
+        // The stops the journal does not record: the leading ones with nothing pending.
+        self.visits
+            .resume(&self.delivered, self.params.payload_bits);
     }
 
     /// The planner's name.

@@ -11,7 +11,10 @@
 use serde::{Deserialize, Serialize};
 
 use crate::mission::{ACTION_DIM, MissionParams};
-use crate::obs::{HOME_LAST_TARGET_VERSION, NEAREST_TARGET_VERSION, ObsSpec, TOUR_TARGET_VERSION};
+use crate::obs::{
+    HOME_LAST_TARGET_VERSION, NEAREST_TARGET_VERSION, ObsSpec, STOPS_TARGET_VERSION,
+    TOUR_TARGET_VERSION,
+};
 use crate::policy_actions::PolicyActions;
 
 /// `format` of every policy card.
@@ -141,7 +144,7 @@ pub enum PolicyCardError {
     #[error("card_version {found} is not supported (this build reads {POLICY_CARD_VERSION})")]
     Version { found: u32 },
     #[error(
-        "observation spec version {found} is not one this build reads ({NEAREST_TARGET_VERSION}: the nearest-GU target, {TOUR_TARGET_VERSION}: the tour target, {HOME_LAST_TARGET_VERSION}: the home-last target); retrain the policy"
+        "observation spec version {found} is not one this build reads ({NEAREST_TARGET_VERSION}: the nearest-GU target, {TOUR_TARGET_VERSION}: the tour target, {HOME_LAST_TARGET_VERSION}: the home-last target, {STOPS_TARGET_VERSION}: the stops target); retrain the policy"
     )]
     ObsVersion { found: u32 },
     #[error("field {field}: {msg}")]

@@ -1,6 +1,6 @@
 //! A pool of training layouts planned ahead with the closed tour's stops: what the stops target
 //! ([`TargetRule::Stops`]) trains on. Planning a layout's stops asks the planning channel about
-//! every candidate service point (~0.5 s a layout with a CKM on the paper site, more than a
+//! every candidate service point (~0.2 s of one core a layout with a CKM on the paper site, more than a
 //! training episode), so the pool is planned once ([`StopPool::plan`], in parallel) and each
 //! training episode draws a layout of it ([`StopPool::sampler`]). The file is JSON, written and
 //! read by the caller.

@@ -188,7 +188,8 @@ impl Settings {
     }
 
     /// The sampler of new episodes' GUs; under the stops target each layout comes with the
-    /// closed tour's stops, planned at the reset with the planning channel (~0.5 s with a CKM).
+    /// closed tour's stops, planned at the reset with the planning channel (~0.2 s with a CKM, one at a time
+    /// over a vector's environments: they share the channel).
     pub fn sampler(&self) -> Box<LayoutSampler> {
         let gus_of: Box<LayoutSampler> = match self.layouts {
             Layouts::Random(cfg) => random_layouts(&self.world, cfg),

@@ -227,6 +227,16 @@ impl PpoConfig {
                 let pool = read_stop_pool(path)?;
                 pool.check(world, channel(0).name(), env_cfg.max_gus)
                     .with_context(|| format!("the stop pool {}", path.display()))?;
+                anyhow::ensure!(
+                    pool.layout_config == self.layouts,
+                    "the stop pool {} holds layouts of {}–{} GUs, but this run trains on {}–{}: \
+                     plan a pool of these (plan-stops --min-gus, --max-gus)",
+                    path.display(),
+                    pool.layout_config.min_gus,
+                    pool.layout_config.max_gus,
+                    self.layouts.min_gus,
+                    self.layouts.max_gus
+                );
                 Arc::new(pool).sampler()
             }
             (Some(path), rule) => anyhow::bail!(

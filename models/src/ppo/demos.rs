@@ -184,9 +184,16 @@ pub fn collect(
             let ch = channel()?;
             let mut env = cfg.training_env(world, env_cfg, ch.clone(), DEMO_ERROR_LABEL, k)?;
             let mut planner = expert.plan(env.params(), &gus, ch.as_ref());
-            // The stops target follows the expert's own stops (with its credit).
-            let visits = (cfg.target == TargetRule::Stops)
-                .then(|| Visits::Stops(StopPlan::new(planner.planned_stops(), env.params())));
+            // The stops target follows the closed tour's stops, as in training and in flight:
+            // the closed-tour expert's own (the same plan), else planned for the target.
+            let visits = (cfg.target == TargetRule::Stops).then(|| match expert {
+                Expert::ClosedTour => {
+                    Visits::Stops(StopPlan::new(planner.planned_stops(), env.params()))
+                }
+                Expert::Heuristic => {
+                    closed_tour::visits_for(TargetRule::Stops, env.params(), &gus, ch.as_ref())
+                }
+            });
             env.reset_planned(PlannedLayout {
                 gus_enu_m: gus,
                 visits,

@@ -109,9 +109,9 @@ pub enum TargetRule {
     /// ([`home_last_first`]): greedy until the end, where the last GUs are taken towards home.
     HomeLast,
     /// The next stop of the closed tour planned with the planning channel at the mission's
-    /// start ([`crate::planners::closed_tour::stop_visits`]): the first stop with a GU the
-    /// tour would still hover for ([`Visits::Stops`]); the target's point is the stop, not the
-    /// GU. With every stop passed, the nearest unfinished GU.
+    /// start ([`crate::planners::closed_tour::visits_for`]), passed as the tour leaves its stops
+    /// ([`StopPlan::advance`]); the target's point is the stop, not the GU. With every stop
+    /// passed, the nearest unfinished GU.
     Stops,
 }
 
@@ -164,9 +164,11 @@ pub enum Visits {
 /// ([`TargetRule::Stops`]), and the next one. The closed tour flies to each stop in turn, skips
 /// one whose GUs are all finished, and at a stop hovers while some GU of it is pending
 /// ([`stop_pending`]); so the target's next stop is passed once all its GUs are finished, or
-/// once the UAV is within `pass_radius_m` of it with none pending ([`StopPlan::advance`]). The
-/// radius is wider than the tour's own 1 m arrival, because a policy flies through a stop rather
-/// than braking onto it: half a step's flight at V_max.
+/// once the UAV is within `pass_radius_m` of it (in 3-D, as the tour arrives) with none pending
+/// ([`StopPlan::advance`]). The radius is wider than the tour's own 1 m arrival, because a
+/// policy flies through a stop rather than braking onto it: half a step's flight at V_max. Not
+/// copied: the tour also gives a stop up after its stall time without data
+/// ([`crate::planners::heuristic::HeuristicConfig`]); here the stall guard is the remedy.
 #[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct StopPlan {
@@ -184,6 +186,21 @@ impl StopPlan {
             stops,
             pass_radius_m: 0.5 * params.limits.v_max_mps * params.dt_s,
             next: 0,
+        }
+    }
+
+    /// Where a mission resumed from acknowledged bits alone stands (the path is not known):
+    /// every leading stop with no GU pending counts as passed.
+    pub fn resume(&mut self, delivered_bits: &[f64], payload_bits: f64) {
+        self.next = 0;
+        while let Some(stop) = self.stops.get(self.next) {
+            let pending = stop.gus.iter().zip(&stop.credit_bits).any(|(g, &c)| {
+                *g < delivered_bits.len() && stop_pending(delivered_bits[*g], payload_bits, c)
+            });
+            if pending {
+                break;
+            }
+            self.next += 1;
         }
     }
 
@@ -261,6 +278,13 @@ impl Visits {
     pub fn advance(&mut self, pos_enu_m: &Vector3<f64>, delivered_bits: &[f64], payload_bits: f64) {
         if let Visits::Stops(plan) = self {
             plan.advance(pos_enu_m, delivered_bits, payload_bits);
+        }
+    }
+
+    /// [`StopPlan::resume`] for the stops target; nothing for the other rules.
+    pub fn resume(&mut self, delivered_bits: &[f64], payload_bits: f64) {
+        if let Visits::Stops(plan) = self {
+            plan.resume(delivered_bits, payload_bits);
         }
     }
 }

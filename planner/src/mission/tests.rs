@@ -73,6 +73,12 @@ fn the_stops_target_follows_the_plan_stop_by_stop_then_the_nearest_gu() {
     });
     held.advance(&a, &[p, 0.4e6, 0.0, 0.0], p);
     assert_eq!(at(&held, &[p, 0.4e6, 0.0, 0.0]), Some((1, a)));
+    // A resumed mission (bits known, path not): the leading stops with nothing pending pass.
+    let mut resumed = held.clone();
+    resumed.resume(&[p, 0.6e6, 0.0, 0.0], p);
+    assert_eq!(at(&resumed, &[p, 0.6e6, 0.0, 0.0]), Some((2, b)));
+    resumed.resume(&[0.0; 4], p);
+    assert_eq!(at(&resumed, &[0.0; 4]), Some((0, a)));
     // An empty plan is the nearest GU.
     assert_eq!(
         picked(&q, &gus, &[0.0; 4], p, &Visits::Stops(StopPlan::default())),

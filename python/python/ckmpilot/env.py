@@ -106,7 +106,7 @@ class MissionEnv(gymnasium.Env):
             "home-last" (the nearest, and with at most 3 GUs unfinished the first of the
             shortest path through them back to the start, version 4) or "stops" (the closed
             tour's next stop, planned at each reset with the planning channel, version 5; about
-            0.1 s a reset with a CKM), as ``ckmpilot-train train-policy --target``.
+            0.2 s a reset with a CKM), as ``ckmpilot-train train-policy --target``.
         render_mode: None or "rgb_array" (the top view).
     """
 

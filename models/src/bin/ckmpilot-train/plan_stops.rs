@@ -20,7 +20,7 @@ pub struct PlanStopsArgs {
     /// with): `a2g`, `ckm` (the shipped compact KD-CKM) or `ckm:FILE.onnx`.
     #[arg(long, default_value = "ckm")]
     channel: TrainChannel,
-    /// Layouts in the pool (about 0.5 s each with a CKM, on all cores).
+    /// Layouts in the pool (about 0.2 core-seconds each with a CKM; all cores plan).
     #[arg(long, default_value_t = 2000)]
     layouts: usize,
     /// GUs per layout: min and max (the scenario's count if omitted).
