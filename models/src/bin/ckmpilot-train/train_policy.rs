@@ -315,11 +315,21 @@ pub fn run(args: TrainPolicyArgs) -> Result<()> {
     bar.finish_and_clear();
     if let Some(bc) = &r.bc {
         let d = &bc.demonstrations;
+        // The demonstrations' count includes the states DAgger added.
+        let labelled: usize = bc.dagger.iter().map(|r| r.steps_kept).sum();
+        let dagger = match bc.dagger.len() {
+            0 => String::new(),
+            n => format!(
+                ", and {labelled} states of the policy's own flights labelled by the expert in \
+                 {n} DAgger round{}",
+                if n == 1 { "" } else { "s" }
+            ),
+        };
         println!(
             "behaviour cloning: {} of {} demonstrated steps kept from {} layouts ({} successes, \
-             mean {}); loss {:.4} → {:.4}; the cloned policy before PPO: success {:.0} %, mean \
-             time {}",
-            d.steps_kept,
+             mean {}){dagger}; loss {:.4} → {:.4}; the cloned policy before PPO: success {:.0} %, \
+             mean time {}",
+            d.steps_kept.saturating_sub(labelled),
             d.steps_flown,
             d.layouts,
             d.successes,
