@@ -439,20 +439,18 @@ mod tests {
         }
     }
 
-    /// Planners trained with the tour target and with the stops target that keep the
-    /// observation they are given.
-    struct TourRecorder(Arc<std::sync::Mutex<Vec<f32>>>);
-    struct StopsRecorder(Arc<std::sync::Mutex<Vec<f32>>>);
+    /// A planner trained with the target rule `.0` that keeps the observation it is given.
+    struct Recorder(TargetRule, Arc<std::sync::Mutex<Vec<f32>>>);
 
-    impl Planner for StopsRecorder {
+    impl Planner for Recorder {
         fn name(&self) -> &str {
-            "stops-recorder"
+            "recorder"
         }
         fn target_rule(&self) -> Option<TargetRule> {
-            Some(TargetRule::Stops)
+            Some(self.0)
         }
         fn act(&mut self, i: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
-            if let Ok(mut seen) = self.0.lock() {
+            if let Ok(mut seen) = self.1.lock() {
                 *seen = i.obs.to_vec();
             }
             [-1.0, 0.0, 0.0, 1.0]
@@ -485,7 +483,7 @@ mod tests {
         };
         let seen = Arc::new(std::sync::Mutex::new(vec![]));
         let mut c = MissionController::new(
-            Box::new(StopsRecorder(seen.clone())),
+            Box::new(Recorder(TargetRule::Stops, seen.clone())),
             a2g.clone(),
             params.clone(),
             world.scenario.env,
@@ -503,21 +501,6 @@ mod tests {
         let got = seen.lock().expect("lock").clone();
         assert_eq!(got, observe(Some(visits)));
         assert_ne!(got, observe(None), "the stop is not the nearest GU");
-    }
-
-    impl Planner for TourRecorder {
-        fn name(&self) -> &str {
-            "tour-recorder"
-        }
-        fn target_rule(&self) -> Option<TargetRule> {
-            Some(TargetRule::Tour)
-        }
-        fn act(&mut self, i: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
-            if let Ok(mut seen) = self.0.lock() {
-                *seen = i.obs.to_vec();
-            }
-            [-1.0, 0.0, 0.0, 1.0]
-        }
     }
 
     #[test]
@@ -543,7 +526,7 @@ mod tests {
             .expect("a layout that tells the rules apart");
         let seen = Arc::new(std::sync::Mutex::new(vec![]));
         let mut c = MissionController::new(
-            Box::new(TourRecorder(seen.clone())),
+            Box::new(Recorder(TargetRule::Tour, seen.clone())),
             truth.clone(),
             params.clone(),
             world.scenario.env,

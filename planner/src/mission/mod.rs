@@ -22,6 +22,11 @@ use crate::kinematics::{
 };
 use crate::service::equal_share_rate_bps;
 
+mod payload;
+mod stops;
+pub use payload::{PAYLOAD_TOLERANCE_BITS, all_gus_finished, gu_finished, remaining_bits};
+pub use stops::{PlannedStop, StopPlan, stop_pending};
+
 /// Action dimensions: target speed, heading, pitch, transmit power, each in [−1, 1].
 pub const ACTION_DIM: usize = 4;
 
@@ -45,31 +50,6 @@ impl MissionParams {
     pub fn side_m(&self) -> f64 {
         self.fence.max_enu_m[0] - self.fence.min_enu_m[0]
     }
-}
-
-/// Acknowledged bits this close to the payload count as the whole payload. Deliveries are sums
-/// of `rate·dt` in f64, and the last one, `payload − delivered`, can leave a rounding remainder
-/// (about 1e-8 bits for a 40 Mbit payload): a GU must not stay "unfinished" over it.
-pub const PAYLOAD_TOLERANCE_BITS: f64 = 1e-6;
-
-/// Whether a GU that has acknowledged `delivered_bits` has its whole payload: the one rule the
-/// environment, the planners, the evaluation and the onboard controller use.
-pub fn gu_finished(delivered_bits: f64, payload_bits: f64) -> bool {
-    delivered_bits >= payload_bits - PAYLOAD_TOLERANCE_BITS
-}
-
-/// Bits a GU still needs: 0 once [`gu_finished`], else `payload − delivered`.
-pub fn remaining_bits(delivered_bits: f64, payload_bits: f64) -> f64 {
-    if gu_finished(delivered_bits, payload_bits) {
-        0.0
-    } else {
-        payload_bits - delivered_bits
-    }
-}
-
-/// Whether every GU is [`gu_finished`].
-pub fn all_gus_finished(delivered_bits: &[f64], payload_bits: f64) -> bool {
-    delivered_bits.iter().all(|d| gu_finished(*d, payload_bits))
 }
 
 /// Whether the UAV at `pos_enu_m` is back at the start: within `return_radius_m` of it.
@@ -160,25 +140,7 @@ pub enum Visits {
     Stops(StopPlan),
 }
 
-/// The closed tour's stops in flight order, as the stops target follows them
-/// ([`TargetRule::Stops`]), and the next one. The closed tour flies to each stop in turn, skips
-/// one whose GUs are all finished, and at a stop hovers while some GU of it is pending
-/// ([`stop_pending`]); so the target's next stop is passed once all its GUs are finished, or
-/// once the UAV is within `pass_radius_m` of it (in 3-D, as the tour arrives) with none pending
-/// ([`StopPlan::advance`]). The radius is wider than the tour's own 1 m arrival, because a
-/// policy flies through a stop rather than braking onto it: half a step's flight at V_max. Not
-/// copied: the tour also gives a stop up after its stall time without data
-/// ([`crate::planners::heuristic::HeuristicConfig`]); here the stall guard is the remedy.
-#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
-#[serde(deny_unknown_fields)]
-pub struct StopPlan {
-    pub stops: Vec<PlannedStop>,
-    pub pass_radius_m: f64,
-    /// The next stop (`stops.len()` once every stop is passed).
-    #[serde(default)]
-    pub next: usize,
-}
-
+// Here, not beside the type: the stop plan's module stays below the mission's constants.
 impl StopPlan {
     /// `stops` from the first, passed within half a step's flight at V_max.
     pub fn new(stops: Vec<PlannedStop>, params: &MissionParams) -> Self {
@@ -188,65 +150,6 @@ impl StopPlan {
             next: 0,
         }
     }
-
-    /// Where a mission resumed from acknowledged bits alone stands (the path is not known):
-    /// every leading stop with no GU pending counts as passed.
-    pub fn resume(&mut self, delivered_bits: &[f64], payload_bits: f64) {
-        self.next = 0;
-        while let Some(stop) = self.stops.get(self.next) {
-            let pending = stop.gus.iter().zip(&stop.credit_bits).any(|(g, &c)| {
-                *g < delivered_bits.len() && stop_pending(delivered_bits[*g], payload_bits, c)
-            });
-            if pending {
-                break;
-            }
-            self.next += 1;
-        }
-    }
-
-    /// Passes the stops the UAV at `pos_enu_m` is done with, given each GU's acknowledged bits.
-    pub fn advance(&mut self, pos_enu_m: &Vector3<f64>, delivered_bits: &[f64], payload_bits: f64) {
-        while let Some(stop) = self.stops.get(self.next) {
-            let known = |g: &usize| *g < delivered_bits.len();
-            let finished = stop
-                .gus
-                .iter()
-                .filter(|g| known(g))
-                .all(|&g| gu_finished(delivered_bits[g], payload_bits));
-            let pending = stop
-                .gus
-                .iter()
-                .zip(&stop.credit_bits)
-                .any(|(g, &c)| known(g) && stop_pending(delivered_bits[*g], payload_bits, c));
-            let near = (pos_enu_m - stop.pos_enu_m).norm() <= self.pass_radius_m;
-            if finished || (near && !pending) {
-                self.next += 1;
-            } else {
-                break;
-            }
-        }
-    }
-}
-
-/// One stop of a closed tour as the stops target reads it ([`TargetRule::Stops`]).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct PlannedStop {
-    pub pos_enu_m: Vector3<f64>,
-    /// The GUs the stop serves.
-    pub gus: Vec<usize>,
-    /// For each of `gus`, the bits the tour counts on delivering to it after the stop (on the
-    /// rest of the tour and the way home): the tour hovers at the stop only while some GU of it
-    /// needs more than that ([`stop_pending`]).
-    pub credit_bits: Vec<f64>,
-}
-
-/// Whether a GU of `stop` that has acknowledged `delivered_bits` still needs the stop: it is
-/// unfinished and needs more than the tour's credit for it. The closed tour's rule for leaving
-/// a stop ([`crate::planners::heuristic::HeuristicPlanner::with_tour`]) and the stops target's
-/// rule for passing one.
-pub fn stop_pending(delivered_bits: f64, payload_bits: f64, credit_bits: f64) -> bool {
-    let remaining = remaining_bits(delivered_bits, payload_bits);
-    remaining > 0.0 && remaining > credit_bits
 }
 
 impl Visits {
