@@ -107,7 +107,9 @@ impl<C: ChannelModel> Trainer<C> {
     pub(crate) fn bc_term(&self, rng: &mut StdRng) -> Option<Tensor<1>> {
         let bc = &self.cfg.bc;
         let demos = self.demos.as_ref()?;
-        let left = 1.0 - self.update as f32 / bc.decay_updates.max(1) as f32;
+        // Decays over the actor's updates, from the end of the critic's warm-up.
+        let actor_update = self.update.saturating_sub(self.cfg.critic_warmup_updates);
+        let left = 1.0 - actor_update as f32 / bc.decay_updates.max(1) as f32;
         let coef = bc.coef * left.max(0.0);
         if coef <= 0.0 {
             return None;

@@ -55,6 +55,11 @@ pub struct PpoConfig {
     pub max_grad_norm: f32,
     /// Stop an update's epochs early once the approximate KL passes this (CleanRL: off).
     pub target_kl: Option<f32>,
+    /// The first this many updates fit the critic alone, on rollouts of the policy as it
+    /// starts (the actor, its σ, the entropy and the cloning term wait), so that a cloned actor
+    /// is first moved by advantages of a critic that has seen it fly; the cloning term's decay
+    /// starts after them. 0: the actor moves from the first update (CleanRL).
+    pub critic_warmup_updates: usize,
     /// Normalise the advantages per minibatch (zero mean, unit standard deviation).
     pub norm_adv: bool,
     /// Clip of normalised observations, in standard deviations: each is kept within ±obs_clip.
@@ -177,6 +182,7 @@ impl Default for PpoConfig {
             vf_coef: 0.5,
             max_grad_norm: 0.5,
             target_kl: None,
+            critic_warmup_updates: 0,
             norm_adv: true,
             obs_clip: 10.0,
             reward_clip: 10.0,
@@ -208,6 +214,11 @@ impl PpoConfig {
     /// Updates in the whole run.
     pub fn updates(&self) -> usize {
         self.total_steps.div_ceil(self.batch().max(1))
+    }
+
+    /// Whether update `update` (from 0) moves the actor: past the critic's warm-up.
+    pub fn actor_moves(&self, update: usize) -> bool {
+        update >= self.critic_warmup_updates
     }
 
     /// The `n_envs` environments these settings train in (environment `k` over `channel(k)`),

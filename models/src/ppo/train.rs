@@ -418,11 +418,17 @@ impl<C: ChannelModel> Trainer<C> {
                     (ev.value - ret_t).square().mean().mul_scalar(0.5)
                 };
                 let ent = ev.entropy.mean();
-                let mut loss = pg_loss.clone() - ent.clone().mul_scalar(cfg.ent_coef)
-                    + v_loss.clone().mul_scalar(cfg.vf_coef);
-                if let Some(bc) = self.bc_term(rng) {
-                    loss = loss + bc;
-                }
+                // The same sum as before the warm-up existed, so runs without it reproduce.
+                let loss = if cfg.actor_moves(self.update) {
+                    let loss = pg_loss.clone() - ent.clone().mul_scalar(cfg.ent_coef)
+                        + v_loss.clone().mul_scalar(cfg.vf_coef);
+                    match self.bc_term(rng) {
+                        Some(bc) => loss + bc,
+                        None => loss,
+                    }
+                } else {
+                    v_loss.clone().mul_scalar(cfg.vf_coef)
+                };
                 // Diagnostics (no gradient).
                 let lr_host = host(log_ratio.detach());
                 let ratio_host: Vec<f32> = lr_host.iter().map(|x| x.exp()).collect();
@@ -679,6 +685,37 @@ mod tests {
             after > before + 0.1,
             "held-out mean return {before:.3} → {after:.3}; logs {logs:#?}"
         );
+    }
+
+    #[test]
+    fn the_critic_warm_up_moves_the_critic_alone_then_the_actor_moves() {
+        let world = tiny();
+        let mut t = tiny_trainer(&world, [2048, 4, 64, 4, 2], Encoder::Set(vec![4]));
+        t.cfg.critic_warmup_updates = 2;
+        let d = t.obs_dim();
+        let probe: Vec<f32> = (0..3 * d).map(|i| ((i % 7) as f32 - 3.0) * 0.3).collect();
+        let outputs = |t: &Trainer<A2gChannel>| {
+            let net = t.policy();
+            let x = tensor2(probe.clone(), 3, d, &Device::flex());
+            (
+                host2(net.mean(x.clone())),
+                host(net.std()),
+                host(net.value(x)),
+            )
+        };
+        let mut last = outputs(&t);
+        for update in 0..3 {
+            t.step().expect("update");
+            let now = outputs(&t);
+            assert_ne!(now.2, last.2, "update {update}: the critic moves");
+            if update < 2 {
+                assert_eq!(now.0, last.0, "update {update}: the actor's mean waits");
+                assert_eq!(now.1, last.1, "update {update}: σ waits");
+            } else {
+                assert_ne!(now.0, last.0, "update {update}: the actor moves");
+            }
+            last = now;
+        }
     }
 
     #[test]

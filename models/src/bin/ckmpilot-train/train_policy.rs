@@ -66,6 +66,11 @@ struct PpoArgs {
     minibatches: usize,
     #[arg(long, default_value_t = PpoConfig::default().epochs)]
     epochs: usize,
+    /// The first this many updates fit the critic alone on the starting policy's rollouts
+    /// (after cloning: the cloned actor waits for a critic that has seen it fly); the cloning
+    /// term decays from their end.
+    #[arg(long, default_value_t = PpoConfig::default().critic_warmup_updates)]
+    critic_warmup_updates: usize,
     /// Adam learning rate (annealed linearly to 0).
     #[arg(long, default_value_t = PpoConfig::default().lr)]
     lr: f64,
@@ -220,6 +225,7 @@ impl PpoArgs {
             n_steps: self.n_steps,
             minibatches: self.minibatches,
             epochs: self.epochs,
+            critic_warmup_updates: self.critic_warmup_updates,
             lr: self.lr,
             ent_coef: self.ent_coef,
             hidden: self.hidden.clone(),
