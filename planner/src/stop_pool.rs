@@ -1,5 +1,5 @@
 //! A pool of training layouts planned ahead with the closed tour's stops: what the stops target
-//! ([`TargetRule::Stops`]) trains on. Planning a layout's stops asks the planning channel about
+//! ([`crate::mission::TargetRule::Stops`]) trains on. Planning a layout's stops asks the planning channel about
 //! every candidate service point (~0.2 s of one core a layout with a CKM on the paper site, more than a
 //! training episode), so the pool is planned once ([`StopPool::plan`], in parallel) and each
 //! training episode draws a layout of it ([`StopPool::sampler`]). The file is JSON, written and
@@ -16,7 +16,7 @@ use crate::channel::ChannelModel;
 use crate::env::PlannedLayout;
 use crate::export::summary::scenario_hash;
 use crate::layouts::{LayoutConfig, random_layout};
-use crate::mission::{MissionParams, StopPlan, TargetRule, Visits};
+use crate::mission::{MissionParams, StopPlan, Visits};
 use crate::planners::closed_tour;
 use crate::scenario::World;
 use crate::seed::{derive_seed, splitmix64};
@@ -90,34 +90,19 @@ impl StopPool {
                 random_layout(world, &cfg, &mut rng).unwrap_or_else(|| world.gus_enu_m.clone())
             })
             .collect();
-        let mut name = None;
+        let name = channel()?.name().to_owned();
         let layouts = gus
             .into_par_iter()
             .map(|gus_enu_m| {
-                let ch = channel()?;
-                let plan = match closed_tour::visits_for(
-                    TargetRule::Stops,
-                    &params,
-                    &gus_enu_m,
-                    ch.as_ref(),
-                ) {
-                    Visits::Stops(s) => s,
-                    _ => unreachable!("the stops rule plans stops"),
-                };
+                let plan = closed_tour::stop_plan(&params, &gus_enu_m, channel()?.as_ref());
                 planned();
-                Ok((PooledLayout { gus_enu_m, plan }, ch.name().to_owned()))
+                Ok(PooledLayout { gus_enu_m, plan })
             })
-            .collect::<Result<Vec<_>, E>>()?
-            .into_iter()
-            .map(|(l, ch)| {
-                name.get_or_insert(ch);
-                l
-            })
-            .collect();
+            .collect::<Result<Vec<_>, E>>()?;
         Ok(StopPool {
             format: STOP_POOL_FORMAT.into(),
             scenario_sha256: scenario_hash(&world.scenario),
-            channel: name.unwrap_or_default(),
+            channel: name,
             seed,
             layout_config: cfg,
             layouts,
@@ -200,9 +185,8 @@ mod tests {
         let params = MissionParams::from_world(&world);
         for l in &pool.layouts {
             assert!((4..=6).contains(&l.gus_enu_m.len()));
-            let want = closed_tour::plan(&params, &l.gus_enu_m, a2g.as_ref(), Default::default())
-                .planned_stops();
-            assert_eq!(l.plan, StopPlan::new(want, &params));
+            let want = closed_tour::stop_plan(&params, &l.gus_enu_m, a2g.as_ref());
+            assert_eq!(l.plan, want);
             // Every GU is served by some stop.
             for g in 0..l.gus_enu_m.len() {
                 assert!(l.plan.stops.iter().any(|s| s.gus.contains(&g)), "GU {g}");

@@ -19,9 +19,7 @@ use nalgebra::Vector3;
 use planner::channel::ChannelModel;
 use planner::env::{EnvConfig, MissionEnv, PlannedLayout};
 use planner::layouts::random_layout;
-use planner::mission::{
-    ACTION_DIM, MissionParams, Planner, StopPlan, TargetRule, Visits, map_action,
-};
+use planner::mission::{ACTION_DIM, MissionParams, Planner, TargetRule, Visits, map_action};
 use planner::planners::closed_tour::{self, ClosedTourConfig};
 use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::scenario::World;
@@ -187,11 +185,9 @@ pub fn collect(
             // The stops target follows the closed tour's stops, as in training and in flight:
             // the closed-tour expert's own (the same plan), else planned for the target.
             let visits = (cfg.target == TargetRule::Stops).then(|| match expert {
-                Expert::ClosedTour => {
-                    Visits::Stops(StopPlan::new(planner.planned_stops(), env.params()))
-                }
+                Expert::ClosedTour => Visits::Stops(planner.stop_plan(env.params())),
                 Expert::Heuristic => {
-                    closed_tour::visits_for(TargetRule::Stops, env.params(), &gus, ch.as_ref())
+                    Visits::Stops(closed_tour::stop_plan(env.params(), &gus, ch.as_ref()))
                 }
             });
             env.reset_planned(PlannedLayout {

@@ -247,18 +247,11 @@ pub fn target_gu(
             }
         }
         Visits::Stops(plan) => {
+            let delivered_bits = &delivered_bits[..n_gus];
             let at_stop = plan.stops.get(plan.next).and_then(|s| {
-                let mut gus = s
-                    .gus
-                    .iter()
-                    .zip(&s.credit_bits)
-                    .filter(|(g, _)| **g < n_gus);
-                let pending = gus
-                    .clone()
-                    .find(|&(&g, &c)| stop_pending(delivered_bits[g], payload_bits, c));
-                pending
-                    .or_else(|| gus.find(|&(&g, _)| !gu_finished(delivered_bits[g], payload_bits)))
-                    .map(|(&g, _)| (g, s.pos_enu_m))
+                s.pending_gu(delivered_bits, payload_bits)
+                    .or_else(|| s.unfinished_gu(delivered_bits, payload_bits))
+                    .map(|g| (g, s.pos_enu_m))
             });
             if let Some((gu, point_enu_m)) = at_stop {
                 return Some(Target {

@@ -31,10 +31,7 @@ impl StopPlan {
     pub fn resume(&mut self, delivered_bits: &[f64], payload_bits: f64) {
         self.next = 0;
         while let Some(stop) = self.stops.get(self.next) {
-            let pending = stop.gus.iter().zip(&stop.credit_bits).any(|(g, &c)| {
-                *g < delivered_bits.len() && stop_pending(delivered_bits[*g], payload_bits, c)
-            });
-            if pending {
+            if stop.pending_gu(delivered_bits, payload_bits).is_some() {
                 break;
             }
             self.next += 1;
@@ -44,17 +41,8 @@ impl StopPlan {
     /// Passes the stops the UAV at `pos_enu_m` is done with, given each GU's acknowledged bits.
     pub fn advance(&mut self, pos_enu_m: &Vector3<f64>, delivered_bits: &[f64], payload_bits: f64) {
         while let Some(stop) = self.stops.get(self.next) {
-            let known = |g: &usize| *g < delivered_bits.len();
-            let finished = stop
-                .gus
-                .iter()
-                .filter(|g| known(g))
-                .all(|&g| gu_finished(delivered_bits[g], payload_bits));
-            let pending = stop
-                .gus
-                .iter()
-                .zip(&stop.credit_bits)
-                .any(|(g, &c)| known(g) && stop_pending(delivered_bits[*g], payload_bits, c));
+            let finished = stop.unfinished_gu(delivered_bits, payload_bits).is_none();
+            let pending = stop.pending_gu(delivered_bits, payload_bits).is_some();
             let near = (pos_enu_m - stop.pos_enu_m).norm() <= self.pass_radius_m;
             if finished || (near && !pending) {
                 self.next += 1;
@@ -75,6 +63,30 @@ pub struct PlannedStop {
     /// rest of the tour and the way home): the tour hovers at the stop only while some GU of it
     /// needs more than that ([`stop_pending`]).
     pub credit_bits: Vec<f64>,
+}
+
+impl PlannedStop {
+    /// The stop's GUs that `delivered_bits` covers, with their credit.
+    fn known<'a>(&'a self, delivered_bits: &'a [f64]) -> impl Iterator<Item = (usize, f64)> + 'a {
+        let known = |(&g, &c): (&usize, &f64)| (g < delivered_bits.len()).then_some((g, c));
+        self.gus.iter().zip(&self.credit_bits).filter_map(known)
+    }
+
+    /// The first of the stop's GUs still pending ([`stop_pending`]), given each GU's
+    /// acknowledged bits (a GU `delivered_bits` does not cover is left out): what keeps the
+    /// tour hovering at the stop, and the stops target on it.
+    pub fn pending_gu(&self, delivered_bits: &[f64], payload_bits: f64) -> Option<usize> {
+        self.known(delivered_bits)
+            .find(|&(g, c)| stop_pending(delivered_bits[g], payload_bits, c))
+            .map(|(g, _)| g)
+    }
+
+    /// The first of the stop's GUs not finished ([`gu_finished`]); `None` once the stop is done.
+    pub fn unfinished_gu(&self, delivered_bits: &[f64], payload_bits: f64) -> Option<usize> {
+        self.known(delivered_bits)
+            .find(|&(g, _)| !gu_finished(delivered_bits[g], payload_bits))
+            .map(|(g, _)| g)
+    }
 }
 
 /// Whether a GU of `stop` that has acknowledged `delivered_bits` still needs the stop: it is

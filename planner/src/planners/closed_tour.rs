@@ -148,19 +148,27 @@ pub fn plan(
     if best == 0 { a } else { b }
 }
 
+/// The stops target's plan for `gus` ([`crate::mission::TargetRule::Stops`]): the stops of the
+/// closed tour [`plan`]ned with `channel` (the default settings, as the expert of the
+/// demonstrations flies it).
+pub fn stop_plan(
+    params: &MissionParams,
+    gus: &[Vector3<f64>],
+    channel: &dyn ChannelModel,
+) -> StopPlan {
+    plan(params, gus, channel, ClosedTourConfig::default()).stop_plan(params)
+}
+
 /// What `rule` picks its target by for `gus` ([`crate::mission::target_gu`]): for the stops
-/// target, the stops of the closed tour [`plan`]ned with `channel` (the default settings, as
-/// the expert of the demonstrations flies it); else [`crate::tour::visits_for`].
+/// target, [`stop_plan`]; else [`crate::tour::visits_for`].
 pub fn visits_for(
     rule: TargetRule,
     params: &MissionParams,
     gus: &[Vector3<f64>],
     channel: &dyn ChannelModel,
 ) -> Visits {
-    crate::tour::visits_for(rule, params, gus).unwrap_or_else(|| {
-        let stops = plan(params, gus, channel, ClosedTourConfig::default()).planned_stops();
-        Visits::Stops(StopPlan::new(stops, params))
-    })
+    crate::tour::visits_for(rule, params, gus)
+        .unwrap_or_else(|| Visits::Stops(stop_plan(params, gus, channel)))
 }
 
 #[cfg(test)]

@@ -17,7 +17,8 @@ use serde::{Deserialize, Serialize};
 use crate::channel::ChannelModel;
 use crate::manoeuvre::{fly_towards, hover};
 use crate::mission::{
-    ACTION_DIM, MissionParams, PlannedStop, Planner, PlannerInput, gu_finished, stop_pending,
+    ACTION_DIM, MissionParams, PlannedStop, Planner, PlannerInput, StopPlan, gu_finished,
+    stop_pending,
 };
 use crate::tour::{CoverGrid, Stop, cover, order_stops, overhead};
 
@@ -159,11 +160,13 @@ impl HeuristicPlanner {
         &self.stops
     }
 
-    /// The closed tour's stops with the credit it leaves each by ([`stop_pending`]): what the
-    /// stops target follows ([`crate::mission::TargetRule::Stops`]). Without a way-home credit
-    /// (the original heuristic) every credit is 0: the tour hovers until each GU is finished.
-    pub fn planned_stops(&self) -> Vec<PlannedStop> {
-        self.stops
+    /// The closed tour's stops with the credit it leaves each by ([`stop_pending`]), from the
+    /// first: what the stops target follows ([`crate::mission::TargetRule::Stops`]). Without a
+    /// way-home credit (the original heuristic) every credit is 0: the tour hovers until each GU
+    /// is finished.
+    pub fn stop_plan(&self, params: &MissionParams) -> StopPlan {
+        let stops = self
+            .stops
             .iter()
             .enumerate()
             .map(|(s, stop)| PlannedStop {
@@ -179,7 +182,8 @@ impl HeuristicPlanner {
                     })
                     .collect(),
             })
-            .collect()
+            .collect();
+        StopPlan::new(stops, params)
     }
 
     fn unfinished(&self, i: &PlannerInput<'_>, gu: usize) -> bool {
