@@ -60,6 +60,10 @@ pub struct PpoConfig {
     /// is first moved by advantages of a critic that has seen it fly; the cloning term's decay
     /// starts after them. 0: the actor moves from the first update (CleanRL).
     pub critic_warmup_updates: usize,
+    /// Keep the observation statistics as PPO starts (after cloning: the demonstrations'), not
+    /// merged with each rollout's: the cloned actor's inputs then mean what they meant when it
+    /// was fitted. Without cloning the statistics stay the identity (mean 0, σ 1). Off: CleanRL.
+    pub freeze_obs_stats: bool,
     /// Normalise the advantages per minibatch (zero mean, unit standard deviation).
     pub norm_adv: bool,
     /// Clip of normalised observations, in standard deviations: each is kept within ±obs_clip.
@@ -183,6 +187,7 @@ impl Default for PpoConfig {
             max_grad_norm: 0.5,
             target_kl: None,
             critic_warmup_updates: 0,
+            freeze_obs_stats: false,
             norm_adv: true,
             obs_clip: 10.0,
             reward_clip: 10.0,

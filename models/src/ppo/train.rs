@@ -38,7 +38,7 @@ use super::checkpoint::{self, CheckpointState};
 use super::config::PpoConfig;
 use super::gae::{StepRecord, gae};
 use super::log::UpdateLog;
-use super::net::ActorCritic;
+use super::net::{ActorCritic, Evaluated};
 use super::normalize::{NORM_EPS, RunningMeanStd};
 use super::set_encoder::{Encoder, SlotLayout, tied_statistics};
 use super::tensors::{clip_global_norm, host, host2, tensor1, tensor2};
@@ -237,7 +237,7 @@ impl<C: ChannelModel> Trainer<C> {
     }
 
     /// Steps every environment `n_steps` times with actions sampled from the current policy
-    /// (noise from `rng`), updating the observation statistics before each step and scaling the
+    /// (noise from `rng`), updating the observation statistics before each step (unless frozen) and scaling the
     /// rewards once the return statistics include it; then V(s_{t+1}) for every row and GAE.
     fn rollout(&mut self, rng: &mut StdRng) -> Result<Rollout> {
         let cfg = self.cfg.clone();
@@ -255,7 +255,9 @@ impl<C: ChannelModel> Trainer<C> {
         let std: Vec<f32> = host(policy.std());
         let log_std: Vec<f32> = std.iter().map(|s| s.ln()).collect();
         for _ in 0..t_len {
-            merge_obs_stats(&mut self.obs_rms, self.tied_slots.as_ref(), &self.obs);
+            if !cfg.freeze_obs_stats {
+                merge_obs_stats(&mut self.obs_rms, self.tied_slots.as_ref(), &self.obs);
+            }
             let o = self.normalized(&self.obs);
             let x = tensor2(o.clone(), n, d, &plain);
             let mean = host2(policy.mean(x.clone()));
@@ -397,9 +399,19 @@ impl<C: ChannelModel> Trainer<C> {
                         *x = (*x - m) / (s + 1e-8);
                     }
                 }
-                let ev = self
-                    .net
-                    .evaluate(tensor2(o, mb, d, &dev), tensor2(a, mb, ACTION_DIM, &dev));
+                let (obs_t, act_t) = (tensor2(o, mb, d, &dev), tensor2(a, mb, ACTION_DIM, &dev));
+                let ev = if cfg.actor_moves(self.update) {
+                    self.net.evaluate(obs_t, act_t)
+                } else {
+                    // The actor waits: its terms are figures only, computed off the autodiff
+                    // graph (a tracked branch no backward consumes is kept, and each later
+                    // step grows slower).
+                    let figures = self.net.clone().no_grad().evaluate(obs_t.clone(), act_t);
+                    Evaluated {
+                        value: self.net.value(obs_t),
+                        ..figures
+                    }
+                };
                 let old_lp = tensor1(lp, &dev);
                 let adv_t = tensor1(ad, &dev);
                 let ret_t = tensor1(rt, &dev);
@@ -716,6 +728,22 @@ mod tests {
             }
             last = now;
         }
+    }
+
+    #[test]
+    fn frozen_observation_statistics_stay_as_they_start() {
+        let world = tiny();
+        let mut t = tiny_trainer(&world, [1024, 4, 64, 4, 1], Encoder::Flat);
+        t.cfg.freeze_obs_stats = true;
+        let d = t.obs_dim();
+        let start: Vec<f32> = (0..d).map(|i| i as f32 * 0.1).collect();
+        t.update_obs_stats(&start);
+        let before = t.obs_rms().clone();
+        t.step().expect("update");
+        assert_eq!(t.obs_rms(), &before, "frozen");
+        t.cfg.freeze_obs_stats = false;
+        t.step().expect("update");
+        assert_ne!(t.obs_rms(), &before, "merged once unfrozen");
     }
 
     #[test]

@@ -71,6 +71,10 @@ struct PpoArgs {
     /// term decays from their end.
     #[arg(long, default_value_t = PpoConfig::default().critic_warmup_updates)]
     critic_warmup_updates: usize,
+    /// Keep the observation statistics PPO starts with (after cloning: the demonstrations'),
+    /// instead of merging each rollout's into them.
+    #[arg(long)]
+    freeze_obs_stats: bool,
     /// Adam learning rate (annealed linearly to 0).
     #[arg(long, default_value_t = PpoConfig::default().lr)]
     lr: f64,
@@ -226,6 +230,7 @@ impl PpoArgs {
             minibatches: self.minibatches,
             epochs: self.epochs,
             critic_warmup_updates: self.critic_warmup_updates,
+            freeze_obs_stats: self.freeze_obs_stats,
             lr: self.lr,
             ent_coef: self.ent_coef,
             hidden: self.hidden.clone(),
