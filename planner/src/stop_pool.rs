@@ -1,9 +1,9 @@
 //! A pool of training layouts planned ahead with the closed tour's stops: what the stops target
-//! ([`crate::mission::TargetRule::Stops`]) trains on. Planning a layout's stops asks the planning channel about
-//! every candidate service point (~0.2 s of one core a layout with a CKM on the paper site, more than a
-//! training episode), so the pool is planned once ([`StopPool::plan`], in parallel) and each
-//! training episode draws a layout of it ([`StopPool::sampler`]). The file is JSON, written and
-//! read by the caller.
+//! ([`crate::mission::TargetRule::Stops`]) trains on. Planning a layout's stops asks the
+//! planning channel about every candidate service point (~0.2 s of one core a layout with a CKM
+//! on the paper site, more than a training episode), so the pool is planned once
+//! ([`StopPool::plan`], in parallel) and each training episode draws a layout of it
+//! ([`StopPool::sampler`]). The file is JSON, written and read by the caller.
 
 use std::sync::Arc;
 
@@ -73,8 +73,8 @@ pub enum StopPoolError {
 impl StopPool {
     /// `n` layouts of `cfg` in `world` drawn from `seed` (the scenario's own where the site has
     /// no room), each planned by the closed tour with a channel from `channel()` (one per
-    /// layout, in parallel: a CKM instance is not shared between threads); `planned()` runs
-    /// after each layout.
+    /// layout, in parallel: a CKM instance is not shared between threads; and one first, for
+    /// the pool's channel name); `planned()` runs after each layout.
     pub fn plan<E: Send>(
         world: &World,
         cfg: LayoutConfig,

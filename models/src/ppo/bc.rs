@@ -102,15 +102,20 @@ impl<C: ChannelModel> Trainer<C> {
         }
     }
 
-    /// PPO's behaviour-cloning term this update: the MSE on one demonstration minibatch the
-    /// size of PPO's, weighted by the decaying coefficient; `None` when there is none.
-    pub(crate) fn bc_term(&self, rng: &mut StdRng) -> Option<Tensor<1>> {
+    /// The cloning term's weight this update: `coef` at the actor's first update (the first
+    /// after the critic's warm-up), decaying linearly to 0 over `decay_updates`.
+    pub(crate) fn bc_coef(&self) -> f32 {
         let bc = &self.cfg.bc;
-        let demos = self.demos.as_ref()?;
-        // Decays over the actor's updates, from the end of the critic's warm-up.
         let actor_update = self.update.saturating_sub(self.cfg.critic_warmup_updates);
         let left = 1.0 - actor_update as f32 / bc.decay_updates.max(1) as f32;
-        let coef = bc.coef * left.max(0.0);
+        bc.coef * left.max(0.0)
+    }
+
+    /// PPO's behaviour-cloning term this update: the MSE on one demonstration minibatch the
+    /// size of PPO's, weighted by [`Self::bc_coef`]; `None` when there is none.
+    pub(crate) fn bc_term(&self, rng: &mut StdRng) -> Option<Tensor<1>> {
+        let demos = self.demos.as_ref()?;
+        let coef = self.bc_coef();
         if coef <= 0.0 {
             return None;
         }
@@ -171,6 +176,23 @@ mod tests {
         assert!(t.bc_term(&mut rng).is_some());
         t.update = t.config().bc.decay_updates;
         assert!(t.bc_term(&mut rng).is_none());
+        // After a critic warm-up the decay starts where the actor does.
+        let (coef, decay) = (t.config().bc.coef, t.config().bc.decay_updates);
+        t.cfg.critic_warmup_updates = 5;
+        for (update, want) in [
+            (0, coef),
+            (5, coef),
+            (5 + decay / 2, coef / 2.0),
+            (5 + decay, 0.0),
+        ] {
+            t.update = update;
+            assert!(
+                (t.bc_coef() - want).abs() < 1e-6,
+                "update {update}: {}",
+                t.bc_coef()
+            );
+        }
+        t.cfg.critic_warmup_updates = 0;
         assert_eq!(t.demos.as_ref().map(Demos::len), Some(n));
         // PPO runs on with the term.
         t.update = 0;

@@ -94,6 +94,28 @@ pub(crate) fn load(
             state.config.model_error_db
         );
     }
+    let (saved, now) = (&state.config, cfg);
+    if (saved.critic_warmup_updates, saved.freeze_obs_stats)
+        != (now.critic_warmup_updates, now.freeze_obs_stats)
+    {
+        tracing::warn!(
+            "{}: the checkpoint trained with a critic warm-up of {} updates and the observation \
+             statistics {}; this run goes on with {} and {}",
+            path.display(),
+            saved.critic_warmup_updates,
+            if saved.freeze_obs_stats {
+                "frozen"
+            } else {
+                "merged"
+            },
+            now.critic_warmup_updates,
+            if now.freeze_obs_stats {
+                "frozen"
+            } else {
+                "merged"
+            }
+        );
+    }
     let rec = burn::store::ModuleRecord::load(dir.join("net.bpk"))
         .map_err(|e| anyhow::anyhow!("reading {}: {e}", dir.join("net.bpk").display()))?;
     let net = net.load_record(rec);

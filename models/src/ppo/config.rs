@@ -58,7 +58,8 @@ pub struct PpoConfig {
     /// The first this many updates fit the critic alone, on rollouts of the policy as it
     /// starts (the actor, its σ, the entropy and the cloning term wait), so that a cloned actor
     /// is first moved by advantages of a critic that has seen it fly; the cloning term's decay
-    /// starts after them. 0: the actor moves from the first update (CleanRL).
+    /// starts after them. They are updates of the run (its steps, its annealed rate). 0: the
+    /// actor moves from the first update (CleanRL).
     pub critic_warmup_updates: usize,
     /// Keep the observation statistics as PPO starts (after cloning: the demonstrations'), not
     /// merged with each rollout's: the cloned actor's inputs then mean what they meant when it
@@ -133,8 +134,9 @@ impl std::str::FromStr for Expert {
 /// Behaviour cloning: the expert flies `demo_layouts` training layouts through the policy's
 /// actions ([`super::demos`]) (then `dagger_rounds` of DAgger); the actor's mean is fitted to the demonstrated actions (MSE) for
 /// `epochs` passes, log σ is set to `log_std`, and PPO then runs with the same MSE on a
-/// demonstration minibatch added to its loss, weighted `coef` at the first update and decaying
-/// linearly to 0 over `decay_updates` (the critic learns from PPO's own rollouts).
+/// demonstration minibatch added to its loss, weighted `coef` at the actor's first update (the
+/// first after [`PpoConfig::critic_warmup_updates`]) and decaying linearly to 0 over
+/// `decay_updates` (the critic learns from PPO's own rollouts).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct BcConfig {

@@ -22,6 +22,7 @@
 //! - [`session`]: a whole `train-policy` run (logs, validation, checkpoints, export).
 //! - [`compare`]: the held-out comparison behind `eval-policy`.
 
+mod batch;
 pub mod bc;
 pub mod checkpoint;
 pub mod compare;
@@ -34,6 +35,7 @@ pub mod layer;
 pub mod log;
 pub mod net;
 pub mod normalize;
+mod optimise;
 pub mod session;
 pub mod set_encoder;
 pub mod tensors;

@@ -8,9 +8,9 @@
 //! value of the state it reached ([`super::gae`]).
 //!
 //! One update ([`Trainer::step`]) reads top to bottom: [`Trainer::rollout`] (act, step, scale
-//! rewards, bootstrap, GAE), [`Trainer::optimise`] (epochs of shuffled minibatches of the
-//! clipped-surrogate loss) and [`Trainer::update_log`] (the figures CleanRL logs,
-//! [`super::log`]). The settings are in [`super::config`], checkpoints in [`super::checkpoint`],
+//! rewards, bootstrap, GAE), [`Trainer::optimise`] (in [`super::optimise`]: epochs of shuffled
+//! minibatches of the clipped-surrogate loss) and [`Trainer::update_log`] (the figures CleanRL
+//! logs, [`super::log`]). The settings are in [`super::config`], checkpoints in [`super::checkpoint`],
 //! tensor plumbing in [`super::tensors`].
 //!
 //! Randomness: one `seed` gives the network initialisation, every environment's layout stream and
@@ -21,9 +21,8 @@ use std::path::Path;
 use std::time::Instant;
 
 use anyhow::{Context, Result};
-use burn::optim::{AdamConfig, GradientsParams, ModuleOptimizer};
+use burn::optim::{AdamConfig, ModuleOptimizer};
 use burn::prelude::*;
-use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng, rngs::StdRng};
 use rand_distr::StandardNormal;
 
@@ -34,21 +33,22 @@ use planner::scenario::World;
 use planner::seed::derive_seed;
 use planner::vec_env::{VecEnv, VecStep};
 
+use super::batch::{Episodes, LossSums, Rollout};
 use super::checkpoint::{self, CheckpointState};
 use super::config::PpoConfig;
 use super::gae::{StepRecord, gae};
 use super::log::UpdateLog;
-use super::net::{ActorCritic, Evaluated};
+use super::net::ActorCritic;
 use super::normalize::{NORM_EPS, RunningMeanStd};
 use super::set_encoder::{Encoder, SlotLayout, tied_statistics};
-use super::tensors::{clip_global_norm, host, host2, tensor1, tensor2};
+use super::tensors::{host, host2, tensor2};
 
 /// A PPO run in progress over the planning channel `C`.
 pub struct Trainer<C> {
     pub(super) cfg: PpoConfig,
     pub(super) device: Device,
     pub(super) net: ActorCritic,
-    optim: ModuleOptimizer,
+    pub(super) optim: ModuleOptimizer,
     pub(super) obs_rms: RunningMeanStd,
     /// With a set encoder, the GU slots its observation statistics are tied over.
     tied_slots: Option<SlotLayout>,
@@ -237,8 +237,9 @@ impl<C: ChannelModel> Trainer<C> {
     }
 
     /// Steps every environment `n_steps` times with actions sampled from the current policy
-    /// (noise from `rng`), updating the observation statistics before each step (unless frozen) and scaling the
-    /// rewards once the return statistics include it; then V(s_{t+1}) for every row and GAE.
+    /// (noise from `rng`), updating the observation statistics before each step (unless
+    /// frozen) and scaling the rewards once the return statistics include it; then V(s_{t+1})
+    /// for every row and GAE.
     fn rollout(&mut self, rng: &mut StdRng) -> Result<Rollout> {
         let cfg = self.cfg.clone();
         let (n, t_len, d) = (cfg.n_envs, cfg.n_steps, self.obs_dim());
@@ -357,130 +358,6 @@ impl<C: ChannelModel> Trainer<C> {
         })
     }
 
-    /// `epochs` passes of shuffled minibatches (order from `rng`) of the clipped-surrogate loss
-    /// over the rollout, each followed by global-norm clipping and an Adam step at `lr`; stops
-    /// early past `target_kl`.
-    fn optimise(&mut self, r: &Rollout, lr: f64, rng: &mut StdRng) -> LossSums {
-        let cfg = self.cfg.clone();
-        let d = self.obs_dim();
-        let batch = r.values.len();
-        let mb = batch / cfg.minibatches;
-        let mut idx: Vec<usize> = (0..batch).collect();
-        let mut sums = LossSums::default();
-        let dev = self.device.clone();
-        'epochs: for _ in 0..cfg.epochs {
-            idx.shuffle(rng);
-            let mut epoch_kl = 0.0;
-            let mut epoch_n = 0usize;
-            for chunk in idx.chunks(mb).filter(|c| c.len() == mb) {
-                let mut o = Vec::with_capacity(mb * d);
-                let mut a = Vec::with_capacity(mb * ACTION_DIM);
-                let (mut lp, mut ad, mut rt, mut v0) = (
-                    Vec::with_capacity(mb),
-                    Vec::with_capacity(mb),
-                    Vec::with_capacity(mb),
-                    Vec::with_capacity(mb),
-                );
-                for &i in chunk {
-                    o.extend_from_slice(&r.obs[i * d..(i + 1) * d]);
-                    a.extend_from_slice(&r.act[i * ACTION_DIM..(i + 1) * ACTION_DIM]);
-                    lp.push(r.logp[i]);
-                    ad.push(r.adv[i]);
-                    rt.push(r.ret[i]);
-                    v0.push(r.values[i]);
-                }
-                if cfg.norm_adv {
-                    let m = ad.iter().sum::<f32>() / mb as f32;
-                    // Unbiased std, as torch's .std().
-                    let s = (ad.iter().map(|x| (x - m).powi(2)).sum::<f32>()
-                        / (mb.max(2) - 1) as f32)
-                        .sqrt();
-                    for x in &mut ad {
-                        *x = (*x - m) / (s + 1e-8);
-                    }
-                }
-                let (obs_t, act_t) = (tensor2(o, mb, d, &dev), tensor2(a, mb, ACTION_DIM, &dev));
-                let ev = if cfg.actor_moves(self.update) {
-                    self.net.evaluate(obs_t, act_t)
-                } else {
-                    // The actor waits: its terms are figures only, computed off the autodiff
-                    // graph (a tracked branch no backward consumes is kept, and each later
-                    // step grows slower).
-                    let figures = self.net.clone().no_grad().evaluate(obs_t.clone(), act_t);
-                    Evaluated {
-                        value: self.net.value(obs_t),
-                        ..figures
-                    }
-                };
-                let old_lp = tensor1(lp, &dev);
-                let adv_t = tensor1(ad, &dev);
-                let ret_t = tensor1(rt, &dev);
-                let v0_t = tensor1(v0, &dev);
-                let log_ratio = ev.log_prob - old_lp;
-                let ratio = log_ratio.clone().exp();
-                let pg1 = adv_t.clone().neg() * ratio.clone();
-                let pg2 = adv_t.neg() * ratio.clone().clamp(1.0 - cfg.clip, 1.0 + cfg.clip);
-                let pg_loss = pg1.max_pair(pg2).mean();
-                let v_loss = if cfg.clip_value_loss {
-                    let unclipped = (ev.value.clone() - ret_t.clone()).square();
-                    let clipped_v = v0_t.clone() + (ev.value - v0_t).clamp(-cfg.clip, cfg.clip);
-                    let clipped = (clipped_v - ret_t).square();
-                    unclipped.max_pair(clipped).mean().mul_scalar(0.5)
-                } else {
-                    (ev.value - ret_t).square().mean().mul_scalar(0.5)
-                };
-                let ent = ev.entropy.mean();
-                // The same sum as before the warm-up existed, so runs without it reproduce.
-                let loss = if cfg.actor_moves(self.update) {
-                    let loss = pg_loss.clone() - ent.clone().mul_scalar(cfg.ent_coef)
-                        + v_loss.clone().mul_scalar(cfg.vf_coef);
-                    match self.bc_term(rng) {
-                        Some(bc) => loss + bc,
-                        None => loss,
-                    }
-                } else {
-                    v_loss.clone().mul_scalar(cfg.vf_coef)
-                };
-                // Diagnostics (no gradient).
-                let lr_host = host(log_ratio.detach());
-                let ratio_host: Vec<f32> = lr_host.iter().map(|x| x.exp()).collect();
-                let okl = -lr_host.iter().sum::<f32>() / mb as f32;
-                let kl = ratio_host
-                    .iter()
-                    .zip(&lr_host)
-                    .map(|(r, l)| (r - 1.0) - l)
-                    .sum::<f32>()
-                    / mb as f32;
-                let cf = ratio_host
-                    .iter()
-                    .filter(|r| (*r - 1.0).abs() > cfg.clip)
-                    .count() as f32
-                    / mb as f32;
-                sums.policy += f64::from(pg_loss.clone().detach().into_scalar::<f32>());
-                sums.value += f64::from(v_loss.clone().detach().into_scalar::<f32>());
-                sums.entropy += f64::from(ent.detach().into_scalar::<f32>());
-                sums.approx_kl += f64::from(kl);
-                sums.old_approx_kl += f64::from(okl);
-                sums.clipfrac += f64::from(cf);
-                sums.minibatches += 1;
-                epoch_kl += f64::from(kl);
-                epoch_n += 1;
-
-                let mut grads = GradientsParams::from_grads(loss.backward(), &self.net);
-                clip_global_norm(&self.net, &mut grads, cfg.max_grad_norm);
-                // Cloning a module clones parameter handles, not their data.
-                self.net = self.optim.step(lr, self.net.clone(), grads);
-            }
-            if let Some(target) = cfg.target_kl
-                && epoch_n > 0
-                && epoch_kl / epoch_n as f64 > f64::from(target)
-            {
-                break 'epochs;
-            }
-        }
-        sums
-    }
-
     /// The update's figures: its rollout's episodes, its losses averaged over the minibatches,
     /// the value function's explained variance and the throughput.
     fn update_log(
@@ -567,46 +444,6 @@ impl<C: ChannelModel> Trainer<C> {
         self.ret_rms = state.ret_rms;
         Ok(())
     }
-}
-
-/// What one rollout collected, time-major: row `t·n_envs + e` is environment `e` at step `t`.
-#[derive(Debug)]
-struct Rollout {
-    /// Normalised observations, `obs_dim` per row.
-    obs: Vec<f32>,
-    /// Sampled (unclipped) actions, [`ACTION_DIM`] per row.
-    act: Vec<f32>,
-    /// The actions' log-probabilities under the rollout's policy.
-    logp: Vec<f32>,
-    /// V(s_t) of the rollout's policy (scaled-return units).
-    values: Vec<f32>,
-    /// GAE advantages and the returns `adv + value`.
-    adv: Vec<f32>,
-    ret: Vec<f32>,
-    episodes: Episodes,
-}
-
-/// The episodes that ended during a rollout.
-#[derive(Debug, Default)]
-struct Episodes {
-    /// Undiscounted returns of the unscaled rewards.
-    returns: Vec<f64>,
-    /// Lengths, environment steps.
-    lens: Vec<usize>,
-    /// Mission times of the successful ones (every payload delivered, back home), s.
-    success_times_s: Vec<f64>,
-}
-
-/// An update's loss figures, summed over its minibatches.
-#[derive(Debug, Default)]
-struct LossSums {
-    policy: f64,
-    value: f64,
-    entropy: f64,
-    approx_kl: f64,
-    old_approx_kl: f64,
-    clipfrac: f64,
-    minibatches: usize,
 }
 
 #[cfg(test)]

@@ -66,10 +66,13 @@ pub struct PlannedStop {
 }
 
 impl PlannedStop {
-    /// The stop's GUs that `delivered_bits` covers, with their credit.
+    /// The stop's GUs that `delivered_bits` covers, with their credit (0 for a GU past the end
+    /// of `credit_bits`, which a well-formed plan has not: [`super::Visits::fits`]).
     fn known<'a>(&'a self, delivered_bits: &'a [f64]) -> impl Iterator<Item = (usize, f64)> + 'a {
-        let known = |(&g, &c): (&usize, &f64)| (g < delivered_bits.len()).then_some((g, c));
-        self.gus.iter().zip(&self.credit_bits).filter_map(known)
+        let credit = |k: usize| self.credit_bits.get(k).copied().unwrap_or(0.0);
+        (self.gus.iter().enumerate())
+            .filter(|&(_, &g)| g < delivered_bits.len())
+            .map(move |(k, &g)| (g, credit(k)))
     }
 
     /// The first of the stop's GUs still pending ([`stop_pending`]), given each GU's
