@@ -106,7 +106,7 @@ impl<C: ChannelModel> Trainer<C> {
     /// after the critic's warm-up), decaying linearly to 0 over `decay_updates`.
     pub(crate) fn bc_coef(&self) -> f32 {
         let bc = &self.cfg.bc;
-        let actor_update = self.update.saturating_sub(self.cfg.critic_warmup_updates);
+        let actor_update = self.cfg.actor_update(self.update).unwrap_or(0);
         let left = 1.0 - actor_update as f32 / bc.decay_updates.max(1) as f32;
         bc.coef * left.max(0.0)
     }

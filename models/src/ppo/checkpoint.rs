@@ -98,22 +98,15 @@ pub(crate) fn load(
     if (saved.critic_warmup_updates, saved.freeze_obs_stats)
         != (now.critic_warmup_updates, now.freeze_obs_stats)
     {
+        let stats = |frozen: bool| if frozen { "frozen" } else { "merged" };
         tracing::warn!(
             "{}: the checkpoint trained with a critic warm-up of {} updates and the observation \
              statistics {}; this run goes on with {} and {}",
             path.display(),
             saved.critic_warmup_updates,
-            if saved.freeze_obs_stats {
-                "frozen"
-            } else {
-                "merged"
-            },
+            stats(saved.freeze_obs_stats),
             now.critic_warmup_updates,
-            if now.freeze_obs_stats {
-                "frozen"
-            } else {
-                "merged"
-            }
+            stats(now.freeze_obs_stats)
         );
     }
     let rec = burn::store::ModuleRecord::load(dir.join("net.bpk"))

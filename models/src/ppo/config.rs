@@ -223,9 +223,10 @@ impl PpoConfig {
         self.total_steps.div_ceil(self.batch().max(1))
     }
 
-    /// Whether update `update` (from 0) moves the actor: past the critic's warm-up.
-    pub fn actor_moves(&self, update: usize) -> bool {
-        update >= self.critic_warmup_updates
+    /// The actor's own update count at PPO's update `update` (from 0): `None` during the
+    /// critic's warm-up, when the actor waits; `Some(0)` at the first update that moves it.
+    pub fn actor_update(&self, update: usize) -> Option<usize> {
+        update.checked_sub(self.critic_warmup_updates)
     }
 
     /// The `n_envs` environments these settings train in (environment `k` over `channel(k)`),
@@ -314,6 +315,19 @@ pub fn read_stop_pool(path: &Path) -> anyhow::Result<StopPool> {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn the_actor_counts_its_updates_from_the_end_of_the_critic_warm_up() {
+        let mut cfg = PpoConfig {
+            critic_warmup_updates: 3,
+            ..PpoConfig::default()
+        };
+        let counts: Vec<_> = (0..6).map(|u| cfg.actor_update(u)).collect();
+        assert_eq!(counts, [None, None, None, Some(0), Some(1), Some(2)]);
+        cfg.critic_warmup_updates = 0;
+        assert_eq!(cfg.actor_update(0), Some(0));
+        assert_eq!(cfg.actor_update(7), Some(7));
+    }
 
     #[test]
     fn settings_written_before_the_set_encoder_and_the_tour_target_read_as_before_and_new_ones_round_trip()

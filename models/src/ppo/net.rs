@@ -153,8 +153,19 @@ impl ActorCritic {
 
     /// log-probability and entropy of `actions` under π(·|obs), and V(obs).
     pub fn evaluate(&self, obs: Tensor<2>, actions: Tensor<2>) -> Evaluated {
+        let (log_prob, entropy) = self.policy_terms(obs.clone(), actions);
+        Evaluated {
+            log_prob,
+            entropy,
+            value: self.value(obs),
+        }
+    }
+
+    /// log π(actions|obs) and the entropy of π(·|obs), both `[n]`: the actor's side of
+    /// [`Self::evaluate`], without the critic.
+    pub fn policy_terms(&self, obs: Tensor<2>, actions: Tensor<2>) -> (Tensor<1>, Tensor<1>) {
         let [n, a] = actions.dims();
-        let mean = self.mean(obs.clone());
+        let mean = self.mean(obs);
         let log_std: Tensor<2> = self.log_std.val().unsqueeze_dim::<2>(0).expand([n, a]);
         let z = (actions - mean) / log_std.clone().exp();
         // log N(a; μ, σ) = −z²/2 − log σ − ln√(2π), summed over independent dimensions.
@@ -166,12 +177,7 @@ impl ActorCritic {
             .add_scalar(0.5 + HALF_LN_2PI)
             .sum_dim(1)
             .reshape([n]);
-        let value = self.critic_forward(obs).reshape([n]);
-        Evaluated {
-            log_prob,
-            entropy,
-            value,
-        }
+        (log_prob, entropy)
     }
 
     /// Parameters in all.

@@ -28,6 +28,7 @@ impl<C: ChannelModel> Trainer<C> {
         let mut idx: Vec<usize> = (0..batch).collect();
         let mut sums = LossSums::default();
         let dev = self.device.clone();
+        let actor_moves = cfg.actor_update(self.update).is_some();
         'epochs: for _ in 0..cfg.epochs {
             idx.shuffle(rng);
             let mut epoch_kl = 0.0;
@@ -60,16 +61,21 @@ impl<C: ChannelModel> Trainer<C> {
                     }
                 }
                 let (obs_t, act_t) = (tensor2(o, mb, d, &dev), tensor2(a, mb, ACTION_DIM, &dev));
-                let ev = if cfg.actor_moves(self.update) {
+                let ev = if actor_moves {
                     self.net.evaluate(obs_t, act_t)
                 } else {
                     // The actor waits: its terms are figures only, computed off the autodiff
                     // graph (a tracked branch no backward consumes is kept, and each later
                     // step grows slower).
-                    let figures = self.net.clone().no_grad().evaluate(obs_t.clone(), act_t);
+                    let (log_prob, entropy) = self
+                        .net
+                        .clone()
+                        .no_grad()
+                        .policy_terms(obs_t.clone(), act_t);
                     Evaluated {
+                        log_prob,
+                        entropy,
                         value: self.net.value(obs_t),
-                        ..figures
                     }
                 };
                 let old_lp = tensor1(lp, &dev);
@@ -91,7 +97,7 @@ impl<C: ChannelModel> Trainer<C> {
                 };
                 let ent = ev.entropy.mean();
                 // The same sum as before the warm-up existed, so runs without it reproduce.
-                let loss = if cfg.actor_moves(self.update) {
+                let loss = if actor_moves {
                     let loss = pg_loss.clone() - ent.clone().mul_scalar(cfg.ent_coef)
                         + v_loss.clone().mul_scalar(cfg.vf_coef);
                     match self.bc_term(rng) {
