@@ -10,6 +10,8 @@ pub(super) struct Rollout {
     pub(super) act: Vec<f32>,
     /// The actions' log-probabilities under the rollout's policy.
     pub(super) logp: Vec<f32>,
+    /// The anchor's deterministic actions ([`super::anchor`]), as `act`; empty without one.
+    pub(super) anchor_mean: Vec<f32>,
     /// V(s_t) of the rollout's policy (scaled-return units).
     pub(super) values: Vec<f32>,
     /// GAE advantages and the returns `adv + value`.

@@ -1,6 +1,9 @@
 //! Behaviour cloning on the trainer ([`super::config::BcConfig`]): the actor's mean fitted to
-//! demonstrated actions before PPO, and the same fit as a decaying term of PPO's loss (which
-//! [`super::train`]'s update adds).
+//! demonstrated actions before PPO, the same fit as a decaying term of PPO's loss, and the
+//! constant pull toward the frozen clone on PPO's own states ([`super::anchor`]) (both terms
+//! added by [`super::optimise`]).
+
+use std::path::Path;
 
 use burn::module::Param;
 use burn::optim::{AdamConfig, GradientsParams};
@@ -12,7 +15,9 @@ use planner::channel::ChannelModel;
 use planner::mission::ACTION_DIM;
 use planner::seed::derive_seed;
 
+use super::anchor::Anchor;
 use super::demos::Demos;
+use super::normalize::RunningMeanStd;
 use super::tensors::{clip_global_norm, tensor2};
 use super::train::Trainer;
 
@@ -36,7 +41,8 @@ impl<C: ChannelModel> Trainer<C> {
 
     /// Fits the policy to `demos` (the observation statistics first, then `epochs` passes of
     /// minibatch MSE with a fresh Adam), sets log σ, and keeps the demonstrations for PPO's
-    /// behaviour-cloning term. Returns the mean loss of each pass.
+    /// behaviour-cloning term; the fitted policy becomes the anchor ([`super::anchor`]) when
+    /// it has a weight. Returns the mean loss of each pass.
     pub fn clone_behaviour(&mut self, demos: Demos) -> anyhow::Result<Vec<f64>> {
         anyhow::ensure!(
             demos.obs_dim == self.obs_dim() && !demos.is_empty(),
@@ -54,6 +60,7 @@ impl<C: ChannelModel> Trainer<C> {
         let losses = self.fit_demos();
         let log_std = self.cfg.bc.log_std;
         self.net.log_std = Param::from_tensor(Tensor::full([ACTION_DIM], log_std, &self.device));
+        self.set_anchor();
         Ok(losses)
     }
 
@@ -122,6 +129,59 @@ impl<C: ChannelModel> Trainer<C> {
         let mb = (self.cfg.batch() / self.cfg.minibatches).min(demos.len());
         let rows: Vec<usize> = (0..mb).map(|_| rng.random_range(0..demos.len())).collect();
         Some(self.bc_mse(demos, &rows).mul_scalar(coef))
+    }
+}
+
+/// The anchor on the trainer ([`super::anchor`]).
+impl<C: ChannelModel> Trainer<C> {
+    /// Freezes the current actor and observation statistics as the anchor when the anchor's
+    /// weight is above 0 (after cloning; again after each DAgger fit).
+    pub(super) fn set_anchor(&mut self) {
+        if self.cfg.bc.anchor_coef > 0.0 {
+            self.anchor = Some(Anchor {
+                net: self.policy(),
+                obs_rms: self.obs_rms.clone(),
+            });
+        }
+    }
+
+    /// After a checkpoint's weights: the checkpoint's anchor (statistics `saved`, weights in
+    /// `dir`) when this run's anchor weight is above 0; refused if the checkpoint has none.
+    pub(super) fn restore_anchor(
+        &mut self,
+        dir: &Path,
+        saved: Option<RunningMeanStd>,
+    ) -> anyhow::Result<()> {
+        let coef = self.cfg.bc.anchor_coef;
+        if coef <= 0.0 {
+            self.anchor = None;
+            return Ok(());
+        }
+        let Some(obs_rms) = saved else {
+            anyhow::bail!(
+                "{}: this run pulls toward an anchor (anchor weight {coef}), but the checkpoint \
+                 was written without one (--anchor-coef 0 resumes it without the pull)",
+                dir.display()
+            );
+        };
+        let net = super::checkpoint::load_anchor(dir, self.policy())?;
+        self.anchor = Some(Anchor { net, obs_rms });
+        Ok(())
+    }
+
+    /// The anchor term of one minibatch: `anchor_coef` × the mean squared difference between
+    /// the actor's means `mean` (`[n, ACTION_DIM]`, on the autodiff graph) and the anchor's
+    /// `anchor_mean` (the same rows, row-major); `None` without an anchor.
+    pub(super) fn anchor_term(&self, mean: Tensor<2>, anchor_mean: Vec<f32>) -> Option<Tensor<1>> {
+        self.anchor.as_ref()?;
+        let [n, a] = mean.dims();
+        let target = tensor2(anchor_mean, n, a, &self.device);
+        Some(
+            (mean - target)
+                .square()
+                .mean()
+                .mul_scalar(self.cfg.bc.anchor_coef),
+        )
     }
 }
 
@@ -197,6 +257,126 @@ mod tests {
         // PPO runs on with the term.
         t.update = 0;
         t.step()?;
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod anchor_tests {
+    use std::sync::Arc;
+
+    use super::*;
+    use crate::ppo::config::{BcConfig, Expert, PpoConfig};
+    use crate::ppo::demos::collect;
+
+    type Dyn = Arc<dyn ChannelModel>;
+
+    /// A trainer over A2G cloned on 3 heuristic missions, with the anchor weight `anchor_coef`
+    /// and no cloning term in PPO (so that only the anchor pulls), and the demonstrations.
+    fn cloned(anchor_coef: f32) -> anyhow::Result<(Trainer<Dyn>, Demos)> {
+        let world = planner::scenario::Scenario::paper().build()?;
+        let env_cfg = world.scenario.env;
+        let cfg = PpoConfig {
+            n_envs: 4,
+            n_steps: 32,
+            minibatches: 2,
+            epochs: 4,
+            total_steps: 1 << 20,
+            lr: 3e-3,
+            model_error_db: 0.0,
+            bc: BcConfig {
+                epochs: 10,
+                minibatch: 64,
+                coef: 0.0,
+                anchor_coef,
+                ..BcConfig::default()
+            },
+            ..PpoConfig::default()
+        };
+        let ch: Dyn = Arc::new(world.a2g_channel());
+        let build = || Ok(ch.clone());
+        let demos = collect(&world, env_cfg, &cfg, &build, Expert::Heuristic, 3, 7, None)?;
+        let mut t = Trainer::new(&world, env_cfg, cfg, |_| ch.clone())?;
+        t.clone_behaviour(demos.clone())?;
+        Ok((t, demos))
+    }
+
+    /// The trainer's deterministic actions on raw observation rows `raw`.
+    fn learner_means(t: &Trainer<Dyn>, raw: &[f32]) -> Vec<f32> {
+        let learner = t.learner();
+        raw.chunks(t.obs_dim())
+            .flat_map(|o| learner(o).map(|a| a as f32))
+            .collect()
+    }
+
+    fn mse(a: &[f32], b: &[f32]) -> f64 {
+        let n = a.len().max(1) as f64;
+        a.iter()
+            .zip(b)
+            .map(|(x, y)| f64::from(x - y).powi(2))
+            .sum::<f64>()
+            / n
+    }
+
+    #[test]
+    fn the_anchor_is_the_frozen_clone_and_its_pull_keeps_ppo_near_it() -> anyhow::Result<()> {
+        let (mut free, demos) = cloned(0.0)?;
+        assert!(free.anchor.is_none(), "no anchor without a weight");
+        let (mut pulled, _) = cloned(50.0)?;
+        let clone = learner_means(&pulled, &demos.obs);
+        let anchor = pulled.anchor.clone().expect("an anchor with a weight");
+        let before = anchor.means(&demos.obs, pulled.cfg.obs_clip);
+        // The anchor is the clone: same actions through its own statistics.
+        assert!(mse(&before, &clone) < 1e-12, "{}", mse(&before, &clone));
+        assert_eq!(
+            clone,
+            learner_means(&free, &demos.obs),
+            "same seed, same clone"
+        );
+        for _ in 0..4 {
+            free.step()?;
+            pulled.step()?;
+        }
+        // Frozen: the statistics merged PPO's rollouts and the network moved, the anchor not.
+        assert_ne!(pulled.obs_rms().mean, anchor.obs_rms.mean);
+        let anchor_now = pulled.anchor.as_ref().expect("kept");
+        assert_eq!(anchor_now.means(&demos.obs, pulled.cfg.obs_clip), before);
+        let (d_free, d_pulled) = (
+            mse(&learner_means(&free, &demos.obs), &clone),
+            mse(&learner_means(&pulled, &demos.obs), &clone),
+        );
+        assert!(
+            d_free > 0.0 && d_pulled < 0.5 * d_free,
+            "distance from the clone: free {d_free:.2e}, pulled {d_pulled:.2e}"
+        );
+        Ok(())
+    }
+
+    #[test]
+    fn a_checkpoint_keeps_the_anchor_and_one_without_is_refused_to_a_pulled_run()
+    -> anyhow::Result<()> {
+        let (mut pulled, demos) = cloned(1.0)?;
+        pulled.step()?;
+        let with = tempfile::tempdir()?;
+        pulled.save_checkpoint(with.path())?;
+        let (mut fresh, _) = cloned(1.0)?;
+        fresh.anchor = None;
+        fresh.load_checkpoint(with.path())?;
+        let clip = pulled.cfg.obs_clip;
+        let saved = pulled.anchor.as_ref().expect("anchor");
+        let restored = fresh.anchor.as_ref().expect("restored anchor");
+        assert_eq!(
+            restored.means(&demos.obs, clip),
+            saved.means(&demos.obs, clip)
+        );
+
+        let (free, _) = cloned(0.0)?;
+        let without = tempfile::tempdir()?;
+        free.save_checkpoint(without.path())?;
+        let err = fresh
+            .load_checkpoint(without.path())
+            .expect_err("a pulled run cannot resume without an anchor");
+        assert!(format!("{err:#}").contains("anchor"), "{err:#}");
         Ok(())
     }
 }

@@ -1,5 +1,6 @@
-//! PPO checkpoints: a folder with the network's weights (`net.bpk`), Adam's state (`optim.bpk`)
-//! and the run's settings, counters and statistics (`state.json`).
+//! PPO checkpoints: a folder with the network's weights (`net.bpk`), Adam's state (`optim.bpk`),
+//! the run's settings, counters and statistics (`state.json`) and, with an anchor
+//! ([`super::anchor`]), the anchor's weights (`anchor.bpk`; its statistics are in `state.json`).
 
 use std::path::Path;
 
@@ -22,6 +23,31 @@ pub(crate) struct CheckpointState {
     pub global_step: usize,
     pub obs_rms: RunningMeanStd,
     pub ret_rms: RunningMeanStd,
+    /// The anchor's observation statistics, when the run has an anchor (its weights are
+    /// `anchor.bpk`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub anchor_obs_rms: Option<RunningMeanStd>,
+}
+
+/// The anchor's weights file in a checkpoint folder.
+const ANCHOR_FILE: &str = "anchor.bpk";
+
+/// Writes the anchor's weights into `dir` (beside [`save`]'s files).
+pub(crate) fn save_anchor(dir: &Path, anchor: &ActorCritic) -> Result<()> {
+    let path = dir.join(ANCHOR_FILE);
+    anchor
+        .clone()
+        .into_record()
+        .save(&path)
+        .map_err(|e| anyhow::anyhow!("writing {}: {e}", path.display()))
+}
+
+/// Reads the anchor's weights from `dir` into `template` (which gives the network's shape).
+pub(crate) fn load_anchor(dir: &Path, template: ActorCritic) -> Result<ActorCritic> {
+    let path = dir.join(ANCHOR_FILE);
+    let rec = burn::store::ModuleRecord::load(&path)
+        .map_err(|e| anyhow::anyhow!("reading {}: {e}", path.display()))?;
+    Ok(template.load_record(rec))
 }
 
 /// Writes `net.bpk`, `optim.bpk` and `state.json` into `dir`.

@@ -152,6 +152,10 @@ pub struct BcConfig {
     /// DAgger rounds after the first fit: the cloned policy flies `demo_layouts` new layouts,
     /// the expert labels every state it reaches, and the policy is fitted again to all.
     pub dagger_rounds: usize,
+    /// Weight of the anchor term ([`super::anchor`]): the mean squared difference between the
+    /// actor's mean and the cloned policy's on PPO's own rollout states, constant over the run
+    /// (0: none).
+    pub anchor_coef: f32,
 }
 
 impl Default for BcConfig {
@@ -166,6 +170,7 @@ impl Default for BcConfig {
             decay_updates: 200,
             log_std: -1.0,
             dagger_rounds: 0,
+            anchor_coef: 0.0,
         }
     }
 }

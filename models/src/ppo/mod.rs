@@ -17,11 +17,13 @@
 //! - [`train`]: the loop: rollouts over random GU layouts, GAE, the clipped-surrogate update and
 //!   the logged figures.
 //! - [`bc`]: behaviour cloning on the trainer (before PPO, and as a decaying loss term).
+//! - `anchor`: the cloned policy kept frozen, and the constant pull toward it on PPO's states.
 //! - [`eval`]: the trained policy as a planner, and whole-mission outcomes.
 //! - [`export`]: the deterministic policy as ONNX with its card.
 //! - [`session`]: a whole `train-policy` run (logs, validation, checkpoints, export).
 //! - [`compare`]: the held-out comparison behind `eval-policy`.
 
+mod anchor;
 mod batch;
 pub mod bc;
 pub mod checkpoint;

@@ -81,6 +81,8 @@ pub struct ActorCritic {
 /// What the update needs from one forward pass over a minibatch.
 #[derive(Debug, Clone)]
 pub struct Evaluated {
+    /// μ(s), `[n, ACTION_DIM]`.
+    pub mean: Tensor<2>,
     /// log π(a|s), `[n]`.
     pub log_prob: Tensor<1>,
     /// Entropy of π(·|s), `[n]`.
@@ -151,21 +153,32 @@ impl ActorCritic {
         self.log_std.val().exp()
     }
 
-    /// log-probability and entropy of `actions` under π(·|obs), and V(obs).
+    /// μ(obs), the log-probability and entropy of `actions` under π(·|obs), and V(obs).
     pub fn evaluate(&self, obs: Tensor<2>, actions: Tensor<2>) -> Evaluated {
-        let (log_prob, entropy) = self.policy_terms(obs.clone(), actions);
+        let (mean, log_prob, entropy) = self.policy_terms(obs.clone(), actions);
         Evaluated {
+            mean,
             log_prob,
             entropy,
             value: self.value(obs),
         }
     }
 
-    /// log π(actions|obs) and the entropy of π(·|obs), both `[n]`: the actor's side of
-    /// [`Self::evaluate`], without the critic.
-    pub fn policy_terms(&self, obs: Tensor<2>, actions: Tensor<2>) -> (Tensor<1>, Tensor<1>) {
-        let [n, a] = actions.dims();
+    /// μ(obs) `[n, ACTION_DIM]`, log π(actions|obs) and the entropy of π(·|obs) (both `[n]`):
+    /// the actor's side of [`Self::evaluate`], without the critic.
+    pub fn policy_terms(
+        &self,
+        obs: Tensor<2>,
+        actions: Tensor<2>,
+    ) -> (Tensor<2>, Tensor<1>, Tensor<1>) {
         let mean = self.mean(obs);
+        let (log_prob, entropy) = self.gaussian_terms(mean.clone(), actions);
+        (mean, log_prob, entropy)
+    }
+
+    /// log N(actions; mean, σ) and the entropy of N(mean, σ), both `[n]`.
+    fn gaussian_terms(&self, mean: Tensor<2>, actions: Tensor<2>) -> (Tensor<1>, Tensor<1>) {
+        let [n, a] = actions.dims();
         let log_std: Tensor<2> = self.log_std.val().unsqueeze_dim::<2>(0).expand([n, a]);
         let z = (actions - mean) / log_std.clone().exp();
         // log N(a; μ, σ) = −z²/2 − log σ − ln√(2π), summed over independent dimensions.

@@ -1,6 +1,7 @@
 //! PPO's update over one rollout ([`Trainer::optimise`], called by [`Trainer::step`]): epochs
 //! of shuffled minibatches of the clipped-surrogate loss, the clipped value loss, the entropy
-//! bonus and the cloning term ([`super::bc`]), global-norm clipping and Adam; during the
+//! bonus, the cloning term ([`super::bc`]) and the anchor's pull ([`super::anchor`]),
+//! global-norm clipping and Adam; during the
 //! critic's warm-up ([`super::config::PpoConfig::critic_warmup_updates`]) the value loss alone.
 
 use burn::optim::GradientsParams;
@@ -36,6 +37,7 @@ impl<C: ChannelModel> Trainer<C> {
             for chunk in idx.chunks(mb).filter(|c| c.len() == mb) {
                 let mut o = Vec::with_capacity(mb * d);
                 let mut a = Vec::with_capacity(mb * ACTION_DIM);
+                let mut anchor_a = Vec::with_capacity(r.anchor_mean.len() / batch.max(1) * mb);
                 let (mut lp, mut ad, mut rt, mut v0) = (
                     Vec::with_capacity(mb),
                     Vec::with_capacity(mb),
@@ -45,6 +47,11 @@ impl<C: ChannelModel> Trainer<C> {
                 for &i in chunk {
                     o.extend_from_slice(&r.obs[i * d..(i + 1) * d]);
                     a.extend_from_slice(&r.act[i * ACTION_DIM..(i + 1) * ACTION_DIM]);
+                    if !r.anchor_mean.is_empty() {
+                        anchor_a.extend_from_slice(
+                            &r.anchor_mean[i * ACTION_DIM..(i + 1) * ACTION_DIM],
+                        );
+                    }
                     lp.push(r.logp[i]);
                     ad.push(r.adv[i]);
                     rt.push(r.ret[i]);
@@ -67,12 +74,13 @@ impl<C: ChannelModel> Trainer<C> {
                     // The actor waits: its terms are figures only, computed off the autodiff
                     // graph (a tracked branch no backward consumes is kept, and each later
                     // step grows slower).
-                    let (log_prob, entropy) = self
+                    let (mean, log_prob, entropy) = self
                         .net
                         .clone()
                         .no_grad()
                         .policy_terms(obs_t.clone(), act_t);
                     Evaluated {
+                        mean,
                         log_prob,
                         entropy,
                         value: self.net.value(obs_t),
@@ -100,8 +108,12 @@ impl<C: ChannelModel> Trainer<C> {
                 let loss = if actor_moves {
                     let loss = pg_loss.clone() - ent.clone().mul_scalar(cfg.ent_coef)
                         + v_loss.clone().mul_scalar(cfg.vf_coef);
-                    match self.bc_term(rng) {
+                    let loss = match self.bc_term(rng) {
                         Some(bc) => loss + bc,
+                        None => loss,
+                    };
+                    match self.anchor_term(ev.mean, anchor_a) {
+                        Some(pull) => loss + pull,
                         None => loss,
                     }
                 } else {

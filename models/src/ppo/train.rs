@@ -64,6 +64,8 @@ pub struct Trainer<C> {
     global_step: usize,
     /// Demonstrations for the behaviour-cloning term ([`super::bc`]).
     pub(super) demos: Option<super::demos::Demos>,
+    /// The frozen clone PPO is pulled toward ([`super::anchor`]).
+    pub(super) anchor: Option<super::anchor::Anchor>,
 }
 
 impl<C> std::fmt::Debug for Trainer<C> {
@@ -157,6 +159,7 @@ impl<C: ChannelModel> Trainer<C> {
             update: 0,
             global_step: 0,
             demos: None,
+            anchor: None,
         })
     }
 
@@ -248,6 +251,7 @@ impl<C: ChannelModel> Trainer<C> {
         let mut b_obs = Vec::with_capacity(t_len * n * d);
         let mut b_act = Vec::with_capacity(t_len * n * ACTION_DIM);
         let mut b_logp = Vec::with_capacity(t_len * n);
+        let mut b_anchor = Vec::new();
         let mut records: Vec<StepRecord> = Vec::with_capacity(t_len * n);
         let mut final_values: Vec<Option<f32>> = Vec::with_capacity(t_len * n);
         let mut episodes = Episodes::default();
@@ -260,6 +264,9 @@ impl<C: ChannelModel> Trainer<C> {
                 merge_obs_stats(&mut self.obs_rms, self.tied_slots.as_ref(), &self.obs);
             }
             let o = self.normalized(&self.obs);
+            if let Some(anchor) = &self.anchor {
+                b_anchor.extend(anchor.means(&self.obs, cfg.obs_clip));
+            }
             let x = tensor2(o.clone(), n, d, &plain);
             let mean = host2(policy.mean(x.clone()));
             let value = host(policy.value(x));
@@ -351,6 +358,7 @@ impl<C: ChannelModel> Trainer<C> {
             obs: b_obs,
             act: b_act,
             logp: b_logp,
+            anchor_mean: b_anchor,
             values: records.iter().map(|r| r.value).collect(),
             adv,
             ret,
@@ -414,7 +422,7 @@ impl<C: ChannelModel> Trainer<C> {
         }
     }
 
-    /// Writes `net.bpk`, `optim.bpk` and `state.json` into `dir`.
+    /// Writes `net.bpk`, `optim.bpk` and `state.json` into `dir`, and the anchor if any.
     pub fn save_checkpoint(&self, dir: &Path) -> Result<()> {
         let state = CheckpointState {
             config: self.cfg.clone(),
@@ -422,12 +430,18 @@ impl<C: ChannelModel> Trainer<C> {
             global_step: self.global_step,
             obs_rms: self.obs_rms.clone(),
             ret_rms: self.ret_rms.clone(),
+            anchor_obs_rms: self.anchor.as_ref().map(|a| a.obs_rms.clone()),
         };
-        checkpoint::save(dir, &self.net, &self.optim, &state)
+        checkpoint::save(dir, &self.net, &self.optim, &state)?;
+        match &self.anchor {
+            Some(anchor) => checkpoint::save_anchor(dir, &anchor.net),
+            None => Ok(()),
+        }
     }
 
-    /// Restores weights, Adam state, statistics and counters from `dir` (written by
-    /// [`Trainer::save_checkpoint`] of a run with the same network shape). Episodes restart.
+    /// Restores weights, Adam state, statistics, counters and the anchor (when this run has
+    /// one) from `dir` (written by [`Trainer::save_checkpoint`] of a run with the same network
+    /// shape). Episodes restart.
     pub fn load_checkpoint(&mut self, dir: &Path) -> Result<()> {
         let (net, optim, state) = checkpoint::load(
             dir,
@@ -442,7 +456,7 @@ impl<C: ChannelModel> Trainer<C> {
         self.global_step = state.global_step;
         self.obs_rms = state.obs_rms;
         self.ret_rms = state.ret_rms;
-        Ok(())
+        self.restore_anchor(dir, state.anchor_obs_rms)
     }
 }
 

@@ -174,6 +174,11 @@ struct PpoArgs {
     /// them, the policy is fitted again.
     #[arg(long, default_value_t = BcConfig::default().dagger_rounds)]
     dagger_rounds: usize,
+    /// Weight of the anchor term in PPO's loss, constant over the run: the mean squared
+    /// difference (action units²) between the actor's mean and the cloned policy's on PPO's own
+    /// rollout states (0: none; needs --demos).
+    #[arg(long, default_value_t = BcConfig::default().anchor_coef)]
+    anchor_coef: f32,
     /// log σ of the policy after cloning (σ in action units; −1: σ ≈ 0.37).
     #[arg(long, allow_negative_numbers = true, default_value_t = BcConfig::default().log_std)]
     bc_log_std: f32,
@@ -206,6 +211,9 @@ impl PpoArgs {
                 self.bc_lr,
                 self.bc_coef
             );
+        }
+        if !(self.anchor_coef >= 0.0 && self.anchor_coef.is_finite()) {
+            bail!("--anchor-coef {} must be a weight ≥ 0", self.anchor_coef);
         }
         if !(0.0..=180.0).contains(&self.max_turn_deg) {
             bail!(
@@ -263,6 +271,7 @@ impl PpoArgs {
                 decay_updates: self.bc_decay_updates,
                 log_std: self.bc_log_std,
                 dagger_rounds: self.dagger_rounds,
+                anchor_coef: self.anchor_coef,
                 ..BcConfig::default()
             },
             ..Default::default()
@@ -280,6 +289,13 @@ pub fn run(args: TrainPolicyArgs) -> Result<()> {
     } = args;
     let world = load_world(scenario.as_deref())?;
     ppo.check()?;
+    // A resumed run's anchor comes from its checkpoint.
+    if ppo.anchor_coef > 0.0 && ppo.demos == 0 && resume.is_none() {
+        bail!(
+            "--anchor-coef {} pulls toward the cloned policy, and there is none: add --demos N",
+            ppo.anchor_coef
+        );
+    }
     let cfg = ppo.config(&world, &channel)?;
     let session = SessionConfig {
         channel: channel.label(),
