@@ -51,6 +51,12 @@ pub struct PolicyActions {
     /// otherwise wait for ever where its channel model promised a link the real one does not give.
     #[serde(default)]
     pub stall_rescue_s: Option<f64>,
+    /// With the stall guard: also count the time flown at speed without data to the target GU
+    /// and without coming nearer to it than before ([`crate::policy_driver::StallGuard`]), so
+    /// that fast wandering is broken as hovering in vain is. `false` (only slow time counts) in
+    /// cards written before it.
+    #[serde(default)]
+    pub stall_counts_wandering: bool,
     /// `Some(margin_db)`, with `auto_return`: hand the mission to the return leg as soon as the
     /// planning channel, its loss raised by `margin_db`, predicts that the flight home without
     /// hovering delivers the rest of every payload ([`way_home_finishes`]), not only once every
@@ -70,6 +76,7 @@ impl Default for PolicyActions {
             fence_keep_out: Some(FenceKeepOut::ONBOARD),
             feasible_accel: true,
             stall_rescue_s: Some(5.0),
+            stall_counts_wandering: false,
             early_return_margin_db: None,
         }
     }
@@ -102,6 +109,7 @@ impl PolicyActions {
         fence_keep_out: None,
         feasible_accel: false,
         stall_rescue_s: None,
+        stall_counts_wandering: false,
         early_return_margin_db: None,
     };
 

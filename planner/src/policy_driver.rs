@@ -43,7 +43,9 @@ impl PolicyDriver {
     /// way home is not rehearsed twice at one input.
     pub fn act(&mut self, raw: &[f64; ACTION_DIM], input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
         if let Some(stall_s) = self.actions.stall_rescue_s
-            && let Some(a) = self.guard.step(stall_s, input)
+            && let Some(a) = self
+                .guard
+                .step(stall_s, self.actions.stall_counts_wandering, input)
         {
             return a;
         }
@@ -65,21 +67,38 @@ impl PolicyDriver {
 }
 
 /// The stall guard of [`PolicyActions::stall_rescue_s`]. Its target is the GU the observation
-/// points at ([`target_gu`] under the observation's rule); only data to it counts as progress.
+/// points at ([`target_gu`] under the observation's rule); data to it counts as progress, and
+/// flying at speed counts as getting there, unless [`PolicyActions::stall_counts_wandering`]
+/// asks that the flight also come nearer to the target than ever before since it was picked
+/// (or since its data last flowed), by at least [`WANDER_PROGRESS_M`] in a step.
 #[derive(Debug, Clone, Default)]
 pub struct StallGuard {
     target: Option<usize>,
     /// The target's acknowledged bits at the last step.
     last_bits: f64,
-    slow_idle_s: f64,
+    /// The nearest the UAV has come to the target since it was picked or its data last
+    /// flowed, m.
+    nearest_m: f64,
+    idle_s: f64,
     engaged: bool,
     last_t_s: f64,
     rescue_steps: u64,
 }
 
+/// How much nearer to its target, m, than ever before a step at speed must bring the UAV for
+/// the stall guard to count it as getting there, when it counts wandering. Any flight toward the
+/// target gains far more (a step at the guard's "slow" V_max/5 covers 10 m in the paper's
+/// mission); it leaves out the centimetres that circling past the nearest point again gains.
+pub const WANDER_PROGRESS_M: f64 = 1.0;
+
 impl StallGuard {
     /// The rescue action, if the guard flies this step.
-    fn step(&mut self, stall_s: f64, input: &PlannerInput<'_>) -> Option<[f64; ACTION_DIM]> {
+    fn step(
+        &mut self,
+        stall_s: f64,
+        counts_wandering: bool,
+        input: &PlannerInput<'_>,
+    ) -> Option<[f64; ACTION_DIM]> {
         if input.t_s < self.last_t_s {
             *self = StallGuard::default();
         }
@@ -98,18 +117,24 @@ impl StallGuard {
             return None;
         };
         let bits = input.delivered_bits[i];
+        let dist_m = (input.state.pos_enu_m - input.gus_enu_m[i]).norm();
         if self.target != Some(i) || bits > self.last_bits {
             // A new target, or data flowing: the policy has it in hand.
             self.target = Some(i);
-            self.slow_idle_s = 0.0;
+            self.nearest_m = dist_m;
+            self.idle_s = 0.0;
             self.engaged = false;
-        } else if input.state.speed_mps < p.limits.v_max_mps / 5.0 {
-            self.slow_idle_s += dt;
-        } else if !self.engaged {
-            self.slow_idle_s = 0.0;
+        } else {
+            let nearer = dist_m < self.nearest_m - WANDER_PROGRESS_M;
+            self.nearest_m = self.nearest_m.min(dist_m);
+            if input.state.speed_mps < p.limits.v_max_mps / 5.0 || (counts_wandering && !nearer) {
+                self.idle_s += dt;
+            } else if !self.engaged {
+                self.idle_s = 0.0;
+            }
         }
         self.last_bits = bits;
-        if self.slow_idle_s >= stall_s - 1e-9 {
+        if self.idle_s >= stall_s - 1e-9 {
             self.engaged = true;
         }
         if !self.engaged {

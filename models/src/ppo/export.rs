@@ -13,6 +13,7 @@ use anyhow::{Context, Result, ensure};
 use planner::env::EnvConfig;
 use planner::mission::{ACTION_DIM, MissionParams};
 use planner::obs::ObsSpec;
+use planner::policy_actions::PolicyActions;
 use planner::policy_card::{INPUT_OBS, OUTPUT_ACTION, ObsNorm, PolicyCard, PolicyProvenance};
 use planner::scenario::World;
 
@@ -152,20 +153,48 @@ pub fn with_card(onnx: &[u8], card: &PolicyCard) -> Result<Vec<u8>> {
 }
 
 /// A copy of the policy `onnx` into `out` (and its card beside it) flown with the early return
-/// at `margin_db` (`None`: off), the network unchanged. The card's held-out evaluation, made
-/// under the old rules, is dropped; its provenance still records how the policy was trained.
-/// Returns the new card.
+/// at `margin_db` (`None`: off), the network unchanged ([`set_flight_rules`]).
 pub fn set_early_return(onnx: &Path, margin_db: Option<f64>, out: &Path) -> Result<PolicyCard> {
+    set_flight_rules(onnx, out, "the new early return", |a| {
+        a.early_return_margin_db = margin_db;
+    })
+}
+
+/// A copy of the policy `onnx` into `out` (and its card beside it) flown with the stall guard
+/// after `after_s` (`None`: off), counting fast wandering or not, the network unchanged
+/// ([`set_flight_rules`]).
+pub fn set_stall_guard(
+    onnx: &Path,
+    after_s: Option<f64>,
+    counts_wandering: bool,
+    out: &Path,
+) -> Result<PolicyCard> {
+    set_flight_rules(onnx, out, "the new stall guard", |a| {
+        a.stall_rescue_s = after_s;
+        a.stall_counts_wandering = counts_wandering && after_s.is_some();
+    })
+}
+
+/// A copy of the policy `onnx` into `out` (and its card beside it) flown under the rules
+/// `edit` makes of its card's [`PolicyActions`] (`what`: the edit, for the error), the network
+/// unchanged. The card's held-out evaluation, made under the old rules, is dropped; its
+/// provenance still records how the policy was trained. Returns the new card.
+fn set_flight_rules(
+    onnx: &Path,
+    out: &Path,
+    what: &str,
+    edit: impl FnOnce(&mut PolicyActions),
+) -> Result<PolicyCard> {
     // The file the loader would read (a relative path may be found elsewhere), for the card and
     // the bytes alike.
     let onnx = &inference::model_file::locate(onnx)?;
     let (_, mut card): (_, PolicyCard) =
         inference::model_file::read(onnx).with_context(|| format!("reading {}", onnx.display()))?;
-    // Checked once, after the edit: a card whose only fault is the margin can be mended.
-    card.actions.early_return_margin_db = margin_db;
+    // Checked once, after the edit: a card whose only fault is the edited rule can be mended.
+    edit(&mut card.actions);
     card.evaluation = None;
     card.validate()
-        .with_context(|| format!("{}: the card with the new early return", onnx.display()))?;
+        .with_context(|| format!("{}: the card with {what}", onnx.display()))?;
     let bytes = std::fs::read(onnx).with_context(|| format!("reading {}", onnx.display()))?;
     let stem = out
         .file_stem()
@@ -324,5 +353,43 @@ mod tests {
         let e = set_early_return(&shipped, Some(9.0), &dir.path().join("flight.json"))
             .expect_err("not .onnx");
         assert!(format!("{e:#}").contains("flight.json"), "{e:#}");
+    }
+
+    /// The stall guard set after training: only its two fields and the evaluation change; off
+    /// clears the wandering rule too; a bad delay is refused, naming the field.
+    #[test]
+    fn setting_the_stall_guard_changes_its_fields_and_nothing_else() {
+        let shipped = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("..")
+            .join(inference::policy::DEFAULT_POLICY);
+        let dir = tempfile::tempdir().expect("tempdir");
+        let out = dir.path().join("flight.onnx");
+        let card = set_stall_guard(&shipped, Some(4.0), true, &out).expect("set");
+        let (_, before): (_, PolicyCard) = inference::model_file::read(&shipped).expect("read");
+        let (_, after): (_, PolicyCard) = inference::model_file::read(&out).expect("read copy");
+        assert_eq!(after, card);
+        assert_eq!(
+            (
+                after.actions.stall_rescue_s,
+                after.actions.stall_counts_wandering
+            ),
+            (Some(4.0), true)
+        );
+        let mut same = after.clone();
+        same.actions.stall_rescue_s = before.actions.stall_rescue_s;
+        same.actions.stall_counts_wandering = before.actions.stall_counts_wandering;
+        same.evaluation = before.evaluation.clone();
+        assert_eq!(same, before, "only the guard and the evaluation change");
+        let off = set_stall_guard(&out, None, true, &out).expect("off, in place");
+        assert_eq!(
+            (
+                off.actions.stall_rescue_s,
+                off.actions.stall_counts_wandering
+            ),
+            (None, false)
+        );
+        let e = set_stall_guard(&shipped, Some(0.0), false, &dir.path().join("bad.onnx"))
+            .expect_err("a zero delay");
+        assert!(format!("{e:#}").contains("stall_rescue_s"), "{e:#}");
     }
 }

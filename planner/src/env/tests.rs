@@ -329,6 +329,63 @@ fn the_stall_guard_flies_over_a_gu_the_policy_waits_for_in_vain() {
 }
 
 #[test]
+fn counting_wandering_the_stall_guard_breaks_fast_laps_without_data_and_spares_transit() {
+    // A policy that laps a square at full speed, never within reach of the GU;
+    // and one that flies straight at it from afar, without data until it arrives. Returns the
+    // step the mission ended at, if it did, and the UAV's track.
+    let run = |counts_wandering: bool, waypoints: &[[f64; 2]], gu: [f64; 2]| {
+        let pa = PolicyActions {
+            stall_counts_wandering: counts_wandering,
+            ..PolicyActions::default()
+        };
+        let mut env = near_only_env(vec![gu], EnvConfig::default()).with_policy_actions(pa);
+        let (mut track, mut next) = (vec![], 0);
+        for k in 1..=150 {
+            let pos = env.state().pos_enu_m;
+            let to = |w: [f64; 2]| Vector3::new(w[0], w[1], pos.z) - pos;
+            if to(waypoints[next]).norm() < 40.0 {
+                next = (next + 1) % waypoints.len();
+            }
+            let d = to(waypoints[next]);
+            let heading = [1.0, d.y.atan2(d.x) / PI, 0.0, 1.0];
+            let (raw, _) = pa.raw_for_planner_action(&heading, env.state());
+            let tr = env.step(&raw).expect("step");
+            track.push(env.state().pos_enu_m);
+            if tr.terminated || tr.truncated {
+                return (tr.terminated.then_some(k), track);
+            }
+        }
+        (None, track)
+    };
+    // (The paper's fence is the square 0–1000 m from the start.)
+    let square = [
+        [500.0, 100.0],
+        [500.0, 500.0],
+        [100.0, 500.0],
+        [100.0, 100.0],
+    ];
+    let gu = [900.0, 900.0];
+    let (served, track) = run(true, &square, gu);
+    assert!(
+        served.is_some(),
+        "the guard breaks the laps and the GU is served"
+    );
+    let (unserved, lapping) = run(false, &square, gu);
+    assert_eq!(unserved, None, "when only slow time counts, the laps go on");
+    let same = track
+        .iter()
+        .zip(&lapping)
+        .take_while(|(a, b)| a == b)
+        .count();
+    assert!(
+        (10..60).contains(&same),
+        "the guard took over after {same} steps, 5 s past the nearest point of the first lap"
+    );
+    // Straight at the GU: nearer every step, so the guard never flies.
+    assert_eq!(run(true, &[gu], gu), run(false, &[gu], gu));
+}
+
+#[test]
 fn relative_heading_turns_from_the_current_heading_across_the_seam() {
     let pa = PolicyActions {
         max_turn_rad: Some(FRAC_PI_2),
@@ -337,6 +394,7 @@ fn relative_heading_turns_from_the_current_heading_across_the_seam() {
         fence_keep_out: PolicyActions::default().fence_keep_out,
         feasible_accel: false,
         stall_rescue_s: None,
+        stall_counts_wandering: false,
         early_return_margin_db: None,
     };
     let p = MissionParams::from_world(&Scenario::paper().build().expect("world"));

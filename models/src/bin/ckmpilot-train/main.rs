@@ -14,6 +14,7 @@
 //! - [`augment_study`]: the `augment-study` subcommand.
 //! - [`bench`]: the `bench` subcommand.
 //! - [`set_early_return`]: `set-early-return`, the early return of an exported policy.
+//! - [`set_stall_guard`]: `set-stall-guard`, the stall guard of an exported policy.
 //! - [`plan_stops`]: `plan-stops`, the stops target's pool of planned training layouts.
 //! - [`world`]: the scenario every subcommand runs on.
 
@@ -31,6 +32,7 @@ mod quality;
 mod reproduce;
 mod rollout;
 mod set_early_return;
+mod set_stall_guard;
 mod train_ckm;
 mod train_policy;
 mod wgan;
@@ -104,6 +106,10 @@ enum Command {
     /// runner applies in flight and the network never sees, so the graph and its weights are
     /// untouched; the card's held-out evaluation is dropped, its provenance kept.
     SetEarlyReturn(set_early_return::SetEarlyReturnArgs),
+    /// Copy an exported policy with another stall guard (or none): like the early return, a
+    /// rule of the runner's that the network never sees; the card's held-out evaluation is
+    /// dropped, its provenance kept.
+    SetStallGuard(set_stall_guard::SetStallGuardArgs),
     /// Plan the stops target's training layouts ahead: random layouts of the scenario, each
     /// with the closed tour's stops planned with the channel, written as one JSON pool for
     /// `train-policy --target stops --stop-pool`.
@@ -129,6 +135,7 @@ fn main() -> Result<()> {
         Command::Bench(args) => bench::run(args),
         Command::Rollout(args) => rollout::run(args),
         Command::SetEarlyReturn(args) => set_early_return::run(args),
+        Command::SetStallGuard(args) => set_stall_guard::run(args),
         Command::PlanStops(args) => plan_stops::run(args),
         Command::Quality(args) => quality::run(args),
         Command::Wgan(args) => wgan::run(args),

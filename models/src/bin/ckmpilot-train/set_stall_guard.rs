@@ -1,0 +1,69 @@
+//! `ckmpilot-train set-stall-guard`: a copy of an exported policy flown with another stall
+//! guard (or without it), the network unchanged.
+
+use std::path::PathBuf;
+
+use anyhow::{Result, bail};
+
+#[derive(Debug, clap::Args)]
+#[command(group(clap::ArgGroup::new("rule").required(true).args(["after_s", "off"])))]
+pub struct SetStallGuardArgs {
+    /// The exported policy (its card beside it or inside it).
+    #[arg(long)]
+    policy: PathBuf,
+    /// Seconds without data to the target GU (slower than V_max/5, or with --wandering also
+    /// at speed without coming nearer to it) after which the guard flies to the point above
+    /// the GU at H_min until data flows again.
+    #[arg(long)]
+    after_s: Option<f64>,
+    /// Count fast wandering too: time at speed without data to the target and without coming
+    /// nearer to it than before.
+    #[arg(long, requires = "after_s")]
+    wandering: bool,
+    /// Switch the stall guard off.
+    #[arg(long)]
+    off: bool,
+    /// Where the copy goes (`.onnx`; its card is written beside it as `.json`). May be the
+    /// input itself.
+    #[arg(long)]
+    out: PathBuf,
+    /// Print the new card as JSON instead of a sentence.
+    #[arg(long)]
+    json: bool,
+}
+
+pub fn run(args: SetStallGuardArgs) -> Result<()> {
+    let SetStallGuardArgs {
+        policy,
+        after_s,
+        wandering,
+        off,
+        out,
+        json,
+    } = args;
+    let after_s = if off { None } else { after_s };
+    if let Some(s) = after_s
+        && !(s > 0.0 && s.is_finite())
+    {
+        bail!("--after-s {s} is out of range: use a positive number of seconds (or --off)");
+    }
+    let card = models::ppo::export::set_stall_guard(&policy, after_s, wandering, &out)?;
+    if json {
+        println!("{}", serde_json::to_string_pretty(&card)?);
+    } else {
+        let rule = match after_s {
+            Some(s) if wandering => {
+                format!("the stall guard after {s} s slow or wandering without data")
+            }
+            Some(s) => format!("the stall guard after {s} s slow without data"),
+            None => "no stall guard".to_owned(),
+        };
+        println!(
+            "wrote {} (and its card beside it): the policy of {} flown with {rule}; its \
+             held-out evaluation was dropped (it was made under the old rules)",
+            out.display(),
+            policy.display()
+        );
+    }
+    Ok(())
+}
