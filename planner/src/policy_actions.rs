@@ -54,8 +54,9 @@ pub struct PolicyActions {
     /// With the stall guard: also count the time flown at speed without data to the target GU
     /// and without coming nearer to it than before ([`crate::policy_driver::StallGuard`]), so
     /// that fast wandering is broken as hovering in vain is. `false` (only slow time counts) in
-    /// cards written before it.
-    #[serde(default)]
+    /// cards written before it (and left out of cards when off, so that builds from before it
+    /// still read them).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
     pub stall_counts_wandering: bool,
     /// `Some(margin_db)`, with `auto_return`: hand the mission to the return leg as soon as the
     /// planning channel, its loss raised by `margin_db`, predicts that the flight home without

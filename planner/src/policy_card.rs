@@ -240,6 +240,14 @@ impl PolicyCard {
                 msg: format!("{s}, expected a positive number of seconds"),
             });
         }
+        if self.actions.stall_counts_wandering && self.actions.stall_rescue_s.is_none() {
+            return Err(PolicyCardError::Field {
+                field: "actions.stall_counts_wandering",
+                msg: "set while actions.stall_rescue_s is absent: there is no stall guard to \
+                      count the wandering"
+                    .into(),
+            });
+        }
         if let Some(m) = self.actions.early_return_margin_db
             && !(m.is_finite() && m >= 0.0)
         {
@@ -399,6 +407,15 @@ mod tests {
             e.contains("stall_rescue_s") && e.contains("positive"),
             "{e}"
         );
+        let mut v = c.clone();
+        v.actions.stall_counts_wandering = true;
+        assert!(v.validate().is_ok(), "with the guard");
+        v.actions.stall_rescue_s = None;
+        let e = v
+            .validate()
+            .expect_err("wandering without a guard")
+            .to_string();
+        assert!(e.contains("stall_counts_wandering"), "{e}");
         let mut v = c.clone();
         v.actions.early_return_margin_db = Some(-3.0);
         let e = v.validate().expect_err("negative margin").to_string();

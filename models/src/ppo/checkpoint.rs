@@ -135,6 +135,19 @@ pub(crate) fn load(
             stats(now.freeze_obs_stats)
         );
     }
+    if saved.bc.anchor_coef != now.bc.anchor_coef {
+        tracing::warn!(
+            "{}: the checkpoint trained with an anchor weight of {}, this run goes on with {}{}",
+            path.display(),
+            saved.bc.anchor_coef,
+            now.bc.anchor_coef,
+            if now.bc.anchor_coef == 0.0 {
+                " (the anchor is left out)"
+            } else {
+                ""
+            }
+        );
+    }
     let rec = burn::store::ModuleRecord::load(dir.join("net.bpk"))
         .map_err(|e| anyhow::anyhow!("reading {}: {e}", dir.join("net.bpk").display()))?;
     let net = net.load_record(rec);

@@ -285,6 +285,13 @@ pub fn train_policy(
 ) -> Result<SessionOutcome> {
     let env_cfg = world.scenario.env;
     let batch = env_cfg.max_gus;
+    // The anchor is the cloned policy (a resumed run's comes from its checkpoint).
+    anyhow::ensure!(
+        ppo.bc.anchor_coef == 0.0 || ppo.bc.demo_layouts > 0 || resume.is_some(),
+        "an anchor weight of {} pulls toward the cloned policy, and there is none: clone first \
+         (--demos N)",
+        ppo.bc.anchor_coef
+    );
     std::fs::create_dir_all(out).with_context(|| format!("creating {}", out.display()))?;
     let channels = (0..ppo.n_envs)
         .map(|_| channel.build(world, batch))

@@ -432,11 +432,12 @@ impl<C: ChannelModel> Trainer<C> {
             ret_rms: self.ret_rms.clone(),
             anchor_obs_rms: self.anchor.as_ref().map(|a| a.obs_rms.clone()),
         };
-        checkpoint::save(dir, &self.net, &self.optim, &state)?;
-        match &self.anchor {
-            Some(anchor) => checkpoint::save_anchor(dir, &anchor.net),
-            None => Ok(()),
+        // The anchor first: `state.json`, written last, is what names it.
+        if let Some(anchor) = &self.anchor {
+            std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+            checkpoint::save_anchor(dir, &anchor.net)?;
         }
+        checkpoint::save(dir, &self.net, &self.optim, &state)
     }
 
     /// Restores weights, Adam state, statistics, counters and the anchor (when this run has

@@ -216,6 +216,9 @@ impl PpoArgs {
                 self.bc_coef
             );
         }
+        if self.stall_counts_wandering && self.stall_rescue_s == 0.0 {
+            bail!("--stall-counts-wandering needs the stall guard: --stall-rescue-s must be > 0");
+        }
         if !(self.anchor_coef >= 0.0 && self.anchor_coef.is_finite()) {
             bail!("--anchor-coef {} must be a weight ≥ 0", self.anchor_coef);
         }
@@ -259,7 +262,7 @@ impl PpoArgs {
                 fence_keep_out: (!self.discrete_fence).then_some(FenceKeepOut::ONBOARD),
                 feasible_accel: !self.speed_only_accel,
                 stall_rescue_s: (self.stall_rescue_s > 0.0).then_some(self.stall_rescue_s),
-                stall_counts_wandering: self.stall_counts_wandering && self.stall_rescue_s > 0.0,
+                stall_counts_wandering: self.stall_counts_wandering,
                 early_return_margin_db: self.early_return_margin_db,
             },
             model_error_db: self
@@ -294,13 +297,6 @@ pub fn run(args: TrainPolicyArgs) -> Result<()> {
     } = args;
     let world = load_world(scenario.as_deref())?;
     ppo.check()?;
-    // A resumed run's anchor comes from its checkpoint.
-    if ppo.anchor_coef > 0.0 && ppo.demos == 0 && resume.is_none() {
-        bail!(
-            "--anchor-coef {} pulls toward the cloned policy, and there is none: add --demos N",
-            ppo.anchor_coef
-        );
-    }
     let cfg = ppo.config(&world, &channel)?;
     let session = SessionConfig {
         channel: channel.label(),
