@@ -51,13 +51,13 @@ pub struct PolicyActions {
     /// otherwise wait for ever where its channel model promised a link the real one does not give.
     #[serde(default)]
     pub stall_rescue_s: Option<f64>,
-    /// With the stall guard: also count the time flown at speed without data to the target GU
-    /// and without coming nearer to it than before ([`crate::policy_driver::StallGuard`]), so
-    /// that fast wandering is broken as hovering in vain is. `false` (only slow time counts) in
-    /// cards written before it (and left out of cards when off, so that builds from before it
-    /// still read them).
-    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
-    pub stall_counts_wandering: bool,
+    /// With the stall guard: it also flies after this long without data to the target GU and
+    /// without coming nearer to it than ever before ([`crate::policy_driver::StallGuard`]), at
+    /// any speed, so that fast wandering is broken as hovering in vain is. `None` (off) in cards
+    /// written before it, and left out of cards when off, so that builds from before it still
+    /// read them.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stall_wander_s: Option<f64>,
     /// `Some(margin_db)`, with `auto_return`: hand the mission to the return leg as soon as the
     /// planning channel, its loss raised by `margin_db`, predicts that the flight home without
     /// hovering delivers the rest of every payload ([`way_home_finishes`]), not only once every
@@ -77,7 +77,7 @@ impl Default for PolicyActions {
             fence_keep_out: Some(FenceKeepOut::ONBOARD),
             feasible_accel: true,
             stall_rescue_s: Some(5.0),
-            stall_counts_wandering: false,
+            stall_wander_s: None,
             early_return_margin_db: None,
         }
     }
@@ -110,7 +110,7 @@ impl PolicyActions {
         fence_keep_out: None,
         feasible_accel: false,
         stall_rescue_s: None,
-        stall_counts_wandering: false,
+        stall_wander_s: None,
         early_return_margin_db: None,
     };
 

@@ -240,13 +240,21 @@ impl PolicyCard {
                 msg: format!("{s}, expected a positive number of seconds"),
             });
         }
-        if self.actions.stall_counts_wandering && self.actions.stall_rescue_s.is_none() {
-            return Err(PolicyCardError::Field {
-                field: "actions.stall_counts_wandering",
-                msg: "set while actions.stall_rescue_s is absent: there is no stall guard to \
-                      count the wandering"
-                    .into(),
-            });
+        if let Some(s) = self.actions.stall_wander_s {
+            if !(s.is_finite() && s > 0.0) {
+                return Err(PolicyCardError::Field {
+                    field: "actions.stall_wander_s",
+                    msg: format!("{s}, expected a positive number of seconds"),
+                });
+            }
+            if self.actions.stall_rescue_s.is_none() {
+                return Err(PolicyCardError::Field {
+                    field: "actions.stall_wander_s",
+                    msg: "set while actions.stall_rescue_s is absent: there is no stall guard \
+                          to fly"
+                        .into(),
+                });
+            }
         }
         if let Some(m) = self.actions.early_return_margin_db
             && !(m.is_finite() && m >= 0.0)
@@ -408,14 +416,21 @@ mod tests {
             "{e}"
         );
         let mut v = c.clone();
-        v.actions.stall_counts_wandering = true;
+        v.actions.stall_wander_s = Some(20.0);
         assert!(v.validate().is_ok(), "with the guard");
+        v.actions.stall_wander_s = Some(-1.0);
+        let e = v
+            .validate()
+            .expect_err("a negative wander delay")
+            .to_string();
+        assert!(e.contains("stall_wander_s") && e.contains("-1"), "{e}");
+        v.actions.stall_wander_s = Some(20.0);
         v.actions.stall_rescue_s = None;
         let e = v
             .validate()
             .expect_err("wandering without a guard")
             .to_string();
-        assert!(e.contains("stall_counts_wandering"), "{e}");
+        assert!(e.contains("stall_wander_s"), "{e}");
         let mut v = c.clone();
         v.actions.early_return_margin_db = Some(-3.0);
         let e = v.validate().expect_err("negative margin").to_string();

@@ -43,9 +43,7 @@ impl PolicyDriver {
     /// way home is not rehearsed twice at one input.
     pub fn act(&mut self, raw: &[f64; ACTION_DIM], input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
         if let Some(stall_s) = self.actions.stall_rescue_s
-            && let Some(a) = self
-                .guard
-                .step(stall_s, self.actions.stall_counts_wandering, input)
+            && let Some(a) = self.guard.step(stall_s, self.actions.stall_wander_s, input)
         {
             return a;
         }
@@ -67,10 +65,11 @@ impl PolicyDriver {
 }
 
 /// The stall guard of [`PolicyActions::stall_rescue_s`]. Its target is the GU the observation
-/// points at ([`target_gu`] under the observation's rule); data to it counts as progress, and
-/// flying at speed counts as getting there, unless [`PolicyActions::stall_counts_wandering`]
-/// asks that the flight also come nearer to the target than ever before since it was picked
-/// (or since its data last flowed), by at least [`WANDER_PROGRESS_M`] in a step.
+/// points at ([`target_gu`] under the observation's rule). It flies after `stall_rescue_s`
+/// slower than V_max/5 without data to the target (flying at speed counts as getting there),
+/// or, with [`PolicyActions::stall_wander_s`], after that long without data to the target and
+/// without coming nearer to it than ever since it was picked or its data last flowed (by at
+/// least [`WANDER_PROGRESS_M`] in a step), at any speed.
 #[derive(Debug, Clone, Default)]
 pub struct StallGuard {
     target: Option<usize>,
@@ -79,14 +78,17 @@ pub struct StallGuard {
     /// The nearest the UAV has come to the target since it was picked or its data last
     /// flowed, m.
     nearest_m: f64,
+    /// Time slower than V_max/5 without data (reset by flight at speed until engaged).
     idle_s: f64,
+    /// Time without data and without a new nearest point.
+    wander_s: f64,
     engaged: bool,
     last_t_s: f64,
     rescue_steps: u64,
 }
 
-/// How much nearer to its target, m, than ever before a step at speed must bring the UAV for
-/// the stall guard to count it as getting there, when it counts wandering. Any flight toward the
+/// How much nearer to its target, m, than ever before a step must bring the UAV for the stall
+/// guard's wandering clock to count it as getting there. Any flight toward the
 /// target gains far more (a step at the guard's "slow" V_max/5 covers 10 m in the paper's
 /// mission); it leaves out the centimetres that circling past the nearest point again gains.
 pub const WANDER_PROGRESS_M: f64 = 1.0;
@@ -96,7 +98,7 @@ impl StallGuard {
     fn step(
         &mut self,
         stall_s: f64,
-        counts_wandering: bool,
+        wander_after_s: Option<f64>,
         input: &PlannerInput<'_>,
     ) -> Option<[f64; ACTION_DIM]> {
         if input.t_s < self.last_t_s {
@@ -123,18 +125,24 @@ impl StallGuard {
             self.target = Some(i);
             self.nearest_m = dist_m;
             self.idle_s = 0.0;
+            self.wander_s = 0.0;
             self.engaged = false;
         } else {
-            let nearer = dist_m < self.nearest_m - WANDER_PROGRESS_M;
-            self.nearest_m = self.nearest_m.min(dist_m);
-            if input.state.speed_mps < p.limits.v_max_mps / 5.0 || (counts_wandering && !nearer) {
+            if input.state.speed_mps < p.limits.v_max_mps / 5.0 {
                 self.idle_s += dt;
             } else if !self.engaged {
                 self.idle_s = 0.0;
             }
+            if dist_m < self.nearest_m - WANDER_PROGRESS_M {
+                self.wander_s = 0.0;
+            } else {
+                self.wander_s += dt;
+            }
+            self.nearest_m = self.nearest_m.min(dist_m);
         }
         self.last_bits = bits;
-        if self.idle_s >= stall_s - 1e-9 {
+        let wandered = wander_after_s.is_some_and(|w| self.wander_s >= w - 1e-9);
+        if self.idle_s >= stall_s - 1e-9 || wandered {
             self.engaged = true;
         }
         if !self.engaged {

@@ -161,17 +161,17 @@ pub fn set_early_return(onnx: &Path, margin_db: Option<f64>, out: &Path) -> Resu
 }
 
 /// A copy of the policy `onnx` into `out` (and its card beside it) flown with the stall guard
-/// after `after_s` (`None`: off), counting fast wandering or not, the network unchanged
-/// ([`set_flight_rules`]).
+/// after `after_s` slow (`None`: no guard) and `wander_s` wandering (`None`: not counted), the
+/// network unchanged ([`set_flight_rules`]).
 pub fn set_stall_guard(
     onnx: &Path,
     after_s: Option<f64>,
-    counts_wandering: bool,
+    wander_s: Option<f64>,
     out: &Path,
 ) -> Result<PolicyCard> {
     set_flight_rules(onnx, out, "the new stall guard", |a| {
         a.stall_rescue_s = after_s;
-        a.stall_counts_wandering = counts_wandering && after_s.is_some();
+        a.stall_wander_s = wander_s;
     })
 }
 
@@ -364,32 +364,29 @@ mod tests {
             .join(inference::policy::DEFAULT_POLICY);
         let dir = tempfile::tempdir().expect("tempdir");
         let out = dir.path().join("flight.onnx");
-        let card = set_stall_guard(&shipped, Some(4.0), true, &out).expect("set");
+        let card = set_stall_guard(&shipped, Some(4.0), Some(20.0), &out).expect("set");
         let (_, before): (_, PolicyCard) = inference::model_file::read(&shipped).expect("read");
         let (_, after): (_, PolicyCard) = inference::model_file::read(&out).expect("read copy");
         assert_eq!(after, card);
         assert_eq!(
-            (
-                after.actions.stall_rescue_s,
-                after.actions.stall_counts_wandering
-            ),
-            (Some(4.0), true)
+            (after.actions.stall_rescue_s, after.actions.stall_wander_s),
+            (Some(4.0), Some(20.0))
         );
         let mut same = after.clone();
         same.actions.stall_rescue_s = before.actions.stall_rescue_s;
-        same.actions.stall_counts_wandering = before.actions.stall_counts_wandering;
+        same.actions.stall_wander_s = before.actions.stall_wander_s;
         same.evaluation = before.evaluation.clone();
         assert_eq!(same, before, "only the guard and the evaluation change");
-        let off = set_stall_guard(&out, None, true, &out).expect("off, in place");
+        let off = set_stall_guard(&out, None, None, &out).expect("off, in place");
         assert_eq!(
-            (
-                off.actions.stall_rescue_s,
-                off.actions.stall_counts_wandering
-            ),
-            (None, false)
+            (off.actions.stall_rescue_s, off.actions.stall_wander_s),
+            (None, None)
         );
-        let e = set_stall_guard(&shipped, Some(0.0), false, &dir.path().join("bad.onnx"))
+        let e = set_stall_guard(&shipped, Some(0.0), None, &dir.path().join("bad.onnx"))
             .expect_err("a zero delay");
         assert!(format!("{e:#}").contains("stall_rescue_s"), "{e:#}");
+        let e = set_stall_guard(&shipped, None, Some(20.0), &dir.path().join("bad.onnx"))
+            .expect_err("wandering without a guard");
+        assert!(format!("{e:#}").contains("stall_wander_s"), "{e:#}");
     }
 }

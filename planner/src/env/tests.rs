@@ -329,13 +329,13 @@ fn the_stall_guard_flies_over_a_gu_the_policy_waits_for_in_vain() {
 }
 
 #[test]
-fn counting_wandering_the_stall_guard_breaks_fast_laps_without_data_and_spares_transit() {
+fn the_stall_guard_s_wander_clock_breaks_fast_laps_without_data_and_spares_transit() {
     // A policy that laps a square at full speed, never within reach of the GU;
     // and one that flies straight at it from afar, without data until it arrives. Returns the
     // step the mission ended at, if it did, and the UAV's track.
-    let run = |counts_wandering: bool, waypoints: &[[f64; 2]], gu: [f64; 2]| {
+    let run = |wander_s: Option<f64>, waypoints: &[[f64; 2]], gu: [f64; 2]| {
         let pa = PolicyActions {
-            stall_counts_wandering: counts_wandering,
+            stall_wander_s: wander_s,
             ..PolicyActions::default()
         };
         let mut env = near_only_env(vec![gu], EnvConfig::default()).with_policy_actions(pa);
@@ -365,24 +365,29 @@ fn counting_wandering_the_stall_guard_breaks_fast_laps_without_data_and_spares_t
         [100.0, 100.0],
     ];
     let gu = [900.0, 900.0];
-    let (served, track) = run(true, &square, gu);
+    let (served, track) = run(Some(5.0), &square, gu);
     assert!(
         served.is_some(),
         "the guard breaks the laps and the GU is served"
     );
-    let (unserved, lapping) = run(false, &square, gu);
+    let (unserved, lapping) = run(None, &square, gu);
     assert_eq!(unserved, None, "when only slow time counts, the laps go on");
-    let same = track
-        .iter()
-        .zip(&lapping)
-        .take_while(|(a, b)| a == b)
-        .count();
+    let common = |track: &[Vector3<f64>]| {
+        track
+            .iter()
+            .zip(&lapping)
+            .take_while(|(a, b)| a == b)
+            .count()
+    };
+    let after_5 = common(&track);
     assert!(
-        (10..60).contains(&same),
-        "the guard took over after {same} steps, 5 s past the nearest point of the first lap"
+        (10..60).contains(&after_5),
+        "the guard took over after {after_5} steps, 5 s past the nearest point of the first lap"
     );
+    let (_, later) = run(Some(20.0), &square, gu);
+    assert_eq!(common(&later), after_5 + 15, "the delay is the card's");
     // Straight at the GU: nearer every step, so the guard never flies.
-    assert_eq!(run(true, &[gu], gu), run(false, &[gu], gu));
+    assert_eq!(run(Some(5.0), &[gu], gu), run(None, &[gu], gu));
 }
 
 #[test]
@@ -394,7 +399,7 @@ fn relative_heading_turns_from_the_current_heading_across_the_seam() {
         fence_keep_out: PolicyActions::default().fence_keep_out,
         feasible_accel: false,
         stall_rescue_s: None,
-        stall_counts_wandering: false,
+        stall_wander_s: None,
         early_return_margin_db: None,
     };
     let p = MissionParams::from_world(&Scenario::paper().build().expect("world"));

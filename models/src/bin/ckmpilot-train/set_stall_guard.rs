@@ -11,15 +11,14 @@ pub struct SetStallGuardArgs {
     /// The exported policy (its card beside it or inside it).
     #[arg(long)]
     policy: PathBuf,
-    /// Seconds without data to the target GU (slower than V_max/5, or with --wandering also
-    /// at speed without coming nearer to it) after which the guard flies to the point above
-    /// the GU at H_min until data flows again.
+    /// Seconds slower than V_max/5 without data to the target GU after which the guard flies
+    /// to the point above the GU at H_min until data flows again.
     #[arg(long)]
     after_s: Option<f64>,
-    /// Count fast wandering too: time at speed without data to the target and without coming
-    /// nearer to it than before.
+    /// Seconds without data to the target and without coming nearer to it than ever (at any
+    /// speed: fast wandering) after which the guard flies as well.
     #[arg(long, requires = "after_s")]
-    wandering: bool,
+    wander_after_s: Option<f64>,
     /// Switch the stall guard off.
     #[arg(long)]
     off: bool,
@@ -36,27 +35,34 @@ pub fn run(args: SetStallGuardArgs) -> Result<()> {
     let SetStallGuardArgs {
         policy,
         after_s,
-        wandering,
+        wander_after_s,
         off,
         out,
         json,
     } = args;
-    let after_s = if off { None } else { after_s };
-    if let Some(s) = after_s
-        && !(s > 0.0 && s.is_finite())
-    {
-        bail!("--after-s {s} is out of range: use a positive number of seconds (or --off)");
+    let (after_s, wander_s) = if off {
+        (None, None)
+    } else {
+        (after_s, wander_after_s)
+    };
+    for (flag, s) in [("--after-s", after_s), ("--wander-after-s", wander_s)] {
+        if let Some(s) = s
+            && !(s > 0.0 && s.is_finite())
+        {
+            bail!("{flag} {s} is out of range: use a positive number of seconds");
+        }
     }
-    let card = models::ppo::export::set_stall_guard(&policy, after_s, wandering, &out)?;
+    let card = models::ppo::export::set_stall_guard(&policy, after_s, wander_s, &out)?;
     if json {
         println!("{}", serde_json::to_string_pretty(&card)?);
     } else {
-        let rule = match after_s {
-            Some(s) if wandering => {
-                format!("the stall guard after {s} s slow or wandering without data")
-            }
-            Some(s) => format!("the stall guard after {s} s slow without data"),
-            None => "no stall guard".to_owned(),
+        let rule = match (after_s, wander_s) {
+            (Some(s), Some(w)) => format!(
+                "the stall guard after {s} s slow without data, or {w} s without data and \
+                 without coming nearer"
+            ),
+            (Some(s), None) => format!("the stall guard after {s} s slow without data"),
+            _ => "no stall guard".to_owned(),
         };
         println!(
             "wrote {} (and its card beside it): the policy of {} flown with {rule}; its \

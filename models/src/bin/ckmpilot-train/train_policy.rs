@@ -132,10 +132,10 @@ struct PpoArgs {
     /// over it at H_min until it receives data, in training as in flight (0: off).
     #[arg(long, default_value_t = PolicyActions::default().stall_rescue_s.unwrap_or(0.0))]
     stall_rescue_s: f64,
-    /// The stall guard also counts the time flown at speed without data to the target GU and
-    /// without coming nearer to it than before (fast wandering), not only slow time.
-    #[arg(long)]
-    stall_counts_wandering: bool,
+    /// The stall guard also flies after this long, s, without data to the target GU and
+    /// without coming nearer to it than ever (at any speed: fast wandering; 0: off).
+    #[arg(long, default_value_t = 0.0)]
+    stall_wander_s: f64,
     /// Limit only the speed's change to a_max·dt per step, as the paper's kinematics do (the
     /// heading may jump), instead of the velocity's change as a vector, which is what the
     /// supervisor and an autopilot allow; the supervisor then clamps such turns in flight.
@@ -216,8 +216,14 @@ impl PpoArgs {
                 self.bc_coef
             );
         }
-        if self.stall_counts_wandering && self.stall_rescue_s == 0.0 {
-            bail!("--stall-counts-wandering needs the stall guard: --stall-rescue-s must be > 0");
+        if !(self.stall_wander_s >= 0.0 && self.stall_wander_s.is_finite()) {
+            bail!(
+                "--stall-wander-s {} is out of range: use 0 (off) or more seconds",
+                self.stall_wander_s
+            );
+        }
+        if self.stall_wander_s > 0.0 && self.stall_rescue_s == 0.0 {
+            bail!("--stall-wander-s needs the stall guard: --stall-rescue-s must be > 0");
         }
         if !(self.anchor_coef >= 0.0 && self.anchor_coef.is_finite()) {
             bail!("--anchor-coef {} must be a weight ≥ 0", self.anchor_coef);
@@ -262,7 +268,7 @@ impl PpoArgs {
                 fence_keep_out: (!self.discrete_fence).then_some(FenceKeepOut::ONBOARD),
                 feasible_accel: !self.speed_only_accel,
                 stall_rescue_s: (self.stall_rescue_s > 0.0).then_some(self.stall_rescue_s),
-                stall_counts_wandering: self.stall_counts_wandering,
+                stall_wander_s: (self.stall_wander_s > 0.0).then_some(self.stall_wander_s),
                 early_return_margin_db: self.early_return_margin_db,
             },
             model_error_db: self
