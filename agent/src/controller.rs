@@ -584,7 +584,7 @@ mod tests {
         fn act(&mut self, _: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
             [0.0, 0.0, 0.0, 1.0]
         }
-        fn returns_home(&self, _: &PlannerInput<'_>) -> bool {
+        fn returns_home(&mut self, _: &PlannerInput<'_>) -> bool {
             self.0.load(std::sync::atomic::Ordering::Relaxed)
         }
     }

@@ -136,8 +136,8 @@ impl Planner for PolicyModel {
         self.driver.rescue_steps()
     }
 
-    fn returns_home(&self, input: &planner::mission::PlannerInput<'_>) -> bool {
-        self.driver.actions().returns_home(input)
+    fn returns_home(&mut self, input: &planner::mission::PlannerInput<'_>) -> bool {
+        self.driver.returns_home(input)
     }
 
     /// The card's (a validated card's observation version names one).

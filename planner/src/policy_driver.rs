@@ -5,7 +5,7 @@ use nalgebra::Vector3;
 
 use crate::kinematics::FenceKeepOut;
 use crate::manoeuvre::fly_towards;
-use crate::mission::{ACTION_DIM, PlannerInput, target_gu};
+use crate::mission::{ACTION_DIM, PlannerInput, all_gus_finished, target_gu};
 use crate::policy_actions::PolicyActions;
 
 /// Runs a learned policy's raw actions under its [`PolicyActions`]: relative heading made
@@ -17,6 +17,17 @@ use crate::policy_actions::PolicyActions;
 pub struct PolicyDriver {
     actions: PolicyActions,
     guard: StallGuard,
+    ret: ReturnLatch,
+}
+
+/// The return rule's memory over a mission ([`PolicyDriver::returns_home`]).
+#[derive(Debug, Clone, Copy, Default)]
+struct ReturnLatch {
+    /// Whether the return leg flew the last step.
+    returning: bool,
+    /// The bits delivered in all when the early return last handed the mission back.
+    handed_back_at_bits: Option<f64>,
+    last_t_s: f64,
 }
 
 impl PolicyDriver {
@@ -24,6 +35,7 @@ impl PolicyDriver {
         PolicyDriver {
             actions,
             guard: StallGuard::default(),
+            ret: ReturnLatch::default(),
         }
     }
 
@@ -53,6 +65,39 @@ impl PolicyDriver {
             input.commanded_vel_enu_mps,
             input.params,
         )
+    }
+
+    /// Whether the return leg flies this step ([`PolicyActions::returns_home`]), as a mission
+    /// flies it: asked once per step by whoever runs the policy in flight and in evaluation.
+    /// Once the early return has handed the mission back (the way home fell short of what the
+    /// planning channel promised), it is not asked again until some GU receives more data:
+    /// otherwise a channel that promises on the way home what the real one does not give sends
+    /// the UAV home and back every other step, and the mission never ends. Once every payload
+    /// is in, the way home always flies. (Training episodes end at the first hand-over, so the
+    /// environment asks the card's rule itself.)
+    pub fn returns_home(&mut self, input: &PlannerInput<'_>) -> bool {
+        if input.t_s < self.ret.last_t_s {
+            self.ret = ReturnLatch::default();
+        }
+        self.ret.last_t_s = input.t_s;
+        let asked = self.actions.returns_home(input);
+        if all_gus_finished(input.delivered_bits, input.params.payload_bits) {
+            self.ret.returning = asked;
+            return asked;
+        }
+        let delivered: f64 = input.delivered_bits.iter().sum();
+        if let Some(at) = self.ret.handed_back_at_bits {
+            if delivered <= at {
+                self.ret.returning = false;
+                return false;
+            }
+            self.ret.handed_back_at_bits = None;
+        }
+        if self.ret.returning && !asked {
+            self.ret.handed_back_at_bits = Some(delivered);
+        }
+        self.ret.returning = asked;
+        asked
     }
 
     /// Brakes for the fence by the supervisor's margin and lag from now on, if the card's rule

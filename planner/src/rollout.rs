@@ -172,8 +172,8 @@ mod tests {
         fn act(&mut self, i: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
             self.0.act(&self.1, i)
         }
-        fn returns_home(&self, i: &PlannerInput<'_>) -> bool {
-            self.0.actions().returns_home(i)
+        fn returns_home(&mut self, i: &PlannerInput<'_>) -> bool {
+            self.0.returns_home(i)
         }
     }
 
@@ -236,5 +236,73 @@ mod tests {
             );
         }
         assert_eq!(seen, [true, true], "both answers occur");
+    }
+
+    /// Once the early return has handed the mission back, the way home is not asked again until
+    /// more data is delivered: no home-and-back every other step where the channel's promise
+    /// keeps falling short. A new mission (the clock going back) starts afresh.
+    #[test]
+    fn the_early_return_waits_for_new_data_after_handing_the_mission_back() {
+        let world = Scenario::paper().build().expect("world");
+        let p = MissionParams::from_world(&world);
+        let ch = world.a2g_channel();
+        let gus = [Vector3::new(100.0, 900.0, 1.5)];
+        let near = UavState::at_rest(Vector3::new(110.0, 890.0, 200.0));
+        let far = UavState::at_rest(Vector3::new(950.0, 50.0, 200.0));
+        let actions = PolicyActions {
+            early_return_margin_db: Some(3.0),
+            stall_rescue_s: None,
+            ..PolicyActions::default()
+        };
+        let finishes = |s: &UavState, missing: f64| {
+            way_home_finishes(&p, s, &gus, &[p.payload_bits - missing], &ch, 3.0, 25.0)
+        };
+        let missing = (0..40)
+            .map(|k| 1e5 * 1.3f64.powi(k))
+            .find(|m| finishes(&near, *m) && !finishes(&far, *m))
+            .expect("a rest the way home delivers from near the GU and not from afar");
+        let mut driver = PolicyDriver::new(actions);
+        let mut ask = |state: &UavState, t_s: f64, delivered: f64| {
+            let delivered = [delivered];
+            let input = PlannerInput {
+                obs: &[],
+                state,
+                t_s,
+                gus_enu_m: &gus,
+                delivered_bits: &delivered,
+                params: &p,
+                commanded_vel_enu_mps: None,
+                visits: &Visits::Nearest,
+                way_home: Some((&ch, 25.0)),
+            };
+            (driver.returns_home(&input), actions.returns_home(&input))
+        };
+        let d = p.payload_bits - missing;
+        assert_eq!(
+            ask(&near, 10.0, d),
+            (true, true),
+            "the way home finishes: home"
+        );
+        assert_eq!(
+            ask(&far, 11.0, d),
+            (false, false),
+            "it falls short: handed back"
+        );
+        assert_eq!(
+            ask(&near, 12.0, d),
+            (false, true),
+            "not asked again without new data, where the card's rule alone would say home"
+        );
+        assert_eq!(
+            ask(&near, 13.0, d + 1.0),
+            (true, true),
+            "new data: asked again"
+        );
+        assert_eq!(ask(&far, 14.0, d + 1.0), (false, false));
+        assert_eq!(
+            ask(&near, 0.0, d + 1.0),
+            (true, true),
+            "a new mission starts afresh"
+        );
     }
 }

@@ -47,8 +47,8 @@ impl Planner for BurnPolicy<'_> {
         self.driver.rescue_steps()
     }
 
-    fn returns_home(&self, input: &PlannerInput<'_>) -> bool {
-        self.driver.actions().returns_home(input)
+    fn returns_home(&mut self, input: &PlannerInput<'_>) -> bool {
+        self.driver.returns_home(input)
     }
 
     fn target_rule(&self) -> Option<TargetRule> {
