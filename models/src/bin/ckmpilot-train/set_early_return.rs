@@ -1,7 +1,7 @@
 //! `ckmpilot-train set-early-return`: a copy of an exported policy flown with the early return
 //! at another margin (or without it), the network unchanged.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Result;
 
@@ -38,13 +38,25 @@ pub fn run(args: SetEarlyReturnArgs) -> Result<()> {
     } = args;
     let margin_db = if off { None } else { margin_db };
     let card = models::ppo::export::set_early_return(&policy, margin_db, &out)?;
+    let rule = match margin_db {
+        Some(db) => format!("the early return at a {db} dB margin"),
+        None => "no early return".to_owned(),
+    };
+    report_copy(&card, json, &policy, &out, &rule)
+}
+
+/// What a `set-*` command that copied `policy` to `out` under the flight rule `rule` prints:
+/// the new card as JSON, or a sentence.
+pub fn report_copy(
+    card: &planner::policy_card::PolicyCard,
+    json: bool,
+    policy: &Path,
+    out: &Path,
+    rule: &str,
+) -> Result<()> {
     if json {
-        println!("{}", serde_json::to_string_pretty(&card)?);
+        println!("{}", serde_json::to_string_pretty(card)?);
     } else {
-        let rule = match margin_db {
-            Some(db) => format!("the early return at a {db} dB margin"),
-            None => "no early return".to_owned(),
-        };
         println!(
             "wrote {} (and its card beside it): the policy of {} flown with {rule}; its \
              held-out evaluation was dropped (it was made under the old rules)",

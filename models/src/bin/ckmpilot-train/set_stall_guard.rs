@@ -53,23 +53,13 @@ pub fn run(args: SetStallGuardArgs) -> Result<()> {
         }
     }
     let card = models::ppo::export::set_stall_guard(&policy, after_s, wander_s, &out)?;
-    if json {
-        println!("{}", serde_json::to_string_pretty(&card)?);
-    } else {
-        let rule = match (after_s, wander_s) {
-            (Some(s), Some(w)) => format!(
-                "the stall guard after {s} s slow without data, or {w} s without data and \
-                 without coming nearer"
-            ),
-            (Some(s), None) => format!("the stall guard after {s} s slow without data"),
-            _ => "no stall guard".to_owned(),
-        };
-        println!(
-            "wrote {} (and its card beside it): the policy of {} flown with {rule}; its \
-             held-out evaluation was dropped (it was made under the old rules)",
-            out.display(),
-            policy.display()
-        );
-    }
-    Ok(())
+    let rule = match (after_s, wander_s) {
+        (Some(s), Some(w)) => format!(
+            "the stall guard after {s} s slow without data, or {w} s without data and without \
+             coming nearer"
+        ),
+        (Some(s), None) => format!("the stall guard after {s} s slow without data"),
+        _ => "no stall guard".to_owned(),
+    };
+    crate::set_early_return::report_copy(&card, json, &policy, &out, &rule)
 }
