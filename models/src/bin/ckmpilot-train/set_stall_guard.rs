@@ -13,11 +13,11 @@ pub struct SetStallGuardArgs {
     policy: PathBuf,
     /// Seconds slower than V_max/5 without data to the target GU after which the guard flies
     /// to the point above the GU at H_min until data flows again.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     after_s: Option<f64>,
     /// Seconds without data to the target and without coming nearer to it than ever (at any
     /// speed: fast wandering) after which the guard flies as well.
-    #[arg(long, requires = "after_s")]
+    #[arg(long, requires = "after_s", allow_negative_numbers = true)]
     wander_after_s: Option<f64>,
     /// Switch the stall guard off.
     #[arg(long)]
