@@ -314,8 +314,10 @@ impl MissionController {
         };
         // A learned policy's early return: the way home is predicted to deliver the rest. Asked
         // again on the way, so the policy gets the mission back where the data falls short
-        // (and at the start, where there is no way home left to deliver on). The one place
-        // onboard this is asked: the planner's own `act` does not ask again.
+        // (and at the start, where there is no way home left to deliver on), and after such a
+        // hand-back not again until more data is delivered (the planner remembers). The one
+        // place onboard this is asked, at most once per step: the planner's own `act` does not
+        // ask again.
         let early = !all_done && !timed_out && self.planner.returns_home(&input);
         if self.phase == Phase::Serving && (all_done || timed_out || early) {
             self.phase = Phase::Returning;

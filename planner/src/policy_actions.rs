@@ -62,7 +62,8 @@ pub struct PolicyActions {
     /// planning channel, its loss raised by `margin_db`, predicts that the flight home without
     /// hovering delivers the rest of every payload ([`way_home_finishes`]), not only once every
     /// payload is in. Asked again each step, so the policy gets the mission back if the data
-    /// falls short. Training episodes end there, charged the shortest return time and credited
+    /// falls short (and, in flight, not again until more data is delivered:
+    /// [`crate::policy_driver::PolicyDriver::returns_home`]). Training episodes end there, charged the shortest return time and credited
     /// the predicted rest. `None` (off) in cards written before it.
     #[serde(default)]
     pub early_return_margin_db: Option<f64>,

@@ -1,5 +1,7 @@
 //! The runner of a learned policy's actions ([`PolicyDriver`]): what [`PolicyActions`] records,
-//! applied step by step, and the stall guard ([`StallGuard`]), the one stateful rule.
+//! applied step by step, with the two rules that remember the mission: the stall guard
+//! ([`StallGuard`]) and the early return's wait for new data after a hand-back
+//! ([`PolicyDriver::returns_home`]).
 
 use nalgebra::Vector3;
 
@@ -9,7 +11,8 @@ use crate::mission::{ACTION_DIM, PlannerInput, all_gus_finished, target_gu};
 use crate::policy_actions::PolicyActions;
 
 /// Runs a learned policy's raw actions under its [`PolicyActions`]: relative heading made
-/// absolute, fence braking and the stall guard. The one place this happens, for the training
+/// absolute, fence braking, the stall guard and, in flight, the return rule's memory. The one
+/// place this happens, for the training
 /// environment, tract onboard and in evaluation, and burn in validation; one driver per mission
 /// (it resets itself when the mission clock goes back). The way home (with `auto_return`) is
 /// the runner's: see [`PolicyDriver::act`].
@@ -49,8 +52,8 @@ impl PolicyDriver {
     }
 
     /// The planner action for the policy's raw action `raw` at `input`, while the policy flies.
-    /// Whether it does is not asked here: the return rule ([`PolicyActions::returns_home`]) is
-    /// asked once per step by whoever runs the policy (the environment ends the episode there,
+    /// Whether it does is not asked here: the return rule ([`PolicyDriver::returns_home`]; the
+    /// card's own in training) is asked at most once per step by whoever runs the policy (the environment ends the episode there,
     /// [`crate::rollout::planned_action`] and the onboard controller fly the way home), so the
     /// way home is not rehearsed twice at one input.
     pub fn act(&mut self, raw: &[f64; ACTION_DIM], input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {

@@ -486,7 +486,7 @@ pub trait Planner: Send {
 
     /// Whether a fixed rule flies the way home at `input` instead of the planner (a learned
     /// policy's automatic or early return, by its card); the onboard controller flies its own
-    /// return phase then. Asked once per step (a learned policy's rule remembers the mission:
+    /// return phase then. Asked at most once per step (a learned policy's rule remembers the mission:
     /// [`crate::policy_driver::PolicyDriver::returns_home`]). `false` for planners that fly home
     /// themselves.
     fn returns_home(&mut self, _input: &PlannerInput<'_>) -> bool {
