@@ -27,7 +27,7 @@
 //!   `inference::channel`.
 //! - [`reproduce`]: one-command reproduction of the paper's Table I (with the BCD baselines of
 //!   `planner`), Fig. 6 and the CKM table, as `report.md`/`report.json`.
-//! - [`bench`]: throughput benchmarks printed by `ckmpilot-train bench`.
+//! - `bench`: throughput benchmarks printed by `ckmpilot-train bench`.
 //!
 //! The binary `ckmpilot-train` (`src/bin/ckmpilot-train/`, one file per subcommand) holds the
 //! command line: clap appears only there, and its defaults come from the `Default` impls here.

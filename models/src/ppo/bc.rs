@@ -1,7 +1,7 @@
 //! Behaviour cloning on the trainer ([`super::config::BcConfig`]): the actor's mean fitted to
 //! demonstrated actions before PPO, the same fit as a decaying term of PPO's loss, and the
-//! constant pull toward the frozen clone on PPO's own states ([`super::anchor`]) (both terms
-//! added by [`super::optimise`]).
+//! constant pull toward the frozen clone on PPO's own states (`ppo::anchor`) (both terms
+//! added by `ppo::optimise`).
 
 use std::path::Path;
 
@@ -41,7 +41,7 @@ impl<C: ChannelModel> Trainer<C> {
 
     /// Fits the policy to `demos` (the observation statistics first, then `epochs` passes of
     /// minibatch MSE with a fresh Adam), sets log σ, and keeps the demonstrations for PPO's
-    /// behaviour-cloning term; the fitted policy becomes the anchor ([`super::anchor`]) when
+    /// behaviour-cloning term; the fitted policy becomes the anchor (`ppo::anchor`) when
     /// it has a weight. Returns the mean loss of each pass.
     pub fn clone_behaviour(&mut self, demos: Demos) -> anyhow::Result<Vec<f64>> {
         anyhow::ensure!(
@@ -132,7 +132,7 @@ impl<C: ChannelModel> Trainer<C> {
     }
 }
 
-/// The anchor on the trainer ([`super::anchor`]).
+/// The anchor on the trainer (`ppo::anchor`).
 impl<C: ChannelModel> Trainer<C> {
     /// Freezes the current actor and observation statistics as the anchor when the anchor's
     /// weight is above 0 (after cloning; again after each DAgger fit).

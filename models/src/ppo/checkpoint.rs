@@ -1,6 +1,6 @@
 //! PPO checkpoints: a folder with the network's weights (`net.bpk`), Adam's state (`optim.bpk`),
 //! the run's settings, counters and statistics (`state.json`) and, with an anchor
-//! ([`super::anchor`]), the anchor's weights (`anchor.bpk`; its statistics are in `state.json`).
+//! (`ppo::anchor`), the anchor's weights (`anchor.bpk`; its statistics are in `state.json`).
 
 use std::path::Path;
 

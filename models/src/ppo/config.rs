@@ -152,7 +152,7 @@ pub struct BcConfig {
     /// DAgger rounds after the first fit: the cloned policy flies `demo_layouts` new layouts,
     /// the expert labels every state it reaches, and the policy is fitted again to all.
     pub dagger_rounds: usize,
-    /// Weight of the anchor term ([`super::anchor`]): the mean squared difference between the
+    /// Weight of the anchor term (`ppo::anchor`): the mean squared difference between the
     /// actor's mean and the cloned policy's on PPO's own rollout states, constant over the run
     /// (0: none).
     pub anchor_coef: f32,

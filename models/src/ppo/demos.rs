@@ -2,7 +2,7 @@
 //! training layouts in the environment the policy trains in — the same policy actions (relative
 //! heading, fence braking, stall guard, automatic return) and the same model error — with its
 //! planner actions turned into the policy's raw actions by
-//! [`PolicyActions::raw_for_planner_action`] (a turn beyond the per-step limit becomes the
+//! [`planner::policy_actions::PolicyActions::raw_for_planner_action`] (a turn beyond the per-step limit becomes the
 //! full turn towards the wanted heading). A step enters the set only when the environment flew
 //! exactly that raw action's reading: not the automatic return, not the stall guard. The expert plans with the planning channel, as the policy
 //! observes with it; delivery is under the perturbed channel, as in training.

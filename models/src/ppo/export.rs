@@ -153,7 +153,7 @@ pub fn with_card(onnx: &[u8], card: &PolicyCard) -> Result<Vec<u8>> {
 }
 
 /// A copy of the policy `onnx` into `out` (and its card beside it) flown with the early return
-/// at `margin_db` (`None`: off), the network unchanged ([`set_flight_rules`]).
+/// at `margin_db` (`None`: off), the network unchanged (`set_flight_rules`).
 pub fn set_early_return(onnx: &Path, margin_db: Option<f64>, out: &Path) -> Result<PolicyCard> {
     set_flight_rules(onnx, out, "the new early return", |a| {
         a.early_return_margin_db = margin_db;
@@ -162,7 +162,7 @@ pub fn set_early_return(onnx: &Path, margin_db: Option<f64>, out: &Path) -> Resu
 
 /// A copy of the policy `onnx` into `out` (and its card beside it) flown with the stall guard
 /// after `after_s` slow (`None`: no guard) and `wander_s` wandering (`None`: not counted), the
-/// network unchanged ([`set_flight_rules`]).
+/// network unchanged (`set_flight_rules`).
 pub fn set_stall_guard(
     onnx: &Path,
     after_s: Option<f64>,

@@ -7,9 +7,9 @@
 //! of the discounted return; both are clipped to ±10. Unlike CleanRL, a time-out bootstraps the
 //! value of the state it reached ([`super::gae`]).
 //!
-//! One update ([`Trainer::step`]) reads top to bottom: [`Trainer::rollout`] (act, step, scale
-//! rewards, bootstrap, GAE), [`Trainer::optimise`] (in [`super::optimise`]: epochs of shuffled
-//! minibatches of the clipped-surrogate loss) and [`Trainer::update_log`] (the figures CleanRL
+//! One update ([`Trainer::step`]) reads top to bottom: `Trainer::rollout` (act, step, scale
+//! rewards, bootstrap, GAE), `Trainer::optimise` (in `ppo::optimise`: epochs of shuffled
+//! minibatches of the clipped-surrogate loss) and `Trainer::update_log` (the figures CleanRL
 //! logs, [`super::log`]). The settings are in [`super::config`], checkpoints in [`super::checkpoint`],
 //! tensor plumbing in [`super::tensors`].
 //!
