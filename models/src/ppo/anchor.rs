@@ -30,10 +30,7 @@ impl Anchor {
     /// the statistics), normalised with the anchor's statistics and clipped to ±`clip`.
     pub(crate) fn means(&self, raw: &[f32], clip: f64) -> Vec<f32> {
         let d = self.obs_rms.dim();
-        let mut o = raw.to_vec();
-        for row in o.chunks_mut(d) {
-            self.obs_rms.normalize(row, clip);
-        }
+        let o = self.obs_rms.normalized_rows(raw, clip);
         let n = o.len() / d.max(1);
         host2(self.net.mean(tensor2(o, n, d, &Device::flex())))
     }

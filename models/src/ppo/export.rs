@@ -237,10 +237,7 @@ mod tests {
         let bytes = to_onnx(net, &card).expect("export");
         let runner = TractRunner::new(&bytes, &[dim], n).expect("tract");
         let onnx = runner.run(&[obs]).expect("run");
-        let mut norm = obs.to_vec();
-        for row in norm.chunks_mut(dim) {
-            rms.normalize(row, ppo.obs_clip);
-        }
+        let norm = rms.normalized_rows(obs, ppo.obs_clip);
         let x = Tensor::<2>::from_data(TensorData::new(norm, [n, dim]), &Device::flex());
         let burn = net
             .mean(x)

@@ -55,6 +55,15 @@ impl RunningMeanStd {
             *x = ((f64::from(*x) - m) / (v + NORM_EPS).sqrt()).clamp(-clip, clip) as f32;
         }
     }
+
+    /// A normalised copy of the rows `raw` (`raw.len()` a multiple of `dim`).
+    pub fn normalized_rows(&self, raw: &[f32], clip: f64) -> Vec<f32> {
+        let mut o = raw.to_vec();
+        for row in o.chunks_mut(self.dim().max(1)) {
+            self.normalize(row, clip);
+        }
+        o
+    }
 }
 
 #[cfg(test)]

@@ -203,12 +203,7 @@ impl<C: ChannelModel> Trainer<C> {
     }
 
     pub(super) fn normalized(&self, raw: &[f32]) -> Vec<f32> {
-        let d = self.obs_dim();
-        let mut o = raw.to_vec();
-        for row in o.chunks_mut(d) {
-            self.obs_rms.normalize(row, self.cfg.obs_clip);
-        }
-        o
+        self.obs_rms.normalized_rows(raw, self.cfg.obs_clip)
     }
 
     /// One rollout and one PPO update.
@@ -259,12 +254,17 @@ impl<C: ChannelModel> Trainer<C> {
         let mut next_obs = vec![0.0f32; n * d];
         let std: Vec<f32> = host(policy.std());
         let log_std: Vec<f32> = std.iter().map(|s| s.ln()).collect();
+        // The anchor's pull waits with the actor during a critic warm-up.
+        let anchor = self
+            .anchor
+            .as_ref()
+            .filter(|_| cfg.actor_update(self.update).is_some());
         for _ in 0..t_len {
             if !cfg.freeze_obs_stats {
                 merge_obs_stats(&mut self.obs_rms, self.tied_slots.as_ref(), &self.obs);
             }
             let o = self.normalized(&self.obs);
-            if let Some(anchor) = &self.anchor {
+            if let Some(anchor) = anchor {
                 b_anchor.extend(anchor.means(&self.obs, cfg.obs_clip));
             }
             let x = tensor2(o.clone(), n, d, &plain);

@@ -15,6 +15,7 @@
 //! - [`bench`]: the `bench` subcommand.
 //! - [`set_early_return`]: `set-early-return`, the early return of an exported policy.
 //! - [`set_stall_guard`]: `set-stall-guard`, the stall guard of an exported policy.
+//! - [`policy_copy`]: the arguments and the report the `set-*` commands share.
 //! - [`plan_stops`]: `plan-stops`, the stops target's pool of planned training layouts.
 //! - [`world`]: the scenario every subcommand runs on.
 
@@ -27,6 +28,7 @@ mod bench;
 mod dataset;
 mod eval_policy;
 mod plan_stops;
+mod policy_copy;
 mod pretrain;
 mod quality;
 mod reproduce;

@@ -1,44 +1,35 @@
 //! `ckmpilot-train set-stall-guard`: a copy of an exported policy flown with another stall
 //! guard (or without it), the network unchanged.
 
-use std::path::PathBuf;
-
 use anyhow::{Result, bail};
+
+use crate::policy_copy::CopyArgs;
 
 #[derive(Debug, clap::Args)]
 #[command(group(clap::ArgGroup::new("rule").required(true).args(["after_s", "off"])))]
 pub struct SetStallGuardArgs {
-    /// The exported policy (its card beside it or inside it).
-    #[arg(long)]
-    policy: PathBuf,
+    #[command(flatten)]
+    copy: CopyArgs,
     /// Seconds slower than V_max/5 without data to the target GU after which the guard flies
     /// to the point above the GU at H_min until data flows again.
     #[arg(long, allow_negative_numbers = true)]
     after_s: Option<f64>,
     /// Seconds without data to the target and without coming nearer to it than ever (at any
-    /// speed: fast wandering) after which the guard flies as well.
+    /// speed: fast wandering) after which the guard flies as well, and holds until that GU is
+    /// finished.
     #[arg(long, requires = "after_s", allow_negative_numbers = true)]
     wander_after_s: Option<f64>,
     /// Switch the stall guard off.
     #[arg(long)]
     off: bool,
-    /// Where the copy goes (`.onnx`; its card is written beside it as `.json`). May be the
-    /// input itself.
-    #[arg(long)]
-    out: PathBuf,
-    /// Print the new card as JSON instead of a sentence.
-    #[arg(long)]
-    json: bool,
 }
 
 pub fn run(args: SetStallGuardArgs) -> Result<()> {
     let SetStallGuardArgs {
-        policy,
+        copy,
         after_s,
         wander_after_s,
         off,
-        out,
-        json,
     } = args;
     let (after_s, wander_s) = if off {
         (None, None)
@@ -52,7 +43,7 @@ pub fn run(args: SetStallGuardArgs) -> Result<()> {
             bail!("{flag} {s} is out of range: use a positive number of seconds");
         }
     }
-    let card = models::ppo::export::set_stall_guard(&policy, after_s, wander_s, &out)?;
+    let card = models::ppo::export::set_stall_guard(&copy.policy, after_s, wander_s, &copy.out)?;
     let rule = match (after_s, wander_s) {
         (Some(s), Some(w)) => format!(
             "the stall guard after {s} s slow without data, or {w} s without data and without \
@@ -61,5 +52,5 @@ pub fn run(args: SetStallGuardArgs) -> Result<()> {
         (Some(s), None) => format!("the stall guard after {s} s slow without data"),
         _ => "no stall guard".to_owned(),
     };
-    crate::set_early_return::report_copy(&card, json, &policy, &out, &rule)
+    copy.report(&card, &rule)
 }
