@@ -53,9 +53,9 @@ pub struct PolicyActions {
     pub stall_rescue_s: Option<f64>,
     /// With the stall guard: it also flies after this long without data to the target GU and
     /// without coming nearer to it than ever before ([`crate::policy_driver::StallGuard`]), at
-    /// any speed, so that fast wandering is broken as hovering in vain is. `None` (off) in cards
-    /// written before it, and left out of cards when off, so that builds from before it still
-    /// read them.
+    /// any speed, so that fast wandering is broken as hovering in vain is; that rescue holds
+    /// until the GU is finished. `None` (off) in cards written before it, and left out of cards
+    /// when off, so that builds from before it still read them.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub stall_wander_s: Option<f64>,
     /// `Some(margin_db)`, with `auto_return`: hand the mission to the return leg as soon as the

@@ -7,7 +7,7 @@ use nalgebra::Vector3;
 
 use crate::kinematics::FenceKeepOut;
 use crate::manoeuvre::fly_towards;
-use crate::mission::{ACTION_DIM, PlannerInput, all_gus_finished, target_gu};
+use crate::mission::{ACTION_DIM, PlannerInput, all_gus_finished, gu_finished, target_gu};
 use crate::policy_actions::PolicyActions;
 
 /// Runs a learned policy's raw actions under its [`PolicyActions`]: relative heading made
@@ -21,6 +21,8 @@ pub struct PolicyDriver {
     actions: PolicyActions,
     guard: StallGuard,
     ret: ReturnLatch,
+    /// The mission clock at the last call: when it goes back, a new mission has begun.
+    last_t_s: f64,
 }
 
 /// The return rule's memory over a mission ([`PolicyDriver::returns_home`]).
@@ -30,7 +32,6 @@ struct ReturnLatch {
     returning: bool,
     /// The bits delivered in all when the early return last handed the mission back.
     handed_back_at_bits: Option<f64>,
-    last_t_s: f64,
 }
 
 impl PolicyDriver {
@@ -39,7 +40,18 @@ impl PolicyDriver {
             actions,
             guard: StallGuard::default(),
             ret: ReturnLatch::default(),
+            last_t_s: 0.0,
         }
+    }
+
+    /// Forgets the last mission's memory (the stall guard's and the return rule's) when the
+    /// mission clock at `t_s` has gone back: the one place a driver notices a new mission.
+    fn follow_clock(&mut self, t_s: f64) {
+        if t_s < self.last_t_s {
+            self.guard = StallGuard::default();
+            self.ret = ReturnLatch::default();
+        }
+        self.last_t_s = t_s;
     }
 
     pub fn actions(&self) -> &PolicyActions {
@@ -57,6 +69,7 @@ impl PolicyDriver {
     /// [`crate::rollout::planned_action`] and the onboard controller fly the way home), so the
     /// way home is not rehearsed twice at one input.
     pub fn act(&mut self, raw: &[f64; ACTION_DIM], input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
+        self.follow_clock(input.t_s);
         if let Some(stall_s) = self.actions.stall_rescue_s
             && let Some(a) = self.guard.step(stall_s, self.actions.stall_wander_s, input)
         {
@@ -79,10 +92,7 @@ impl PolicyDriver {
     /// is in, the way home always flies. (Training episodes end at the first hand-over, so the
     /// environment asks the card's rule itself.)
     pub fn returns_home(&mut self, input: &PlannerInput<'_>) -> bool {
-        if input.t_s < self.ret.last_t_s {
-            self.ret = ReturnLatch::default();
-        }
-        self.ret.last_t_s = input.t_s;
+        self.follow_clock(input.t_s);
         let asked = self.actions.returns_home(input);
         if all_gus_finished(input.delivered_bits, input.params.payload_bits) {
             self.ret.returning = asked;
@@ -118,9 +128,17 @@ impl PolicyDriver {
 /// or, with [`PolicyActions::stall_wander_s`], after that long without data to the target and
 /// without coming nearer to it than ever since it was picked or its data last flowed (by at
 /// least [`WANDER_PROGRESS_M`] in a step), at any speed.
+///
+/// A rescue for slow time ends at the target's first data (the policy was waiting, and now it
+/// has the link it waited for). A rescue for wandering holds until its GU is finished: the
+/// policy that flew away from that GU once flies away again at its first data, and the UAV goes
+/// back and forth between the GU and wherever the policy was heading (found on the record's
+/// layout 2, session 21: 156 s against 92 s without the clock).
 #[derive(Debug, Clone, Default)]
 pub struct StallGuard {
     target: Option<usize>,
+    /// The GU a rescue for wandering holds on to until it is finished.
+    held: Option<usize>,
     /// The target's acknowledged bits at the last step.
     last_bits: f64,
     /// The nearest the UAV has come to the target since it was picked or its data last
@@ -131,7 +149,6 @@ pub struct StallGuard {
     /// Time without data and without a new nearest point.
     wander_s: f64,
     engaged: bool,
-    last_t_s: f64,
     rescue_steps: u64,
 }
 
@@ -149,12 +166,16 @@ impl StallGuard {
         wander_after_s: Option<f64>,
         input: &PlannerInput<'_>,
     ) -> Option<[f64; ACTION_DIM]> {
-        if input.t_s < self.last_t_s {
-            *self = StallGuard::default();
-        }
         let dt = input.params.dt_s;
-        self.last_t_s = input.t_s;
         let p = input.params;
+        if let Some(h) = self.held {
+            if !gu_finished(input.delivered_bits[h], p.payload_bits) {
+                return Some(self.rescue(h, input));
+            }
+            // Finished: the policy has the mission back, with a fresh clock for its next target.
+            self.held = None;
+            self.target = None;
+        }
         let target = target_gu(
             &input.state.pos_enu_m,
             input.gus_enu_m,
@@ -190,15 +211,24 @@ impl StallGuard {
         }
         self.last_bits = bits;
         let wandered = wander_after_s.is_some_and(|w| self.wander_s >= w - 1e-9);
+        if wandered {
+            self.held = Some(i);
+        }
         if self.idle_s >= stall_s - 1e-9 || wandered {
             self.engaged = true;
         }
         if !self.engaged {
             return None;
         }
+        Some(self.rescue(i, input))
+    }
+
+    /// The rescue's step: toward the point above GU `i` at H_min.
+    fn rescue(&mut self, i: usize, input: &PlannerInput<'_>) -> [f64; ACTION_DIM] {
         self.rescue_steps += 1;
+        let p = input.params;
         let g = input.gus_enu_m[i];
         let above = Vector3::new(g.x, g.y, p.fence.min_enu_m[2]);
-        Some(fly_towards(input.state, &above, p))
+        fly_towards(input.state, &above, p)
     }
 }

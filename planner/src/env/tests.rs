@@ -384,6 +384,17 @@ fn the_stall_guard_s_wander_clock_breaks_fast_laps_without_data_and_spares_trans
         (10..60).contains(&after_5),
         "the guard took over after {after_5} steps, 5 s past the nearest point of the first lap"
     );
+    // The rescue holds until the GU is finished: the policy, which would fly back to its
+    // square at the first data, never gets the UAV farther from the GU again.
+    let gu_m = Vector3::new(gu[0], gu[1], 0.0);
+    let from_gu: Vec<f64> = track[after_5..]
+        .iter()
+        .map(|p| (p - gu_m).xy().norm())
+        .collect();
+    assert!(
+        from_gu.windows(2).all(|w| w[1] <= w[0] + 1.0),
+        "the UAV left the GU before it was served: {from_gu:?}"
+    );
     let (_, later) = run(Some(20.0), &square, gu);
     assert_eq!(common(&later), after_5 + 15, "the delay is the card's");
     // Straight at the GU: nearer every step, so the guard never flies.

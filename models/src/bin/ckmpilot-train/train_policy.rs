@@ -133,7 +133,8 @@ struct PpoArgs {
     #[arg(long, default_value_t = PolicyActions::default().stall_rescue_s.unwrap_or(0.0))]
     stall_rescue_s: f64,
     /// The stall guard also flies after this long, s, without data to the target GU and
-    /// without coming nearer to it than ever (at any speed: fast wandering; 0: off).
+    /// without coming nearer to it than ever (at any speed: fast wandering), and holds until
+    /// that GU is finished (0: off).
     #[arg(long, default_value_t = 0.0)]
     stall_wander_s: f64,
     /// Limit only the speed's change to a_max·dt per step, as the paper's kinematics do (the
