@@ -48,8 +48,14 @@ fn exported(encoder: Encoder) -> Result<Exported> {
 
 /// [`exported`] trained with the target rule `target`.
 fn exported_with(encoder: Encoder, target: TargetRule) -> Result<Exported> {
+    exported_seeded(encoder, target, PpoConfig::default().seed)
+}
+
+/// [`exported_with`] trained from the seed `seed`.
+fn exported_seeded(encoder: Encoder, target: TargetRule, seed: u64) -> Result<Exported> {
     let world = Scenario::paper().build()?;
     let cfg = PpoConfig {
+        seed,
         total_steps: 1024,
         n_envs: 4,
         n_steps: 128,
@@ -261,5 +267,81 @@ fn the_shipped_policy_completes_the_paper_mission_through_the_control_loop() -> 
     let t = report.mission_time_s.context("no mission time")?;
     assert!(t < world.scenario.mission.t_max_s, "{t} s");
     eprintln!("shipped ckm-PPO on the paper mission: {t:.0} s");
+    Ok(())
+}
+
+#[test]
+fn an_ensemble_flies_the_mean_of_its_members_and_refuses_members_flown_otherwise() -> Result<()> {
+    let (a, b) = (
+        exported_seeded(Encoder::Flat, TargetRule::Nearest, 1)?,
+        exported_seeded(Encoder::Flat, TargetRule::Nearest, 2)?,
+    );
+    let dir = a.dir.path();
+    let pa = dir.join("policy.onnx");
+    let pb = b.dir.path().join("policy.onnx");
+    let ensemble = |name: &str, members: &[&std::path::Path]| -> Result<std::path::PathBuf> {
+        let file = dir.join(name);
+        let members: Vec<_> = members.iter().map(|m| m.display().to_string()).collect();
+        let json = serde_json::json!({"format": "ckmpilot-policy-ensemble", "members": members});
+        std::fs::write(&file, json.to_string())?;
+        Ok(file)
+    };
+    let (spec, mission) = mission_of(&a.world);
+    let load = |p: &std::path::Path| PolicyModel::load(p, spec, &mission);
+    let mut one = load(&pa)?;
+    let mut other = load(&pb)?;
+    let mut both = load(&ensemble("both.json", &[&pa, &pb])?)?;
+    // A member named relative to the ensemble's folder, twice: the member itself.
+    let mut twice = load(&ensemble(
+        "twice.json",
+        &[std::path::Path::new("policy.onnx"); 2],
+    )?)?;
+    assert_eq!(both.card(), one.card());
+    let mut env = MissionEnv::new(&a.world, a2g(&a.world), EnvConfig::default())?;
+    let mut obs = vec![0.0f32; env.spec().dim()];
+    let mut apart = 0.0f64;
+    for _ in 0..40 {
+        env.observe(&mut obs);
+        let (x, y) = (one.action(&obs)?, other.action(&obs)?);
+        let (mean, same) = (both.action(&obs)?, twice.action(&obs)?);
+        assert_eq!(same, x, "an ensemble of one policy twice is that policy");
+        for k in 0..x.len() {
+            assert!(
+                (mean[k] - (x[k] + y[k]) / 2.0).abs() < 1e-9,
+                "{mean:?} {x:?} {y:?}"
+            );
+            apart = apart.max((x[k] - y[k]).abs());
+        }
+        let input = env.planner_input(&obs);
+        if env.step(&both.act(&input))?.terminated || env.is_done() {
+            break;
+        }
+    }
+    assert!(apart > 1e-3, "the two seeds' policies differ ({apart})");
+    // A member flown under another rule is refused, naming the card field.
+    let guarded = dir.join("guarded.onnx");
+    models::ppo::export::set_stall_guard(&pa, Some(9.0), None, &guarded)?;
+    let err = load(&ensemble("mixed.json", &[&pa, &guarded])?)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(
+        err.contains("mixed.json") && err.contains("guarded.onnx") && err.contains("`actions`"),
+        "{err}"
+    );
+    let refused = |json: &str| -> String {
+        let file = dir.join("bad.json");
+        std::fs::write(&file, json).expect("write");
+        load(&file).err().map(|e| e.to_string()).unwrap_or_default()
+    };
+    let err = refused(r#"{"format": "something-else", "members": ["policy.onnx"]}"#);
+    assert!(
+        err.contains("bad.json") && err.contains("something-else"),
+        "{err}"
+    );
+    let err = refused(r#"{"format": "ckmpilot-policy-ensemble", "members": []}"#);
+    assert!(err.contains("no members"), "{err}");
+    let err = refused(r#"{"format": "ckmpilot-policy-ensemble", "members": ["missing.onnx"]}"#);
+    assert!(err.contains("missing.onnx"), "{err}");
     Ok(())
 }

@@ -4,6 +4,10 @@
 //! versions, action bounds), that the mission's constants are the ones the policy learned under
 //! (a speed action is a fraction of the V_max it was trained with), and the graph's interface
 //! (`obs [1, D]` → `action [1, 4]`, fixed at load, optimised once).
+//!
+//! A policy can also be an ensemble ([`ENSEMBLE_FORMAT`]): a JSON file naming exported
+//! policies trained alike (one card's actions, observation, channel and mission), whose
+//! deterministic actions are averaged each step before the one driver flies them.
 
 use std::path::{Path, PathBuf};
 
@@ -35,6 +39,19 @@ pub enum PolicyError {
     },
     #[error("policy inference failed: {0}")]
     Run(String),
+    #[error("{path}: policy ensemble: {msg}")]
+    Ensemble { path: PathBuf, msg: String },
+}
+
+/// The `format` of a policy ensemble file: `{"format": ENSEMBLE_FORMAT, "members": [paths]}`,
+/// the members relative to the file's folder.
+pub const ENSEMBLE_FORMAT: &str = "ckmpilot-policy-ensemble";
+
+#[derive(serde::Deserialize)]
+#[serde(deny_unknown_fields)]
+struct EnsembleFile {
+    format: String,
+    members: Vec<PathBuf>,
 }
 
 /// A loaded policy.
@@ -42,7 +59,8 @@ pub enum PolicyError {
 pub struct PolicyModel {
     card: PolicyCard,
     name: String,
-    state: TypedSimpleState,
+    /// One runnable graph per member (one for a single policy); their actions are averaged.
+    members: Vec<TypedSimpleState>,
     dim: usize,
     driver: PolicyDriver,
     /// The stops target's plan for the mission this model will fly ([`Self::with_visits`]).
@@ -52,7 +70,81 @@ pub struct PolicyModel {
 impl PolicyModel {
     /// Loads `onnx` for a mission whose observation layout is `spec` and whose constants are
     /// `mission` ([`TrainedFor::of`] the mission parameters).
-    pub fn load(onnx: &Path, spec: ObsSpec, mission: &TrainedFor) -> Result<Self, PolicyError> {
+    /// A path ending in `.json` is an ensemble file ([`ENSEMBLE_FORMAT`]).
+    pub fn load(path: &Path, spec: ObsSpec, mission: &TrainedFor) -> Result<Self, PolicyError> {
+        if path.extension().is_some_and(|e| e == "json") {
+            return Self::load_ensemble(path, spec, mission);
+        }
+        let (card, state) = Self::load_member(path, spec, mission)?;
+        Ok(PolicyModel {
+            name: format!("ppo-{}", card.channel),
+            driver: PolicyDriver::new(card.actions),
+            card,
+            members: vec![state],
+            dim: spec.dim(),
+            visits: None,
+        })
+    }
+
+    fn load_ensemble(
+        path: &Path,
+        spec: ObsSpec,
+        mission: &TrainedFor,
+    ) -> Result<Self, PolicyError> {
+        let bad = |msg: String| PolicyError::Ensemble {
+            path: path.to_path_buf(),
+            msg,
+        };
+        let file = model_file::locate(path)?;
+        let text = std::fs::read_to_string(&file).map_err(|e| bad(e.to_string()))?;
+        let ens: EnsembleFile = serde_json::from_str(&text).map_err(|e| bad(e.to_string()))?;
+        if ens.format != ENSEMBLE_FORMAT {
+            return Err(bad(format!(
+                "format is {:?}, expected {ENSEMBLE_FORMAT:?}",
+                ens.format
+            )));
+        }
+        let dir = file.parent().unwrap_or(Path::new("."));
+        let mut members = Vec::with_capacity(ens.members.len());
+        let mut first: Option<PolicyCard> = None;
+        for m in &ens.members {
+            let (card, state) = Self::load_member(&dir.join(m), spec, mission)?;
+            if let Some(f) = &first {
+                let differs = [
+                    ("actions", f.actions != card.actions),
+                    ("obs_spec", f.obs_spec != card.obs_spec),
+                    ("channel", f.channel != card.channel),
+                    ("trained_for", f.trained_for != card.trained_for),
+                ];
+                if let Some((field, _)) = differs.iter().find(|(_, d)| *d) {
+                    return Err(bad(format!(
+                        "member {} differs from the first member in its card's `{field}`: \
+                         an ensemble's members must be flown alike",
+                        m.display()
+                    )));
+                }
+            } else {
+                first = Some(card);
+            }
+            members.push(state);
+        }
+        let card = first.ok_or_else(|| bad("no members".into()))?;
+        Ok(PolicyModel {
+            name: format!("ppo-{} ×{}", card.channel, members.len()),
+            driver: PolicyDriver::new(card.actions),
+            card,
+            members,
+            dim: spec.dim(),
+            visits: None,
+        })
+    }
+
+    /// One exported policy's checked card and runnable graph.
+    fn load_member(
+        onnx: &Path,
+        spec: ObsSpec,
+        mission: &TrainedFor,
+    ) -> Result<(PolicyCard, TypedSimpleState), PolicyError> {
         let (model, card): (_, PolicyCard) = model_file::read(onnx)?;
         let card_err = |source| PolicyError::Card {
             path: onnx.to_path_buf(),
@@ -68,14 +160,7 @@ impl PolicyModel {
             .into_runnable()
             .map_err(|e| model_file::onnx_err(onnx, e))?;
         let state = plan.spawn().map_err(|e| model_file::onnx_err(onnx, e))?;
-        Ok(PolicyModel {
-            name: format!("ppo-{}", card.channel),
-            driver: PolicyDriver::new(card.actions),
-            card,
-            state,
-            dim,
-            visits: None,
-        })
+        Ok((card, state))
     }
 
     /// The model for one mission, with what its target rule picks the target by planned for
@@ -89,7 +174,7 @@ impl PolicyModel {
         &self.card
     }
 
-    /// The deterministic action for one raw observation.
+    /// The deterministic action for one raw observation (an ensemble's: the members' mean).
     pub fn action(&mut self, obs: &[f32]) -> Result<[f64; ACTION_DIM], PolicyError> {
         if obs.len() != self.dim {
             return Err(PolicyError::Run(format!(
@@ -98,23 +183,26 @@ impl PolicyModel {
                 self.dim
             )));
         }
-        let input =
-            Tensor::from_shape(&[1, self.dim], obs).map_err(|e| PolicyError::Run(e.to_string()))?;
-        let out = self
-            .state
-            .run(tvec![input.into()])
-            .map_err(|e| PolicyError::Run(format!("{e:#}")))?;
-        let view = out
-            .first()
-            .ok_or_else(|| PolicyError::Run("no output".into()))?
-            .try_as_plain_ram()
-            .map_err(|e| PolicyError::Run(e.to_string()))?;
-        let vals = view
-            .as_slice::<f32>()
-            .map_err(|e| PolicyError::Run(e.to_string()))?;
+        let input: TValue = Tensor::from_shape(&[1, self.dim], obs)
+            .map_err(|e| PolicyError::Run(e.to_string()))?
+            .into();
         let mut a = [0.0; ACTION_DIM];
-        for (a, v) in a.iter_mut().zip(vals) {
-            *a = f64::from(*v);
+        let n = self.members.len() as f64;
+        for state in &mut self.members {
+            let out = state
+                .run(tvec![input.clone()])
+                .map_err(|e| PolicyError::Run(format!("{e:#}")))?;
+            let view = out
+                .first()
+                .ok_or_else(|| PolicyError::Run("no output".into()))?
+                .try_as_plain_ram()
+                .map_err(|e| PolicyError::Run(e.to_string()))?;
+            let vals = view
+                .as_slice::<f32>()
+                .map_err(|e| PolicyError::Run(e.to_string()))?;
+            for (a, v) in a.iter_mut().zip(vals) {
+                *a += f64::from(*v) / n;
+            }
         }
         Ok(a)
     }
