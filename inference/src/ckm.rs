@@ -254,21 +254,12 @@ impl CkmModel {
                     .map_err(|e| CkmError::Run(e.to_string()))?
                     .into(),
             ];
-            let res = r
-                .state
-                .run(inputs)
-                .map_err(|e| CkmError::Run(format!("{e:#}")))?;
-            let view = res
-                .first()
-                .ok_or_else(|| CkmError::Run("no output".into()))?
-                .try_as_plain_ram()
-                .map_err(|e| CkmError::Run(e.to_string()))?;
-            let vals = view
-                .as_slice::<f32>()
-                .map_err(|e| CkmError::Run(e.to_string()))?;
-            for (o, v) in out.iter_mut().zip(vals) {
-                *o = f64::from(*v);
-            }
+            crate::model_file::run_f32(&mut r.state, inputs, |vals| {
+                for (o, v) in out.iter_mut().zip(vals) {
+                    *o = f64::from(*v);
+                }
+            })
+            .map_err(CkmError::Run)?;
         }
         Ok(())
     }

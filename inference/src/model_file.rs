@@ -47,6 +47,21 @@ pub enum ModelFileError {
     },
 }
 
+/// Runs `state` on `inputs` and hands the first output's f32 values to `read`; an error as text.
+pub(crate) fn run_f32<R>(
+    state: &mut TypedSimpleState,
+    inputs: TVec<TValue>,
+    read: impl FnOnce(&[f32]) -> R,
+) -> Result<R, String> {
+    let out = state.run(inputs).map_err(|e| format!("{e:#}"))?;
+    let view = out
+        .first()
+        .ok_or("no output")?
+        .try_as_plain_ram()
+        .map_err(|e| e.to_string())?;
+    Ok(read(view.as_slice::<f32>().map_err(|e| e.to_string())?))
+}
+
 pub(crate) fn onnx_err(path: &Path, e: impl std::fmt::Display) -> ModelFileError {
     ModelFileError::Onnx {
         path: path.to_path_buf(),

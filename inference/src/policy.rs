@@ -189,20 +189,12 @@ impl PolicyModel {
         let mut a = [0.0; ACTION_DIM];
         let n = self.members.len() as f64;
         for state in &mut self.members {
-            let out = state
-                .run(tvec![input.clone()])
-                .map_err(|e| PolicyError::Run(format!("{e:#}")))?;
-            let view = out
-                .first()
-                .ok_or_else(|| PolicyError::Run("no output".into()))?
-                .try_as_plain_ram()
-                .map_err(|e| PolicyError::Run(e.to_string()))?;
-            let vals = view
-                .as_slice::<f32>()
-                .map_err(|e| PolicyError::Run(e.to_string()))?;
-            for (a, v) in a.iter_mut().zip(vals) {
-                *a += f64::from(*v) / n;
-            }
+            model_file::run_f32(state, tvec![input.clone()], |vals| {
+                for (a, v) in a.iter_mut().zip(vals) {
+                    *a += f64::from(*v) / n;
+                }
+            })
+            .map_err(PolicyError::Run)?;
         }
         Ok(a)
     }
