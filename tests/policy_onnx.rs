@@ -342,6 +342,25 @@ fn an_ensemble_flies_the_mean_of_its_members_and_refuses_members_flown_otherwise
     let err = refused(r#"{"format": "ckmpilot-policy-ensemble", "members": []}"#);
     assert!(err.contains("no members"), "{err}");
     let err = refused(r#"{"format": "ckmpilot-policy-ensemble", "members": ["missing.onnx"]}"#);
-    assert!(err.contains("missing.onnx"), "{err}");
+    assert!(
+        err.contains("bad.json") && err.contains("missing.onnx") && err.contains("not found"),
+        "{err}"
+    );
+    let err = refused(r#"{"format": "ckmpilot-policy-ensemble", "members": ["both.json"]}"#);
+    assert!(err.contains("not an exported policy"), "{err}");
+    // Absolute headings cannot be averaged across the ±180° seam.
+    let mut absolute = one.card().clone();
+    absolute.actions.max_turn_rad = None;
+    let abs_dir = tempfile::tempdir()?;
+    write(abs_dir.path(), "policy", &a.trainer.policy(), &absolute)?;
+    let abs = abs_dir.path().join("policy.onnx");
+    let err = load(&ensemble("absolute.json", &[&abs, &abs])?)
+        .err()
+        .map(|e| e.to_string())
+        .unwrap_or_default();
+    assert!(
+        err.contains("absolute") && err.contains("max_turn_rad"),
+        "{err}"
+    );
     Ok(())
 }

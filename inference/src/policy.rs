@@ -68,9 +68,10 @@ pub struct PolicyModel {
 }
 
 impl PolicyModel {
-    /// Loads `onnx` for a mission whose observation layout is `spec` and whose constants are
-    /// `mission` ([`TrainedFor::of`] the mission parameters).
-    /// A path ending in `.json` is an ensemble file ([`ENSEMBLE_FORMAT`]).
+    /// Loads the policy `path` (an exported `.onnx`, or an ensemble `.json` of them:
+    /// [`ENSEMBLE_FORMAT`]) for a mission whose observation layout is `spec` and whose
+    /// constants are `mission` ([`TrainedFor::of`] the mission parameters). An ensemble's
+    /// [`Self::card`] is its first member's.
     pub fn load(path: &Path, spec: ObsSpec, mission: &TrainedFor) -> Result<Self, PolicyError> {
         if path.extension().is_some_and(|e| e == "json") {
             return Self::load_ensemble(path, spec, mission);
@@ -108,7 +109,23 @@ impl PolicyModel {
         let mut members = Vec::with_capacity(ens.members.len());
         let mut first: Option<PolicyCard> = None;
         for m in &ens.members {
-            let (card, state) = Self::load_member(&dir.join(m), spec, mission)?;
+            // Beside the ensemble only: no search of the data folders for a member.
+            let member = dir.join(m);
+            if member.extension().is_some_and(|e| e == "json") {
+                return Err(bad(format!(
+                    "member {} is not an exported policy (.onnx)",
+                    m.display()
+                )));
+            }
+            if !member.exists() {
+                return Err(bad(format!(
+                    "member {} not found at {}",
+                    m.display(),
+                    member.display()
+                )));
+            }
+            let (card, state) = Self::load_member(&member, spec, mission)
+                .map_err(|e| bad(format!("member {}: {e}", m.display())))?;
             if let Some(f) = &first {
                 let differs = [
                     ("actions", f.actions != card.actions),
@@ -124,6 +141,23 @@ impl PolicyModel {
                     )));
                 }
             } else {
+                // The mean of absolute headings (or of turns of π or more) is meaningless across
+                // the ±180° seam: +179° and −179° would average to 0°.
+                if !card
+                    .actions
+                    .max_turn_rad
+                    .is_some_and(|t| t < std::f64::consts::PI)
+                {
+                    return Err(bad(format!(
+                        "member {} reads its heading as {}: an ensemble averages headings, \
+                         so its members need a relative turn under 180° (`actions.max_turn_rad`)",
+                        m.display(),
+                        match card.actions.max_turn_rad {
+                            Some(t) => format!("a turn of up to {:.0}°", t.to_degrees()),
+                            None => "absolute".to_owned(),
+                        }
+                    )));
+                }
                 first = Some(card);
             }
             members.push(state);
@@ -187,14 +221,22 @@ impl PolicyModel {
             .map_err(|e| PolicyError::Run(e.to_string()))?
             .into();
         let mut a = [0.0; ACTION_DIM];
-        let n = self.members.len() as f64;
-        for state in &mut self.members {
+        for (k, state) in self.members.iter_mut().enumerate() {
             model_file::run_f32(state, tvec![input.clone()], |vals| {
                 for (a, v) in a.iter_mut().zip(vals) {
-                    *a += f64::from(*v) / n;
+                    // The first member's values as they are (a single policy's exactly).
+                    *a = if k == 0 {
+                        f64::from(*v)
+                    } else {
+                        *a + f64::from(*v)
+                    };
                 }
             })
             .map_err(PolicyError::Run)?;
+        }
+        if self.members.len() > 1 {
+            let n = self.members.len() as f64;
+            a.iter_mut().for_each(|a| *a /= n);
         }
         Ok(a)
     }

@@ -129,11 +129,12 @@ impl PolicyDriver {
 /// without coming nearer to it than ever since it was picked or its data last flowed (by at
 /// least [`WANDER_PROGRESS_M`] in a step), at any speed.
 ///
-/// A rescue for slow time ends at the target's first data (the policy was waiting, and now it
-/// has the link it waited for). A rescue for wandering holds until its GU is finished: the
-/// policy that flew away from that GU once flies away again at its first data, and the UAV goes
-/// back and forth between the GU and wherever the policy was heading (found on the record's
-/// layout 2, session 21: 156 s against 92 s without the clock).
+/// A rescue slow time started ends at the target's first data (the policy was waiting, and now
+/// it has the link it waited for). A rescue the wander clock started holds until its GU is
+/// finished (or leaves the mission): the policy that flew away from that GU once flies away
+/// again at its first data, and the UAV goes back and forth between the GU and wherever the
+/// policy was heading (found on the record's layout 2, session 21: 156 s against 92 s without
+/// the clock).
 #[derive(Debug, Clone, Default)]
 pub struct StallGuard {
     target: Option<usize>,
@@ -169,10 +170,16 @@ impl StallGuard {
         let dt = input.params.dt_s;
         let p = input.params;
         if let Some(h) = self.held {
-            if !gu_finished(input.delivered_bits[h], p.payload_bits) {
+            let unfinished = h < input.gus_enu_m.len()
+                && input
+                    .delivered_bits
+                    .get(h)
+                    .is_some_and(|b| !gu_finished(*b, p.payload_bits));
+            if unfinished {
                 return Some(self.rescue(h, input));
             }
-            // Finished: the policy has the mission back, with a fresh clock for its next target.
+            // Finished (or no longer in the mission): the policy has the mission back, with a
+            // fresh clock for its next target.
             self.held = None;
             self.target = None;
         }
@@ -211,7 +218,8 @@ impl StallGuard {
         }
         self.last_bits = bits;
         let wandered = wander_after_s.is_some_and(|w| self.wander_s >= w - 1e-9);
-        if wandered {
+        if wandered && !self.engaged {
+            // Wandering, not slow time, started this rescue.
             self.held = Some(i);
         }
         if self.idle_s >= stall_s - 1e-9 || wandered {

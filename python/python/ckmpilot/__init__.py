@@ -103,7 +103,8 @@ def write_policy_card(onnx, **kwargs):
 
 def policy_action(onnx, obs, scenario=None):
     """The action the exported policy gives for the raw observation ``obs``, run by tract exactly
-    as ``ckmpilot fly`` runs it (the card is checked against the scenario first)."""
+    as ``ckmpilot fly`` runs it (the card is checked against the scenario first). ``onnx`` may
+    also be an ensemble ``.json`` of exported policies (their mean action)."""
     o = np.ascontiguousarray(obs, dtype=np.float32)
     if o.ndim != 1:
         raise ValueError(f"obs has shape {o.shape}, expected one observation (a 1-D array)")

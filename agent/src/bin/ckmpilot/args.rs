@@ -91,7 +91,8 @@ pub struct PlannerArgs {
     /// Default: policy for `demo`, heuristic otherwise.
     #[arg(long, value_parser = named::<PlannerKind>())]
     planner: Option<PlannerKind>,
-    /// Policy (ONNX, card beside it) for `--planner policy`; giving one selects that planner.
+    /// Policy (ONNX, card beside it; or an ensemble `.json` of them) for `--planner policy`;
+    /// giving one selects that planner.
     /// Default: the shipped models/pretrained/policy_ckm.onnx.
     #[arg(long)]
     policy: Option<PathBuf>,

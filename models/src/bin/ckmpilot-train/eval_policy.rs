@@ -19,7 +19,8 @@ pub struct EvalPolicyArgs {
     #[arg(long)]
     scenario: Option<PathBuf>,
     /// The policy (or policies, comma-separated or repeated: one per training seed) trained
-    /// with the CKM channel; several are also summarised as mean ± std over the seeds.
+    /// with the CKM channel; several are also summarised as mean ± std over the seeds. A
+    /// `.json` file is an ensemble of policies (README, `eval-policy`).
     #[arg(long, value_delimiter = ',', default_value = inference::policy::DEFAULT_POLICY)]
     ckm_policy: Vec<PathBuf>,
     /// The policy (or policies) trained with the A2G channel.
