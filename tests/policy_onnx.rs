@@ -92,6 +92,11 @@ fn exported_seeded(encoder: Encoder, target: TargetRule, seed: u64) -> Result<Ex
     })
 }
 
+/// The error's text, or nothing if it loaded.
+fn refusal<T, E: std::fmt::Display>(loaded: std::result::Result<T, E>) -> String {
+    loaded.err().map(|e| e.to_string()).unwrap_or_default()
+}
+
 fn mission_of(world: &World) -> (ObsSpec, TrainedFor) {
     let env = world.scenario.env;
     (
@@ -171,27 +176,18 @@ fn a_policy_for_another_mission_or_a_ckm_is_refused_with_the_reason() -> Result<
     let path = e.dir.path().join("policy.onnx");
     let (spec, mut mission) = mission_of(&e.world);
     mission.v_max_mps = 15.0;
-    let err = PolicyModel::load(&path, spec, &mission)
-        .err()
-        .map(|e| e.to_string())
-        .unwrap_or_default();
+    let err = refusal(PolicyModel::load(&path, spec, &mission));
     assert!(
         err.contains("v_max_mps = 50") && err.contains("15") && err.contains("policy.onnx"),
         "{err}"
     );
     let (_, mission) = mission_of(&e.world);
-    let err = PolicyModel::load(&path, ObsSpec::new(8), &mission)
-        .err()
-        .map(|e| e.to_string())
-        .unwrap_or_default();
+    let err = refusal(PolicyModel::load(&path, ObsSpec::new(8), &mission));
     assert!(err.contains("max_gus"), "{err}");
     // A CKM is not a policy: its card does not parse as a policy card.
     let ckm = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../models/pretrained/ckm_kd_compact.onnx");
-    let err = PolicyModel::load(&ckm, spec, &mission)
-        .err()
-        .map(|e| e.to_string())
-        .unwrap_or_default();
+    let err = refusal(PolicyModel::load(&ckm, spec, &mission));
     assert!(
         err.contains("ckm_kd_compact") && err.contains("model card"),
         "{err}"
@@ -321,10 +317,7 @@ fn an_ensemble_flies_the_mean_of_its_members_and_refuses_members_flown_otherwise
     // A member flown under another rule is refused, naming the card field.
     let guarded = dir.join("guarded.onnx");
     models::ppo::export::set_stall_guard(&pa, Some(9.0), None, &guarded)?;
-    let err = load(&ensemble("mixed.json", &[&pa, &guarded])?)
-        .err()
-        .map(|e| e.to_string())
-        .unwrap_or_default();
+    let err = refusal(load(&ensemble("mixed.json", &[&pa, &guarded])?));
     assert!(
         err.contains("mixed.json") && err.contains("guarded.onnx") && err.contains("`actions`"),
         "{err}"
@@ -332,7 +325,7 @@ fn an_ensemble_flies_the_mean_of_its_members_and_refuses_members_flown_otherwise
     let refused = |json: &str| -> String {
         let file = dir.join("bad.json");
         std::fs::write(&file, json).expect("write");
-        load(&file).err().map(|e| e.to_string()).unwrap_or_default()
+        refusal(load(&file))
     };
     let err = refused(r#"{"format": "something-else", "members": ["policy.onnx"]}"#);
     assert!(
@@ -354,10 +347,7 @@ fn an_ensemble_flies_the_mean_of_its_members_and_refuses_members_flown_otherwise
     let abs_dir = tempfile::tempdir()?;
     write(abs_dir.path(), "policy", &a.trainer.policy(), &absolute)?;
     let abs = abs_dir.path().join("policy.onnx");
-    let err = load(&ensemble("absolute.json", &[&abs, &abs])?)
-        .err()
-        .map(|e| e.to_string())
-        .unwrap_or_default();
+    let err = refusal(load(&ensemble("absolute.json", &[&abs, &abs])?));
     assert!(
         err.contains("absolute") && err.contains("max_turn_rad"),
         "{err}"

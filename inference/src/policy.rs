@@ -77,14 +77,30 @@ impl PolicyModel {
             return Self::load_ensemble(path, spec, mission);
         }
         let (card, state) = Self::load_member(path, spec, mission)?;
-        Ok(PolicyModel {
-            name: format!("ppo-{}", card.channel),
+        Ok(Self::flying(card, vec![state], spec, false))
+    }
+
+    /// The model flying `members` (one policy's, or an ensemble's: `ensemble`) under `card`'s
+    /// rules.
+    fn flying(
+        card: PolicyCard,
+        members: Vec<TypedSimpleState>,
+        spec: ObsSpec,
+        ensemble: bool,
+    ) -> Self {
+        let name = if ensemble {
+            format!("ppo-{} ×{}", card.channel, members.len())
+        } else {
+            format!("ppo-{}", card.channel)
+        };
+        PolicyModel {
+            name,
             driver: PolicyDriver::new(card.actions),
             card,
-            members: vec![state],
+            members,
             dim: spec.dim(),
             visits: None,
-        })
+        }
     }
 
     fn load_ensemble(
@@ -163,14 +179,7 @@ impl PolicyModel {
             members.push(state);
         }
         let card = first.ok_or_else(|| bad("no members".into()))?;
-        Ok(PolicyModel {
-            name: format!("ppo-{} ×{}", card.channel, members.len()),
-            driver: PolicyDriver::new(card.actions),
-            card,
-            members,
-            dim: spec.dim(),
-            visits: None,
-        })
+        Ok(Self::flying(card, members, spec, true))
     }
 
     /// One exported policy's checked card and runnable graph.
