@@ -240,3 +240,125 @@ impl StallGuard {
         fly_towards(input.state, &above, p)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::kinematics::UavState;
+    use crate::mission::{MissionParams, Visits};
+    use crate::scenario::Scenario;
+
+    /// The stall guard on its own, stepped by hand: slow time without data engages it after the
+    /// delay, toward the point above the GU at H_min, and the first data releases it; wandering at
+    /// speed without coming nearer engages it after its own delay and holds through data until
+    /// the GU is finished; a held GU the next mission no longer has is let go.
+    #[test]
+    fn the_stall_guard_releases_slow_time_at_data_and_holds_wandering_until_the_gu_is_finished() {
+        let world = Scenario::paper().build().expect("world");
+        let p = MissionParams::from_world(&world);
+        let gu = Vector3::new(300.0, 300.0, 1.5);
+        let dt = p.dt_s;
+        let (stall_s, wander_s) = (4.0, 20.0);
+        let step = |guard: &mut StallGuard,
+                    state: &UavState,
+                    k: usize,
+                    bits: f64,
+                    wander: Option<f64>,
+                    gus: &[Vector3<f64>]| {
+            let delivered = vec![bits; gus.len()];
+            let input = PlannerInput {
+                obs: &[],
+                state,
+                t_s: k as f64 * dt,
+                gus_enu_m: gus,
+                delivered_bits: &delivered,
+                params: &p,
+                commanded_vel_enu_mps: None,
+                visits: &Visits::Nearest,
+                way_home: None,
+            };
+            guard.step(stall_s, wander, &input)
+        };
+        let above = Vector3::new(gu.x, gu.y, p.fence.min_enu_m[2]);
+
+        // Slow: hovering 400 m from the GU without data.
+        let hover = UavState::at_rest(Vector3::new(700.0, 300.0, 200.0));
+        let mut guard = StallGuard::default();
+        let n = (stall_s / dt).round() as usize;
+        for k in 0..=n {
+            let a = step(&mut guard, &hover, k, 0.0, Some(wander_s), &[gu]);
+            assert_eq!(a.is_some(), k >= n, "slow for {} s", k as f64 * dt);
+        }
+        let a = step(&mut guard, &hover, n + 1, 0.0, Some(wander_s), &[gu]);
+        assert_eq!(
+            a,
+            Some(fly_towards(&hover, &above, &p)),
+            "toward above the GU"
+        );
+        assert_eq!(
+            step(&mut guard, &hover, n + 2, 1e3, Some(wander_s), &[gu]),
+            None,
+            "the first data hands the mission back"
+        );
+
+        // Wandering: circling the GU at V_max, never nearer than 400 m.
+        let circling = |k: usize| {
+            let a = 0.1 * k as f64;
+            UavState {
+                speed_mps: p.limits.v_max_mps,
+                ..UavState::at_rest(gu + Vector3::new(400.0 * a.cos(), 400.0 * a.sin(), 198.5))
+            }
+        };
+        let mut guard = StallGuard::default();
+        let m = (wander_s / dt).round() as usize;
+        for k in 0..=m {
+            let a = step(&mut guard, &circling(k), k, 0.0, Some(wander_s), &[gu]);
+            assert_eq!(a.is_some(), k >= m, "wandering for {} s", k as f64 * dt);
+        }
+        let mut delivered = 0.0;
+        for k in m + 1..m + 5 {
+            delivered += 1e3;
+            let a = step(
+                &mut guard,
+                &circling(k),
+                k,
+                delivered,
+                Some(wander_s),
+                &[gu],
+            );
+            assert_eq!(
+                a,
+                Some(fly_towards(&circling(k), &above, &p)),
+                "data flows but the GU is not finished: the rescue holds"
+            );
+        }
+        assert_eq!(
+            step(
+                &mut guard,
+                &circling(m + 5),
+                m + 5,
+                p.payload_bits,
+                Some(wander_s),
+                &[gu]
+            ),
+            None,
+            "finished: the policy has the mission back"
+        );
+        // The same wandering without the wander clock: never engaged (at speed, not slow).
+        let mut guard = StallGuard::default();
+        for k in 0..=m + 5 {
+            assert_eq!(step(&mut guard, &circling(k), k, 0.0, None, &[gu]), None);
+        }
+        // A hold on GU 0, then a mission without GUs: let go, no index out of range.
+        let mut guard = StallGuard::default();
+        for k in 0..=m {
+            step(&mut guard, &circling(k), k, 0.0, Some(wander_s), &[gu]);
+        }
+        assert_eq!(guard.held, Some(0));
+        assert_eq!(
+            step(&mut guard, &hover, m + 1, 0.0, Some(wander_s), &[]),
+            None
+        );
+        assert_eq!(guard.held, None);
+    }
+}
