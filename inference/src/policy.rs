@@ -24,6 +24,8 @@ use crate::model_file::{self, ModelFileError};
 /// The shipped default policy (relative to the repository root): PPO trained with the default
 /// CKM as its channel.
 pub const DEFAULT_POLICY: &str = "models/pretrained/policy_ckm.onnx";
+/// The shipped ckm-PPO policy of training seed 1 on its own (today [`DEFAULT_POLICY`] itself).
+pub const SEED1_POLICY: &str = "models/pretrained/policy_ckm.onnx";
 /// The shipped PPO policy trained with the A2G model as its channel.
 pub const DEFAULT_A2G_POLICY: &str = "models/pretrained/policy_a2g.onnx";
 
@@ -54,6 +56,12 @@ struct EnsembleFile {
     members: Vec<PathBuf>,
 }
 
+/// Whether the policy file `path` names an ensemble (a `.json` file: [`ENSEMBLE_FORMAT`]) rather
+/// than one exported policy (`.onnx`).
+pub fn is_ensemble_path(path: &Path) -> bool {
+    path.extension().is_some_and(|e| e == "json")
+}
+
 /// A loaded policy.
 #[derive(Debug)]
 pub struct PolicyModel {
@@ -73,7 +81,7 @@ impl PolicyModel {
     /// constants are `mission` ([`TrainedFor::of`] the mission parameters). An ensemble's
     /// [`Self::card`] is its first member's.
     pub fn load(path: &Path, spec: ObsSpec, mission: &TrainedFor) -> Result<Self, PolicyError> {
-        if path.extension().is_some_and(|e| e == "json") {
+        if is_ensemble_path(path) {
             return Self::load_ensemble(path, spec, mission);
         }
         let (card, state) = Self::load_member(path, spec, mission)?;
@@ -127,7 +135,7 @@ impl PolicyModel {
         for m in &ens.members {
             // Beside the ensemble only: no search of the data folders for a member.
             let member = dir.join(m);
-            if member.extension().is_some_and(|e| e == "json") {
+            if is_ensemble_path(&member) {
                 return Err(bad(format!(
                     "member {} is not an exported policy (.onnx)",
                     m.display()

@@ -23,6 +23,7 @@ use planner::env::MissionEnv;
 use planner::evaluate::evaluate;
 use planner::mission::MissionParams;
 use planner::mission::{Planner, TargetRule};
+use planner::planners::bcd::{BcdConfig, BcdVariant, plan_world};
 use planner::planners::closed_tour::{self, ClosedTourConfig};
 use planner::planners::heuristic::{HeuristicConfig, HeuristicPlanner};
 use planner::rollout::run_mission;
@@ -54,6 +55,16 @@ pub fn closed_tour_maker(world: &World, channel: Arc<dyn ChannelModel>) -> Box<M
             channel.as_ref(),
             ClosedTourConfig::default(),
         )) as Box<dyn Planner>)
+    })
+}
+
+/// A method's planner: the paper's BCD/SCA baseline `variant` (los-BCD or los-BCD-loose), planned
+/// with the A2G model and its default settings.
+pub fn bcd_maker(world: &World, variant: BcdVariant) -> Box<MakePlanner> {
+    let world = world.clone();
+    Box::new(move |gus: &[Vector3<f64>]| {
+        let (follower, _) = plan_world(&world, gus, variant, &BcdConfig::default())?;
+        Ok(Box::new(follower) as Box<dyn Planner>)
     })
 }
 
@@ -473,9 +484,10 @@ pub fn render(c: &Comparison) -> String {
     let groups = &c.seed_groups;
     if !groups.is_empty() {
         s.push_str(
-            "\n## Across training seeds\n\nEach seed's mean over the layouts, then the mean ± sample \
-             std over the seeds.\n\n| method | seeds | success | mean mission time (s) | mean time, \
-             failures at T_max (s) |\n|---|---|---|---|---|\n",
+            "\n## Across training seeds\n\nEach run's mean over the layouts, then the mean ± sample \
+             std over the runs. A run is one training seed, or for an ensemble one ensemble of \
+             seeds trained apart.\n\n| method | runs | success | mean mission time (s) | mean \
+             time, failures at T_max (s) |\n|---|---|---|---|---|\n",
         );
         for g in groups {
             s.push_str(&format!(

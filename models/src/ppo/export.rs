@@ -152,6 +152,11 @@ pub fn with_card(onnx: &[u8], card: &PolicyCard) -> Result<Vec<u8>> {
     Ok(encode(&model))
 }
 
+/// The early return's margin the shipped ckm-PPO policies are flown with (set after training:
+/// `scripts/pretrain-policy.sh`'s `ckm_margin_db`, and `reproduce --retrain`; chosen on tuning
+/// layouts, `models/pretrained/early_return_experiment.md`).
+pub const SHIPPED_CKM_EARLY_RETURN_MARGIN_DB: f64 = 9.0;
+
 /// A copy of the policy `onnx` into `out` (and its card beside it) flown with the early return
 /// at `margin_db` (`None`: off), the network unchanged (`set_flight_rules`).
 pub fn set_early_return(onnx: &Path, margin_db: Option<f64>, out: &Path) -> Result<PolicyCard> {
@@ -317,7 +322,7 @@ mod tests {
     fn setting_the_early_return_changes_the_card_and_nothing_else() {
         let shipped = Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("..")
-            .join(inference::policy::DEFAULT_POLICY);
+            .join(inference::policy::SEED1_POLICY);
         let dir = tempfile::tempdir().expect("tempdir");
         let out = dir.path().join("flight.onnx");
         let card = set_early_return(&shipped, Some(9.0), &out).expect("set");
@@ -358,7 +363,7 @@ mod tests {
     fn setting_the_stall_guard_changes_its_fields_and_nothing_else() {
         let shipped = Path::new(env!("CARGO_MANIFEST_DIR"))
             .join("..")
-            .join(inference::policy::DEFAULT_POLICY);
+            .join(inference::policy::SEED1_POLICY);
         let dir = tempfile::tempdir().expect("tempdir");
         let out = dir.path().join("flight.onnx");
         let card = set_stall_guard(&shipped, Some(4.0), Some(20.0), &out).expect("set");

@@ -5,16 +5,14 @@ use std::fmt::Write as _;
 use std::sync::Arc;
 
 use anyhow::Result;
-use nalgebra::Vector3;
 
 use planner::channel::ChannelModel;
-use planner::mission::Planner;
-use planner::planners::bcd::{BcdConfig, BcdVariant, plan_world};
+use planner::planners::bcd::BcdVariant;
 use planner::scenario::World;
 
 use super::record::{ModelFiles, OrderingCheck, Reproduction};
 use crate::ppo::compare::{
-    Comparison, MakePlanner, Method, MethodSummary, closed_tour_maker, heuristic_maker,
+    Comparison, MakePlanner, Method, MethodSummary, bcd_maker, closed_tour_maker, heuristic_maker,
     policy_maker,
 };
 use crate::ppo::session::TrainChannel;
@@ -37,12 +35,6 @@ pub const PAPER_TABLE_I: [(&str, f64, f64); 4] = [
 /// The methods of Fig. 6.
 pub const FIGURE_METHODS: [&str; 4] = [LOS_BCD, LOS_BCD_LOOSE, LOS_PPO, KDCKM_PPO];
 
-fn boxed(
-    f: impl Fn(&[Vector3<f64>]) -> Result<Box<dyn Planner>> + Sync + 'static,
-) -> Box<MakePlanner> {
-    Box::new(f)
-}
-
 /// Every method of the reproduction: the paper's four, the heuristic and the closed-tour
 /// heuristic with the A2G model and with the CKM, and the closed tour planned with the truth
 /// itself (the oracle: what perfect channel knowledge buys a non-learned planner).
@@ -51,13 +43,7 @@ pub fn methods(world: &World, models: &ModelFiles) -> Result<Vec<Method>> {
     let a2g = TrainChannel::A2g.build(world, batch)?;
     let ckm = TrainChannel::Ckm(models.ckm.clone()).build(world, batch)?;
     let truth: Arc<dyn ChannelModel> = Arc::new(world.truth.clone());
-    let bcd = |variant: BcdVariant| {
-        let world = world.clone();
-        boxed(move |gus| {
-            let (follower, _) = plan_world(&world, gus, variant, &BcdConfig::default())?;
-            Ok(Box::new(follower) as Box<dyn Planner>)
-        })
-    };
+    let bcd = |variant: BcdVariant| bcd_maker(world, variant);
     let heuristic = |ch: Arc<dyn ChannelModel>| heuristic_maker(world, ch);
     let closed = |ch: Arc<dyn ChannelModel>| closed_tour_maker(world, ch);
     let m = |name: &str, planning: &Arc<dyn ChannelModel>, make: Box<MakePlanner>| Method {

@@ -1,5 +1,6 @@
 //! `ckmpilot-train eval-policy`: the held-out comparison of policies (the shipped ones, or
-//! several per channel, one per training seed) with the heuristic and closed-tour planners.
+//! several per channel, one per training seed, or ensembles of seeds) with the heuristic and
+//! closed-tour planners (and the BCD/SCA baselines with `--bcd`).
 
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -8,7 +9,9 @@ use anyhow::{Context, Result};
 
 use models::ppo::compare::{Comparison, Judge, Method};
 use models::ppo::session::TrainChannel;
+use models::reproduce::table::{LOS_BCD, LOS_BCD_LOOSE};
 use planner::channel::ChannelModel;
+use planner::planners::bcd::BcdVariant;
 use planner::scenario::World;
 
 use crate::world::load_world;
@@ -40,6 +43,10 @@ pub struct EvalPolicyArgs {
     /// difference to `truth` is what the model's errors cost).
     #[arg(long, default_value = "truth")]
     judge: Judge,
+    /// Also fly the paper's BCD/SCA baselines (los-BCD and los-BCD-loose, planned with the A2G
+    /// model; about 0.4 s of planning per layout each).
+    #[arg(long)]
+    bcd: bool,
     #[arg(long, default_value = "out/eval-policy")]
     out: PathBuf,
 }
@@ -53,10 +60,22 @@ pub fn run(args: EvalPolicyArgs) -> Result<()> {
         layouts,
         seed,
         judge,
+        bcd,
         out,
     } = args;
     let world = load_world(scenario.as_deref())?;
-    let c = eval_policies(&world, &ckm_policy, &a2g_policy, &ckm, layouts, seed, judge)?;
+    let c = eval_policies(
+        &world,
+        &ckm_policy,
+        &a2g_policy,
+        &ckm,
+        Held {
+            layouts,
+            seed,
+            judge,
+            bcd,
+        },
+    )?;
     std::fs::create_dir_all(&out).with_context(|| format!("creating {}", out.display()))?;
     let json = out.join("eval.json");
     std::fs::write(&json, serde_json::to_string_pretty(&c)?)
@@ -68,17 +87,30 @@ pub fn run(args: EvalPolicyArgs) -> Result<()> {
     Ok(())
 }
 
+/// The held-out layouts, their judge, and which baselines fly them.
+struct Held {
+    layouts: usize,
+    seed: u64,
+    judge: Judge,
+    bcd: bool,
+}
+
 /// The held-out comparison: ckm-PPO, a2g-PPO (one row per policy given, `NAME #k` when
-/// several), and the heuristic and closed-tour planners with the A2G model and with the CKM.
+/// several; `NAME ensemble` for an ensemble file), los-BCD and los-BCD-loose when asked for, and
+/// the heuristic and closed-tour planners with the A2G model and with the CKM.
 fn eval_policies(
     world: &World,
     ckm_policy: &[PathBuf],
     a2g_policy: &[PathBuf],
     ckm: &Path,
-    layouts: usize,
-    seed: u64,
-    judge: Judge,
+    on: Held,
 ) -> Result<Comparison> {
+    let Held {
+        layouts,
+        seed,
+        judge,
+        bcd,
+    } = on;
     anyhow::ensure!(layouts >= 1, "--layouts must be at least 1");
     let held =
         planner::layouts::held_out(world, layouts, seed).context("drawing the held-out layouts")?;
@@ -93,14 +125,32 @@ fn eval_policies(
         ("a2g-PPO", a2g_policy, &a2g),
     ] {
         for (k, path) in paths.iter().enumerate() {
+            // An ensemble's rows (and their summary) are named apart from single policies'.
+            let name = if inference::policy::is_ensemble_path(path) {
+                format!("{name} ensemble")
+            } else {
+                name.to_string()
+            };
             methods.push(Method {
                 name: if paths.len() > 1 {
                     format!("{name} #{}", k + 1)
                 } else {
-                    name.into()
+                    name
                 },
                 planning: ch.clone(),
                 make: models::ppo::compare::policy_maker(world, path, ch.clone())?,
+            });
+        }
+    }
+    if bcd {
+        for (name, variant) in [
+            (LOS_BCD, BcdVariant::Fixed),
+            (LOS_BCD_LOOSE, BcdVariant::Loose),
+        ] {
+            methods.push(Method {
+                name: name.into(),
+                planning: a2g.clone(),
+                make: models::ppo::compare::bcd_maker(world, variant),
             });
         }
     }

@@ -105,6 +105,17 @@ fn retrain(scenario: Option<&Path>, out: &Path, quick: bool) -> Result<PathBuf> 
         }
         tracing::info!("retraining: the {name} policy into {}", dir.display());
         crate::train_policy::run(TrainPolicyCli::try_parse_from(&args)?.a)?;
+        if name == "ckm" {
+            // Flown as the shipped ckm-PPO is: with the early return set on its card.
+            let to = models.join("policy_ckm.onnx");
+            models::ppo::export::set_early_return(
+                &dir.join("policy.onnx"),
+                Some(models::ppo::export::SHIPPED_CKM_EARLY_RETURN_MARGIN_DB),
+                &to,
+            )
+            .with_context(|| format!("setting the early return on {}", to.display()))?;
+            continue;
+        }
         for ext in ["onnx", "json"] {
             let (from, to) = (
                 dir.join(format!("policy.{ext}")),
