@@ -233,7 +233,8 @@ fn onnxruntime_agrees(encoder: Encoder) -> Result<()> {
     Ok(())
 }
 
-/// What `ckmpilot demo` flies by default: the shipped ckm-PPO policy with the shipped CKM as its
+/// What `ckmpilot demo` flies by default: the shipped ckm-PPO policy (the ensemble of three
+/// training seeds) with the shipped CKM as its
 /// planning channel, through the agent's control loop against the simulated autopilot, on the
 /// paper scenario, with the ground truth deciding delivery. It must complete the mission.
 #[test]
@@ -252,7 +253,7 @@ fn the_shipped_policy_completes_the_paper_mission_through_the_control_loop() -> 
         planning,
         Flavour::Ardupilot,
     )?;
-    assert_eq!(report.planner, "ppo-ckm:ckm_kd_compact.onnx");
+    assert_eq!(report.planner, "ppo-ckm:ckm_kd_compact.onnx ×3");
     assert_eq!(
         report.outcome,
         agent::fly::Outcome::Completed,

@@ -22,9 +22,10 @@ use planner::policy_driver::PolicyDriver;
 use crate::model_file::{self, ModelFileError};
 
 /// The shipped default policy (relative to the repository root): PPO trained with the default
-/// CKM as its channel.
-pub const DEFAULT_POLICY: &str = "models/pretrained/policy_ckm.onnx";
-/// The shipped ckm-PPO policy of training seed 1 on its own (today [`DEFAULT_POLICY`] itself).
+/// CKM as its channel, as the ensemble of its training seeds 1, 2 and 3 (`scripts/pretrain-policy.sh`;
+/// members [`SEED1_POLICY`], `policy_ckm_s2.onnx`, `policy_ckm_s3.onnx`).
+pub const DEFAULT_POLICY: &str = "models/pretrained/policy_ckm_ensemble.json";
+/// The shipped ckm-PPO policy of training seed 1 on its own (a member of [`DEFAULT_POLICY`]).
 pub const SEED1_POLICY: &str = "models/pretrained/policy_ckm.onnx";
 /// The shipped PPO policy trained with the A2G model as its channel.
 pub const DEFAULT_A2G_POLICY: &str = "models/pretrained/policy_a2g.onnx";

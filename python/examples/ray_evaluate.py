@@ -4,7 +4,7 @@ ground truth, gathered into one table (mean ± std of the mission time over the 
 
     python examples/ray_evaluate.py --layouts 20 \\
         --method heuristic:ckm --method closed-tour:ckm \\
-        --method policy:ckm:models/pretrained/policy_ckm.onnx
+        --method policy:ckm:models/pretrained/policy_ckm_ensemble.json
 
 On this machine Ray starts a local cluster with ``--num-cpus`` workers; to use a real cluster,
 start it (``ray start --head`` on one machine, ``ray start --address HEAD:6379`` on the others)

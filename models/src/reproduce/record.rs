@@ -21,10 +21,16 @@ pub struct ModelFiles {
 
 impl ModelFiles {
     /// The files `pretrain` and `train-policy` write into `dir` (`models/pretrained` ships them).
+    /// ckm-PPO is the ensemble of seeds where `dir` holds one (the shipped
+    /// `policy_ckm_ensemble.json`), else the single `policy_ckm.onnx` (what `--retrain` writes).
     pub fn in_dir(dir: &Path) -> Self {
+        let ensemble = Path::new(inference::policy::DEFAULT_POLICY)
+            .file_name()
+            .map(|name| dir.join(name))
+            .filter(|path| path.exists());
         ModelFiles {
             ckm: dir.join("ckm_kd_compact.onnx"),
-            ckm_policy: dir.join("policy_ckm.onnx"),
+            ckm_policy: ensemble.unwrap_or_else(|| dir.join("policy_ckm.onnx")),
             a2g_policy: dir.join("policy_a2g.onnx"),
             ckm_report: dir.join("report.json"),
         }

@@ -93,7 +93,8 @@ pub struct PlannerArgs {
     planner: Option<PlannerKind>,
     /// Policy (ONNX, card beside it; or an ensemble `.json` of them) for `--planner policy`;
     /// giving one selects that planner.
-    /// Default: the shipped models/pretrained/policy_ckm.onnx.
+    /// Default: the shipped ensemble models/pretrained/policy_ckm_ensemble.json (ckm-PPO,
+    /// training seeds 1–3).
     #[arg(long)]
     policy: Option<PathBuf>,
 }
