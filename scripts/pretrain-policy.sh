@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # The one command behind the shipped PPO policies in models/pretrained/:
-#   scripts/pretrain-policy.sh            (about 2½ hours on 2 cores: 12 trainings of 10–15 minutes)
+#   CKMPILOT_JOBS=2 scripts/pretrain-policy.sh   (12 trainings: about 1 hour on 2 cores two at a time;
+#                                                 about 2½ hours one at a time, the default)
 # Trains ckm-PPO (the shipped compact KD-CKM as planning channel) with seeds 1 to 9 and a2g-PPO
 # (the A2G model) with seeds 1, 2 and 3, both networks over the (default) set encoder of the GU
 # blocks (a shared per-GU ReLU network 32-32, mean / max / attention pooling:
@@ -10,9 +11,11 @@
 # supervisor's way) and the channel's default model error in training (3 dB with the CKM, 6 dB with
 # A2G: model_error_experiment.md), into out/pretrain-policy/{ckm,a2g}-s<seed>.
 # ckm-PPO is flown as an ensemble of three seeds trained apart (the mean of their actions each
-# step: README, "Policy ensembles"): seeds {1,2,3}, {4,5,6} and {7,8,9} make the three ensembles
-# out/pretrain-policy/ckm-ens{1,2,3}.json, evaluated as three runs (target_experiment.md, "Ensembles
-# of seeds": chosen on tuning layouts and confirmed on 400 fresh ones, never on the held-out ones).
+# step: README, "policy ensemble" under eval-policy): seeds {1,2,3}, {4,5,6} and {7,8,9} make the
+# three ensembles out/pretrain-policy/ckm-ens{1,2,3}.json, evaluated as three runs. Ensembles were
+# shipped after a rule written in advance held on 400 fresh layouts (target_experiment.md, "The
+# ensembles confirmed on 400 fresh layouts, and shipped"; the held-out record had been looked at
+# once before, and is reported as such there).
 # Shipped, by a fixed rule (not a pick on the evaluation layouts): ensemble 1 as
 # models/pretrained/policy_ckm_ensemble.json with its members policy_ckm{,_s2,_s3}.onnx and their
 # cards; seed 1 of each channel as policy_{ckm,a2g}.* with its train log, validation, learning
@@ -29,6 +32,11 @@
 # those unchanged).
 set -euo pipefail
 cd "$(dirname "$0")/.."
+jobs_max=${CKMPILOT_JOBS:-1}
+if ! [[ $jobs_max =~ ^[1-9][0-9]*$ ]]; then
+  echo "CKMPILOT_JOBS must be a whole number of at least 1, not '$jobs_max'" >&2
+  exit 2
+fi
 bin=${CKMPILOT_TRAIN:-}
 if [ -z "$bin" ]; then
   cargo build --release -p models --bin ckmpilot-train
@@ -44,18 +52,20 @@ dest=models/pretrained
 ckm_margin_db=9
 ckm_seeds="1 2 3 4 5 6 7 8 9"
 a2g_seeds="1 2 3"
-jobs_max=${CKMPILOT_JOBS:-1}
+# A failing run stops the script; the other trainings still running are stopped with it.
+trap 'running=$(jobs -rp); [ -z "$running" ] || kill $running 2>/dev/null' EXIT
 train_run() { # CHANNEL SEED [train-policy arguments...]
+  # Every step returns on failure itself: `set -e` does not reach into a function run under `||`.
   local ch=$1 seed=$2 run="$work/$1-s$2" kind
   shift 2
-  "$bin" train-policy --channel "$ch" --demos 200 --seed "$seed" --out "$run" "$@"
+  "$bin" train-policy --channel "$ch" --demos 200 --seed "$seed" --out "$run" "$@" || return 1
   for kind in "" _best; do
     if [ "$ch" = ckm ]; then
       "$bin" set-early-return --policy "$run/policy$kind.onnx" --margin-db "$ckm_margin_db" \
-        --out "$run/flight$kind.onnx"
+        --out "$run/flight$kind.onnx" || return 1
     else
-      cp "$run/policy$kind.onnx" "$run/flight$kind.onnx"
-      cp "$run/policy$kind.json" "$run/flight$kind.json"
+      cp "$run/policy$kind.onnx" "$run/flight$kind.onnx" || return 1
+      cp "$run/policy$kind.json" "$run/flight$kind.json" || return 1
     fi
   done
 }
@@ -65,7 +75,7 @@ for ch in ckm a2g; do
   [ "$ch" = a2g ] && seeds=$a2g_seeds
   for seed in $seeds; do
     run="$work/$ch-s$seed"
-    if [ "${CKMPILOT_REUSE_RUNS:-0}" = 1 ] && [ -f "$run/flight.onnx" ] && [ -f "$run/flight_best.onnx" ]; then
+    if [ "${CKMPILOT_REUSE_RUNS:-0}" = 1 ] && [ -f "$run/flight.onnx" ] && [ -f "$run/flight_best.json" ]; then
       echo "keeping $run (CKMPILOT_REUSE_RUNS=1)"
       continue
     fi
@@ -74,7 +84,7 @@ for ch in ckm a2g; do
     else
       mkdir -p "$work"
       echo "training $run (log: $run.log)"
-      train_run "$ch" "$seed" "$@" > "$run.log" 2>&1 &
+      { train_run "$ch" "$seed" "$@" > "$run.log" 2>&1 || { echo "FAILED: $run (log: $run.log)" >&2; exit 1; }; } &
       pids+=("$!")
       while [ "$(jobs -rp | wc -l)" -ge "$jobs_max" ]; do wait -n; done
     fi
@@ -118,8 +128,8 @@ singles=$(for seed in $ckm_seeds; do printf '%s' "$work/ckm-s$seed/flight.onnx,"
 "$bin" eval-policy --ckm-policy "${singles%,}" \
   --a2g-policy "$work/a2g-s1/flight.onnx,$work/a2g-s2/flight.onnx,$work/a2g-s3/flight.onnx" \
   --layouts 20 --seed 2026 --out "$work/eval-singles"
-# The same evaluation of each run's best-validated policy (picked on the validation layouts, which
-# the evaluation never uses), for the comparison in models/pretrained/README.md.
+# The same evaluation of the best-validated policies of ckm seeds 1-3 and the a2g seeds (picked on
+# the validation layouts, which the evaluation never uses), for models/pretrained/README.md.
 "$bin" eval-policy \
   --ckm-policy "$work/ckm-s1/flight_best.onnx,$work/ckm-s2/flight_best.onnx,$work/ckm-s3/flight_best.onnx" \
   --a2g-policy "$work/a2g-s1/flight_best.onnx,$work/a2g-s2/flight_best.onnx,$work/a2g-s3/flight_best.onnx" \

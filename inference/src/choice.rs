@@ -56,7 +56,7 @@ pub enum PlannerKind {
     Bcd,
     /// los-BCD-loose: los-BCD with the first point of the trajectory free.
     BcdLoose,
-    /// A trained PPO policy (ONNX, run by tract; see `--policy`).
+    /// A trained PPO policy (ONNX, or an ensemble of them; run by tract; see `--policy`).
     Policy,
 }
 
@@ -92,7 +92,9 @@ impl Named for PlannerKind {
             PlannerKind::BcdLoose => {
                 "los-BCD-loose: los-BCD with the trajectory's first point free (flown from the start, the way there counts)"
             }
-            PlannerKind::Policy => "A trained PPO policy (ONNX, run by tract; see `--policy`)",
+            PlannerKind::Policy => {
+                "A trained PPO policy (ONNX, or an ensemble of them; run by tract; see `--policy`)"
+            }
         }
     }
 }

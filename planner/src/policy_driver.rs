@@ -349,6 +349,30 @@ mod tests {
         for k in 0..=m + 5 {
             assert_eq!(step(&mut guard, &circling(k), k, 0.0, None, &[gu]), None);
         }
+        // Flying straight at the GU at V_max without data: progress every step, never engaged.
+        let towards = |k: usize| UavState {
+            speed_mps: p.limits.v_max_mps,
+            ..UavState::at_rest(gu + Vector3::new(800.0 - 2.0 * k as f64, 0.0, 198.5))
+        };
+        let mut guard = StallGuard::default();
+        for k in 0..=2 * m {
+            assert_eq!(
+                step(&mut guard, &towards(k), k, 0.0, Some(wander_s), &[gu]),
+                None,
+                "getting nearer is not wandering"
+            );
+        }
+        // Slow time engages first and the wander clock runs on meanwhile: still released at
+        // the first data (only a rescue the wander clock started holds).
+        let mut guard = StallGuard::default();
+        for k in 0..=m + 2 {
+            step(&mut guard, &hover, k, 0.0, Some(wander_s), &[gu]);
+        }
+        assert_eq!(guard.held, None, "slow time started this rescue");
+        assert_eq!(
+            step(&mut guard, &hover, m + 3, 1e3, Some(wander_s), &[gu]),
+            None
+        );
         // A hold on GU 0, then a mission without GUs: let go, no index out of range.
         let mut guard = StallGuard::default();
         for k in 0..=m {

@@ -33,7 +33,7 @@ def parse_method(text):
     parts = text.split(":", 2)
     if len(parts) < 2:
         raise argparse.ArgumentTypeError(
-            f"{text!r}: expected PLANNER:CHANNEL or policy:CHANNEL:FILE.onnx")
+            f"{text!r}: expected PLANNER:CHANNEL or policy:CHANNEL:FILE (.onnx, or an ensemble .json)")
     return {"label": text, "planner": parts[0], "channel": parts[1],
             "policy": parts[2] if len(parts) == 3 else None}
 
@@ -76,7 +76,7 @@ def table(rows):
 def main():
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--method", action="append", type=parse_method,
-                   help="PLANNER:CHANNEL or policy:CHANNEL:FILE.onnx (repeatable; default "
+                   help="PLANNER:CHANNEL or policy:CHANNEL:FILE (.onnx or ensemble .json; repeatable; default "
                         "heuristic:a2g and closed-tour:a2g)")
     p.add_argument("--layouts", type=int, default=20, help="held-out layouts per method")
     p.add_argument("--seed", type=int, default=ckmpilot.EVAL_LAYOUT_SEED,

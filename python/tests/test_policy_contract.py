@@ -97,6 +97,11 @@ def test_a_card_for_another_mission_is_refused(tmp_path):
         ckmpilot.policy_action(path, obs)
     with pytest.raises(FileNotFoundError, match="policy file"):
         ckmpilot.write_policy_card(tmp_path / "none.onnx")
+    ensemble = tmp_path / "ensemble.json"
+    ensemble.write_text('{"format": "ckmpilot-policy-ensemble", "members": ["p.onnx"]}')
+    with pytest.raises(ValueError, match="ensemble.json: a card is written beside"):
+        ckmpilot.write_policy_card(ensemble)
+    assert "ckmpilot-policy-ensemble" in ensemble.read_text(), "left as it was"
     with pytest.raises(ValueError, match="obs_clip=inf"):
         ckmpilot.policy_card(obs_clip=float("inf"))
     with pytest.raises(ValueError, match=r"obs_mean\[0\] is not a finite number"):

@@ -24,10 +24,12 @@ impl ModelFiles {
     /// ckm-PPO is the ensemble of seeds where `dir` holds one (the shipped
     /// `policy_ckm_ensemble.json`), else the single `policy_ckm.onnx` (what `--retrain` writes).
     pub fn in_dir(dir: &Path) -> Self {
+        // Looked for as the policy loader looks for it (beside the working folder or in the
+        // data folders), so a relative `dir` finds the ensemble wherever it finds the rest.
         let ensemble = Path::new(inference::policy::DEFAULT_POLICY)
             .file_name()
             .map(|name| dir.join(name))
-            .filter(|path| path.exists());
+            .filter(|path| inference::model_file::locate(path).is_ok_and(|p| p.exists()));
         ModelFiles {
             ckm: dir.join("ckm_kd_compact.onnx"),
             ckm_policy: ensemble.unwrap_or_else(|| dir.join("policy_ckm.onnx")),
@@ -72,4 +74,27 @@ pub struct OrderingCheck {
     pub faster_s: f64,
     pub slower_s: f64,
     pub holds: bool,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// ckm-PPO is the ensemble where the folder holds one, else the single policy.
+    #[test]
+    fn the_models_folder_flies_its_ensemble_where_it_has_one() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        assert_eq!(
+            ModelFiles::in_dir(dir.path()).ckm_policy,
+            dir.path().join("policy_ckm.onnx")
+        );
+        let ensemble = dir.path().join("policy_ckm_ensemble.json");
+        std::fs::write(&ensemble, "{}").expect("write");
+        assert_eq!(ModelFiles::in_dir(dir.path()).ckm_policy, ensemble);
+        let shipped = Path::new(env!("CARGO_MANIFEST_DIR")).join("pretrained");
+        assert_eq!(
+            ModelFiles::in_dir(&shipped).ckm_policy,
+            shipped.join("policy_ckm_ensemble.json")
+        );
+    }
 }

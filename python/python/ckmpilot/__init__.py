@@ -94,6 +94,10 @@ def write_policy_card(onnx, **kwargs):
     """Writes ``policy_card(**kwargs)`` beside the ONNX file (``model.onnx`` -> ``model.json``,
     where ``ckmpilot fly --policy`` looks for it); returns the card's path."""
     onnx = Path(onnx)
+    if onnx.suffix != ".onnx":
+        # A .json policy is an ensemble (or a card): its card path is itself, which this would
+        # overwrite.
+        raise ValueError(f"policy file {onnx}: a card is written beside an exported .onnx policy")
     if not onnx.exists():
         raise FileNotFoundError(f"policy file {onnx} not found")
     card = Path(_native.card_path(str(onnx)))

@@ -124,19 +124,9 @@ fn eval_policies(
         ("ckm-PPO", ckm_policy, &ckm_ch),
         ("a2g-PPO", a2g_policy, &a2g),
     ] {
-        for (k, path) in paths.iter().enumerate() {
-            // An ensemble's rows (and their summary) are named apart from single policies'.
-            let name = if inference::policy::is_ensemble_path(path) {
-                format!("{name} ensemble")
-            } else {
-                name.to_string()
-            };
+        for (path, row) in paths.iter().zip(row_names(name, paths)) {
             methods.push(Method {
-                name: if paths.len() > 1 {
-                    format!("{name} #{}", k + 1)
-                } else {
-                    name
-                },
+                name: row,
                 planning: ch.clone(),
                 make: models::ppo::compare::policy_maker(world, path, ch.clone())?,
             });
@@ -167,4 +157,47 @@ fn eval_policies(
         });
     }
     models::ppo::compare::compare_judged(world, &held, seed, &methods, false, judge)
+}
+
+/// The rows' names of the policies `paths` of method `name`: an ensemble's rows (and their
+/// summary) are named and numbered apart from single policies' (`NAME #k`, `NAME ensemble #k`),
+/// each kind numbered where it has several.
+fn row_names(name: &str, paths: &[PathBuf]) -> Vec<String> {
+    let kind_of = |p: &PathBuf| {
+        if inference::policy::is_ensemble_path(p) {
+            format!("{name} ensemble")
+        } else {
+            name.to_string()
+        }
+    };
+    let mut seen: Vec<String> = vec![];
+    paths
+        .iter()
+        .map(|p| {
+            let kind = kind_of(p);
+            let of = paths.iter().filter(|q| kind_of(q) == kind).count();
+            seen.push(kind.clone());
+            let k = seen.iter().filter(|s| **s == kind).count();
+            if of > 1 { format!("{kind} #{k}") } else { kind }
+        })
+        .collect()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rows_are_numbered_within_their_kind() {
+        let p = |s: &str| PathBuf::from(s);
+        assert_eq!(row_names("ckm-PPO", &[p("a.onnx")]), ["ckm-PPO"]);
+        assert_eq!(
+            row_names("ckm-PPO", &[p("a.json"), p("b.onnx"), p("c.json")]),
+            ["ckm-PPO ensemble #1", "ckm-PPO", "ckm-PPO ensemble #2"]
+        );
+        assert_eq!(
+            row_names("a2g-PPO", &[p("a.onnx"), p("b.onnx")]),
+            ["a2g-PPO #1", "a2g-PPO #2"]
+        );
+    }
 }

@@ -1,7 +1,8 @@
 //! `ckmpilot-train reproduce`: the paper's Table I, Fig. 6 and CKM comparison in one command,
 //! from the shipped models or (`--retrain`) from models rebuilt from scratch with the
 //! documented seeds (`pretrain` for the dataset and the CKMs, `train-policy --demos 200 --seed 1`
-//! for both policies, exactly as `scripts/pretrain-policy.sh` runs the shipped seed).
+//! for both policies, exactly as `scripts/pretrain-policy.sh` runs seed 1; one ckm seed, not the
+//! shipped ensemble of three).
 
 use std::path::{Path, PathBuf};
 
