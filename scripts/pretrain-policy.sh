@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The one command behind the shipped PPO policies in models/pretrained/:
-#   CKMPILOT_JOBS=2 scripts/pretrain-policy.sh   (12 trainings: about 1 hour on 2 cores two at a time;
-#                                                 about 2½ hours one at a time, the default)
+#   CKMPILOT_JOBS=2 scripts/pretrain-policy.sh   (12 trainings of about 11 minutes each two at a
+#                                                 time: about 70 minutes on 2 cores; one at a time,
+#                                                 the default, takes longer)
 # Trains ckm-PPO (the shipped compact KD-CKM as planning channel) with seeds 1 to 9 and a2g-PPO
 # (the A2G model) with seeds 1, 2 and 3, both networks over the (default) set encoder of the GU
 # blocks (a shared per-GU ReLU network 32-32, mean / max / attention pooling:
