@@ -17,13 +17,14 @@ use planner::seed::derive_seed;
 
 use super::anchor::Anchor;
 use super::demos::Demos;
+use super::net::ActorCritic;
 use super::normalize::RunningMeanStd;
 use super::tensors::{clip_global_norm, tensor2};
 use super::train::Trainer;
 
 impl<C: ChannelModel> Trainer<C> {
-    /// The mean-squared error of the actor's mean on demonstration rows `rows`.
-    fn bc_mse(&self, demos: &Demos, rows: &[usize]) -> Tensor<1> {
+    /// Demonstration rows `rows` as tensors: normalised observations and demonstrated actions.
+    fn demo_rows(&self, demos: &Demos, rows: &[usize]) -> DemoRows {
         let d = self.obs_dim();
         let mut o = Vec::with_capacity(rows.len() * d);
         let mut a = Vec::with_capacity(rows.len() * ACTION_DIM);
@@ -33,10 +34,10 @@ impl<C: ChannelModel> Trainer<C> {
         }
         let o = self.normalized(&o);
         let n = rows.len();
-        let mean = self.net.mean(tensor2(o, n, d, &self.device));
-        (mean - tensor2(a, n, ACTION_DIM, &self.device))
-            .square()
-            .mean()
+        DemoRows {
+            obs: tensor2(o, n, d, &self.device),
+            act: tensor2(a, n, ACTION_DIM, &self.device),
+        }
     }
 
     /// Fits the policy to `demos` (the observation statistics first, then `epochs` passes of
@@ -78,7 +79,7 @@ impl<C: ChannelModel> Trainer<C> {
             idx.shuffle(&mut rng);
             let (mut sum, mut n) = (0.0, 0usize);
             for rows in idx.chunks(bc.minibatch) {
-                let loss = self.bc_mse(&demos, rows);
+                let loss = self.demo_rows(&demos, rows).mse(&self.net);
                 sum += f64::from(loss.clone().detach().into_scalar::<f32>());
                 n += 1;
                 let mut grads = GradientsParams::from_grads(loss.backward(), &self.net);
@@ -118,9 +119,10 @@ impl<C: ChannelModel> Trainer<C> {
         bc.coef * left.max(0.0)
     }
 
-    /// PPO's behaviour-cloning term this update: the MSE on one demonstration minibatch the
-    /// size of PPO's, weighted by [`Self::bc_coef`]; `None` when there is none.
-    pub(crate) fn bc_term(&self, rng: &mut StdRng) -> Option<Tensor<1>> {
+    /// PPO's behaviour-cloning term this update: one demonstration minibatch the size of PPO's
+    /// (rows drawn from `rng`), weighted by [`Self::bc_coef`]; `None` when there is none. The
+    /// MSE itself ([`BcTerm::loss`]) is taken on the update's actor thread.
+    pub(crate) fn bc_term(&self, rng: &mut StdRng) -> Option<BcTerm> {
         let demos = self.demos.as_ref()?;
         let coef = self.bc_coef();
         if coef <= 0.0 {
@@ -128,7 +130,36 @@ impl<C: ChannelModel> Trainer<C> {
         }
         let mb = (self.cfg.batch() / self.cfg.minibatches).min(demos.len());
         let rows: Vec<usize> = (0..mb).map(|_| rng.random_range(0..demos.len())).collect();
-        Some(self.bc_mse(demos, &rows).mul_scalar(coef))
+        Some(BcTerm {
+            rows: self.demo_rows(demos, &rows),
+            coef,
+        })
+    }
+}
+
+/// Demonstration rows: normalised observations `[n, obs_dim]` and actions `[n, ACTION_DIM]`.
+pub(crate) struct DemoRows {
+    obs: Tensor<2>,
+    act: Tensor<2>,
+}
+
+impl DemoRows {
+    /// The mean-squared error of `net`'s actor mean on these rows.
+    fn mse(self, net: &ActorCritic) -> Tensor<1> {
+        (net.mean(self.obs) - self.act).square().mean()
+    }
+}
+
+/// The behaviour-cloning term of one PPO minibatch, ready to be taken ([`Trainer::bc_term`]).
+pub(crate) struct BcTerm {
+    rows: DemoRows,
+    coef: f32,
+}
+
+impl BcTerm {
+    /// `coef` × the MSE of `net`'s actor mean on the demonstration rows.
+    pub(crate) fn loss(self, net: &ActorCritic) -> Tensor<1> {
+        self.rows.mse(net).mul_scalar(self.coef)
     }
 }
 
@@ -169,19 +200,28 @@ impl<C: ChannelModel> Trainer<C> {
         Ok(())
     }
 
-    /// The anchor term of one minibatch: `anchor_coef` × the mean squared difference between
-    /// the actor's means `mean` (`[n, ACTION_DIM]`, on the autodiff graph) and the anchor's
-    /// `anchor_mean` (the same rows, row-major); `None` without an anchor.
-    pub(super) fn anchor_term(&self, mean: Tensor<2>, anchor_mean: Vec<f32>) -> Option<Tensor<1>> {
+    /// The anchor term of one minibatch, ready to be taken: the anchor's means `anchor_mean`
+    /// (`n` rows, row-major) and `anchor_coef`; `None` without an anchor.
+    pub(super) fn anchor_term(&self, anchor_mean: Vec<f32>, n: usize) -> Option<AnchorTerm> {
         self.anchor.as_ref()?;
-        let [n, a] = mean.dims();
-        let target = tensor2(anchor_mean, n, a, &self.device);
-        Some(
-            (mean - target)
-                .square()
-                .mean()
-                .mul_scalar(self.cfg.bc.anchor_coef),
-        )
+        Some(AnchorTerm {
+            target: tensor2(anchor_mean, n, ACTION_DIM, &self.device),
+            coef: self.cfg.bc.anchor_coef,
+        })
+    }
+}
+
+/// The anchor's pull on one minibatch ([`Trainer::anchor_term`]).
+pub(crate) struct AnchorTerm {
+    target: Tensor<2>,
+    coef: f32,
+}
+
+impl AnchorTerm {
+    /// `coef` × the mean squared difference between the actor's means `mean` (`[n,
+    /// ACTION_DIM]`, on the autodiff graph) and the anchor's.
+    pub(crate) fn loss(self, mean: Tensor<2>) -> Tensor<1> {
+        (mean - self.target).square().mean().mul_scalar(self.coef)
     }
 }
 
