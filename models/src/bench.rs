@@ -137,7 +137,8 @@ pub fn environment(world: &World, n_envs: usize, steps: usize, seed: u64) -> any
 }
 
 /// PPO training throughput: environment steps per second over `updates` whole updates (rollout +
-/// optimisation, CleanRL's defaults) with each planning channel and each encoder.
+/// optimisation, CleanRL's defaults) with each planning channel and each encoder, and the
+/// update's arithmetic ([`crate::ppo::train::Trainer::update_flop`]) with the rate it ran at.
 pub fn ppo(
     world: &World,
     channels: &[crate::ppo::session::TrainChannel],
@@ -183,14 +184,17 @@ pub fn ppo(
                 roll += log.rollout_s;
                 upd += log.update_s;
             }
+            let upd_s = upd / updates.max(1) as f64;
             println!(
-                "  {:<28} {:<10} {:>7.0} env steps/s (rollout {:>7.0} steps/s, update {:.2} s per {} steps)",
+                "  {:<28} {:<10} {:>7.0} env steps/s (rollout {:>7.0} steps/s, update {:.2} s per {} steps: {:.1} GFLOP, {:.1} GFLOP/s)",
                 ch.label(),
                 encoder.label(),
                 steps as f64 / (roll + upd),
                 steps as f64 / roll,
-                upd / updates.max(1) as f64,
-                t.config().batch()
+                upd_s,
+                t.config().batch(),
+                t.update_flop() / 1e9,
+                t.update_flop() / 1e9 / upd_s
             );
         }
     }

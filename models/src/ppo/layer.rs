@@ -1,5 +1,5 @@
 //! The linear layer every PPO network is built of: CleanRL's orthogonal initialisation of the
-//! weights with a gain, zero biases.
+//! weights with a gain, zero biases; and its multiply-adds per row (the learner's arithmetic).
 
 use burn::nn::{Initializer, Linear, LinearConfig};
 use burn::prelude::*;
@@ -12,4 +12,10 @@ pub(crate) fn layer(d_in: usize, d_out: usize, gain: f64, device: &Device) -> Li
         .init(device);
     l.bias = Some(Initializer::Zeros.init([d_out], device));
     l
+}
+
+/// Multiply-adds of one input row through `l` (`d_in · d_out`).
+pub(crate) fn macs(l: &Linear) -> usize {
+    let [d_in, d_out] = l.weight.val().dims();
+    d_in * d_out
 }

@@ -46,6 +46,10 @@ impl Mlp {
         Mlp { layers }
     }
 
+    fn macs_per_row(&self) -> usize {
+        self.layers.iter().map(super::layer::macs).sum()
+    }
+
     fn forward(&self, x: Tensor<2>) -> Tensor<2> {
         let n = self.layers.len();
         let mut h = x;
@@ -197,6 +201,16 @@ impl ActorCritic {
     pub fn params(&self) -> usize {
         self.num_params()
     }
+
+    /// Multiply-adds of one observation row through both networks (encoders included; the
+    /// Gaussian head's elementwise terms left out): the forward pass's arithmetic.
+    pub fn macs_per_row(&self) -> usize {
+        let enc = |e: &Option<SetEncoder>| e.as_ref().map_or(0, SetEncoder::macs_per_row);
+        enc(&self.actor_encoder)
+            + self.actor.macs_per_row()
+            + enc(&self.critic_encoder)
+            + self.critic.macs_per_row()
+    }
 }
 
 #[cfg(test)]
@@ -244,6 +258,24 @@ mod tests {
         for v in rows(e.entropy) {
             assert!((f64::from(v) - h).abs() < 1e-4, "{v} vs {h}");
         }
+    }
+
+    /// The arithmetic count, by hand: a flat 5 → 16 → 16 → (4 | 1) pair, and a set encoder of
+    /// 3 slots (φ 8 → 8 → 8 and the score 8 → 1 on each) under 16-16 MLPs of 18 + 3·8 inputs.
+    #[test]
+    fn multiply_adds_per_row_count_every_layer_and_every_slot() {
+        let device = Device::flex();
+        let flat = ActorCritic::new(5, &[16, 16], 0.0, &device);
+        assert_eq!(flat.macs_per_row(), (80 + 256 + 64) + (80 + 256 + 16));
+        let dim = planner::obs::ObsSpec::UAV_FEATURES + 3 * planner::obs::ObsSpec::GU_FEATURES;
+        let layout = SlotLayout::for_obs_dim(dim).expect("layout");
+        let set = ActorCritic::with_set_encoder(layout, &[8, 8], &[16, 16], 0.0, &device);
+        let encoder = 3 * (8 * 8 + 8 * 8 + 8);
+        let d_in = 18 + 3 * 8;
+        assert_eq!(
+            set.macs_per_row(),
+            2 * encoder + (d_in * 16 + 256 + 64) + (d_in * 16 + 256 + 16)
+        );
     }
 
     #[test]

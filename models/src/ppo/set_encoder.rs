@@ -173,6 +173,17 @@ impl SetEncoder {
         self.layout.head + 3 * self.width()
     }
 
+    /// Multiply-adds of one observation row through φ (on every slot) and the attention score.
+    pub fn macs_per_row(&self) -> usize {
+        let per_slot: usize = self
+            .phi
+            .iter()
+            .chain(std::iter::once(&self.score))
+            .map(super::layer::macs)
+            .sum();
+        self.layout.slots * per_slot
+    }
+
     fn width(&self) -> usize {
         self.phi
             .last()

@@ -171,6 +171,13 @@ impl<C: ChannelModel> Trainer<C> {
         self.obs_rms.dim()
     }
 
+    /// The arithmetic of one update, FLOP: every rollout row through both networks once per
+    /// epoch, 2 FLOP a multiply-add and the backward pass twice the forward (the usual 6 ×
+    /// multiply-adds; a cloning term's demonstration rows are not counted).
+    pub fn update_flop(&self) -> f64 {
+        6.0 * (self.net.macs_per_row() * self.cfg.batch() * self.cfg.epochs) as f64
+    }
+
     /// Updates done so far.
     pub fn updates_done(&self) -> usize {
         self.update
