@@ -325,11 +325,13 @@ mod tests {
             .join(inference::policy::SEED1_POLICY);
         let dir = tempfile::tempdir().expect("tempdir");
         let out = dir.path().join("flight.onnx");
-        let card = set_early_return(&shipped, Some(9.0), &out).expect("set");
+        // A margin the shipped card does not carry (it flies 9 dB), so the copy shows it set.
+        let card = set_early_return(&shipped, Some(7.0), &out).expect("set");
         let (_, before): (_, PolicyCard) = inference::model_file::read(&shipped).expect("read");
         let (_, after): (_, PolicyCard) = inference::model_file::read(&out).expect("read copy");
+        assert_ne!(before.actions.early_return_margin_db, Some(7.0));
         assert_eq!(after, card);
-        assert_eq!(after.actions.early_return_margin_db, Some(9.0));
+        assert_eq!(after.actions.early_return_margin_db, Some(7.0));
         assert_eq!(after.evaluation, None);
         assert_eq!(after.provenance, before.provenance);
         let mut same = after.clone();

@@ -24,16 +24,19 @@ impl ModelFiles {
     /// ckm-PPO is the ensemble of seeds where `dir` holds one (the shipped
     /// `policy_ckm_ensemble.json`), else the single `policy_ckm.onnx` (what `--retrain` writes).
     pub fn in_dir(dir: &Path) -> Self {
+        // Each file named as the shipped one is (the constants the loaders default to).
+        let named = |shipped: &str| {
+            let p = Path::new(shipped);
+            dir.join(p.file_name().unwrap_or(p.as_os_str()))
+        };
         // Looked for as the policy loader looks for it (beside the working folder or in the
         // data folders), so a relative `dir` finds the ensemble wherever it finds the rest.
-        let ensemble = Path::new(inference::policy::DEFAULT_POLICY)
-            .file_name()
-            .map(|name| dir.join(name))
+        let ensemble = Some(named(inference::policy::DEFAULT_POLICY))
             .filter(|path| inference::model_file::locate(path).is_ok_and(|p| p.exists()));
         ModelFiles {
-            ckm: dir.join("ckm_kd_compact.onnx"),
-            ckm_policy: ensemble.unwrap_or_else(|| dir.join("policy_ckm.onnx")),
-            a2g_policy: dir.join("policy_a2g.onnx"),
+            ckm: named(inference::ckm::DEFAULT_CKM),
+            ckm_policy: ensemble.unwrap_or_else(|| named(inference::policy::SEED1_POLICY)),
+            a2g_policy: named(inference::policy::DEFAULT_A2G_POLICY),
             ckm_report: dir.join("report.json"),
         }
     }

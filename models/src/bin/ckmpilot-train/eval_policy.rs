@@ -170,15 +170,18 @@ fn row_names(name: &str, paths: &[PathBuf]) -> Vec<String> {
             name.to_string()
         }
     };
-    let mut seen: Vec<String> = vec![];
-    paths
+    let kinds: Vec<String> = paths.iter().map(kind_of).collect();
+    kinds
         .iter()
-        .map(|p| {
-            let kind = kind_of(p);
-            let of = paths.iter().filter(|q| kind_of(q) == kind).count();
-            seen.push(kind.clone());
-            let k = seen.iter().filter(|s| **s == kind).count();
-            if of > 1 { format!("{kind} #{k}") } else { kind }
+        .enumerate()
+        .map(|(i, kind)| {
+            let of = kinds.iter().filter(|k| *k == kind).count();
+            let k = kinds[..=i].iter().filter(|k| *k == kind).count();
+            if of > 1 {
+                format!("{kind} #{k}")
+            } else {
+                kind.clone()
+            }
         })
         .collect()
 }
