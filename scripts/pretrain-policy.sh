@@ -27,7 +27,9 @@
 # Extra arguments go to every train-policy run.
 # CKMPILOT_TRAIN=path/to/ckmpilot-train uses that binary instead of a release build.
 # CKMPILOT_JOBS=2 runs two trainings at a time (each its own process, its own log in the work
-# folder; the results are the same as one at a time).
+# folder, and its share of the cores: RAYON_NUM_THREADS=cores/jobs unless set, since two runs of
+# two threads each spin against each other; the results are the same as one at a time, with any
+# thread count).
 # CKMPILOT_REUSE_RUNS=1 keeps every run whose folder already holds its flown policies (to resume an
 # interrupted run: the same binary, seed and arguments give the same files, so only use it with
 # those unchanged).
@@ -71,6 +73,8 @@ train_run() { # CHANNEL SEED [train-policy arguments...]
   done
 }
 pids=()
+cores=$(nproc)
+job_threads=${RAYON_NUM_THREADS:-$(( cores / jobs_max > 0 ? cores / jobs_max : 1 ))}
 for ch in ckm a2g; do
   seeds=$ckm_seeds
   [ "$ch" = a2g ] && seeds=$a2g_seeds
@@ -85,7 +89,8 @@ for ch in ckm a2g; do
     else
       mkdir -p "$work"
       echo "training $run (log: $run.log)"
-      { train_run "$ch" "$seed" "$@" > "$run.log" 2>&1 || { echo "FAILED: $run (log: $run.log)" >&2; exit 1; }; } &
+      { export RAYON_NUM_THREADS=$job_threads
+        train_run "$ch" "$seed" "$@" > "$run.log" 2>&1 || { echo "FAILED: $run (log: $run.log)" >&2; exit 1; }; } &
       pids+=("$!")
       while [ "$(jobs -rp | wc -l)" -ge "$jobs_max" ]; do wait -n; done
     fi
