@@ -8,7 +8,12 @@
 //! forward and backward pass and the critic's on two threads (`rayon::join`) and merges the two
 //! gradients ([`super::tensors::merge_grads`]) before clipping and Adam: the gradient of their
 //! sum, so a run trains the same policy as with one backward pass of the whole loss (the
-//! training logs of a 40,960-step run agreed in every loss column), about a quarter faster.
+//! training logs of a 40,960-step run agreed in every loss column, on two threads and on one).
+//! Measured on this project's 2-core machine (noisy, medians of 6 bench runs): the set
+//! encoder's update 10–20 % faster, the flat network's no faster (burn's autodiff registers
+//! every op under one global lock, which small ops contend for); the 40,960-step run 5 %
+//! faster in all. Two trainings side by side should each take one thread
+//! (`RAYON_NUM_THREADS=1`, as `scripts/pretrain-policy.sh` does), or they spin against each other.
 
 use burn::optim::GradientsParams;
 use burn::prelude::*;
