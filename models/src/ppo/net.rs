@@ -211,6 +211,20 @@ impl ActorCritic {
             + enc(&self.critic_encoder)
             + self.critic.macs_per_row()
     }
+
+    /// Multiply-adds of one row through a forward and a backward pass of both networks: the
+    /// backward pass computes every layer's weight gradient (as many multiply-adds as the
+    /// forward) and every layer's input gradient but the layers that read the observation
+    /// itself, which needs none.
+    pub fn train_macs_per_row(&self) -> usize {
+        let first = |e: &Option<SetEncoder>, mlp: &Mlp| match e {
+            Some(e) => e.input_layer_macs_per_row(),
+            None => mlp.layers.first().map_or(0, super::layer::macs),
+        };
+        3 * self.macs_per_row()
+            - first(&self.actor_encoder, &self.actor)
+            - first(&self.critic_encoder, &self.critic)
+    }
 }
 
 #[cfg(test)]
@@ -261,21 +275,23 @@ mod tests {
     }
 
     /// The arithmetic count, by hand: a flat 5 → 16 → 16 → (4 | 1) pair, and a set encoder of
-    /// 3 slots (φ 8 → 8 → 8 and the score 8 → 1 on each) under 16-16 MLPs of 18 + 3·8 inputs.
+    /// 5 slots (φ 8 → 8 → 8 and the score 8 → 1 on each) under 16-16 MLPs of 18 + 3·8 inputs;
+    /// training leaves out the input gradient of the layers reading the observation.
     #[test]
     fn multiply_adds_per_row_count_every_layer_and_every_slot() {
         let device = Device::flex();
         let flat = ActorCritic::new(5, &[16, 16], 0.0, &device);
-        assert_eq!(flat.macs_per_row(), (80 + 256 + 64) + (80 + 256 + 16));
-        let dim = planner::obs::ObsSpec::UAV_FEATURES + 3 * planner::obs::ObsSpec::GU_FEATURES;
+        let forward = (80 + 256 + 64) + (80 + 256 + 16);
+        assert_eq!(flat.macs_per_row(), forward);
+        assert_eq!(flat.train_macs_per_row(), 3 * forward - 2 * 80);
+        let dim = planner::obs::ObsSpec::UAV_FEATURES + 5 * planner::obs::ObsSpec::GU_FEATURES;
         let layout = SlotLayout::for_obs_dim(dim).expect("layout");
         let set = ActorCritic::with_set_encoder(layout, &[8, 8], &[16, 16], 0.0, &device);
-        let encoder = 3 * (8 * 8 + 8 * 8 + 8);
+        let encoder = 5 * (8 * 8 + 8 * 8 + 8);
         let d_in = 18 + 3 * 8;
-        assert_eq!(
-            set.macs_per_row(),
-            2 * encoder + (d_in * 16 + 256 + 64) + (d_in * 16 + 256 + 16)
-        );
+        let forward = 2 * encoder + (d_in * 16 + 256 + 64) + (d_in * 16 + 256 + 16);
+        assert_eq!(set.macs_per_row(), forward);
+        assert_eq!(set.train_macs_per_row(), 3 * forward - 2 * 5 * (8 * 8));
     }
 
     #[test]

@@ -12,8 +12,8 @@
 //! Measured on this project's 2-core machine (noisy, medians of 6 bench runs): the set
 //! encoder's update 10–20 % faster, the flat network's no faster (burn's autodiff registers
 //! every op under one global lock, which small ops contend for); the 40,960-step run 5 %
-//! faster in all. Two trainings side by side should each take one thread
-//! (`RAYON_NUM_THREADS=1`, as `scripts/pretrain-policy.sh` does), or they spin against each other.
+//! faster in all. Trainings side by side should share the cores (`RAYON_NUM_THREADS` = cores /
+//! trainings, as `scripts/pretrain-policy.sh` sets it), or they spin against each other.
 
 use burn::optim::GradientsParams;
 use burn::prelude::*;
@@ -254,5 +254,138 @@ fn critic_side(net: &ActorCritic, x: CriticInputs) -> CriticSide {
     CriticSide {
         grads: GradientsParams::from_grads(v_loss.mul_scalar(x.vf_coef).backward(), net),
         v_loss: figure,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::ppo::set_encoder::SlotLayout;
+    use planner::obs::ObsSpec;
+
+    /// Every parameter's gradient in `grads`, flattened in visiting order.
+    fn flat(net: &ActorCritic, grads: &GradientsParams) -> Vec<f32> {
+        struct All<'a>(&'a GradientsParams, Vec<f32>);
+        impl burn::module::ModuleVisitor for All<'_> {
+            fn visit_float<const D: usize>(&mut self, p: &burn::module::Param<Tensor<D>>) {
+                let g = self
+                    .0
+                    .get::<D>(p.id)
+                    .expect("a gradient for every parameter");
+                let d = g.into_data();
+                self.1.extend_from_slice(d.as_slice::<f32>().expect("f32"));
+            }
+        }
+        let mut v = All(grads, vec![]);
+        burn::module::Module::visit(net, &mut v);
+        v.1
+    }
+
+    /// The two sides of a minibatch, merged, give the loss figures and the gradient of PPO's
+    /// whole loss written out in one piece (clipped surrogate − c·entropy + vf·clipped value
+    /// loss), the way the update took it before the sides were split.
+    #[test]
+    fn the_actor_and_critic_sides_give_the_whole_loss_and_its_gradient() {
+        let dev = Device::flex().autodiff();
+        let dim = ObsSpec::UAV_FEATURES + 4 * ObsSpec::GU_FEATURES;
+        let layout = SlotLayout::for_obs_dim(dim).expect("layout");
+        let net = crate::seeded::seeded(&dev, 3, || {
+            ActorCritic::with_set_encoder(layout, &[8, 8], &[16, 16], -0.3, &dev)
+        });
+        let n = 6;
+        let wave = |k: usize, m: usize| ((k * m % 97) as f32 / 48.0) - 1.0;
+        let mut obs: Vec<f32> = (0..n * dim).map(|k| wave(k, 31)).collect();
+        for r in 0..n {
+            for s in 0..layout.slots {
+                obs[r * dim + layout.head + s * layout.block + layout.mask] = 1.0;
+            }
+        }
+        let act: Vec<f32> = (0..n * ACTION_DIM).map(|k| wave(k, 17)).collect();
+        // Old log-probabilities off by up to ±0.4, so some ratios leave the clip range.
+        let (_, lp, _) = net.policy_terms(
+            tensor2(obs.clone(), n, dim, &dev),
+            tensor2(act.clone(), n, ACTION_DIM, &dev),
+        );
+        let lp_now = host(lp.detach());
+        let old_lp: Vec<f32> = lp_now
+            .iter()
+            .enumerate()
+            .map(|(k, l)| l + 0.4 * wave(k, 7))
+            .collect();
+        let adv: Vec<f32> = (0..n).map(|k| wave(k, 11)).collect();
+        let ret: Vec<f32> = (0..n).map(|k| 2.0 * wave(k, 13)).collect();
+        let v0: Vec<f32> = (0..n).map(|k| wave(k, 19)).collect();
+        let (clip, ent_coef, vf_coef) = (0.2f32, 0.05f32, 0.5f32);
+        let o = || tensor2(obs.clone(), n, dim, &dev);
+        let a = || tensor2(act.clone(), n, ACTION_DIM, &dev);
+        let t = |v: &Vec<f32>| tensor1(v.clone(), &dev);
+
+        let actor = actor_side(
+            &net,
+            ActorInputs {
+                obs: o(),
+                act: a(),
+                old_lp: t(&old_lp),
+                adv: t(&adv),
+                clip,
+                ent_coef,
+                extra: Some(ActorExtras {
+                    bc: None,
+                    anchor: None,
+                }),
+            },
+        );
+        let critic = critic_side(
+            &net,
+            CriticInputs {
+                obs: o(),
+                ret: t(&ret),
+                v0: t(&v0),
+                clip: Some(clip),
+                vf_coef,
+            },
+        );
+        let mut split = critic.grads;
+        merge_grads(&net, &mut split, actor.grads.expect("the actor moves"));
+        let split = flat(&net, &split);
+
+        let (_, log_prob, entropy) = net.policy_terms(o(), a());
+        let ratio = (log_prob - t(&old_lp)).exp();
+        let pg = (t(&adv).neg() * ratio.clone())
+            .max_pair(t(&adv).neg() * ratio.clamp(1.0 - clip, 1.0 + clip))
+            .mean();
+        let v = net.value(o());
+        let v_clipped = t(&v0) + (v.clone() - t(&v0)).clamp(-clip, clip);
+        let v_loss = (v - t(&ret))
+            .square()
+            .max_pair((v_clipped - t(&ret)).square())
+            .mean()
+            .mul_scalar(0.5);
+        let ent = entropy.mean();
+        let figures = (
+            pg.clone().detach().into_scalar::<f32>(),
+            ent.clone().detach().into_scalar::<f32>(),
+            v_loss.clone().detach().into_scalar::<f32>(),
+        );
+        let whole = pg - ent.mul_scalar(ent_coef) + v_loss.mul_scalar(vf_coef);
+        let whole = flat(&net, &GradientsParams::from_grads(whole.backward(), &net));
+
+        let close = |x: f32, y: f32| (x - y).abs() <= 1e-6 * x.abs().max(1.0);
+        assert!(
+            close(actor.pg_loss, figures.0),
+            "{} {}",
+            actor.pg_loss,
+            figures.0
+        );
+        assert!(close(actor.entropy, figures.1));
+        assert!(close(critic.v_loss, figures.2));
+        assert_eq!(split.len(), whole.len());
+        assert!(
+            whole.iter().any(|g| g.abs() > 1e-6),
+            "a gradient of all zeros"
+        );
+        for (k, (x, y)) in whole.iter().zip(&split).enumerate() {
+            assert!(close(*x, *y), "gradient {k}: {x} vs {y}");
+        }
     }
 }

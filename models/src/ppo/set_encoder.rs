@@ -184,6 +184,11 @@ impl SetEncoder {
         self.layout.slots * per_slot
     }
 
+    /// Multiply-adds of one row through φ's first layer, the one reading the observation.
+    pub fn input_layer_macs_per_row(&self) -> usize {
+        self.layout.slots * self.phi.first().map_or(0, super::layer::macs)
+    }
+
     fn width(&self) -> usize {
         self.phi
             .last()

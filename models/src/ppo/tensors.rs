@@ -121,8 +121,8 @@ mod tests {
             let g = self.grads.get::<D>(param.id).map(|g| {
                 g.into_data()
                     .as_slice::<f32>()
-                    .map(|s| s.to_vec())
-                    .unwrap_or_default()
+                    .expect("f32 gradients")
+                    .to_vec()
             });
             self.out.push(g);
         }

@@ -171,11 +171,13 @@ impl<C: ChannelModel> Trainer<C> {
         self.obs_rms.dim()
     }
 
-    /// The arithmetic of one update, FLOP: every rollout row through both networks once per
-    /// epoch, 2 FLOP a multiply-add and the backward pass twice the forward (the usual 6 ×
-    /// multiply-adds; a cloning term's demonstration rows are not counted).
+    /// The arithmetic of one update, FLOP: every rollout row through a forward and a backward
+    /// pass of both networks once per epoch ([`ActorCritic::train_macs_per_row`]), 2 FLOP a
+    /// multiply-add. Not counted: a cloning term's demonstration rows, and what a critic
+    /// warm-up (no actor backward pass) or an early stop at `target_kl` leaves out; none of
+    /// them is in the default settings `bench` times.
     pub fn update_flop(&self) -> f64 {
-        6.0 * (self.net.macs_per_row() * self.cfg.batch() * self.cfg.epochs) as f64
+        2.0 * (self.net.train_macs_per_row() * self.cfg.batch() * self.cfg.epochs) as f64
     }
 
     /// Updates done so far.
