@@ -353,14 +353,31 @@ mod tests {
                 }
             }
             prop_assert!(close(&encode(&e, &filled), &want));
-            // The UAV features pass through; a GU's features do matter.
+            // The UAV features pass through.
             prop_assert!(close(&want[..l.head], &base[..l.head]));
-            if present > 0 {
-                let mut moved = base.clone();
-                moved[l.head] += 1.0;
-                prop_assert!(!close(&encode(&e, &moved), &want));
-            }
         }
+    }
+
+    /// A present GU's features do matter. A fixed row, not a drawn one: with ReLU φ a drawn GU
+    /// can sit where every unit is off for a small move (proptest found one), so no drawn
+    /// case can promise it.
+    #[test]
+    fn a_present_gus_features_change_the_encoding() {
+        let (l, e) = (layout(), encoder());
+        let vals: Vec<f32> = (0..61)
+            .map(|k| ((k * 37 % 23) as f32) / 23.0 * 6.0 - 3.0)
+            .collect();
+        let base = row(&vals, 3);
+        let want = encode(&e, &base);
+        for slot in 0..3 {
+            let mut moved = base.clone();
+            moved[l.head + slot * l.block] += 1.0;
+            assert!(!close(&encode(&e, &moved), &want), "slot {slot}");
+        }
+        // An empty slot's do not.
+        let mut moved = base.clone();
+        moved[l.head + 3 * l.block] += 1.0;
+        assert!(close(&encode(&e, &moved), &want));
     }
 
     #[test]
